@@ -1,0 +1,1 @@
+"""Package data: models and tables the simulator loads."""

@@ -1,0 +1,317 @@
+"""Command-line entry points: thin wrappers that parse flags and call library functions.
+
+Bad input prints one line naming the flag and what is allowed, exits with code 2 and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from rfworld.errors import InputError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.exit(EXIT_USAGE)
+
+
+def _int_at_least(low: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be an integer >= {low} (got {text!r})"
+            ) from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low} (got {value})")
+        return value
+
+    return parse
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0 (got {text!r})") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be a number > 0 (got {value})")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 (got {text!r})") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 (got {value})")
+    return value
+
+
+def _run(prog: str, body: Callable[[], int | None]) -> int:
+    try:
+        return int(body() or 0)
+    except InputError as exc:
+        sys.stderr.write(f"{prog}: error: {exc}\n")
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{prog}: interrupted; rerun the same command to resume\n")
+        return 130
+
+
+def _device_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--device", default="cpu", help="compute device: cpu, cuda or cuda:N")
+
+
+def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
+    from rfworld.rf_render.radar import PRESETS
+
+    p = _Parser(
+        prog="generate_dataset",
+        description="Simulate people in rooms, render radar heatmaps, write a corpus.",
+    )
+    p.add_argument("--rooms", type=_int_at_least(1), default=2, help="number of rooms [count]")
+    p.add_argument(
+        "--subjects", type=_int_at_least(1), default=2, help="number of identities [count]"
+    )
+    p.add_argument(
+        "--sequences-per-subject",
+        type=_int_at_least(1),
+        default=1,
+        help="sequences per identity, in different rooms where possible [count]",
+    )
+    p.add_argument(
+        "--duration", type=_positive_float, default=6.0, help="length of each sequence [s]"
+    )
+    p.add_argument("--radar", choices=sorted(PRESETS), default="lowres", help="radar preset")
+    p.add_argument(
+        "--rays-azimuth",
+        type=_int_at_least(0),
+        default=0,
+        help="primary rays across azimuth [count]; 0 = the preset's default",
+    )
+    p.add_argument(
+        "--rays-elevation",
+        type=_int_at_least(0),
+        default=0,
+        help="primary rays across elevation [count]; 0 = the preset's default",
+    )
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="corpus seed")
+    _device_flag(p)
+    p.add_argument("--out", required=True, help="corpus directory (new, empty, or to resume)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.pipeline import CorpusConfig, generate_corpus
+
+        cfg = CorpusConfig(
+            rooms=a.rooms,
+            subjects=a.subjects,
+            sequences_per_subject=a.sequences_per_subject,
+            duration_s=a.duration,
+            radar=a.radar,
+            rays_azimuth=a.rays_azimuth,
+            rays_elevation=a.rays_elevation,
+            seed=a.seed,
+        )
+        out = generate_corpus(a.out, cfg, device=a.device, progress=not a.no_progress)
+        print(f"corpus written to {out}")
+
+    return _run(p.prog, body)
+
+
+def train_main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="train", description="Pretrain with a TGUL method, or train a task.")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--method", help="pretraining method: inpaint_tgul or autoencoder_tgul")
+    what.add_argument("--task", help="downstream task: pose")
+    p.add_argument("--data", required=True, help="corpus directory")
+    p.add_argument("--out", required=True, help="run directory (new or empty; or --resume)")
+    p.add_argument(
+        "--init", default=None, help="pretraining checkpoint for --task (default: random)"
+    )
+    p.add_argument("--setting", default="fixed", help="for --task: fixed or finetune")
+    p.add_argument("--epochs", type=_int_at_least(1), default=50, help="epochs [count]")
+    p.add_argument("--batch-size", type=_int_at_least(1), default=128, help="clips per step")
+    p.add_argument("--lr", type=_positive_float, default=1e-3, help="Adam learning rate")
+    p.add_argument("--weight-decay", type=_nonneg_float, default=1e-5, help="Adam weight decay")
+    p.add_argument(
+        "--clip-len", type=_int_at_least(1), default=100, help="frames per clip [frames]"
+    )
+    p.add_argument(
+        "--stride",
+        type=_int_at_least(0),
+        default=0,
+        help="frames between clip starts [frames]; 0 = clip length",
+    )
+    p.add_argument(
+        "--width",
+        type=_int_at_least(1),
+        default=16,
+        help="channels of the first network stage [count]",
+    )
+    p.add_argument(
+        "--mask-strategy",
+        default="random_segments",
+        help="random_segments, center_segment, random_frames or none",
+    )
+    p.add_argument(
+        "--mask-segments", type=_int_at_least(1), default=5, help="masked segments per clip [count]"
+    )
+    p.add_argument(
+        "--mask-size", type=_int_at_least(1), default=5, help="frames per masked segment [frames]"
+    )
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="training seed")
+    p.add_argument(
+        "--num-workers",
+        type=_int_at_least(0),
+        default=0,
+        help="DataLoader worker processes [count]",
+    )
+    _device_flag(p)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.learning.train import TASKS, TrainConfig, pretrain, train_pose
+
+        cfg = TrainConfig(
+            epochs=a.epochs,
+            batch_size=a.batch_size,
+            lr=a.lr,
+            weight_decay=a.weight_decay,
+            clip_len=a.clip_len,
+            stride=a.stride,
+            width=a.width,
+            mask_strategy=a.mask_strategy,
+            mask_segments=a.mask_segments,
+            mask_size=a.mask_size,
+            seed=a.seed,
+            num_workers=a.num_workers,
+        )
+        if not Path(a.data).is_dir():
+            raise InputError(f"--data {a.data}: no such corpus directory")
+        if a.method is not None:
+            metrics = pretrain(
+                a.method,
+                a.data,
+                a.out,
+                cfg,
+                device=a.device,
+                resume=a.resume,
+                progress=not a.no_progress,
+            )
+        else:
+            if a.task not in TASKS:
+                raise InputError(f"--task: unknown {a.task!r}; choose one of: {', '.join(TASKS)}")
+            metrics = train_pose(
+                a.data,
+                a.out,
+                cfg,
+                init=a.init,
+                setting=a.setting,
+                device=a.device,
+                resume=a.resume,
+                progress=not a.no_progress,
+            )
+        print(
+            f"final loss {metrics['final_loss']:.5f}; checkpoint {a.out}/last.pt, "
+            f"metrics {a.out}/metrics.json"
+        )
+
+    return _run(p.prog, body)
+
+
+def evaluate_main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="evaluate", description="Score a task checkpoint on a corpus split.")
+    p.add_argument("--task", required=True, help="task: pose")
+    p.add_argument("--checkpoint", required=True, help="checkpoint from train --task")
+    p.add_argument("--data", required=True, help="corpus directory")
+    p.add_argument("--split", default="test", help="split name")
+    p.add_argument("--out", default=None, help="also write the result JSON here")
+    _device_flag(p)
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.datasets.atomic import atomic_write_json
+        from rfworld.learning.train import TASKS, evaluate_pose
+
+        if a.task not in TASKS:
+            raise InputError(f"--task: unknown {a.task!r}; choose one of: {', '.join(TASKS)}")
+        if a.out is not None and Path(a.out).exists():
+            raise InputError(f"--out {a.out}: exists; choose a new file")
+        result = evaluate_pose(a.checkpoint, a.data, a.split, device=a.device)
+        if a.out is not None:
+            atomic_write_json(a.out, result)
+        print(
+            f"pose {a.split}: mean keypoint error {result['mean_error_mm']:.1f} mm "
+            f"(root-relative {result['root_relative_error_mm']:.1f} mm, "
+            f"{result['frames_scored']} frames)"
+        )
+        print(json.dumps(result, indent=1))
+
+    return _run(p.prog, body)
+
+
+def preview_main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="preview", description="Write an MCAP (Foxglove) preview of one sequence.")
+    p.add_argument("corpus", help="corpus directory")
+    p.add_argument("--sequence", required=True, help="sequence id (see manifest.json)")
+    p.add_argument("--out", default=None, help="MCAP file to write")
+    p.add_argument("--png", default=None, help="also write a summary PNG of one frame")
+    p.add_argument(
+        "--frame",
+        type=_int_at_least(0),
+        default=None,
+        help="frame of the PNG [index]; default: the middle frame",
+    )
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.datasets.preview import write_mcap, write_png
+
+        if a.out is None and a.png is None:
+            raise InputError("give --out FILE.mcap and/or --png FILE.png")
+        for flag, path in (("--out", a.out), ("--png", a.png)):
+            if path is not None and not Path(path).resolve().parent.is_dir():
+                raise InputError(f"{flag} {path}: directory does not exist")
+        if a.out is not None:
+            n = write_mcap(a.corpus, a.sequence, a.out)
+            print(f"wrote {a.out} ({n} messages)")
+        if a.png is not None:
+            t = write_png(a.corpus, a.sequence, a.png, a.frame)
+            print(f"wrote {a.png} (frame {t})")
+
+    return _run(p.prog, body)
+
+
+def validate_dataset_main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="validate_dataset", description="Check a corpus; exit 1 on any fault.")
+    p.add_argument("corpus", help="corpus directory")
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.datasets.validate import validate_corpus
+
+        report = validate_corpus(a.corpus)
+        print("\n".join(report.lines()))
+        return 0 if report.ok else 1
+
+    return _run(p.prog, body)

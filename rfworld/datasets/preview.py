@@ -1,0 +1,259 @@
+"""Previews of a corpus sequence: an MCAP file for Foxglove and a summary PNG.
+
+MCAP topics (JSON encoding, Foxglove schemas):
+
+- ``/radar/horizontal``, ``/radar/vertical``: ``foxglove.RawImage`` rgb8, log power, radar at the
+  bottom edge, with the projected skeleton drawn on.
+- ``/skeleton``: ``foxglove.SceneUpdate``, one LINE_LIST per person in frame ``radar`` with id
+  ``person_<identity>``.
+- ``/labels``: per frame, the active action of each person and their identity.
+- metadata ``rfworld``: the corpus config and the sequence entry.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+from mcap.writer import Writer
+
+from rfworld.datasets.atomic import atomic_write
+from rfworld.datasets.images import colorize_db, draw_line, encode_png, upscale
+from rfworld.datasets.schema import SKELETON_EDGES, GridSpec, read_manifest
+from rfworld.errors import InputError
+
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+RAW_IMAGE_SCHEMA = {
+    "title": "foxglove.RawImage",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "width": {"type": "integer"},
+        "height": {"type": "integer"},
+        "encoding": {"type": "string"},
+        "step": {"type": "integer"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    },
+}
+SCENE_UPDATE_SCHEMA = {
+    "title": "foxglove.SceneUpdate",
+    "type": "object",
+    "properties": {"deletions": {"type": "array"}, "entities": {"type": "array"}},
+}
+LABELS_SCHEMA = {
+    "title": "rfworld.FrameLabels",
+    "type": "object",
+    "properties": {"frame": {"type": "integer"}, "people": {"type": "array"}},
+}
+IMAGE_SCALE = 4
+"""Upscaling of heatmap images in previews."""
+
+
+def project_keypoints(view: str, grid: GridSpec, keypoints_m: np.ndarray) -> np.ndarray:
+    """Radar-frame points [..., 3] [m] -> (col, row) grid pixels [..., 2] (see rf_render.grid)."""
+    x, y, z = keypoints_m[..., 0], keypoints_m[..., 1], keypoints_m[..., 2]
+    if view == "horizontal":
+        row, col = grid.to_pixel(np.hypot(y, z), x)
+    else:
+        row, col = grid.to_pixel(np.hypot(x, y), z)
+    return np.stack([col, row], -1)
+
+
+def _view_image(power, mask, grid: GridSpec, view: str, keypoints, present) -> np.ndarray:
+    """[H*s, W*s, 3] image: log power, depth growing upward, skeletons drawn on."""
+    rgb = upscale(colorize_db(power, mask), IMAGE_SCALE)
+    for p in range(keypoints.shape[0]):
+        if not present[p]:
+            continue
+        uv = project_keypoints(view, grid, keypoints[p]) * IMAGE_SCALE
+        for a, b in SKELETON_EDGES:
+            draw_line(rgb, uv[a], uv[b], (80, 255, 120))
+    return rgb[::-1].copy()
+
+
+def _time(frame: int, fps: float) -> dict:
+    ns = int(round(frame / fps * 1e9))
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _open_sequence(corpus_dir: str | Path, sequence: str) -> tuple[dict, dict, Path]:
+    manifest = read_manifest(corpus_dir)
+    entries = {e["id"]: e for e in manifest["sequences"]}
+    if sequence not in entries:
+        some = ", ".join(sorted(entries)[:5])
+        raise InputError(f"--sequence {sequence!r}: not in this corpus (e.g. {some})")
+    return manifest, entries[sequence], Path(corpus_dir) / entries[sequence]["file"]
+
+
+def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> int:
+    """Writes the MCAP preview of one sequence atomically; returns the number of messages."""
+    manifest, entry, path = _open_sequence(corpus_dir, sequence)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    classes = manifest["action_classes"]
+    count = 0
+
+    def write(tmp: str) -> None:
+        nonlocal count
+        with h5py.File(path, "r") as f, open(tmp, "wb") as stream:
+            fps = float(f.attrs["fps"])
+            kp = f["labels/keypoints"][()]
+            present = f["labels/present"][()]
+            ids = f["labels/person_ids"][()]
+            actions = f["labels/actions"][()]
+            fov = {v: f[f"radar/fov_{v}"][()] for v in grids}
+            w = Writer(stream)
+            w.start(profile="", library="rfworld")
+            schema = {
+                name: w.register_schema(
+                    name=s["title"], encoding="jsonschema", data=json.dumps(s).encode()
+                )
+                for name, s in (
+                    ("image", RAW_IMAGE_SCHEMA),
+                    ("scene", SCENE_UPDATE_SCHEMA),
+                    ("labels", LABELS_SCHEMA),
+                )
+            }
+            chan = {
+                "horizontal": w.register_channel("/radar/horizontal", "json", schema["image"]),
+                "vertical": w.register_channel("/radar/vertical", "json", schema["image"]),
+                "skeleton": w.register_channel("/skeleton", "json", schema["scene"]),
+                "labels": w.register_channel("/labels", "json", schema["labels"]),
+            }
+            w.add_metadata(
+                "rfworld", {"config": json.dumps(manifest["config"]), "sequence": json.dumps(entry)}
+            )
+
+            def emit(channel: str, frame: int, msg: dict) -> None:
+                nonlocal count
+                ts = int(round(frame / fps * 1e9))
+                w.add_message(
+                    chan[channel],
+                    log_time=ts,
+                    publish_time=ts,
+                    data=json.dumps(msg).encode(),
+                    sequence=frame,
+                )
+                count += 1
+
+            for t in range(f["radar/horizontal"].shape[0]):
+                stamp = _time(t, fps)
+                for v in ("horizontal", "vertical"):
+                    img = _view_image(f[f"radar/{v}"][t], fov[v], grids[v], v, kp[t], present[t])
+                    h, wd, _ = img.shape
+                    emit(
+                        v,
+                        t,
+                        {
+                            "timestamp": stamp,
+                            "frame_id": f"heatmap_{v}",
+                            "width": wd,
+                            "height": h,
+                            "encoding": "rgb8",
+                            "step": 3 * wd,
+                            "data": base64.b64encode(img.tobytes()).decode(),
+                        },
+                    )
+                entities = []
+                for p in range(kp.shape[1]):
+                    if not present[t, p]:
+                        continue
+                    pts = [
+                        {"x": float(a), "y": float(b), "z": float(c)}
+                        for e in SKELETON_EDGES
+                        for a, b, c in (kp[t, p, e[0]], kp[t, p, e[1]])
+                    ]
+                    entities.append(
+                        {
+                            "timestamp": stamp,
+                            "frame_id": "radar",
+                            "id": f"person_{int(ids[p])}",
+                            "lifetime": {"sec": 0, "nsec": int(2e9 / fps)},
+                            "frame_locked": False,
+                            "metadata": [],
+                            "arrows": [],
+                            "cubes": [],
+                            "spheres": [],
+                            "cylinders": [],
+                            "triangles": [],
+                            "texts": [],
+                            "models": [],
+                            "lines": [
+                                {
+                                    "type": 2,
+                                    "pose": {
+                                        "position": {"x": 0, "y": 0, "z": 0},
+                                        "orientation": {"x": 0, "y": 0, "z": 0, "w": 1},
+                                    },
+                                    "thickness": 0.03,
+                                    "scale_invariant": False,
+                                    "points": pts,
+                                    "color": {"r": 0.3, "g": 1.0, "b": 0.5, "a": 1.0},
+                                    "colors": [],
+                                    "indices": [],
+                                }
+                            ],
+                        }
+                    )
+                emit("skeleton", t, {"deletions": [], "entities": entities})
+                people = []
+                for p in range(kp.shape[1]):
+                    act = [classes[c] for (q, c, a, b) in actions if q == p and a <= t < b]
+                    people.append(
+                        {
+                            "identity": int(ids[p]),
+                            "present": bool(present[t, p]),
+                            "action": act[0] if act else None,
+                        }
+                    )
+                emit("labels", t, {"frame": t, "people": people})
+            w.finish()
+
+    atomic_write(out_path, write)
+    return count
+
+
+def write_png(
+    corpus_dir: str | Path, sequence: str, out_path: str | Path, frame: int | None = None
+) -> int:
+    """Writes a summary PNG of one frame: raw (top) and background-subtracted (bottom) heatmaps of
+    both views with the projected skeleton. Returns the frame shown."""
+    manifest, _, path = _open_sequence(corpus_dir, sequence)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    with h5py.File(path, "r") as f:
+        n = f["radar/horizontal"].shape[0]
+        t = n // 2 if frame is None else frame
+        if not 0 <= t < n:
+            raise InputError(f"--frame {frame}: must be in [0, {n - 1}]")
+        kp, present = f["labels/keypoints"][t], f["labels/present"][t]
+        panels = []
+        for v in ("horizontal", "vertical"):
+            maps = f[f"radar/{v}"][()]
+            fov = f[f"radar/fov_{v}"][()]
+            background = np.median(maps, axis=0)
+            moving = np.abs(maps[t] - background)
+            panels.append(
+                [
+                    _view_image(maps[t], fov, grids[v], v, kp, present),
+                    _view_image(moving, fov, grids[v], v, kp, present),
+                ]
+            )
+    height = max(p[0].shape[0] for p in panels)
+    gap = np.full((height * 2 + 8, 8, 3), 255, np.uint8)
+    cols = []
+    for raw, moving in panels:
+        col = np.full((height * 2 + 8, raw.shape[1], 3), 255, np.uint8)
+        col[: raw.shape[0]] = raw
+        col[height + 8 : height + 8 + moving.shape[0]] = moving
+        cols += [col, gap]
+    image = np.concatenate(cols[:-1], axis=1)
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(encode_png(image))
+
+    atomic_write(out_path, write)
+    return t

@@ -1,0 +1,127 @@
+"""Reading a corpus: the manifest and a torch Dataset of fixed-length clips."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from rfworld.datasets.schema import GridSpec, read_manifest, read_split
+from rfworld.errors import InputError
+
+
+@dataclass(frozen=True)
+class ClipIndex:
+    """Clip ``k`` covers frames [start, start + length) of sequence ``sequence_id``."""
+
+    sequence_id: str
+    file: str
+    start: int
+    length: int
+
+
+class RadarClipDataset(Dataset):
+    """Clips of ``clip_len`` frames from a split, every ``stride`` frames.
+
+    Each item is a dict of tensors (T = clip_len, P = max_people):
+
+    - ``horizontal`` [T, depth, azimuth], ``vertical`` [T, depth, elevation] float32 power [W]
+    - ``keypoints`` [T, P, 14, 3] float32 [m] radar frame; ``present`` [T, P] bool
+    - ``boxes_horizontal``, ``boxes_vertical`` [T, P, 4] float32 pixels (x0, y0, x1, y1)
+    - ``person_ids`` [P] int64 (-1 for padding); ``actions`` [T, P] int64 class id per frame (-1: none)
+    - ``sequence`` (int, index into ``self.sequence_ids``) and ``start`` (int, first frame)
+
+    HDF5 files are opened lazily per process, so DataLoader workers each hold their own handles.
+
+    Raises:
+      InputError: missing corpus or split, or no sequence long enough for one clip.
+    """
+
+    def __init__(
+        self,
+        corpus_dir: str | Path,
+        split: str = "train",
+        clip_len: int = 100,
+        stride: int | None = None,
+        max_people: int = 1,
+        sequence_ids: list[str] | None = None,
+    ):
+        if clip_len < 1:
+            raise InputError(f"clip length must be >= 1 frame (got {clip_len})")
+        self.root = Path(corpus_dir)
+        self.manifest = read_manifest(self.root)
+        self.clip_len = int(clip_len)
+        self.stride = int(stride or clip_len)
+        if self.stride < 1:
+            raise InputError(f"stride must be >= 1 frame (got {stride})")
+        self.max_people = int(max_people)
+        ids = sequence_ids if sequence_ids is not None else read_split(self.root, split)
+        entries = {e["id"]: e for e in self.manifest["sequences"]}
+        missing = [i for i in ids if i not in entries]
+        if missing:
+            raise InputError(f"split {split!r} names sequences not in the manifest: {missing[:3]}")
+        self.sequence_ids = list(ids)
+        self.clips: list[ClipIndex] = []
+        for sid in self.sequence_ids:
+            e = entries[sid]
+            for start in range(0, e["frames"] - self.clip_len + 1, self.stride):
+                self.clips.append(ClipIndex(sid, e["file"], start, self.clip_len))
+        if not self.clips:
+            raise InputError(
+                f"split {split!r}: no sequence has {self.clip_len} frames (lower the clip length)"
+            )
+        self.grids = {k: GridSpec.from_dict(v) for k, v in self.manifest["grids"].items()}
+        self._handles: dict[str, h5py.File] = {}
+        self._pid = os.getpid()
+
+    def __len__(self) -> int:
+        return len(self.clips)
+
+    def _file(self, rel: str) -> h5py.File:
+        if os.getpid() != self._pid:
+            self._handles, self._pid = {}, os.getpid()
+        if rel not in self._handles:
+            self._handles[rel] = h5py.File(self.root / rel, "r")
+        return self._handles[rel]
+
+    def __getitem__(self, k: int) -> dict:
+        c = self.clips[k]
+        f = self._file(c.file)
+        s = slice(c.start, c.start + c.length)
+        lab = f["labels"]
+        people = lab["person_ids"].shape[0]
+        p = min(people, self.max_people)
+        T, P = c.length, self.max_people
+        keypoints = np.zeros((T, P, 14, 3), np.float32)
+        present = np.zeros((T, P), bool)
+        boxes_h = np.zeros((T, P, 4), np.float32)
+        boxes_v = np.zeros((T, P, 4), np.float32)
+        ids = np.full(P, -1, np.int64)
+        keypoints[:, :p] = lab["keypoints"][s, :p]
+        present[:, :p] = lab["present"][s, :p]
+        boxes_h[:, :p] = lab["boxes_horizontal"][s, :p]
+        boxes_v[:, :p] = lab["boxes_vertical"][s, :p]
+        ids[:p] = lab["person_ids"][:p]
+        actions = np.full((T, P), -1, np.int64)
+        for person, cls, a, b in lab["actions"][()]:
+            if person < P:
+                lo, hi = max(a, c.start), min(b, c.start + T)
+                if lo < hi:
+                    actions[lo - c.start : hi - c.start, person] = cls
+        return {
+            "horizontal": torch.from_numpy(f["radar/horizontal"][s]),
+            "vertical": torch.from_numpy(f["radar/vertical"][s]),
+            "keypoints": torch.from_numpy(keypoints),
+            "present": torch.from_numpy(present),
+            "boxes_horizontal": torch.from_numpy(boxes_h),
+            "boxes_vertical": torch.from_numpy(boxes_v),
+            "person_ids": torch.from_numpy(ids),
+            "actions": torch.from_numpy(actions),
+            "sequence": self.sequence_ids.index(c.sequence_id),
+            "start": c.start,
+        }

@@ -1,0 +1,151 @@
+"""Corpus schema v1: names, shapes and the manifest. Renaming a field or changing its meaning bumps
+``SCHEMA_VERSION``; adding one does not.
+
+Layout of a corpus directory ``DIR``::
+
+    DIR/manifest.json                 everything below, plus one entry per sequence
+    DIR/sequences/<sequence_id>.h5    radar/{horizontal,vertical}, radar/fov_{horizontal,vertical},
+                                      labels/{keypoints,present,person_ids,boxes_horizontal,
+                                      boxes_vertical,actions}
+    DIR/splits/{train,val,test}.json  sequence ids
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rfworld.errors import InputError
+
+SCHEMA_VERSION = 1
+MANIFEST_NAME = "manifest.json"
+SEQUENCES_DIR = "sequences"
+SPLITS_DIR = "splits"
+SPLIT_NAMES = ("train", "val", "test")
+
+KEYPOINT_NAMES: tuple[str, ...] = (
+    "head",
+    "neck",
+    "r_shoulder",
+    "r_elbow",
+    "r_wrist",
+    "l_shoulder",
+    "l_elbow",
+    "l_wrist",
+    "r_hip",
+    "r_knee",
+    "r_ankle",
+    "l_hip",
+    "l_knee",
+    "l_ankle",
+)
+"""The 14 keypoints in corpus order (HIBER's order; shared/notes/motion.md)."""
+
+SKELETON_EDGES: tuple[tuple[int, int], ...] = (
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 4),
+    (1, 5),
+    (5, 6),
+    (6, 7),
+    (1, 8),
+    (8, 9),
+    (9, 10),
+    (1, 11),
+    (11, 12),
+    (12, 13),
+    (8, 11),
+)
+"""Bones as pairs of keypoint indices."""
+
+COCO17_FROM_OURS: dict[str, int | tuple[int, int] | None] = {
+    "nose": 0,
+    "left_eye": None,
+    "right_eye": None,
+    "left_ear": None,
+    "right_ear": None,
+    "left_shoulder": 5,
+    "right_shoulder": 2,
+    "left_elbow": 6,
+    "right_elbow": 3,
+    "left_wrist": 7,
+    "right_wrist": 4,
+    "left_hip": 11,
+    "right_hip": 8,
+    "left_knee": 12,
+    "right_knee": 9,
+    "left_ankle": 13,
+    "right_ankle": 10,
+}
+"""COCO-17 joints from ours (the head stands in for the nose; COCO has no neck: its neck is the
+shoulder midpoint, ours is kept separately). None: no counterpart."""
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """One view's grid as the manifest records it: rows along ``axes[0]``, columns along ``axes[1]``.
+
+    Attributes:
+      axes: axis names, e.g. ("depth", "azimuth").
+      extent_m: ((row_start, row_stop), (col_start, col_stop)) [m].
+      shape: (rows, cols).
+    """
+
+    axes: tuple[str, str]
+    extent_m: tuple[tuple[float, float], tuple[float, float]]
+    shape: tuple[int, int]
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GridSpec:
+        return cls(
+            axes=tuple(d["axes"]),
+            extent_m=tuple(tuple(float(v) for v in e) for e in d["extent_m"]),
+            shape=tuple(int(v) for v in d["shape"]),
+        )
+
+    def pixel_size_m(self) -> tuple[float, float]:
+        """(row, col) pixel size [m]."""
+        (r0, r1), (c0, c1) = self.extent_m
+        return ((r1 - r0) / self.shape[0], (c1 - c0) / self.shape[1])
+
+    def to_pixel(self, row_m: np.ndarray, col_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Metric (row, col) coordinates [m] to continuous pixel coordinates (row, col)."""
+        (r0, _), (c0, _) = self.extent_m
+        dr, dc = self.pixel_size_m()
+        return (np.asarray(row_m) - r0) / dr, (np.asarray(col_m) - c0) / dc
+
+
+def read_manifest(corpus_dir: str | Path) -> dict:
+    """The parsed manifest of a corpus.
+
+    Raises:
+      InputError: no corpus there, unreadable manifest, or another schema version.
+    """
+    path = Path(corpus_dir) / MANIFEST_NAME
+    if not path.is_file():
+        raise InputError(f"{corpus_dir}: not an rfworld corpus (no {MANIFEST_NAME})")
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: unreadable manifest ({exc})") from None
+    version = manifest.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise InputError(f"{path}: schema_version {version!r}, this rfworld reads {SCHEMA_VERSION}")
+    return manifest
+
+
+def read_split(corpus_dir: str | Path, split: str) -> list[str]:
+    """Sequence ids of a split.
+
+    Raises:
+      InputError: unknown or missing split.
+    """
+    path = Path(corpus_dir) / SPLITS_DIR / f"{split}.json"
+    if not path.is_file():
+        have = sorted(p.stem for p in (Path(corpus_dir) / SPLITS_DIR).glob("*.json"))
+        raise InputError(f"unknown split {split!r}; this corpus has: {', '.join(have) or 'none'}")
+    return list(json.loads(path.read_text())["sequences"])

@@ -1,0 +1,145 @@
+"""One sequence: the record written to ``sequences/<id>.h5`` and read back."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from rfworld.datasets.atomic import atomic_write
+
+POWER_UNITS = "W (received power per pixel after matched filtering and beamforming)"
+
+
+@dataclass(frozen=True)
+class SequenceData:
+    """Everything stored for one sequence (T frames, P people, K action segments).
+
+    Attributes:
+      sequence_id: file stem, unique in the corpus.
+      horizontal: [T, depth, azimuth] float32 power [W].
+      vertical: [T, depth, elevation] float32 power [W].
+      fov_horizontal: [depth, azimuth] bool, inside the field of view.
+      fov_vertical: [depth, elevation] bool.
+      keypoints: [T, P, 14, 3] float32 keypoints [m] in the radar frame.
+      present: [T, P] bool, person in the scene.
+      person_ids: [P] int64 identity ids.
+      boxes_horizontal: [T, P, 4] float32 (x0, y0, x1, y1) in horizontal-grid pixels (x along azimuth).
+      boxes_vertical: [T, P, 4] float32 (x0, y0, x1, y1) in vertical-grid pixels (x along elevation).
+      actions: [K, 4] int64 (person index, class id, start frame, end frame exclusive).
+      fps: frame rate [1/s].
+      room: room id.
+      seed: the sequence's seed.
+    """
+
+    sequence_id: str
+    horizontal: np.ndarray
+    vertical: np.ndarray
+    fov_horizontal: np.ndarray
+    fov_vertical: np.ndarray
+    keypoints: np.ndarray
+    present: np.ndarray
+    person_ids: np.ndarray
+    boxes_horizontal: np.ndarray
+    boxes_vertical: np.ndarray
+    actions: np.ndarray
+    fps: float
+    room: str
+    seed: int
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.horizontal.shape[0])
+
+
+def _dataset(group: h5py.Group, name: str, data: np.ndarray, **attrs) -> None:
+    chunks = None
+    if data.ndim == 3 and data.shape[0] > 1:
+        chunks = (min(32, data.shape[0]), *data.shape[1:])
+    ds = group.create_dataset(
+        name,
+        data=data,
+        chunks=chunks,
+        compression="gzip" if chunks else None,
+        compression_opts=4 if chunks else None,
+        track_times=False,
+    )
+    for k, v in attrs.items():
+        ds.attrs[k] = v
+
+
+def write_sequence(path: str | Path, seq: SequenceData) -> str:
+    """Writes ``seq`` to ``path`` atomically; returns the file's sha256 hex digest.
+
+    The bytes depend only on ``seq`` (no timestamps), so the same data gives the same file.
+    """
+
+    def write(tmp: str) -> None:
+        with h5py.File(tmp, "w", track_order=True, libver=("earliest", "v110")) as f:
+            f.attrs["fps"] = float(seq.fps)
+            f.attrs["room"] = seq.room
+            f.attrs["seed"] = int(seq.seed)
+            f.attrs["sequence_id"] = seq.sequence_id
+            radar = f.create_group("radar", track_order=True)
+            _dataset(
+                radar,
+                "horizontal",
+                seq.horizontal.astype(np.float32),
+                units=POWER_UNITS,
+                dims="time, depth, azimuth",
+            )
+            _dataset(
+                radar,
+                "vertical",
+                seq.vertical.astype(np.float32),
+                units=POWER_UNITS,
+                dims="time, depth, elevation",
+            )
+            _dataset(radar, "fov_horizontal", seq.fov_horizontal.astype(bool))
+            _dataset(radar, "fov_vertical", seq.fov_vertical.astype(bool))
+            labels = f.create_group("labels", track_order=True)
+            _dataset(
+                labels,
+                "keypoints",
+                seq.keypoints.astype(np.float32),
+                units="m",
+                frame="radar",
+                dims="time, person, keypoint, xyz",
+            )
+            _dataset(labels, "present", seq.present.astype(bool), dims="time, person")
+            _dataset(labels, "person_ids", seq.person_ids.astype(np.int64), dims="person")
+            _dataset(
+                labels,
+                "boxes_horizontal",
+                seq.boxes_horizontal.astype(np.float32),
+                units="pixel",
+                layout="x0, y0, x1, y1 (x: azimuth column, y: depth row)",
+            )
+            _dataset(
+                labels,
+                "boxes_vertical",
+                seq.boxes_vertical.astype(np.float32),
+                units="pixel",
+                layout="x0, y0, x1, y1 (x: elevation column, y: depth row)",
+            )
+            _dataset(
+                labels,
+                "actions",
+                seq.actions.astype(np.int64).reshape(-1, 4),
+                layout="person index, class id, start frame, end frame (exclusive)",
+            )
+
+    atomic_write(path, write)
+    return file_sha256(path)
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 hex digest of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -1,0 +1,131 @@
+"""Corpus validation: checksums, shapes, dtypes, finite values, label ranges and splits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from rfworld.datasets.schema import SPLIT_NAMES, read_manifest, read_split
+from rfworld.datasets.sequence import file_sha256
+from rfworld.errors import InputError
+
+
+@dataclass
+class ValidationReport:
+    """What was checked and every fault found."""
+
+    sequences: int = 0
+    frames: int = 0
+    faults: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.faults
+
+    def lines(self) -> list[str]:
+        head = f"{self.sequences} sequences, {self.frames} frames: " + (
+            "OK" if self.ok else f"{len(self.faults)} fault(s)"
+        )
+        return [head, *[f"FAULT {f}" for f in self.faults]]
+
+
+def _check_sequence(path: Path, entry: dict, manifest: dict, report: ValidationReport) -> None:
+    sid = entry["id"]
+    grids = manifest["grids"]
+    n_classes = len(manifest["action_classes"])
+    ids = {i["identity_id"] for i in manifest["identities"]}
+    with h5py.File(path, "r") as f:
+        t = entry["frames"]
+        expect = {
+            "radar/horizontal": ((t, *grids["horizontal"]["shape"]), (np.float16, np.float32)),
+            "radar/vertical": ((t, *grids["vertical"]["shape"]), (np.float16, np.float32)),
+            "labels/keypoints": (None, (np.float32,)),
+            "labels/present": (None, (np.bool_,)),
+            "labels/person_ids": (None, (np.int64, np.int32)),
+            "labels/boxes_horizontal": (None, (np.float32,)),
+            "labels/boxes_vertical": (None, (np.float32,)),
+            "labels/actions": (None, (np.int64, np.int32)),
+        }
+        for name, (shape, dtypes) in expect.items():
+            if name not in f:
+                report.faults.append(f"{sid}: missing {name}")
+                return
+            ds = f[name]
+            if shape is not None and ds.shape != shape:
+                report.faults.append(f"{sid}: {name} shape {ds.shape}, expected {shape}")
+            if ds.dtype.type not in dtypes:
+                report.faults.append(f"{sid}: {name} dtype {ds.dtype}")
+        for view in ("horizontal", "vertical"):
+            x = f[f"radar/{view}"][()]
+            if not np.isfinite(x).all():
+                report.faults.append(f"{sid}: radar/{view} has NaN or Inf")
+            if (x < 0).any():
+                report.faults.append(f"{sid}: radar/{view} has negative power")
+        p = f["labels/person_ids"].shape[0]
+        kp = f["labels/keypoints"][()]
+        if kp.shape != (t, p, 14, 3) or not np.isfinite(kp).all():
+            report.faults.append(f"{sid}: labels/keypoints must be finite [{t}, {p}, 14, 3]")
+        for view in ("horizontal", "vertical"):
+            b = f[f"labels/boxes_{view}"][()]
+            rows, cols = grids[view]["shape"]
+            if b.shape != (t, p, 4):
+                report.faults.append(f"{sid}: labels/boxes_{view} shape {b.shape}")
+            elif (
+                ((b[..., 0] > b[..., 2]) | (b[..., 1] > b[..., 3])).any()
+                or (b < 0).any()
+                or (b[..., [0, 2]] > cols).any()
+                or (b[..., [1, 3]] > rows).any()
+            ):
+                report.faults.append(f"{sid}: labels/boxes_{view} outside the grid or inverted")
+        for pid in f["labels/person_ids"][()]:
+            if int(pid) not in ids:
+                report.faults.append(f"{sid}: person id {pid} not among the manifest identities")
+        for person, cls, a, b in f["labels/actions"][()].reshape(-1, 4):
+            if not (0 <= person < p and 0 <= cls < n_classes and 0 <= a < b <= t):
+                report.faults.append(f"{sid}: action row {[person, cls, a, b]} out of range")
+        if float(f.attrs["fps"]) != float(entry["fps"]) or f.attrs["room"] != entry["room"]:
+            report.faults.append(f"{sid}: file attributes disagree with the manifest")
+
+
+def validate_corpus(corpus_dir: str | Path) -> ValidationReport:
+    """Checks a whole corpus and returns the report (``report.ok`` is False on any fault).
+
+    Raises:
+      InputError: no corpus at ``corpus_dir``.
+    """
+    root = Path(corpus_dir)
+    manifest = read_manifest(root)
+    report = ValidationReport()
+    if not manifest.get("complete", False):
+        report.faults.append("manifest: generation did not finish (complete = false); rerun it")
+    known = set()
+    for entry in manifest["sequences"]:
+        known.add(entry["id"])
+        report.sequences += 1
+        report.frames += int(entry["frames"])
+        path = root / entry["file"]
+        if not path.is_file():
+            report.faults.append(f"{entry['id']}: missing file {entry['file']}")
+            continue
+        if file_sha256(path) != entry["sha256"]:
+            report.faults.append(f"{entry['id']}: sha256 mismatch (corrupt or changed file)")
+            continue
+        try:
+            _check_sequence(path, entry, manifest, report)
+        except OSError as exc:
+            report.faults.append(f"{entry['id']}: unreadable HDF5 ({exc})")
+    for split in SPLIT_NAMES:
+        try:
+            ids = read_split(root, split)
+        except InputError as exc:
+            report.faults.append(f"splits: {exc}")
+            continue
+        unknown = [i for i in ids if i not in known]
+        if unknown:
+            report.faults.append(f"splits/{split}.json names unknown sequences {unknown[:3]}")
+        if not ids:
+            report.faults.append(f"splits/{split}.json is empty")
+    return report

@@ -1,0 +1,68 @@
+"""Network inputs from corpus clips: log-power normalisation, boxes, and 3D box anchors."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from rfworld.datasets.schema import GridSpec
+
+POWER_FLOOR_W = 1e-18
+"""Added to power [W] before the log, below any thermal noise floor."""
+
+
+@dataclass(frozen=True)
+class Normalizer:
+    """x = (log10(P + floor) - mean) / std per view; statistics from training clips."""
+
+    mean: dict[str, float]
+    std: dict[str, float]
+
+    @classmethod
+    def fit(cls, clips: list[dict]) -> Normalizer:
+        mean, std = {}, {}
+        for v in ("horizontal", "vertical"):
+            x = torch.cat([torch.log10(c[v].float() + POWER_FLOOR_W).flatten() for c in clips])
+            mean[v], std[v] = float(x.mean()), float(x.std().clamp_min(1e-6))
+        return cls(mean, std)
+
+    def __call__(self, batch: dict, device: torch.device) -> dict[str, torch.Tensor]:
+        out = {}
+        for v in ("horizontal", "vertical"):
+            x = torch.log10(batch[v].to(device).float() + POWER_FLOOR_W)
+            out[v] = (x - self.mean[v]) / self.std[v]
+        return out
+
+    def state(self) -> dict:
+        return {"mean": dict(self.mean), "std": dict(self.std)}
+
+
+def person_boxes(batch: dict, device: torch.device, person: int = 0) -> dict[str, torch.Tensor]:
+    """{view: [B, T, 4]} boxes of one person (ground truth for now)."""
+    return {
+        "horizontal": batch["boxes_horizontal"][:, :, person].to(device).float(),
+        "vertical": batch["boxes_vertical"][:, :, person].to(device).float(),
+    }
+
+
+def box_anchor_m(boxes: dict[str, torch.Tensor], grids: dict[str, GridSpec]) -> torch.Tensor:
+    """[..., 3] radar-frame point [m] at the boxes' centres.
+
+    The horizontal box centre gives azimuth offset x and horizontal depth sqrt(y^2 + z^2); the vertical
+    box centre gives elevation z; so y = sqrt(depth_h^2 - z^2).
+    """
+
+    def centre_m(view: str) -> tuple[torch.Tensor, torch.Tensor]:
+        g = grids[view]
+        b = boxes[view]
+        (r0, _), (c0, _) = g.extent_m
+        dr, dc = g.pixel_size_m()
+        col = (b[..., 0] + b[..., 2]) / 2
+        row = (b[..., 1] + b[..., 3]) / 2
+        return r0 + row * dr, c0 + col * dc
+
+    depth_h, x = centre_m("horizontal")
+    _, z = centre_m("vertical")
+    y = torch.sqrt(torch.clamp(depth_h**2 - z**2, min=1e-4))
+    return torch.stack([x, y, z], -1)

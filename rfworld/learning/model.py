@@ -1,0 +1,172 @@
+"""The RF feature network (spatio-temporal residual encoder over both views), ROI cropping, the
+inpainting decoder and the pose head (TGUL, Li et al. WACV 2022, sections 4-5; RF-Pose 3D lineage).
+
+Shapes: B clips, T frames, C channels; horizontal maps [B, T, Dh, A], vertical [B, T, Dv, E].
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from rfworld.learning.roi_align import roi_align
+
+VIEWS = ("horizontal", "vertical")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Network sizes.
+
+    Attributes:
+      width: channels of the first stage; later stages double up to ``4 * width``.
+      encoder_blocks: residual blocks in each view's encoder (the paper: 9).
+      decoder_blocks: residual blocks in the decoder (the paper: 3).
+      roi_size: ROI Align output bins per axis on the feature maps.
+      target_size: ROI size [pixels] of the reconstructed input crop.
+    """
+
+    width: int = 16
+    encoder_blocks: int = 9
+    decoder_blocks: int = 3
+    roi_size: int = 6
+    target_size: int = 12
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class ResBlock3d(nn.Module):
+    """Two 3x3x3 convolutions with batch norm and a skip; ``stride`` downsamples space only."""
+
+    def __init__(self, cin: int, cout: int, spatial_stride: int = 1):
+        super().__init__()
+        st = (1, spatial_stride, spatial_stride)
+        self.body = nn.Sequential(
+            nn.Conv3d(cin, cout, 3, stride=st, padding=1, bias=False),
+            nn.BatchNorm3d(cout),
+            nn.ReLU(inplace=True),
+            nn.Conv3d(cout, cout, 3, padding=1, bias=False),
+            nn.BatchNorm3d(cout),
+        )
+        self.skip = (
+            nn.Identity()
+            if cin == cout and spatial_stride == 1
+            else nn.Sequential(nn.Conv3d(cin, cout, 1, stride=st, bias=False), nn.BatchNorm3d(cout))
+        )
+        self.act = nn.ReLU(inplace=True)
+
+    def forward(self, x):
+        return self.act(self.body(x) + self.skip(x))
+
+
+class ResBlock2d(nn.Module):
+    """Two 3x3 convolutions with batch norm and a skip."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(channels, channels, 3, padding=1, bias=False),
+            nn.BatchNorm2d(channels),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(channels, channels, 3, padding=1, bias=False),
+            nn.BatchNorm2d(channels),
+        )
+        self.act = nn.ReLU(inplace=True)
+
+    def forward(self, x):
+        return self.act(self.body(x) + x)
+
+
+FEATURE_STRIDE = 4
+"""Input pixels per feature pixel (two stride-2 stages)."""
+
+
+class ViewEncoder(nn.Module):
+    """Residual 3D-conv stack over one view: [B, T, H, W] -> [B, C, T, H/4, W/4].
+
+    Blocks at one third and two thirds of the depth halve the spatial size and double the width;
+    time keeps full resolution (temporal receptive field 2 * blocks + 1 frames).
+    """
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        n = cfg.encoder_blocks
+        down = {n // 3, 2 * n // 3}
+        layers: list[nn.Module] = []
+        c = cfg.width
+        self.stem = nn.Sequential(
+            nn.Conv3d(1, c, 3, padding=1, bias=False), nn.BatchNorm3d(c), nn.ReLU(inplace=True)
+        )
+        for i in range(n):
+            if i in down:
+                layers.append(ResBlock3d(c, 2 * c, spatial_stride=2))
+                c *= 2
+            else:
+                layers.append(ResBlock3d(c, c))
+        self.blocks = nn.Sequential(*layers)
+        self.out_channels = c
+
+    def forward(self, x):
+        return self.blocks(self.stem(x[:, None]))
+
+
+class RadarEncoder(nn.Module):
+    """Both views' encoders; returns {view: [B, C, T, h, w]}."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.views = nn.ModuleDict({v: ViewEncoder(cfg) for v in VIEWS})
+        self.out_channels = self.views["horizontal"].out_channels
+
+    def forward(self, inputs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {v: self.views[v](inputs[v]) for v in VIEWS}
+
+
+def crop_rois(
+    features: torch.Tensor, boxes: torch.Tensor, size: int, spatial_scale: float
+) -> torch.Tensor:
+    """Per-frame ROI Align: features [B, C, T, h, w], boxes [B, T, 4] -> [B, T, C, size, size]."""
+    b, c, t, h, w = features.shape
+    flat = features.permute(0, 2, 1, 3, 4).reshape(b * t, c, h, w)
+    out = roi_align(flat, boxes.reshape(b * t, 4), (size, size), spatial_scale)
+    return out.reshape(b, t, c, size, size)
+
+
+class RoiDecoder(nn.Module):
+    """Spatial deconvolution decoder: ROI features [N, C, r, r] -> ROI of the input [N, 1, 2r, 2r]."""
+
+    def __init__(self, cfg: ModelConfig, in_channels: int):
+        super().__init__()
+        c = in_channels
+        self.blocks = nn.Sequential(*[ResBlock2d(c) for _ in range(cfg.decoder_blocks)])
+        self.up = nn.Sequential(
+            nn.ConvTranspose2d(c, c // 2, 4, stride=2, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(c // 2, 1, 3, padding=1),
+        )
+
+    def forward(self, x):
+        return self.up(self.blocks(x))
+
+
+class PoseHead(nn.Module):
+    """Task sub-network: both views' ROI features of a frame -> 14 keypoint offsets [m] from the
+    box anchor, via one residual block per view, pooling and an MLP."""
+
+    def __init__(self, cfg: ModelConfig, in_channels: int, num_keypoints: int = 14):
+        super().__init__()
+        self.num_keypoints = num_keypoints
+        self.per_view = nn.ModuleDict({v: ResBlock2d(in_channels) for v in VIEWS})
+        feat = 2 * in_channels * 4
+        self.mlp = nn.Sequential(
+            nn.Linear(feat, 256), nn.ReLU(inplace=True), nn.Linear(256, num_keypoints * 3)
+        )
+        self.pool = nn.AdaptiveAvgPool2d(2)
+
+    def forward(self, rois: dict[str, torch.Tensor]) -> torch.Tensor:
+        """rois {view: [N, C, r, r]} -> [N, 14, 3] offsets [m]."""
+        parts = [self.pool(self.per_view[v](rois[v])).flatten(1) for v in VIEWS]
+        return self.mlp(torch.cat(parts, 1)).view(-1, self.num_keypoints, 3)

@@ -1,0 +1,425 @@
+"""Training: TGUL pretraining (``train --method``) and the pose task (``train --task pose``), and
+the pose evaluation (``evaluate --task pose``).
+
+Every epoch writes a full-state checkpoint ``RUN/last.pt`` atomically; ``resume=True`` continues from
+it. ``RUN/metrics.json`` holds per-epoch losses; ``RUN/log.jsonl`` one line per step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader
+from tqdm import tqdm
+
+from rfworld.datasets.atomic import atomic_write_json
+from rfworld.datasets.reader import RadarClipDataset
+from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest
+from rfworld.errors import InputError
+from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from rfworld.learning.inputs import Normalizer, box_anchor_m, person_boxes
+from rfworld.learning.masking import MASKING_STRATEGIES
+from rfworld.learning.methods import METHODS, MaskConfig
+from rfworld.learning.metrics import PoseError, pose_error
+from rfworld.learning.model import (
+    FEATURE_STRIDE,
+    VIEWS,
+    ModelConfig,
+    PoseHead,
+    RadarEncoder,
+    crop_rois,
+)
+
+SETTINGS = ("fixed", "finetune")
+TASKS = ("pose",)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation and data settings (paper defaults: 50 epochs, batch 128, Adam 1e-3, wd 1e-5).
+
+    Attributes:
+      epochs: passes over the training split.
+      batch_size: clips per step.
+      lr: Adam learning rate.
+      weight_decay: Adam weight decay.
+      clip_len: frames per clip T.
+      stride: frames between clip starts (0: clip_len).
+      width: channels of the network's first stage.
+      mask_strategy: inpainting masking strategy.
+      mask_segments: masked segments per clip (random_segments).
+      mask_size: frames per masked segment.
+      seed: seed of initialisation, shuffling and masks.
+      num_workers: DataLoader worker processes.
+    """
+
+    epochs: int = 50
+    batch_size: int = 128
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    clip_len: int = 100
+    stride: int = 0
+    width: int = 16
+    mask_strategy: str = "random_segments"
+    mask_segments: int = 5
+    mask_size: int = 5
+    seed: int = 0
+    num_workers: int = 0
+
+    def validated(self) -> TrainConfig:
+        for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
+        if self.stride < 0 or self.num_workers < 0:
+            raise InputError("--stride and --num-workers must be >= 0")
+        if not (self.lr > 0 and self.weight_decay >= 0):
+            raise InputError(
+                f"--lr must be > 0 and --weight-decay >= 0 (got {self.lr}, {self.weight_decay})"
+            )
+        if self.mask_strategy not in MASKING_STRATEGIES:
+            raise InputError(
+                f"--mask-strategy: unknown {self.mask_strategy!r}; choose one of: "
+                f"{', '.join(MASKING_STRATEGIES)}"
+            )
+        return self
+
+    def model_config(self) -> ModelConfig:
+        return ModelConfig(width=self.width)
+
+
+def check_run_dir(out_dir: str | Path, resume: bool) -> bool:
+    """Checks ``out_dir`` for a run; returns True when a checkpoint there should be resumed.
+
+    Raises:
+      InputError: a non-empty directory that is not a run (or a run without ``--resume``).
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / "last.pt").is_file():
+            raise InputError(f"--out {out}: directory is not empty and holds no rfworld run")
+        if not resume:
+            raise InputError(
+                f"--out {out}: holds a run; pass --resume to continue it or use a new directory"
+            )
+        return True
+    return False
+
+
+def _device(name: str) -> torch.device:
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise InputError(f"--device {name}: CUDA is not available here; use cpu")
+    if not (name == "cpu" or name.startswith("cuda")):
+        raise InputError(f"--device {name}: choose cpu or cuda[:N]")
+    return torch.device(name)
+
+
+def _loader(ds: RadarClipDataset, cfg: TrainConfig, shuffle: bool, epoch: int) -> DataLoader:
+    g = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
+    return DataLoader(
+        ds,
+        batch_size=cfg.batch_size,
+        shuffle=shuffle,
+        generator=g,
+        num_workers=cfg.num_workers,
+        drop_last=False,
+    )
+
+
+def _file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+class PoseModel(nn.Module):
+    """Encoder + per-frame ROI Align at the person's boxes + pose head; keypoints [m] radar frame."""
+
+    def __init__(self, cfg: ModelConfig, grids: dict[str, GridSpec]):
+        super().__init__()
+        self.cfg = cfg
+        self.grids = grids
+        self.encoder = RadarEncoder(cfg)
+        self.head = PoseHead(cfg, self.encoder.out_channels)
+
+    def forward(self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor]) -> torch.Tensor:
+        """x {view: [B, T, H, W]}, boxes {view: [B, T, 4]} -> [B, T, 14, 3] keypoints [m]."""
+        b, t = x["horizontal"].shape[:2]
+        feats = self.encoder(x)
+        rois = {
+            v: crop_rois(feats[v], boxes[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(0, 1)
+            for v in VIEWS
+        }
+        offsets = self.head(rois).view(b, t, -1, 3)
+        return box_anchor_m(boxes, self.grids)[:, :, None, :] + offsets
+
+
+def _fit(
+    kind: str,
+    name: str,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    cfg: TrainConfig,
+    device: str,
+    resume: bool,
+    progress: bool,
+    build,
+    step_loss,
+    trainable,
+    extra_state: dict,
+) -> dict:
+    """The shared epoch loop with checkpoints, logs, metrics and resume."""
+    cfg = cfg.validated()
+    dev = _device(device)
+    resuming = check_run_dir(out_dir, resume)
+    manifest = read_manifest(data_dir)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    ds = RadarClipDataset(data_dir, "train", cfg.clip_len, cfg.stride or cfg.clip_len)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
+    state = load_checkpoint(Path(out_dir) / "last.pt") if resuming else None
+    if state is not None:
+        normalizer = Normalizer(**state["normalizer"])
+    else:
+        normalizer = Normalizer.fit([ds[i] for i in range(min(len(ds), 8))])
+    model = build(grids).to(dev)
+    params = [p for p in trainable(model) if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    history: list[dict] = []
+    start_epoch, step = 0, 0
+    if state is not None:
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        start_epoch, step, history = state["epoch"], state["step"], list(state["history"])
+        set_rng_state(state["rng"])
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    gen = torch.Generator().manual_seed(cfg.seed + 7)
+    if state is not None:
+        gen.set_state(state["mask_rng"])
+    t0 = time.perf_counter()
+    clips_seen = 0
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        sums: dict[str, float] = {}
+        batches = 0
+        bar = tqdm(
+            _loader(ds, cfg, True, epoch),
+            desc=f"{name} epoch {epoch + 1}/{cfg.epochs}",
+            unit="batch",
+            disable=not progress,
+        )
+        with open(out / "log.jsonl", "a") as log:
+            for batch in bar:
+                x = normalizer(batch, dev)
+                losses = step_loss(model, x, batch, dev, gen)
+                opt.zero_grad(set_to_none=True)
+                losses["loss"].backward()
+                opt.step()
+                step += 1
+                batches += 1
+                clips_seen += len(batch["sequence"])
+                vals = {k: float(v.detach()) for k, v in losses.items()}
+                for k, v in vals.items():
+                    sums[k] = sums.get(k, 0.0) + v
+                log.write(json.dumps({"epoch": epoch, "step": step, **vals}) + "\n")
+                bar.set_postfix(loss=f"{vals['loss']:.4f}")
+        history.append({"epoch": epoch + 1, **{k: v / batches for k, v in sums.items()}})
+        save_checkpoint(
+            out / "last.pt",
+            {
+                "kind": kind,
+                "name": name,
+                "config": dataclasses.asdict(cfg),
+                "model_config": cfg.model_config().to_dict(),
+                "model": model.state_dict(),
+                "optimizer": opt.state_dict(),
+                "scheduler": None,
+                "epoch": epoch + 1,
+                "step": step,
+                "history": history,
+                "rng": rng_state(),
+                "mask_rng": gen.get_state(),
+                "normalizer": normalizer.state(),
+                "grids": manifest["grids"],
+                **extra_state,
+            },
+        )
+    elapsed = time.perf_counter() - t0
+    metrics = {
+        "kind": kind,
+        "name": name,
+        "config": dataclasses.asdict(cfg),
+        "data": str(data_dir),
+        "epochs": history,
+        "final_loss": history[-1]["loss"] if history else None,
+        "clips_per_s": clips_seen / elapsed if clips_seen else None,
+        "device": str(dev),
+    }
+    atomic_write_json(out / "metrics.json", metrics)
+    return metrics
+
+
+def pretrain(
+    method: str,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    cfg: TrainConfig,
+    device: str = "cpu",
+    resume: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Runs a pretraining method; returns the metrics written to ``RUN/metrics.json``.
+
+    Raises:
+      InputError: unknown method, bad config, corpus or run directory.
+    """
+    if method not in METHODS:
+        raise InputError(f"--method: unknown {method!r}; choose one of: {', '.join(METHODS)}")
+    mask = MaskConfig(cfg.mask_strategy, cfg.mask_segments, cfg.mask_size)
+
+    def step_loss(model, x, batch, dev, gen):
+        return model.loss(x, person_boxes(batch, dev), gen)
+
+    return _fit(
+        "pretrain",
+        method,
+        data_dir,
+        out_dir,
+        cfg,
+        device,
+        resume,
+        progress,
+        build=lambda grids: METHODS[method](cfg.validated().model_config(), mask),
+        step_loss=step_loss,
+        trainable=lambda m: m.parameters(),
+        extra_state={},
+    )
+
+
+def _keypoint_loss(pred: torch.Tensor, batch: dict, dev) -> torch.Tensor:
+    true = batch["keypoints"][:, :, 0].to(dev)
+    valid = batch["present"][:, :, 0].to(dev).float()
+    dist = torch.linalg.norm(pred - true, dim=-1).mean(-1)
+    return (dist * valid).sum() / valid.sum().clamp_min(1.0)
+
+
+def train_pose(
+    data_dir: str | Path,
+    out_dir: str | Path,
+    cfg: TrainConfig,
+    init: str | None = None,
+    setting: str = "fixed",
+    device: str = "cpu",
+    resume: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Trains the pose task from random init or a pretraining checkpoint (``init``).
+
+    ``setting="fixed"`` trains only the pose head on a frozen encoder; ``"finetune"`` trains all.
+
+    Raises:
+      InputError: bad setting, init checkpoint, config, corpus or run directory.
+    """
+    if setting not in SETTINGS:
+        raise InputError(f"--setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}")
+    init_state = load_checkpoint(init) if init else None
+    if init_state is not None and init_state.get("kind") != "pretrain":
+        raise InputError(f"--init {init}: not a pretraining checkpoint")
+    if init_state is not None and init_state["model_config"]["width"] != cfg.width:
+        cfg = dataclasses.replace(cfg, width=int(init_state["model_config"]["width"]))
+
+    def build(grids):
+        model = PoseModel(cfg.model_config(), grids)
+        if init_state is not None:
+            enc = {
+                k[len("encoder.") :]: v
+                for k, v in init_state["model"].items()
+                if k.startswith("encoder.")
+            }
+            model.encoder.load_state_dict(enc)
+        if setting == "fixed":
+            for p in model.encoder.parameters():
+                p.requires_grad_(False)
+        return model
+
+    def step_loss(model, x, batch, dev, gen):
+        if setting == "fixed":
+            model.encoder.eval()  # frozen features: batch norm statistics stay as pretrained
+        pred = model(x, person_boxes(batch, dev))
+        return {"loss": _keypoint_loss(pred, batch, dev)}
+
+    extra = {
+        "task": "pose",
+        "setting": setting,
+        "init": str(init) if init else "random",
+        "init_sha256": _file_sha256(Path(init)) if init else None,
+    }
+    return _fit(
+        "pose",
+        "pose",
+        data_dir,
+        out_dir,
+        cfg,
+        device,
+        resume,
+        progress,
+        build=build,
+        step_loss=step_loss,
+        trainable=lambda m: m.parameters(),
+        extra_state=extra,
+    )
+
+
+def evaluate_pose(
+    checkpoint: str | Path,
+    data_dir: str | Path,
+    split: str = "test",
+    device: str = "cpu",
+    batch_size: int = 8,
+) -> dict:
+    """Mean keypoint error [mm] of a pose checkpoint on a split.
+
+    Raises:
+      InputError: not a pose checkpoint, or a bad corpus or split.
+    """
+    state = load_checkpoint(checkpoint)
+    if state.get("kind") != "pose":
+        raise InputError(f"--checkpoint {checkpoint}: not a pose checkpoint (train --task pose)")
+    dev = _device(device)
+    cfg = TrainConfig(**state["config"])
+    manifest = read_manifest(data_dir)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    ds = RadarClipDataset(data_dir, split, cfg.clip_len, cfg.clip_len)
+    model = PoseModel(ModelConfig(**state["model_config"]), grids).to(dev)
+    model.load_state_dict(state["model"])
+    model.eval()
+    normalizer = Normalizer(**state["normalizer"])
+    preds, trues, valid = [], [], []
+    with torch.no_grad():
+        for batch in DataLoader(ds, batch_size=batch_size):
+            pred = model(normalizer(batch, dev), person_boxes(batch, dev))
+            preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
+            trues.append(batch["keypoints"][:, :, 0].numpy().reshape(-1, 14, 3))
+            valid.append(batch["present"][:, :, 0].numpy().reshape(-1))
+    err: PoseError = pose_error(np.concatenate(preds), np.concatenate(trues), np.concatenate(valid))
+    return {
+        "task": "pose",
+        "split": split,
+        "checkpoint": str(checkpoint),
+        "checkpoint_sha256": _file_sha256(Path(checkpoint)),
+        "mean_error_mm": err.mean_mm,
+        "root_relative_error_mm": err.root_relative_mm,
+        "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
+        "frames_scored": err.count,
+        "init": state.get("init"),
+        "setting": state.get("setting"),
+    }

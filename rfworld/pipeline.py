@@ -1,0 +1,309 @@
+"""The corpus job: plan sequences, simulate each, render it, label it and write it.
+
+This is the one place that imports sim, rf_render and datasets together; each stage stays unaware of
+the others. ``generate_corpus`` is what the ``generate_dataset`` command runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+import rfworld
+from rfworld.datasets.schema import KEYPOINT_NAMES, SKELETON_EDGES
+from rfworld.datasets.sequence import SequenceData
+from rfworld.datasets.splits import split_sequences
+from rfworld.datasets.writer import CorpusWriter, check_output_dir
+from rfworld.errors import InputError
+from rfworld.rf_render import (
+    BodySequence,
+    MaterialTable,
+    RadarPose,
+    RenderConfig,
+    Renderer,
+    TriangleMesh,
+    ViewGrid,
+    radar_preset,
+)
+from rfworld.sim import (
+    ACTION_CLASSES,
+    Episode,
+    Room,
+    draw_identity,
+    shoebox_room,
+    simulate_walk_episode,
+)
+from rfworld.sim import keypoint_names as sim_keypoint_names
+
+BOX_MARGIN_M = 0.15
+"""Margin [m] added around the projected keypoints to make a ground-truth box."""
+
+
+@dataclass(frozen=True)
+class CorpusConfig:
+    """What to generate.
+
+    Attributes:
+      rooms: number of rooms (>= 1).
+      subjects: number of identities (>= 1).
+      sequences_per_subject: sequences per identity, each in a different room where possible.
+      duration_s: length of each sequence [s].
+      radar: radar preset name.
+      rays_azimuth: primary rays across azimuth (0: the preset's default).
+      rays_elevation: primary rays across elevation (0: the preset's default).
+      seed: corpus seed; every sequence's seed derives from it and the sequence id.
+    """
+
+    rooms: int = 2
+    subjects: int = 2
+    sequences_per_subject: int = 1
+    duration_s: float = 6.0
+    radar: str = "lowres"
+    rays_azimuth: int = 0
+    rays_elevation: int = 0
+    seed: int = 0
+
+    def validated(self) -> CorpusConfig:
+        """Returns self after checking every field.
+
+        Raises:
+          InputError: naming the field and what is allowed.
+        """
+        for name in ("rooms", "subjects", "sequences_per_subject"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
+        if not 0.5 <= self.duration_s <= 3600:
+            raise InputError(f"--duration: must be in [0.5, 3600] s (got {self.duration_s})")
+        for name in ("rays_azimuth", "rays_elevation"):
+            v = getattr(self, name)
+            if v != 0 and not 8 <= v <= 8192:
+                raise InputError(f"--{name.replace('_', '-')}: must be 0 or in [8, 8192] (got {v})")
+        radar_preset(self.radar)
+        return self
+
+    def render_config(self) -> RenderConfig:
+        default = DEFAULT_RAYS[self.radar]
+        return RenderConfig(
+            rays_azimuth=self.rays_azimuth or default[0],
+            rays_elevation=self.rays_elevation or default[1],
+        )
+
+
+DEFAULT_RAYS = {"lowres": (96, 64), "rfpose": (512, 384)}
+"""Default primary rays (azimuth, elevation) per radar preset."""
+
+
+@dataclass(frozen=True)
+class PlannedSequence:
+    sequence_id: str
+    subject: int
+    room: int
+    seed: int
+
+
+def derive_seed(corpus_seed: int, name: str) -> int:
+    """A 31-bit seed from the corpus seed and a name (stable across Python versions)."""
+    digest = hashlib.sha256(f"{corpus_seed}:{name}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def plan_sequences(cfg: CorpusConfig) -> list[PlannedSequence]:
+    """Subject s's k-th sequence plays in room (s + k) mod rooms."""
+    plan = []
+    for s in range(cfg.subjects):
+        for k in range(cfg.sequences_per_subject):
+            room = (s + k) % cfg.rooms
+            sid = f"s{s:03d}_r{room:02d}_{k:02d}"
+            plan.append(PlannedSequence(sid, s, room, derive_seed(cfg.seed, sid)))
+    return plan
+
+
+def make_room(cfg: CorpusConfig, index: int) -> Room:
+    """Room ``index`` of the corpus: a seeded shoebox size and table position."""
+    rng = np.random.default_rng(derive_seed(cfg.seed, f"room{index}"))
+    width = float(np.round(rng.uniform(4.0, 6.0), 2))
+    depth = float(np.round(rng.uniform(5.0, 7.0), 2))
+    table = (float(width - rng.uniform(0.7, 1.2)), float(depth * rng.uniform(0.35, 0.75)))
+    return shoebox_room(
+        f"room{index:02d}",
+        (width, depth, 2.7),
+        table_center_xy=table,
+        radar_height_m=float(np.round(rng.uniform(1.0, 1.5), 2)),
+    )
+
+
+def _material_ids(table: MaterialTable, names: tuple[str, ...], index: np.ndarray) -> np.ndarray:
+    return np.array([table.index(n) for n in names], dtype=np.int32)[index]
+
+
+def boxes_from_keypoints(
+    keypoints_radar: np.ndarray, grid: ViewGrid, margin_m: float = BOX_MARGIN_M
+) -> np.ndarray:
+    """[T, P, 4] boxes (x0, y0, x1, y1) [pixel] around keypoints [T, P, 14, 3] [m] projected on ``grid``."""
+    uv = grid.project(keypoints_radar)  # [T, P, 14, 2] (col, row)
+    mx = margin_m / grid.cross.step_m
+    my = margin_m / grid.depth.step_m
+    rows, cols = grid.shape
+    box = np.stack(
+        [
+            uv[..., 0].min(-1) - mx,
+            uv[..., 1].min(-1) - my,
+            uv[..., 0].max(-1) + mx,
+            uv[..., 1].max(-1) + my,
+        ],
+        axis=-1,
+    )
+    box[..., [0, 2]] = np.clip(box[..., [0, 2]], 0, cols)
+    box[..., [1, 3]] = np.clip(box[..., [1, 3]], 0, rows)
+    return box.astype(np.float32)
+
+
+def render_episode(renderer: Renderer, episode: Episode, seed: int) -> SequenceData:
+    """Renders and labels one episode (the boundary from sim + rf_render into datasets)."""
+    table = renderer.materials
+    people = episode.people
+    offsets = np.cumsum([0] + [p.vertices.shape[1] for p in people])
+    faces = np.concatenate([p.faces + o for p, o in zip(people, offsets[:-1], strict=True)])
+    mats = np.concatenate(
+        [_material_ids(table, p.material_names, p.material_index) for p in people]
+    )
+    verts = np.concatenate([p.vertices for p in people], axis=1)
+    for p, o0, o1 in zip(people, offsets[:-1], offsets[1:], strict=True):
+        verts[~p.present, o0:o1] = (0.0, 0.0, -1000.0)  # absent people leave the scene
+    maps = renderer.render(BodySequence(verts, faces.astype(np.int32), mats), seed=seed)
+    pose = renderer.pose
+    keypoints = np.stack([pose.to_radar(p.keypoints) for p in people], axis=1).astype(np.float32)
+    grids = renderer.radar.grids
+    actions = np.array(
+        [[a.person, a.class_id, a.start_frame, a.end_frame] for a in episode.actions], np.int64
+    ).reshape(-1, 4)
+    return SequenceData(
+        sequence_id="",
+        horizontal=maps.horizontal,
+        vertical=maps.vertical,
+        fov_horizontal=maps.fov_horizontal,
+        fov_vertical=maps.fov_vertical,
+        keypoints=keypoints,
+        present=np.stack([p.present for p in people], axis=1),
+        person_ids=np.array([p.identity.identity_id for p in people], np.int64),
+        boxes_horizontal=boxes_from_keypoints(keypoints, grids.horizontal),
+        boxes_vertical=boxes_from_keypoints(keypoints, grids.vertical),
+        actions=actions,
+        fps=episode.fps,
+        room=episode.room.name,
+        seed=seed,
+    )
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--verify", "-q", "HEAD"],
+            cwd=Path(rfworld.__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else None
+
+
+def _room_record(room: Room) -> dict:
+    return {
+        "name": room.name,
+        "kind": room.kind,
+        "size_m": list(room.size),
+        "furniture": [
+            {
+                "kind": f.kind,
+                "center_xy_m": list(f.center_xy),
+                "size_m": list(f.size),
+                "yaw_rad": f.yaw,
+            }
+            for f in room.furniture
+        ],
+        "radar_position_m": room.radar.position.tolist(),
+        "radar_rotation_world_from_radar": room.radar.rotation.tolist(),
+    }
+
+
+def generate_corpus(
+    out_dir: str | Path, cfg: CorpusConfig, device: str = "cpu", progress: bool = True
+) -> Path:
+    """Generates (or resumes) a corpus in ``out_dir``; returns the directory.
+
+    Raises:
+      InputError: bad config or output directory; nothing is written then.
+    """
+    cfg = cfg.validated()
+    config_record = dataclasses.asdict(cfg)
+    check_output_dir(out_dir, config_record)
+    radar = radar_preset(cfg.radar)
+    render_cfg = cfg.render_config()
+    if sim_keypoint_names() != KEYPOINT_NAMES:
+        raise AssertionError("simulator keypoints differ from the corpus schema")
+    plan = plan_sequences(cfg)
+    rooms = [make_room(cfg, i) for i in range(cfg.rooms)]
+    identities = [draw_identity(s, cfg.seed) for s in range(cfg.subjects)]
+    materials = MaterialTable()
+    header = {
+        "generator": {
+            "package": "rfworld",
+            "version": rfworld.__version__,
+            "git_commit": _git_commit(),
+        },
+        "config": config_record,
+        "seed": cfg.seed,
+        "radar": radar.to_dict(),
+        "render": render_cfg.to_dict(),
+        "materials": materials.to_dict(),
+        "grids": radar.grids.to_dict(),
+        "keypoint_names": list(KEYPOINT_NAMES),
+        "skeleton_edges": [list(e) for e in SKELETON_EDGES],
+        "action_classes": list(ACTION_CLASSES),
+        "identities": [i.to_dict() for i in identities],
+        "rooms": [_room_record(r) for r in rooms],
+    }
+    writer = CorpusWriter(out_dir, header)
+    todo = [p for p in plan if not writer.is_done(p.sequence_id)]
+    writer.start()
+    renderers: dict[int, Renderer] = {}
+    frames_done, t0 = 0, time.perf_counter()
+    bar = tqdm(todo, desc="sequences", unit="seq", disable=not progress)
+    for item in bar:
+        room = rooms[item.room]
+        if item.room not in renderers:
+            mesh = TriangleMesh(
+                room.mesh.vertices,
+                room.mesh.faces,
+                _material_ids(materials, room.mesh.material_names, room.mesh.material_index),
+            )
+            renderers[item.room] = Renderer(
+                radar,
+                mesh,
+                RadarPose(room.radar.position, room.radar.rotation),
+                render_cfg,
+                materials,
+                device=device,
+                seed=derive_seed(cfg.seed, room.name),
+            )
+        episode = simulate_walk_episode(
+            room, identities[item.subject], cfg.duration_s, radar.frame_rate_hz, seed=item.seed
+        )
+        seq = render_episode(renderers[item.room], episode, seed=item.seed)
+        seq = dataclasses.replace(seq, sequence_id=item.sequence_id)
+        writer.add(seq, [item.subject])
+        frames_done += seq.num_frames
+        bar.set_postfix(frames_per_s=f"{frames_done / (time.perf_counter() - t0):.1f}")
+    writer.finish(split_sequences([p.sequence_id for p in plan], cfg.seed))
+    return Path(out_dir)

@@ -1,0 +1,28 @@
+"""RF rendering: radar model, Warp ray tracer, IF synthesis and heatmaps. Takes plain arrays only."""
+
+from rfworld.rf_render.grid import Axis, HeatmapGrids, ViewGrid, make_grids
+from rfworld.rf_render.materials import DEFAULT_MATERIALS, Material, MaterialTable
+from rfworld.rf_render.radar import PRESETS, RadarConfig, radar_preset, validate_radar
+from rfworld.rf_render.renderer import Heatmaps, RenderConfig, Renderer, ray_directions
+from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
+
+__all__ = [
+    "DEFAULT_MATERIALS",
+    "PRESETS",
+    "Axis",
+    "BodySequence",
+    "HeatmapGrids",
+    "Heatmaps",
+    "Material",
+    "MaterialTable",
+    "RadarConfig",
+    "RadarPose",
+    "RenderConfig",
+    "Renderer",
+    "TriangleMesh",
+    "ViewGrid",
+    "make_grids",
+    "radar_preset",
+    "ray_directions",
+    "validate_radar",
+]

@@ -1,0 +1,301 @@
+"""The FMCW radar: waveform, antennas, field of view, output grids, and named presets.
+
+Conventions: one transmitter and two receive arrays, a horizontal one along the radar's x axis and a
+vertical one along its z axis (the T-shaped layout of the RF-Pose line). Element positions are in the
+radar frame [m] (x right, y boresight, z up). The IF of a path of delay tau [s] is
+``exp(j 2 pi (f0 tau + S tau t - S tau^2 / 2))`` with slope S = B / Tc [Hz/s] (complex sampling).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfworld.errors import InputError
+from rfworld.rf_render.grid import HeatmapGrids, make_grids
+
+SPEED_OF_LIGHT_MPS = 299_792_458.0
+"""c [m/s]."""
+
+BOLTZMANN_J_PER_K = 1.380649e-23
+"""k_B [J/K]."""
+
+NOISE_TEMPERATURE_K = 290.0
+"""Reference temperature T0 [K] of the noise figure."""
+
+
+@dataclass(frozen=True)
+class RadarConfig:
+    """A radar and its heatmap grids.
+
+    Attributes:
+      name: preset name.
+      start_frequency_hz: f0 [Hz].
+      bandwidth_hz: swept bandwidth B [Hz].
+      chirp_duration_s: ramp time Tc [s].
+      num_samples: ADC samples per chirp (complex).
+      sample_rate_hz: complex ADC rate fs [Hz].
+      chirps_per_frame: chirps per frame (1: no Doppler).
+      frame_rate_hz: frames per second [1/s].
+      tx_power_w: transmit power Pt [W].
+      antenna_gain_dbi: boresight gain of each antenna [dBi].
+      pattern_exponent: power pattern G(theta) = G0 cos(theta)^q off boresight [1].
+      noise_figure_db: receiver noise figure [dB].
+      tx_position_m: (3,) transmitter position [m], radar frame.
+      horizontal_rx_m: [num_h, 3] horizontal array element positions [m], radar frame.
+      vertical_rx_m: [num_v, 3] vertical array element positions [m], radar frame.
+      fov_azimuth_rad: half-width of the field of view in azimuth [rad].
+      fov_elevation_rad: half-width of the field of view in elevation [rad].
+      grids: the heatmap grids.
+      approximate: True where parameters are reconstructed from papers, not published.
+    """
+
+    name: str
+    start_frequency_hz: float
+    bandwidth_hz: float
+    chirp_duration_s: float
+    num_samples: int
+    sample_rate_hz: float
+    chirps_per_frame: int
+    frame_rate_hz: float
+    tx_power_w: float
+    antenna_gain_dbi: float
+    pattern_exponent: float
+    noise_figure_db: float
+    tx_position_m: tuple[float, float, float]
+    horizontal_rx_m: tuple[tuple[float, float, float], ...]
+    vertical_rx_m: tuple[tuple[float, float, float], ...]
+    fov_azimuth_rad: float
+    fov_elevation_rad: float
+    grids: HeatmapGrids
+    approximate: bool = False
+
+    @property
+    def slope_hz_per_s(self) -> float:
+        """Chirp slope S = B / Tc [Hz/s]."""
+        return self.bandwidth_hz / self.chirp_duration_s
+
+    @property
+    def center_frequency_hz(self) -> float:
+        """f0 + B / 2 [Hz]."""
+        return self.start_frequency_hz + self.bandwidth_hz / 2
+
+    @property
+    def wavelength_m(self) -> float:
+        """Wavelength at the centre frequency [m]."""
+        return SPEED_OF_LIGHT_MPS / self.center_frequency_hz
+
+    @property
+    def sampled_bandwidth_hz(self) -> float:
+        """Bandwidth swept while the ADC samples, S * N / fs [Hz]."""
+        return self.slope_hz_per_s * self.num_samples / self.sample_rate_hz
+
+    @property
+    def range_resolution_m(self) -> float:
+        """c / (2 B_sampled) [m]."""
+        return SPEED_OF_LIGHT_MPS / (2 * self.sampled_bandwidth_hz)
+
+    @property
+    def max_range_m(self) -> float:
+        """Unambiguous range with complex sampling, fs c / (2 S) [m]."""
+        return self.sample_rate_hz * SPEED_OF_LIGHT_MPS / (2 * self.slope_hz_per_s)
+
+    @property
+    def noise_power_w(self) -> float:
+        """Thermal noise power per complex IF sample, k T0 F fs [W]."""
+        f = 10 ** (self.noise_figure_db / 10)
+        return BOLTZMANN_J_PER_K * NOISE_TEMPERATURE_K * f * self.sample_rate_hz
+
+    def array_m(self, view: str) -> np.ndarray:
+        """[num_elements, 3] receive element positions [m] of ``view``'s array."""
+        rx = self.horizontal_rx_m if view == "horizontal" else self.vertical_rx_m
+        return np.asarray(rx, dtype=np.float64)
+
+    def angular_resolution_rad(self, view: str) -> float:
+        """Rayleigh resolution at boresight, wavelength / aperture [rad]."""
+        axis = 0 if view == "horizontal" else 2
+        pos = self.array_m(view)[:, axis]
+        n = len(pos)
+        aperture = (pos.max() - pos.min()) * n / (n - 1)
+        return self.wavelength_m / aperture
+
+    def replace(self, **changes) -> RadarConfig:
+        """A validated copy with ``changes`` applied."""
+        return validate_radar(dataclasses.replace(self, **changes))
+
+    def to_dict(self) -> dict:
+        """Every parameter, units in the key names, plus derived figures."""
+        return {
+            "name": self.name,
+            "approximate": self.approximate,
+            "start_frequency_hz": self.start_frequency_hz,
+            "bandwidth_hz": self.bandwidth_hz,
+            "chirp_duration_s": self.chirp_duration_s,
+            "num_samples": self.num_samples,
+            "sample_rate_hz": self.sample_rate_hz,
+            "chirps_per_frame": self.chirps_per_frame,
+            "frame_rate_hz": self.frame_rate_hz,
+            "tx_power_w": self.tx_power_w,
+            "antenna_gain_dbi": self.antenna_gain_dbi,
+            "pattern_exponent": self.pattern_exponent,
+            "noise_figure_db": self.noise_figure_db,
+            "tx_position_m": list(self.tx_position_m),
+            "horizontal_rx_m": [list(p) for p in self.horizontal_rx_m],
+            "vertical_rx_m": [list(p) for p in self.vertical_rx_m],
+            "fov_azimuth_rad": self.fov_azimuth_rad,
+            "fov_elevation_rad": self.fov_elevation_rad,
+            "derived": {
+                "slope_hz_per_s": self.slope_hz_per_s,
+                "wavelength_m": self.wavelength_m,
+                "range_resolution_m": self.range_resolution_m,
+                "max_range_m": self.max_range_m,
+                "noise_power_w": self.noise_power_w,
+                "angular_resolution_horizontal_rad": self.angular_resolution_rad("horizontal"),
+                "angular_resolution_vertical_rad": self.angular_resolution_rad("vertical"),
+            },
+        }
+
+
+def _ula(num: int, spacing_m: float, axis: int) -> tuple[tuple[float, float, float], ...]:
+    offsets = (np.arange(num) - (num - 1) / 2) * spacing_m
+    out = []
+    for o in offsets:
+        p = [0.0, 0.0, 0.0]
+        p[axis] = float(o)
+        out.append(tuple(p))
+    return tuple(out)
+
+
+def validate_radar(cfg: RadarConfig) -> RadarConfig:
+    """Checks a configuration; returns it unchanged.
+
+    Raises:
+      InputError: samples that do not fit the chirp, range aliasing over the grid, spatial aliasing
+        (element spacing over lambda_min / (1 + sin(fov))), or grids outside the field of view.
+    """
+    positive = (
+        "start_frequency_hz",
+        "bandwidth_hz",
+        "chirp_duration_s",
+        "sample_rate_hz",
+        "frame_rate_hz",
+        "tx_power_w",
+    )
+    for name in positive:
+        if not getattr(cfg, name) > 0:
+            raise InputError(f"radar {cfg.name}: {name} must be > 0 (got {getattr(cfg, name)})")
+    if cfg.num_samples < 8:
+        raise InputError(f"radar {cfg.name}: num_samples must be >= 8 (got {cfg.num_samples})")
+    if cfg.num_samples / cfg.sample_rate_hz > cfg.chirp_duration_s * (1 + 1e-9):
+        raise InputError(
+            f"radar {cfg.name}: {cfg.num_samples} samples at {cfg.sample_rate_hz} Hz last longer than "
+            f"the {cfg.chirp_duration_s} s chirp"
+        )
+    farthest = max(
+        float(np.hypot(g.depth.stop_m, max(abs(g.cross.start_m), abs(g.cross.stop_m))))
+        for g in (cfg.grids.horizontal, cfg.grids.vertical)
+    )
+    if farthest > cfg.max_range_m:
+        raise InputError(
+            f"radar {cfg.name}: maximum range {cfg.max_range_m:.2f} m is shorter than the grid's "
+            f"farthest corner at {farthest:.2f} m (raise sample_rate_hz or lower the slope)"
+        )
+    lam_min = SPEED_OF_LIGHT_MPS / (cfg.start_frequency_hz + cfg.bandwidth_hz)
+    for view, fov, axis in (
+        ("horizontal", cfg.fov_azimuth_rad, 0),
+        ("vertical", cfg.fov_elevation_rad, 2),
+    ):
+        pos = np.sort(cfg.array_m(view)[:, axis])
+        if len(pos) < 2:
+            raise InputError(f"radar {cfg.name}: the {view} array needs >= 2 elements")
+        spacing = float(np.max(np.diff(pos)))
+        limit = lam_min / (1 + np.sin(fov))
+        if spacing > limit * (1 + 1e-6):
+            raise InputError(
+                f"radar {cfg.name}: {view} element spacing {spacing * 100:.2f} cm aliases inside the "
+                f"+-{np.degrees(fov):.0f} deg field of view (at most {limit * 100:.2f} cm)"
+            )
+        if not 0 < fov < np.pi / 2:
+            raise InputError(f"radar {cfg.name}: {view} field of view must be in (0, 90) deg")
+    for grid, fov in (
+        (cfg.grids.horizontal, cfg.fov_azimuth_rad),
+        (cfg.grids.vertical, cfg.fov_elevation_rad),
+    ):
+        if grid.depth.start_m < 0:
+            raise InputError(f"radar {cfg.name}: {grid.view} grid depth must start at >= 0 m")
+        reach = grid.depth.stop_m * np.tan(fov)
+        if grid.cross.stop_m <= -reach or grid.cross.start_m >= reach:
+            raise InputError(
+                f"radar {cfg.name}: the {grid.view} grid [{grid.cross.start_m}, {grid.cross.stop_m}] m "
+                f"lies outside the +-{np.degrees(fov):.0f} deg field of view"
+            )
+    return cfg
+
+
+def _rfpose() -> RadarConfig:
+    lam_min = SPEED_OF_LIGHT_MPS / 7.2e9
+    spacing = lam_min / (1 + np.sin(np.radians(60))) * 0.999
+    return RadarConfig(
+        name="rfpose",
+        start_frequency_hz=5.4e9,
+        bandwidth_hz=1.8e9,
+        chirp_duration_s=1.0e-3,
+        num_samples=128,
+        sample_rate_hz=128e3,
+        chirps_per_frame=1,
+        frame_rate_hz=30.0,
+        tx_power_w=1e-3,
+        antenna_gain_dbi=10.0,
+        pattern_exponent=1.0,
+        noise_figure_db=10.0,
+        tx_position_m=(0.0, 0.0, 0.0),
+        horizontal_rx_m=_ula(12, spacing, 0),
+        vertical_rx_m=_ula(12, spacing, 2),
+        fov_azimuth_rad=float(np.radians(60)),
+        fov_elevation_rad=float(np.radians(60)),
+        grids=make_grids((0.0, 8.0), (-4.0, 4.0), (-1.6, 2.0), (96, 96), (96, 48)),
+        approximate=True,
+    )
+
+
+def _lowres() -> RadarConfig:
+    lam_min = SPEED_OF_LIGHT_MPS / 6.4e9
+    spacing = lam_min / (1 + np.sin(np.radians(60))) * 0.999
+    return RadarConfig(
+        name="lowres",
+        start_frequency_hz=5.4e9,
+        bandwidth_hz=1.0e9,
+        chirp_duration_s=100e-6,
+        num_samples=64,
+        sample_rate_hz=640e3,
+        chirps_per_frame=1,
+        frame_rate_hz=30.0,
+        tx_power_w=1e-3,
+        antenna_gain_dbi=10.0,
+        pattern_exponent=1.0,
+        noise_figure_db=10.0,
+        tx_position_m=(0.0, 0.0, 0.0),
+        horizontal_rx_m=_ula(8, spacing, 0),
+        vertical_rx_m=_ula(8, spacing, 2),
+        fov_azimuth_rad=float(np.radians(60)),
+        fov_elevation_rad=float(np.radians(60)),
+        grids=make_grids((0.0, 8.0), (-4.0, 4.0), (-1.6, 2.0), (48, 48), (48, 24)),
+        approximate=False,
+    )
+
+
+PRESETS = {"lowres": _lowres, "rfpose": _rfpose}
+"""Preset factories by name."""
+
+
+def radar_preset(name: str) -> RadarConfig:
+    """A validated preset.
+
+    Raises:
+      InputError: unknown preset.
+    """
+    if name not in PRESETS:
+        raise InputError(f"unknown radar preset {name!r}; choose one of: {', '.join(PRESETS)}")
+    return validate_radar(PRESETS[name]())

@@ -1,0 +1,280 @@
+"""The renderer: a static room built once, bodies refitted per frame, heatmap pairs out.
+
+Typical use::
+
+    renderer = Renderer(radar_preset("lowres"), room_mesh, radar_pose, device="cpu")
+    maps = renderer.render(bodies, seed=3)   # Heatmaps with [T, depth, azimuth] and [T, depth, elevation]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from rfworld.errors import InputError
+from rfworld.rf_render.heatmap import Beamformer
+from rfworld.rf_render.materials import MaterialTable
+from rfworld.rf_render.radar import RadarConfig
+from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
+from rfworld.rf_render.tracer import synthesize_if, synthesize_if_by_antenna, trace_one_bounce
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Ray budget and options.
+
+    Attributes:
+      rays_azimuth: primary rays across the azimuth field of view.
+      rays_elevation: primary rays across the elevation field of view.
+      add_noise: add thermal receiver noise (from the radar's noise figure).
+      frames_per_launch: frames traced before one IF-synthesis launch.
+    """
+
+    rays_azimuth: int = 96
+    rays_elevation: int = 64
+    add_noise: bool = True
+    frames_per_launch: int = 16
+
+    @property
+    def num_rays(self) -> int:
+        return self.rays_azimuth * self.rays_elevation
+
+    def to_dict(self) -> dict:
+        return {
+            "rays_azimuth": self.rays_azimuth,
+            "rays_elevation": self.rays_elevation,
+            "add_noise": self.add_noise,
+        }
+
+
+@dataclass(frozen=True)
+class Heatmaps:
+    """Rendered heatmap pairs.
+
+    Attributes:
+      horizontal: [num_frames, depth, azimuth] float32 power [W] per pixel.
+      vertical: [num_frames, depth, elevation] float32 power [W] per pixel.
+      fov_horizontal: [depth, azimuth] bool, True inside the field of view (power is 0 outside).
+      fov_vertical: [depth, elevation] bool.
+    """
+
+    horizontal: np.ndarray
+    vertical: np.ndarray
+    fov_horizontal: np.ndarray
+    fov_vertical: np.ndarray
+
+
+def ray_directions(
+    radar: RadarConfig, config: RenderConfig, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stratified, jittered primary rays over the field of view.
+
+    Returns:
+      directions [num_rays, 3] unit vectors in the radar frame, and solid angle [num_rays] [sr] that
+      each carries (cos(el) d_az d_el at the jittered position: an unbiased estimate).
+    """
+    rng = np.random.default_rng([int(seed), 4099])
+    na, ne = config.rays_azimuth, config.rays_elevation
+    a_max, e_max = radar.fov_azimuth_rad, radar.fov_elevation_rad
+    da, de = 2 * a_max / na, 2 * e_max / ne
+    ia, ie = np.meshgrid(np.arange(na), np.arange(ne), indexing="ij")
+    az = -a_max + (ia + rng.random(ia.shape)) * da
+    el = -e_max + (ie + rng.random(ie.shape)) * de
+    dirs = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
+    return dirs.reshape(-1, 3), (np.cos(el) * da * de).reshape(-1)
+
+
+class Renderer:
+    """Renders heatmap pairs of bodies moving in one static room.
+
+    Args:
+      radar: the radar configuration.
+      room: static room mesh (world frame) with material ids from ``materials``.
+      pose: the radar's pose in the world.
+      config: ray budget and options.
+      materials: material table the mesh ids refer to.
+      device: Warp device, ``"cpu"`` or ``"cuda"`` / ``"cuda:N"``.
+      seed: seed of the ray jitter (fixed for the renderer's life, so static clutter is static).
+
+    Raises:
+      InputError: the room reaches beyond the radar's maximum range, or an unknown device.
+    """
+
+    def __init__(
+        self,
+        radar: RadarConfig,
+        room: TriangleMesh,
+        pose: RadarPose,
+        config: RenderConfig | None = None,
+        materials: MaterialTable | None = None,
+        device: str = "cpu",
+        seed: int = 0,
+    ):
+        self.radar = radar
+        self.config = config or RenderConfig()
+        self.materials = materials or MaterialTable()
+        self.pose = pose
+        wp.init()
+        try:
+            self.device = wp.get_device(device)
+        except (RuntimeError, ValueError) as exc:
+            raise InputError(f"unknown device {device!r}: {exc}") from None
+        farthest = float(np.linalg.norm(pose.to_radar(room.vertices), axis=1).max())
+        if farthest > radar.max_range_m:
+            raise InputError(
+                f"radar {radar.name}: maximum range {radar.max_range_m:.2f} m is shorter than the "
+                f"room, which reaches {farthest:.2f} m from the radar"
+            )
+        if room.material_ids.max(initial=0) >= len(self.materials.materials):
+            raise InputError("room material ids exceed the material table")
+        dev = self.device
+        self._room = wp.Mesh(
+            points=wp.array(room.vertices.astype(np.float32), dtype=wp.vec3, device=dev),
+            indices=wp.array(room.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev),
+        )
+        self._room_material = wp.array(room.material_ids.astype(np.int32), device=dev)
+        dirs, omega = ray_directions(radar, self.config, seed)
+        cos_boresight = np.clip(dirs[:, 1], 0.0, 1.0)
+        gain = 10 ** (radar.antenna_gain_dbi / 10) * cos_boresight**radar.pattern_exponent
+        self._dirs = wp.array(
+            (dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev
+        )
+        self._weight = wp.array(gain.astype(np.float32), device=dev)
+        self._omega = wp.array(omega.astype(np.float32), device=dev)
+        self._reflection = wp.array(
+            np.array([m.reflection_amplitude for m in self.materials.materials], np.float32),
+            device=dev,
+        )
+        self._diffuse = wp.array(
+            np.array([m.diffuse_fraction for m in self.materials.materials], np.float32), device=dev
+        )
+        rx_radar = np.concatenate([radar.array_m("horizontal"), radar.array_m("vertical")])
+        self._tx = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
+        self._rx = wp.array(pose.to_world(rx_radar).astype(np.float32), dtype=wp.vec3, device=dev)
+        self._num_antennas = len(rx_radar)
+        b = self.config.frames_per_launch
+        n = self.config.num_rays
+        self._hit_point = wp.zeros((b, n), dtype=wp.vec3, device=dev)
+        self._hit_amp = wp.zeros((b, n), dtype=wp.vec2, device=dev)
+        self._iq = wp.zeros((b, self._num_antennas, radar.num_samples), dtype=wp.vec2, device=dev)
+        self.beamformer = Beamformer(radar)
+        lam = radar.wavelength_m
+        self._specular_scale = float(np.sqrt(radar.tx_power_w) / (4 * np.pi))
+        self._diffuse_scale = float(np.sqrt(radar.tx_power_w * lam**2 / (4 * np.pi) ** 3))
+
+    def _synthesize(self, count: int) -> None:
+        """IF samples of the first ``count`` traced frames into ``self._iq``."""
+        radar = self.radar
+        common = [
+            self._tx,
+            self._rx,
+            radar.start_frequency_hz,
+            radar.slope_hz_per_s,
+            1.0 / radar.sample_rate_hz,
+        ]
+        if self.device.is_cpu:
+            self._iq.zero_()
+            wp.launch(
+                synthesize_if_by_antenna,
+                dim=(count, self._num_antennas),
+                inputs=[
+                    self._hit_point,
+                    self._hit_amp,
+                    self.config.num_rays,
+                    radar.num_samples,
+                    *common,
+                ],
+                outputs=[self._iq],
+                device=self.device,
+            )
+        else:
+            wp.launch(
+                synthesize_if,
+                dim=(count, self._num_antennas, radar.num_samples),
+                inputs=[self._hit_point, self._hit_amp, self.config.num_rays, *common],
+                outputs=[self._iq],
+                device=self.device,
+            )
+
+    def render(
+        self, bodies: BodySequence | None, num_frames: int | None = None, seed: int = 0
+    ) -> Heatmaps:
+        """Renders every frame of ``bodies`` (or ``num_frames`` empty-room frames when None).
+
+        Args:
+          bodies: the people, world frame, material ids from the renderer's table.
+          num_frames: frame count when ``bodies`` is None.
+          seed: seed of the receiver noise and of the diffuse phases.
+        """
+        if bodies is None:
+            if not num_frames or num_frames < 1:
+                raise InputError("render needs bodies or a positive num_frames")
+            total = int(num_frames)
+        else:
+            total = bodies.num_frames
+        dev = self.device
+        body_mesh = None
+        body_material = wp.zeros(1, dtype=wp.int32, device=dev)
+        if bodies is not None and len(bodies.faces):
+            body_mesh = wp.Mesh(
+                points=wp.array(bodies.vertices[0].astype(np.float32), dtype=wp.vec3, device=dev),
+                indices=wp.array(
+                    bodies.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev
+                ),
+            )
+            body_material = wp.array(bodies.material_ids.astype(np.int32), device=dev)
+        rng = np.random.default_rng([int(seed), 131])
+        salt = int(rng.integers(0, 2**31 - 1))
+        b = self.config.frames_per_launch
+        out_h, out_v = [], []
+        for start in range(0, total, b):
+            count = min(b, total - start)
+            for k in range(count):
+                body_id = wp.uint64(0)
+                if body_mesh is not None:
+                    body_mesh.points.assign(bodies.vertices[start + k].astype(np.float32))
+                    body_mesh.refit()
+                    body_id = body_mesh.id
+                wp.launch(
+                    trace_one_bounce,
+                    dim=self.config.num_rays,
+                    inputs=[
+                        self._room.id,
+                        self._room_material,
+                        body_id,
+                        body_material,
+                        self._tx,
+                        self._dirs,
+                        self._weight,
+                        self._omega,
+                        self._reflection,
+                        self._diffuse,
+                        self._specular_scale,
+                        self._diffuse_scale,
+                        2 * np.pi / self.radar.wavelength_m,
+                        self.radar.max_range_m,
+                        k,
+                        salt,
+                    ],
+                    outputs=[self._hit_point, self._hit_amp],
+                    device=dev,
+                )
+            self._synthesize(count)
+            iq = self._iq.numpy()[:count]
+            iq = (iq[..., 0] + 1j * iq[..., 1]).astype(np.complex64)
+            if self.config.add_noise:
+                sigma = np.sqrt(self.radar.noise_power_w / 2)
+                iq = iq + (
+                    sigma * (rng.standard_normal(iq.shape) + 1j * rng.standard_normal(iq.shape))
+                ).astype(np.complex64)
+            spectrum = self.beamformer.range_spectrum(iq)
+            out_h.append(self.beamformer.view(spectrum, "horizontal"))
+            out_v.append(self.beamformer.view(spectrum, "vertical"))
+        return Heatmaps(
+            horizontal=np.concatenate(out_h),
+            vertical=np.concatenate(out_v),
+            fov_horizontal=self.beamformer.tables["horizontal"].fov.copy(),
+            fov_vertical=self.beamformer.tables["vertical"].fov.copy(),
+        )

@@ -1,0 +1,118 @@
+"""Episodes: people acting in a room over time, with every label the corpus needs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfworld.errors import InputError
+from rfworld.sim.actions import ActionSegment, segments_from_frame_labels
+from rfworld.sim.humanoid import Humanoid
+from rfworld.sim.identity import Identity
+from rfworld.sim.room import Room
+from rfworld.sim.walk import gait_joints, plan_path, walk_along
+
+
+@dataclass(frozen=True)
+class PersonTrack:
+    """One person through an episode.
+
+    Attributes:
+      identity: who.
+      keypoints: [num_frames, 14, 3] float32 keypoints [m], world frame.
+      vertices: [num_frames, num_vertices, 3] float32 body surface [m], world frame.
+      faces: [num_faces, 3] int32 triangles over ``vertices`` (the same every frame).
+      material_index: [num_faces] int32 into ``material_names``.
+      material_names: material of the body surface.
+      present: [num_frames] bool, True where the person is in the room.
+    """
+
+    identity: Identity
+    keypoints: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
+    material_index: np.ndarray
+    material_names: tuple[str, ...]
+    present: np.ndarray
+
+
+@dataclass(frozen=True)
+class Episode:
+    """A room, the people in it and what they do, sampled at ``fps``.
+
+    Attributes:
+      room: the room (static geometry and radar mount).
+      people: one track per person.
+      actions: labelled action segments (person index into ``people``).
+      fps: frame rate [1/s].
+      num_frames: frames in the episode.
+      seed: the seed that made it.
+    """
+
+    room: Room
+    people: tuple[PersonTrack, ...]
+    actions: tuple[ActionSegment, ...]
+    fps: float
+    num_frames: int
+    seed: int
+
+
+def simulate_walk_episode(
+    room: Room,
+    identity: Identity,
+    duration_s: float,
+    fps: float,
+    seed: int,
+    lead_in_s: float = 0.5,
+) -> Episode:
+    """One person stands, walks a random collision-free path through the room, then stands.
+
+    Args:
+      room: where.
+      identity: who.
+      duration_s: episode length [s] (> 0); a walk longer than this is cut off.
+      fps: frame rate [1/s] (> 0).
+      seed: seed of the path.
+      lead_in_s: standing time [s] before the walk starts.
+    """
+    if duration_s <= 0 or fps <= 0:
+        raise InputError(f"duration ({duration_s} s) and fps ({fps} 1/s) must be positive")
+    num_frames = int(round(duration_s * fps))
+    if num_frames < 2:
+        raise InputError(f"duration {duration_s} s at {fps} frames/s gives fewer than 2 frames")
+    rng = np.random.default_rng(seed)
+    path = plan_path(room, rng)
+    walk = walk_along(path, identity, fps)
+    lead = int(round(lead_in_s * fps))
+    n_walk = len(walk.root_xy)
+    body = Humanoid(identity.stature_m)
+    keypoints = np.empty((num_frames, 14, 3), dtype=np.float32)
+    vertices = np.empty((num_frames, body.num_vertices, 3), dtype=np.float32)
+    labels = []
+    for t in range(num_frames):
+        k = int(np.clip(t - lead, 0, n_walk - 1))
+        env = walk.envelope[k] if lead <= t < lead + n_walk else 0.0
+        posed = body.pose(
+            walk.root_xy[k], walk.heading[k], gait_joints(walk.phase[k], env, identity)
+        )
+        keypoints[t] = posed.keypoints
+        vertices[t] = posed.vertices
+        labels.append("walk" if env > 0.0 else "stand")
+    person = PersonTrack(
+        identity=identity,
+        keypoints=keypoints,
+        vertices=vertices,
+        faces=body.faces,
+        material_index=np.zeros(len(body.faces), dtype=np.int32),
+        material_names=("skin",),
+        present=np.ones(num_frames, dtype=bool),
+    )
+    return Episode(
+        room=room,
+        people=(person,),
+        actions=tuple(segments_from_frame_labels(0, labels)),
+        fps=float(fps),
+        num_frames=num_frames,
+        seed=int(seed),
+    )

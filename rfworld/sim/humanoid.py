@@ -1,0 +1,233 @@
+"""The human model: dm-control's CMU humanoid (V2020), scaled to a stature, with 14 keypoint sites.
+
+Facts used here (joint signs, keypoint bodies, frames) are in shared/notes/motion.md. The canonical
+root orientation makes the person face +x with their left on +y and up on +z; a heading ``psi`` [rad]
+rotates that about +z, so the person faces ``(cos psi, sin psi, 0)``.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+from dataclasses import dataclass
+from importlib import resources
+
+import mujoco
+import numpy as np
+import trimesh
+
+from rfworld.errors import InputError
+from rfworld.sim.mesh import Mesh
+
+STATURE_RANGE_M = (1.40, 2.10)
+"""Statures [m] the model can be scaled to."""
+
+_CANONICAL_QUAT = np.array([0.5, 0.5, 0.5, 0.5])
+"""Root quaternion (w, x, y, z) = R_z(90 deg) * R_x(90 deg): CMU frames (y up, z forward) to ours."""
+
+
+@functools.lru_cache(maxsize=1)
+def humanoid_table() -> dict:
+    """The keypoint, neutral-pose and foot tables from ``rfworld/assets/humanoid/humanoid.json``."""
+    text = resources.files("rfworld.assets.humanoid").joinpath("humanoid.json").read_text()
+    return json.loads(text)
+
+
+def keypoint_names() -> tuple[str, ...]:
+    """The 14 keypoint names in corpus order."""
+    return tuple(k["name"] for k in humanoid_table()["keypoints"])
+
+
+def _model_path() -> str:
+    import dm_control
+
+    relative = humanoid_table()["model"].split("/", 1)[1]
+    return os.path.join(os.path.dirname(dm_control.__file__), relative)
+
+
+def _quat_yaw(psi: float) -> np.ndarray:
+    return np.array([np.cos(psi / 2), 0.0, 0.0, np.sin(psi / 2)])
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of two (w, x, y, z) quaternions."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def _build_spec(scale: float) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec.from_file(_model_path())
+    for body in spec.bodies:
+        body.pos = np.asarray(body.pos) * scale
+    for geom in spec.geoms:
+        geom.pos = np.asarray(geom.pos) * scale
+        geom.size = np.asarray(geom.size) * scale
+    for site in spec.sites:
+        site.pos = np.asarray(site.pos) * scale
+        site.size = np.asarray(site.size) * scale
+    spec.body("root").add_freejoint(name="root")
+    for kp in humanoid_table()["keypoints"]:
+        if "geom" in kp:
+            geom = spec.geom(kp["geom"])
+            parent = geom.parent
+            pos = np.asarray(geom.pos)
+        else:
+            parent = spec.body(kp["body"])
+            pos = np.asarray(kp["offset"], dtype=float) * scale
+        parent.add_site(name="kp_" + kp["name"], pos=pos, size=[0.01 * scale, 0, 0])
+    return spec
+
+
+def _geom_template(model: mujoco.MjModel, detail: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Triangulates every geom once in its own frame.
+
+    Returns:
+      local_vertices [V, 3] [m] (geom frame), vertex_geom [V] int32, faces [F, 3] int32.
+    """
+    verts, vgeom, faces = [], [], []
+    offset = 0
+    for g in range(model.ngeom):
+        size = model.geom_size[g]
+        gtype = model.geom_type[g]
+        if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            tm = trimesh.creation.capsule(
+                height=2 * size[1], radius=size[0], count=[detail, max(detail // 2, 4)]
+            )
+        elif gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+            tm = trimesh.creation.icosphere(subdivisions=1, radius=size[0])
+        elif gtype == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+            tm = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+            tm.vertices *= size[:3]
+        elif gtype == mujoco.mjtGeom.mjGEOM_BOX:
+            tm = trimesh.creation.box(extents=2 * size[:3])
+        else:
+            raise AssertionError(f"unexpected geom type {gtype} in the humanoid")
+        verts.append(np.asarray(tm.vertices))
+        vgeom.append(np.full(len(tm.vertices), g, dtype=np.int32))
+        faces.append(np.asarray(tm.faces) + offset)
+        offset += len(tm.vertices)
+    return (
+        np.concatenate(verts),
+        np.concatenate(vgeom),
+        np.concatenate(faces).astype(np.int32),
+    )
+
+
+@dataclass(frozen=True)
+class PosedBody:
+    """One person at one instant.
+
+    Attributes:
+      keypoints: [14, 3] keypoint positions [m], world frame, corpus order.
+      vertices: [num_vertices, 3] float32 body surface [m], world frame.
+    """
+
+    keypoints: np.ndarray
+    vertices: np.ndarray
+
+
+class Humanoid:
+    """The CMU humanoid scaled to ``stature_m``, with a surface mesh and keypoint sites.
+
+    Args:
+      stature_m: standing height [m] in the neutral pose, head top to sole.
+      mesh_detail: segments around each capsule of the surface mesh.
+
+    Raises:
+      InputError: stature outside ``STATURE_RANGE_M``.
+    """
+
+    def __init__(self, stature_m: float = 1.75, mesh_detail: int = 10):
+        lo, hi = STATURE_RANGE_M
+        if not lo <= stature_m <= hi:
+            raise InputError(f"stature {stature_m} m is outside [{lo}, {hi}] m")
+        self.stature_m = float(stature_m)
+        scale = stature_m / _unscaled_stature(mesh_detail)
+        self.model = _build_spec(scale).compile()
+        self.data = mujoco.MjData(self.model)
+        self._local, self._vgeom, self.faces = _geom_template(self.model, mesh_detail)
+        names = keypoint_names()
+        self._site_ids = np.array([self.model.site("kp_" + n).id for n in names])
+        foot = humanoid_table()["foot_geoms"]
+        foot_ids = {self.model.geom(n).id for n in foot}
+        self._foot_vertex = np.isin(self._vgeom, list(foot_ids))
+        self._joint_adr = {
+            self.model.joint(j).name: int(self.model.jnt_qposadr[j])
+            for j in range(self.model.njnt)
+            if self.model.joint(j).name != "root"
+        }
+        self.neutral = dict(humanoid_table()["neutral_pose_rad"])
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(self._joint_adr)
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self._local.shape[0])
+
+    def surface(self, material: str = "skin") -> Mesh:
+        """The body mesh in the current pose, every triangle of ``material``."""
+        return Mesh(
+            vertices=self._posed_vertices(),
+            faces=self.faces,
+            material_index=np.zeros(len(self.faces), dtype=np.int32),
+            material_names=(material,),
+        )
+
+    def _posed_vertices(self) -> np.ndarray:
+        xmat = self.data.geom_xmat[self._vgeom].reshape(-1, 3, 3)
+        xpos = self.data.geom_xpos[self._vgeom]
+        return (np.einsum("vij,vj->vi", xmat, self._local) + xpos).astype(np.float32)
+
+    def pose(
+        self, root_xy: np.ndarray, heading: float, joints: dict[str, float], root_dz: float = 0.0
+    ) -> PosedBody:
+        """Poses the body with its lowest foot point on the floor (z = 0), plus ``root_dz``.
+
+        Args:
+          root_xy: (2,) root (pelvis) position on the floor plane [m].
+          heading: facing direction about +z [rad].
+          joints: joint angles [rad] by joint name; joints not named take the neutral pose.
+          root_dz: extra root height [m] over the foot-on-floor height.
+        """
+        qpos = self.data.qpos
+        qpos[:] = 0.0
+        qpos[0:2] = root_xy
+        qpos[3:7] = quat_multiply(_quat_yaw(heading), _CANONICAL_QUAT)
+        for name, value in {**self.neutral, **joints}.items():
+            qpos[self._joint_adr[name]] = value
+        mujoco.mj_kinematics(self.model, self.data)
+        vertices = self._posed_vertices()
+        dz = root_dz - float(vertices[self._foot_vertex, 2].min())
+        vertices[:, 2] += dz
+        keypoints = self.data.site_xpos[self._site_ids].copy()
+        keypoints[:, 2] += dz
+        qpos[2] = dz
+        mujoco.mj_kinematics(self.model, self.data)
+        return PosedBody(keypoints=keypoints.astype(np.float32), vertices=vertices)
+
+
+@functools.lru_cache(maxsize=4)
+def _unscaled_stature(mesh_detail: int) -> float:
+    """Height [m] of the unscaled model in the neutral pose (top of head to sole)."""
+    model = _build_spec(1.0).compile()
+    data = mujoco.MjData(model)
+    data.qpos[3:7] = _CANONICAL_QUAT
+    adr = {model.joint(j).name: model.jnt_qposadr[j] for j in range(model.njnt)}
+    for name, value in humanoid_table()["neutral_pose_rad"].items():
+        data.qpos[adr[name]] = value
+    mujoco.mj_kinematics(model, data)
+    local, vgeom, _ = _geom_template(model, mesh_detail)
+    xmat = data.geom_xmat[vgeom].reshape(-1, 3, 3)
+    z = (np.einsum("vij,vj->vi", xmat, local) + data.geom_xpos[vgeom])[:, 2]
+    return float(z.max() - z.min())

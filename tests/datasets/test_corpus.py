@@ -1,0 +1,122 @@
+"""Writer, reader, validation and determinism on a tiny generated corpus."""
+
+import json
+import shutil
+
+import h5py
+import numpy as np
+
+from rfworld.datasets import validate_corpus
+from rfworld.datasets.reader import RadarClipDataset
+from rfworld.datasets.schema import KEYPOINT_NAMES, SCHEMA_VERSION, read_manifest
+from rfworld.pipeline import generate_corpus
+
+from ..conftest import TINY
+
+
+def test_manifest_matches_schema_v1(tiny_corpus):
+    m = read_manifest(tiny_corpus)
+    assert m["schema_version"] == SCHEMA_VERSION and m["complete"]
+    for key in (
+        "generator",
+        "config",
+        "seed",
+        "radar",
+        "grids",
+        "keypoint_names",
+        "skeleton_edges",
+        "action_classes",
+        "identities",
+        "rooms",
+        "sequences",
+    ):
+        assert key in m, key
+    assert m["keypoint_names"] == list(KEYPOINT_NAMES)
+    assert "start_frequency_hz" in m["radar"] and "bandwidth_hz" in m["radar"]
+    assert set(m["grids"]) == {"horizontal", "vertical"}
+    assert len(m["sequences"]) == 3
+    for e in m["sequences"]:
+        assert {"file", "sha256", "frames", "fps", "room", "subjects"} <= set(e)
+        with h5py.File(tiny_corpus / e["file"]) as f:
+            t = e["frames"]
+            assert f["radar/horizontal"].shape == (t, *m["grids"]["horizontal"]["shape"])
+            assert f["radar/vertical"].shape == (t, *m["grids"]["vertical"]["shape"])
+            assert "units" in f["radar/horizontal"].attrs
+            assert f["labels/keypoints"].shape == (t, 1, 14, 3)
+            assert f["labels/present"].dtype == bool
+            assert f["labels/actions"].shape[1] == 4
+            assert {"fps", "room", "seed"} <= set(f.attrs)
+    for split in ("train", "val", "test"):
+        assert (tiny_corpus / "splits" / f"{split}.json").is_file()
+
+
+def test_validation_passes_then_catches_corruption(tiny_corpus, tmp_path):
+    assert validate_corpus(tiny_corpus).ok
+    broken = tmp_path / "broken"
+    shutil.copytree(tiny_corpus, broken)
+    entry = read_manifest(broken)["sequences"][0]
+    with open(broken / entry["file"], "r+b") as f:
+        f.seek(-100, 2)
+        f.write(b"\x00" * 50)
+    report = validate_corpus(broken)
+    assert not report.ok and any("sha256" in line for line in report.faults)
+
+
+def test_same_seed_gives_identical_sequence_files(tiny_corpus, tmp_path):
+    again = tmp_path / "again"
+    generate_corpus(again, TINY, progress=False)
+    for e in read_manifest(tiny_corpus)["sequences"]:
+        assert (tiny_corpus / e["file"]).read_bytes() == (again / e["file"]).read_bytes()
+
+
+def test_resume_regenerates_only_missing_or_corrupt_sequences(tiny_corpus, tmp_path):
+    corpus = tmp_path / "resume"
+    shutil.copytree(tiny_corpus, corpus)
+    m = read_manifest(corpus)
+    first, second = m["sequences"][0], m["sequences"][1]
+    (corpus / first["file"]).unlink()
+    with open(corpus / second["file"], "r+b") as f:
+        f.write(b"junk")
+    untouched = corpus / m["sequences"][2]["file"]
+    mtime = untouched.stat().st_mtime_ns
+    generate_corpus(corpus, TINY, progress=False)
+    assert untouched.stat().st_mtime_ns == mtime
+    assert validate_corpus(corpus).ok
+    for e in m["sequences"]:
+        assert (corpus / e["file"]).read_bytes() == (tiny_corpus / e["file"]).read_bytes()
+
+
+def test_reader_yields_clips_with_labels(tiny_corpus):
+    ds = RadarClipDataset(tiny_corpus, "train", clip_len=20, stride=10)
+    m = read_manifest(tiny_corpus)
+    item = ds[len(ds) - 1]
+    assert item["horizontal"].shape == (20, *m["grids"]["horizontal"]["shape"])
+    assert item["vertical"].shape == (20, *m["grids"]["vertical"]["shape"])
+    assert item["keypoints"].shape == (20, 1, 14, 3)
+    assert item["boxes_horizontal"].shape == (20, 1, 4)
+    assert (item["actions"] >= 0).all()
+    seq = ds.sequence_ids[item["sequence"]]
+    entry = next(e for e in m["sequences"] if e["id"] == seq)
+    with h5py.File(tiny_corpus / entry["file"]) as f:
+        s = item["start"]
+        np.testing.assert_array_equal(item["horizontal"].numpy(), f["radar/horizontal"][s : s + 20])
+
+
+def test_boxes_contain_the_projected_keypoints(tiny_corpus):
+    from rfworld.datasets.preview import project_keypoints
+    from rfworld.datasets.schema import GridSpec
+
+    m = read_manifest(tiny_corpus)
+    e = m["sequences"][0]
+    with h5py.File(tiny_corpus / e["file"]) as f:
+        kp = f["labels/keypoints"][()]
+        for view in ("horizontal", "vertical"):
+            uv = project_keypoints(view, GridSpec.from_dict(m["grids"][view]), kp)
+            box = f[f"labels/boxes_{view}"][()]
+            assert (uv[..., 0] >= box[..., None, 0]).all() and (
+                uv[..., 0] <= box[..., None, 2]
+            ).all()
+            assert (uv[..., 1] >= box[..., None, 1]).all() and (
+                uv[..., 1] <= box[..., None, 3]
+            ).all()
+    assert json.loads((tiny_corpus / "splits" / "test.json").read_text())["sequences"]

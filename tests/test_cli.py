@@ -1,0 +1,156 @@
+"""Commands end to end: bad input gives one line, exit 2 and writes nothing; good input works."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+BIN = {
+    name: [
+        sys.executable,
+        "-c",
+        f"import sys; from rfworld.cli import {name}_main as m; sys.exit(m())",
+    ]
+    for name in ("generate_dataset", "train", "evaluate", "preview", "validate_dataset")
+}
+
+
+def run(cmd, *args, cwd=None):
+    return subprocess.run([*BIN[cmd], *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+def _snapshot(root):
+    return sorted((str(p.relative_to(root)), p.stat().st_size) for p in root.rglob("*"))
+
+
+BAD = [
+    ("generate_dataset", ["--rooms", "-1", "--out", "{tmp}/c"], "--rooms"),
+    ("generate_dataset", ["--subjects", "abc", "--out", "{tmp}/c"], "--subjects"),
+    ("generate_dataset", ["--radar", "nope", "--out", "{tmp}/c"], "--radar"),
+    ("generate_dataset", ["--out", "{tmp}/foreign"], "not an rfworld corpus"),
+    ("generate_dataset", ["--duration", "0", "--out", "{tmp}/c"], "--duration"),
+    ("train", ["--method", "nope", "--data", "{corpus}", "--out", "{tmp}/r"], "--method"),
+    (
+        "train",
+        ["--method", "inpaint_tgul", "--data", "{tmp}/missing", "--out", "{tmp}/r"],
+        "--data",
+    ),
+    (
+        "train",
+        ["--task", "pose", "--setting", "half", "--data", "{corpus}", "--out", "{tmp}/r"],
+        "--setting",
+    ),
+    (
+        "train",
+        [
+            "--method",
+            "inpaint_tgul",
+            "--data",
+            "{corpus}",
+            "--out",
+            "{tmp}/r",
+            "--clip-len",
+            "1000",
+        ],
+        "clip length",
+    ),
+    (
+        "evaluate",
+        ["--task", "pose", "--checkpoint", "{tmp}/none.pt", "--data", "{corpus}"],
+        "no such file",
+    ),
+    ("preview", ["{corpus}", "--sequence", "nope", "--out", "{tmp}/x.mcap"], "--sequence"),
+    ("validate_dataset", ["{tmp}/missing"], "not an rfworld corpus"),
+]
+
+
+@pytest.mark.parametrize(("cmd", "args", "needle"), BAD, ids=[f"{c}:{n}" for c, _, n in BAD])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(cmd, args, needle, tiny_corpus, tmp_path):
+    (tmp_path / "foreign").mkdir()
+    (tmp_path / "foreign" / "notes.txt").write_text("mine")
+    before, corpus_before = _snapshot(tmp_path), _snapshot(tiny_corpus)
+    argv = [a.format(tmp=tmp_path, corpus=tiny_corpus) for a in args]
+    out = run(cmd, *argv)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], out.stderr
+    assert "Traceback" not in out.stderr
+    assert _snapshot(tmp_path) == before and _snapshot(tiny_corpus) == corpus_before
+
+
+def test_help_gives_units_and_defaults():
+    out = run("generate_dataset", "--help")
+    assert out.returncode == 0
+    text = " ".join(out.stdout.split())
+    assert "[s] (default: 6.0)" in text and "[count] (default: 2)" in text
+
+
+def test_train_pose_evaluate_and_preview(tiny_corpus, tmp_path):
+    pre = tmp_path / "pre"
+    common = [
+        "--data",
+        tiny_corpus,
+        "--clip-len",
+        "20",
+        "--stride",
+        "10",
+        "--batch-size",
+        "4",
+        "--width",
+        "4",
+        "--no-progress",
+    ]
+    out = run(
+        "train",
+        "--method",
+        "inpaint_tgul",
+        "--out",
+        pre,
+        "--epochs",
+        "1",
+        "--mask-segments",
+        "2",
+        "--mask-size",
+        "3",
+        *common,
+    )
+    assert out.returncode == 0, out.stderr
+    assert (pre / "last.pt").is_file()
+    metrics = json.loads((pre / "metrics.json").read_text())
+    assert metrics["epochs"][0]["loss"] > 0
+    again = run("train", "--method", "inpaint_tgul", "--out", pre, "--epochs", "1", *common)
+    assert again.returncode == 2 and "--resume" in again.stderr
+    pose = tmp_path / "pose"
+    out = run(
+        "train",
+        "--task",
+        "pose",
+        "--init",
+        pre / "last.pt",
+        "--out",
+        pose,
+        "--epochs",
+        "1",
+        *common,
+    )
+    assert out.returncode == 0, out.stderr
+    result = tmp_path / "eval.json"
+    out = run(
+        "evaluate",
+        "--task",
+        "pose",
+        "--checkpoint",
+        pose / "last.pt",
+        "--data",
+        tiny_corpus,
+        "--split",
+        "test",
+        "--out",
+        result,
+    )
+    assert out.returncode == 0, out.stderr
+    scored = json.loads(result.read_text())
+    assert scored["mean_error_mm"] > 0 and len(scored["per_joint_error_mm"]) == 14
+    out = run("validate_dataset", tiny_corpus)
+    assert out.returncode == 0 and "OK" in out.stdout
