@@ -65,14 +65,21 @@ def project_keypoints(view: str, grid: GridSpec, keypoints_m: np.ndarray) -> np.
 
 
 def _view_image(power, mask, grid: GridSpec, view: str, keypoints, present) -> np.ndarray:
-    """[H*s, W*s, 3] image: log power, depth growing upward, skeletons drawn on."""
-    rgb = upscale(colorize_db(power, mask), IMAGE_SCALE)
+    """An RGB image of one view: log power with the skeletons drawn on.
+
+    The horizontal view is seen from above (depth grows upward, azimuth to the right); the vertical
+    view from the side (depth grows to the right, elevation upward). The radar is at the bottom or
+    left edge.
+    """
+    rgb = upscale(colorize_db(power, mask), IMAGE_SCALE)  # rows: depth, columns: cross axis
     for p in range(keypoints.shape[0]):
         if not present[p]:
             continue
         uv = project_keypoints(view, grid, keypoints[p]) * IMAGE_SCALE
         for a, b in SKELETON_EDGES:
             draw_line(rgb, uv[a], uv[b], (80, 255, 120))
+    if view == "vertical":
+        rgb = rgb.transpose(1, 0, 2)  # rows: elevation, columns: depth
     return rgb[::-1].copy()
 
 
@@ -217,6 +224,25 @@ def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> i
     return count
 
 
+def _tile(rows: list[list[np.ndarray]], gap: int = 8) -> np.ndarray:
+    """Places images on a white canvas in rows, top-aligned, ``gap`` pixels apart."""
+    heights = [max(im.shape[0] for im in row) for row in rows]
+    widths = [max(row[c].shape[1] for row in rows) for c in range(len(rows[0]))]
+    canvas = np.full(
+        (sum(heights) + gap * (len(rows) - 1), sum(widths) + gap * (len(widths) - 1), 3),
+        255,
+        np.uint8,
+    )
+    y = 0
+    for r, row in enumerate(rows):
+        x = 0
+        for c, im in enumerate(row):
+            canvas[y : y + im.shape[0], x : x + im.shape[1]] = im
+            x += widths[c] + gap
+        y += heights[r] + gap
+    return canvas
+
+
 def write_png(
     corpus_dir: str | Path, sequence: str, out_path: str | Path, frame: int | None = None
 ) -> int:
@@ -242,15 +268,7 @@ def write_png(
                     _view_image(moving, fov, grids[v], v, kp, present),
                 ]
             )
-    height = max(p[0].shape[0] for p in panels)
-    gap = np.full((height * 2 + 8, 8, 3), 255, np.uint8)
-    cols = []
-    for raw, moving in panels:
-        col = np.full((height * 2 + 8, raw.shape[1], 3), 255, np.uint8)
-        col[: raw.shape[0]] = raw
-        col[height + 8 : height + 8 + moving.shape[0]] = moving
-        cols += [col, gap]
-    image = np.concatenate(cols[:-1], axis=1)
+    image = _tile([[raw for raw, _ in panels], [moving for _, moving in panels]])
 
     def write(tmp: str) -> None:
         Path(tmp).write_bytes(encode_png(image))

@@ -166,6 +166,12 @@ class PoseHead(nn.Module):
         )
         self.pool = nn.AdaptiveAvgPool2d(2)
 
+    def init_mean_offset(self, offset_m: torch.Tensor) -> None:
+        """Starts the head at the mean pose: output weights 0, bias = mean offset [14, 3] [m]."""
+        with torch.no_grad():
+            self.mlp[-1].weight.zero_()
+            self.mlp[-1].bias.copy_(offset_m.reshape(-1))
+
     def forward(self, rois: dict[str, torch.Tensor]) -> torch.Tensor:
         """rois {view: [N, C, r, r]} -> [N, 14, 3] offsets [m]."""
         parts = [self.pool(self.per_view[v](rois[v])).flatten(1) for v in VIEWS]

@@ -186,11 +186,12 @@ def _fit(
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
     state = load_checkpoint(Path(out_dir) / "last.pt") if resuming else None
+    samples = [ds[i] for i in range(min(len(ds), 8))]
     if state is not None:
         normalizer = Normalizer(**state["normalizer"])
     else:
-        normalizer = Normalizer.fit([ds[i] for i in range(min(len(ds), 8))])
-    model = build(grids).to(dev)
+        normalizer = Normalizer.fit(samples)
+    model = build(grids, samples).to(dev)
     params = [p for p in trainable(model) if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     history: list[dict] = []
@@ -298,11 +299,22 @@ def pretrain(
         device,
         resume,
         progress,
-        build=lambda grids: METHODS[method](cfg.validated().model_config(), mask),
+        build=lambda grids, samples: METHODS[method](cfg.validated().model_config(), mask),
         step_loss=step_loss,
         trainable=lambda m: m.parameters(),
         extra_state={},
     )
+
+
+def mean_keypoint_offset(clips: list[dict], grids: dict[str, GridSpec]) -> torch.Tensor:
+    """[14, 3] mean offset [m] of the keypoints from their box anchor over present frames."""
+    offsets = []
+    for c in clips:
+        boxes = {v: c[f"boxes_{v}"][:, 0] for v in VIEWS}
+        anchor = box_anchor_m(boxes, grids)  # [T, 3]
+        present = c["present"][:, 0]
+        offsets.append((c["keypoints"][:, 0] - anchor[:, None, :])[present])
+    return torch.cat(offsets).mean(0) if offsets else torch.zeros(14, 3)
 
 
 def _keypoint_loss(pred: torch.Tensor, batch: dict, dev) -> torch.Tensor:
@@ -337,8 +349,9 @@ def train_pose(
     if init_state is not None and init_state["model_config"]["width"] != cfg.width:
         cfg = dataclasses.replace(cfg, width=int(init_state["model_config"]["width"]))
 
-    def build(grids):
+    def build(grids, samples):
         model = PoseModel(cfg.model_config(), grids)
+        model.head.init_mean_offset(mean_keypoint_offset(samples, grids))
         if init_state is not None:
             enc = {
                 k[len("encoder.") :]: v

@@ -125,7 +125,7 @@ def gait_joints(phase: float, envelope: float, identity: Identity) -> dict[str, 
     """
     stride_m = identity.walk_speed_mps / (identity.cadence_steps_per_s / 2.0)
     leg_m = 0.53 * identity.stature_m
-    hip_amp = envelope * float(np.clip(0.45 * stride_m / leg_m, 0.15, 0.6))
+    hip_amp = envelope * float(np.clip(0.33 * stride_m / leg_m, 0.15, 0.5))  # ~ +-20 deg
     knee_amp = envelope * 1.0
     arm_amp = envelope * identity.arm_swing_rad
     sin, cos = np.sin(phase), np.cos(phase)

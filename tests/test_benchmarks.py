@@ -1,0 +1,18 @@
+"""Every benchmark also runs as a smoke test in a tiny configuration (no timing asserted)."""
+
+import importlib.util
+from pathlib import Path
+
+
+def _load(name):
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_render_benchmark_runs_and_reports():
+    result = _load("render").run("lowres", "cpu", frames=4, rays_azimuth=16, rays_elevation=8)
+    assert result["frames"] == 4 and result["rays_per_frame"] == 128
+    assert result["frame_pairs_per_s"] > 0
