@@ -32,6 +32,7 @@ from rfworld.rf_render import (
     ViewGrid,
     radar_preset,
 )
+from rfworld.rf_render.renderer import check_device
 from rfworld.sim import (
     ACTION_CLASSES,
     Episode,
@@ -250,6 +251,7 @@ def generate_corpus(
     check_output_dir(out_dir, config_record)
     radar = radar_preset(cfg.radar)
     render_cfg = cfg.render_config()
+    check_device(device)
     if sim_keypoint_names() != KEYPOINT_NAMES:
         raise AssertionError("simulator keypoints differ from the corpus schema")
     plan = plan_sequences(cfg)

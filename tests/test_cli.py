@@ -30,6 +30,7 @@ BAD = [
     ("generate_dataset", ["--radar", "nope", "--out", "{tmp}/c"], "--radar"),
     ("generate_dataset", ["--out", "{tmp}/foreign"], "not an rfworld corpus"),
     ("generate_dataset", ["--duration", "0", "--out", "{tmp}/c"], "--duration"),
+    ("generate_dataset", ["--device", "gpu7", "--out", "{tmp}/c"], "--device"),
     ("train", ["--method", "nope", "--data", "{corpus}", "--out", "{tmp}/r"], "--method"),
     (
         "train",

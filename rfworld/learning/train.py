@@ -186,6 +186,13 @@ def _fit(
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
     state = load_checkpoint(Path(out_dir) / "last.pt") if resuming else None
+    if state is not None:
+        old = {k: v for k, v in state["config"].items() if k != "epochs"}
+        new = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
+        changed = sorted(k for k in new if old.get(k) != new[k])
+        if changed or state.get("name") != name:
+            what = ", ".join(f"--{k.replace('_', '-')}" for k in changed) or "the method or task"
+            raise InputError(f"--resume: the run in {out_dir} was made with other {what}")
     samples = [ds[i] for i in range(min(len(ds), 8))]
     if state is not None:
         normalizer = Normalizer(**state["normalizer"])

@@ -8,6 +8,8 @@ Typical use::
 
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,6 +88,34 @@ def ray_directions(
     return dirs.reshape(-1, 3), (np.cos(el) * da * de).reshape(-1)
 
 
+def _init_warp() -> None:
+    """Initialises Warp without its native 'no CUDA driver' line on stderr; :func:`check_device`
+    reports a missing device itself, with the devices that exist."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            wp.init()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def check_device(device: str):
+    """The Warp device named ``device``.
+
+    Raises:
+      InputError: unknown name or a device this machine lacks (with the devices it has).
+    """
+    _init_warp()
+    try:
+        return wp.get_device(device)
+    except (RuntimeError, ValueError):
+        have = ", ".join(d.alias for d in wp.get_devices())
+        raise InputError(f"--device {device}: not available here; choose one of: {have}") from None
+
+
 class Renderer:
     """Renders heatmap pairs of bodies moving in one static room.
 
@@ -116,11 +146,7 @@ class Renderer:
         self.config = config or RenderConfig()
         self.materials = materials or MaterialTable()
         self.pose = pose
-        wp.init()
-        try:
-            self.device = wp.get_device(device)
-        except (RuntimeError, ValueError) as exc:
-            raise InputError(f"unknown device {device!r}: {exc}") from None
+        self.device = check_device(device)
         farthest = float(np.linalg.norm(pose.to_radar(room.vertices), axis=1).max())
         if farthest > radar.max_range_m:
             raise InputError(

@@ -54,3 +54,26 @@ def test_inpainting_loss_goes_down(tiny_corpus, tmp_path):
     assert losses[-1] < losses[0]
     state = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
     assert state["epoch"] == 4 and "optimizer" in state and "rng" in state
+
+
+def test_resume_continues_exactly(tiny_corpus, tmp_path):
+    base = dict(batch_size=4, clip_len=20, stride=10, width=4, mask_segments=2, mask_size=3)
+    whole = pretrain(
+        "inpaint_tgul",
+        tiny_corpus,
+        tmp_path / "whole",
+        TrainConfig(epochs=2, **base),
+        progress=False,
+    )
+    pretrain(
+        "inpaint_tgul", tiny_corpus, tmp_path / "cut", TrainConfig(epochs=1, **base), progress=False
+    )
+    resumed = pretrain(
+        "inpaint_tgul",
+        tiny_corpus,
+        tmp_path / "cut",
+        TrainConfig(epochs=2, **base),
+        resume=True,
+        progress=False,
+    )
+    assert [e["loss"] for e in resumed["epochs"]] == [e["loss"] for e in whole["epochs"]]
