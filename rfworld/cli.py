@@ -43,24 +43,23 @@ def _int_at_least(low: int) -> Callable[[str], int]:
     return parse
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number > 0 (got {text!r})") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be a number > 0 (got {value})")
-    return value
+def _float_above(low: float, inclusive: bool) -> Callable[[str], float]:
+    bound = f">= {low:g}" if inclusive else f"> {low:g}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number {bound} (got {text!r})") from None
+        if not (value >= low if inclusive else value > low):
+            raise argparse.ArgumentTypeError(f"must be a number {bound} (got {value})")
+        return value
+
+    return parse
 
 
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0 (got {text!r})") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0 (got {value})")
-    return value
+_positive_float = _float_above(0.0, inclusive=False)
+_nonneg_float = _float_above(0.0, inclusive=True)
 
 
 def _run(prog: str, body: Callable[[], int | None]) -> int:

@@ -234,16 +234,27 @@ def validate_radar(cfg: RadarConfig) -> RadarConfig:
     return cfg
 
 
-def _rfpose() -> RadarConfig:
-    lam_min = SPEED_OF_LIGHT_MPS / 7.2e9
-    spacing = lam_min / (1 + np.sin(np.radians(60))) * 0.999
+def _t_array_radar(
+    name: str,
+    bandwidth_hz: float,
+    chirp_duration_s: float,
+    num_samples: int,
+    elements: int,
+    grid_shapes: tuple[tuple[int, int], tuple[int, int]],
+    approximate: bool,
+) -> RadarConfig:
+    """A 5.4 GHz-start radar with one transmitter and two ``elements``-long arrays in a T, spaced to
+    avoid grating lobes over +-60 deg at the top of the band; 30 frames/s, 1 mW, 10 dBi, NF 10 dB."""
+    fov = float(np.radians(60))
+    lam_min = SPEED_OF_LIGHT_MPS / (5.4e9 + bandwidth_hz)
+    spacing = lam_min / (1 + np.sin(fov)) * 0.999
     return RadarConfig(
-        name="rfpose",
+        name=name,
         start_frequency_hz=5.4e9,
-        bandwidth_hz=1.8e9,
-        chirp_duration_s=1.0e-3,
-        num_samples=128,
-        sample_rate_hz=128e3,
+        bandwidth_hz=bandwidth_hz,
+        chirp_duration_s=chirp_duration_s,
+        num_samples=num_samples,
+        sample_rate_hz=num_samples / chirp_duration_s,
         chirps_per_frame=1,
         frame_rate_hz=30.0,
         tx_power_w=1e-3,
@@ -251,39 +262,24 @@ def _rfpose() -> RadarConfig:
         pattern_exponent=1.0,
         noise_figure_db=10.0,
         tx_position_m=(0.0, 0.0, 0.0),
-        horizontal_rx_m=_ula(12, spacing, 0),
-        vertical_rx_m=_ula(12, spacing, 2),
-        fov_azimuth_rad=float(np.radians(60)),
-        fov_elevation_rad=float(np.radians(60)),
-        grids=make_grids((0.0, 8.0), (-4.0, 4.0), (-1.6, 2.0), (96, 96), (96, 48)),
-        approximate=True,
+        horizontal_rx_m=_ula(elements, spacing, 0),
+        vertical_rx_m=_ula(elements, spacing, 2),
+        fov_azimuth_rad=fov,
+        fov_elevation_rad=fov,
+        grids=make_grids((0.0, 8.0), (-4.0, 4.0), (-1.6, 2.0), *grid_shapes),
+        approximate=approximate,
     )
+
+
+def _rfpose() -> RadarConfig:
+    # RF-Pose line: 5.4-7.2 GHz sweep and ~12-element arrays from the papers; chirp timing and
+    # sampling are not published and chosen here.
+    return _t_array_radar("rfpose", 1.8e9, 1.0e-3, 128, 12, ((96, 96), (96, 48)), True)
 
 
 def _lowres() -> RadarConfig:
-    lam_min = SPEED_OF_LIGHT_MPS / 6.4e9
-    spacing = lam_min / (1 + np.sin(np.radians(60))) * 0.999
-    return RadarConfig(
-        name="lowres",
-        start_frequency_hz=5.4e9,
-        bandwidth_hz=1.0e9,
-        chirp_duration_s=100e-6,
-        num_samples=64,
-        sample_rate_hz=640e3,
-        chirps_per_frame=1,
-        frame_rate_hz=30.0,
-        tx_power_w=1e-3,
-        antenna_gain_dbi=10.0,
-        pattern_exponent=1.0,
-        noise_figure_db=10.0,
-        tx_position_m=(0.0, 0.0, 0.0),
-        horizontal_rx_m=_ula(8, spacing, 0),
-        vertical_rx_m=_ula(8, spacing, 2),
-        fov_azimuth_rad=float(np.radians(60)),
-        fov_elevation_rad=float(np.radians(60)),
-        grids=make_grids((0.0, 8.0), (-4.0, 4.0), (-1.6, 2.0), (48, 48), (48, 24)),
-        approximate=False,
-    )
+    # Cheap and coarse for tests: 1 GHz (15 cm range bins), 8 + 8 elements (~14.5 deg).
+    return _t_array_radar("lowres", 1.0e9, 100e-6, 64, 8, ((48, 48), (48, 24)), False)
 
 
 PRESETS = {"lowres": _lowres, "rfpose": _rfpose}

@@ -113,6 +113,23 @@ def trace_one_bounce(
     hit_amplitude[frame, r] = wp.vec2(spec + diff * wp.cos(phase), diff * wp.sin(phase))
 
 
+@wp.func
+def _path_delay(p: wp.vec3, tx: wp.vec3, rx: wp.vec3) -> float:
+    """Round-trip delay [s] transmitter -> p -> receiver."""
+    return (wp.length(p - tx) + wp.length(p - rx)) / SPEED_OF_LIGHT
+
+
+@wp.func
+def _cycles_to_phase(cycles: float) -> float:
+    """Phase [rad] in [0, 2 pi) of a (large) number of cycles, keeping float32 precision."""
+    return TWO_PI * (cycles - wp.floor(cycles))
+
+
+@wp.func
+def _cmul(a: wp.vec2, b: wp.vec2) -> wp.vec2:
+    return wp.vec2(a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0])
+
+
 @wp.kernel
 def synthesize_if(
     hit_point: wp.array2d(dtype=wp.vec3),
@@ -133,19 +150,13 @@ def synthesize_if(
     t = float(n) * sample_period
     rx_a = rx[a]
     acc = wp.vec2(0.0, 0.0)
-    cycles_per_m = start_frequency / SPEED_OF_LIGHT
     for r in range(num_rays):
         c = hit_amplitude[f, r]
         if c[0] == 0.0 and c[1] == 0.0:
             continue
-        p = hit_point[f, r]
-        dist = wp.length(p - tx) + wp.length(p - rx_a)
-        tau = dist / SPEED_OF_LIGHT
-        cycles = dist * cycles_per_m + slope * tau * (t - 0.5 * tau)
-        phase = TWO_PI * (cycles - wp.floor(cycles))
-        cs = wp.cos(phase)
-        sn = wp.sin(phase)
-        acc += wp.vec2(c[0] * cs - c[1] * sn, c[0] * sn + c[1] * cs)
+        tau = _path_delay(hit_point[f, r], tx, rx_a)
+        phase = _cycles_to_phase(start_frequency * tau + slope * tau * (t - 0.5 * tau))
+        acc += _cmul(c, wp.vec2(wp.cos(phase), wp.sin(phase)))
     out[f, a, n] = acc
 
 
@@ -169,22 +180,15 @@ def synthesize_if_by_antenna(
     """
     f, a = wp.tid()
     rx_a = rx[a]
-    cycles_per_m = start_frequency / SPEED_OF_LIGHT
     for r in range(num_rays):
         c = hit_amplitude[f, r]
         if c[0] == 0.0 and c[1] == 0.0:
             continue
-        p = hit_point[f, r]
-        dist = wp.length(p - tx) + wp.length(p - rx_a)
-        tau = dist / SPEED_OF_LIGHT
-        cycles = dist * cycles_per_m - 0.5 * slope * tau * tau
-        phase = TWO_PI * (cycles - wp.floor(cycles))
-        step_cycles = slope * tau * sample_period
-        step = TWO_PI * (step_cycles - wp.floor(step_cycles))
-        v = wp.vec2(
-            c[0] * wp.cos(phase) - c[1] * wp.sin(phase), c[0] * wp.sin(phase) + c[1] * wp.cos(phase)
-        )
+        tau = _path_delay(hit_point[f, r], tx, rx_a)
+        phase = _cycles_to_phase(start_frequency * tau - 0.5 * slope * tau * tau)
+        step = _cycles_to_phase(slope * tau * sample_period)
+        v = _cmul(c, wp.vec2(wp.cos(phase), wp.sin(phase)))
         rot = wp.vec2(wp.cos(step), wp.sin(step))
         for n in range(num_samples):
             out[f, a, n] = out[f, a, n] + v
-            v = wp.vec2(v[0] * rot[0] - v[1] * rot[1], v[0] * rot[1] + v[1] * rot[0])
+            v = _cmul(v, rot)
