@@ -38,10 +38,13 @@ from rfworld.sim import (
     Episode,
     Room,
     draw_identity,
-    shoebox_room,
     simulate_walk_episode,
 )
 from rfworld.sim import keypoint_names as sim_keypoint_names
+from rfworld.sim.room_generator import ROOM_KINDS, generate_room
+
+ROOM_KIND_ORDER = tuple(ROOM_KINDS)
+"""Room types assigned to rooms 0, 1, 2, ... in turn."""
 
 BOX_MARGIN_M = 0.15
 """Margin [m] added around the projected keypoints to make a ground-truth box."""
@@ -128,17 +131,10 @@ def plan_sequences(cfg: CorpusConfig) -> list[PlannedSequence]:
 
 
 def make_room(cfg: CorpusConfig, index: int) -> Room:
-    """Room ``index`` of the corpus: a seeded shoebox size and table position."""
-    rng = np.random.default_rng(derive_seed(cfg.seed, f"room{index}"))
-    width = float(np.round(rng.uniform(4.0, 6.0), 2))
-    depth = float(np.round(rng.uniform(5.0, 7.0), 2))
-    table = (float(width - rng.uniform(0.7, 1.2)), float(depth * rng.uniform(0.35, 0.75)))
-    return shoebox_room(
-        f"room{index:02d}",
-        (width, depth, 2.7),
-        table_center_xy=table,
-        radar_height_m=float(np.round(rng.uniform(1.0, 1.5), 2)),
-    )
+    """Room ``index`` of the corpus: the room types in turn, each layout seeded by its name."""
+    kind = ROOM_KIND_ORDER[index % len(ROOM_KIND_ORDER)]
+    name = f"room{index:02d}"
+    return generate_room(name, kind, derive_seed(cfg.seed, name))
 
 
 def _material_ids(table: MaterialTable, names: tuple[str, ...], index: np.ndarray) -> np.ndarray:
@@ -224,6 +220,19 @@ def _room_record(room: Room) -> dict:
         "name": room.name,
         "kind": room.kind,
         "size_m": list(room.size),
+        "wall_material": room.wall_material,
+        "through_wall": room.through_wall,
+        "openings": [
+            {
+                "kind": o.kind,
+                "wall": o.wall,
+                "start_m": o.start_m,
+                "stop_m": o.stop_m,
+                "z0_m": o.z0_m,
+                "z1_m": o.z1_m,
+            }
+            for o in room.openings
+        ],
         "furniture": [
             {
                 "kind": f.kind,

@@ -33,6 +33,11 @@ class Furniture:
     size: tuple[float, float, float]
     yaw: float = 0.0
 
+    @property
+    def front(self) -> np.ndarray:
+        """(2,) unit vector of the side a person uses (local +y)."""
+        return np.array([-np.sin(self.yaw), np.cos(self.yaw)])
+
     def footprint_corners(self, margin: float = 0.0) -> np.ndarray:
         """[4, 2] footprint corners [m], grown by ``margin`` [m]."""
         hx, hy = self.size[0] / 2 + margin, self.size[1] / 2 + margin
@@ -64,6 +69,9 @@ class Room:
       furniture: the furniture pieces.
       mesh: every surface, one material per triangle.
       radar: the radar mount.
+      wall_material: material of the walls.
+      openings: doors and windows (``rfworld.sim.room_generator.Opening``).
+      through_wall: True when the radar sits behind wall 0, outside the room.
     """
 
     name: str
@@ -72,6 +80,9 @@ class Room:
     furniture: tuple[Furniture, ...]
     mesh: Mesh
     radar: RadarMount
+    wall_material: str = "drywall"
+    openings: tuple = ()
+    through_wall: bool = False
 
     def obstacles(self, margin: float) -> list[np.ndarray]:
         """Footprints [4, 2] [m] a walking person must stay out of, grown by ``margin`` [m]."""

@@ -6,7 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfworld.errors import InputError
 from rfworld.sim.identity import Identity
+from rfworld.sim.navigation import BODY_RADIUS_M, FloorGrid, floor_grid
 from rfworld.sim.room import Room
 
 RAMP_S = 0.5
@@ -16,48 +18,65 @@ HEADING_TIME_CONSTANT_S = 0.2
 """Time constant [s] of the heading's first-order blend towards the walking direction."""
 
 
-def _inside_convex(points: np.ndarray, quad: np.ndarray) -> np.ndarray:
-    """[N] bool: points [N, 2] inside the counter-clockwise convex polygon quad [K, 2]."""
-    inside = np.ones(len(points), dtype=bool)
-    for i in range(len(quad)):
-        a, b = quad[i], quad[(i + 1) % len(quad)]
-        cross = (b[0] - a[0]) * (points[:, 1] - a[1]) - (b[1] - a[1]) * (points[:, 0] - a[0])
-        inside &= cross >= 0
-    return inside
+MAX_PATH_TRIES = 200
+"""Random goals tried before a path plan gives up."""
 
 
-def _segment_clear(a: np.ndarray, b: np.ndarray, obstacles: list[np.ndarray]) -> bool:
-    samples = a + np.linspace(0.0, 1.0, 50)[:, None] * (b - a)
-    return not any(_inside_convex(samples, quad).any() for quad in obstacles)
+def _smooth(path: np.ndarray, grid: FloorGrid, iterations: int = 3) -> np.ndarray:
+    """Chaikin corner cutting, kept only where the smoothed polyline stays on free cells."""
+    for _ in range(iterations):
+        q = 0.75 * path[:-1] + 0.25 * path[1:]
+        r = 0.25 * path[:-1] + 0.75 * path[1:]
+        cut = np.concatenate([path[:1], np.stack([q, r], 1).reshape(-1, 2), path[-1:]])
+        if not all(grid.segment_free(a, b) for a, b in zip(cut[:-1], cut[1:], strict=True)):
+            break
+        path = cut
+    return path
+
+
+def walkable_grid(room: Room) -> FloorGrid:
+    """The room's walkable floor for a person's centre."""
+    return floor_grid(room.size[:2], [f.footprint_corners(BODY_RADIUS_M) for f in room.furniture])
 
 
 def plan_path(
-    room: Room, rng: np.random.Generator, num_waypoints: int = 4, margin_m: float = 0.45
+    room: Room, rng: np.random.Generator, num_waypoints: int = 4, start_xy: np.ndarray | None = None
 ) -> np.ndarray:
-    """A smoothed polyline [K, 2] [m] through free floor in front of the radar.
+    """A smooth collision-free polyline [K, 2] [m] through ``num_waypoints`` random goals in the
+    walkable region in front of the radar (1 m or more from the radar wall), from ``start_xy`` (or a
+    random goal). Consecutive goals are at least 1 m apart; legs follow shortest grid paths.
 
-    Waypoints stay ``margin_m`` from walls and furniture; segments never cross furniture.
+    Raises:
+      InputError: the room has no walkable region in front of the radar.
     """
-    width, depth, _ = room.size
-    obstacles = room.obstacles(margin_m)
-    lo = np.array([margin_m, max(1.0, margin_m)])
-    hi = np.array([width - margin_m, depth - margin_m])
-    points: list[np.ndarray] = []
-    while len(points) < num_waypoints:
-        p = rng.uniform(lo, hi)
-        if any(_inside_convex(p[None], q)[0] for q in obstacles):
+    grid = walkable_grid(room)
+    main = grid.components() == 1
+    ii, jj = np.nonzero(main)
+    ahead = (jj + 0.5) * grid.cell_m >= 1.0
+    ii, jj = ii[ahead], jj[ahead]
+    if len(ii) == 0:
+        raise InputError(f"room {room.name}: no walkable floor in front of the radar")
+
+    def goal() -> np.ndarray:
+        k = int(rng.integers(len(ii)))
+        return grid.center(ii[k], jj[k])
+
+    points = [np.asarray(start_xy, float) if start_xy is not None else goal()]
+    legs = []
+    tries = 0
+    while len(points) < num_waypoints and tries < MAX_PATH_TRIES:
+        tries += 1
+        g = goal()
+        if np.linalg.norm(g - points[-1]) < 1.0:
             continue
-        if points and (
-            np.linalg.norm(p - points[-1]) < 1.0 or not _segment_clear(points[-1], p, obstacles)
-        ):
+        leg = grid.shortest_path(points[-1], g)
+        if leg is None:
             continue
-        points.append(p)
-    path = np.array(points)
-    for _ in range(3):  # Chaikin corner cutting keeps turns smooth and inside the free region.
-        q = 0.75 * path[:-1] + 0.25 * path[1:]
-        r = 0.25 * path[:-1] + 0.75 * path[1:]
-        path = np.concatenate([path[:1], np.stack([q, r], 1).reshape(-1, 2), path[-1:]])
-    return path
+        legs.append(leg if not legs else leg[1:])
+        points.append(g)
+    if not legs:
+        raise InputError(f"room {room.name}: found no walking path")
+    return _smooth(np.concatenate(legs), grid)
 
 
 @dataclass(frozen=True)
