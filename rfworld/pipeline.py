@@ -175,7 +175,8 @@ def render_episode(renderer: Renderer, episode: Episode, seed: int) -> SequenceD
     verts = np.concatenate([p.vertices for p in people], axis=1)
     for p, o0, o1 in zip(people, offsets[:-1], offsets[1:], strict=True):
         verts[~p.present, o0:o1] = (0.0, 0.0, -1000.0)  # absent people leave the scene
-    maps = renderer.render(BodySequence(verts, faces.astype(np.int32), mats), seed=seed)
+    refl = np.concatenate([np.full(len(p.faces), p.reflectivity, np.float32) for p in people])
+    maps = renderer.render(BodySequence(verts, faces.astype(np.int32), mats, refl), seed=seed)
     pose = renderer.pose
     keypoints = np.stack([pose.to_radar(p.keypoints) for p in people], axis=1).astype(np.float32)
     grids = renderer.radar.grids

@@ -243,6 +243,7 @@ class Renderer:
         dev = self.device
         body_mesh = None
         body_material = wp.zeros(1, dtype=wp.int32, device=dev)
+        body_reflectivity = wp.ones(1, dtype=float, device=dev)
         if bodies is not None and len(bodies.faces):
             body_mesh = wp.Mesh(
                 points=wp.array(bodies.vertices[0].astype(np.float32), dtype=wp.vec3, device=dev),
@@ -251,6 +252,10 @@ class Renderer:
                 ),
             )
             body_material = wp.array(bodies.material_ids.astype(np.int32), device=dev)
+            refl = bodies.reflectivity
+            if refl is None:
+                refl = np.ones(len(bodies.faces), np.float32)
+            body_reflectivity = wp.array(np.asarray(refl, np.float32), device=dev)
         rng = np.random.default_rng([int(seed), 131])
         salt = int(rng.integers(0, 2**31 - 1))
         b = self.config.frames_per_launch
@@ -271,6 +276,7 @@ class Renderer:
                         self._room_material,
                         body_id,
                         body_material,
+                        body_reflectivity,
                         self._tx,
                         self._dirs,
                         self._weight,

@@ -42,11 +42,14 @@ class BodySequence:
       vertices: [num_frames, num_vertices, 3] float32 positions [m], world frame (all people).
       faces: [num_faces, 3] int32.
       material_ids: [num_faces] int32.
+      reflectivity: [num_faces] float32 factor on the material's reflection amplitude [1]
+        (clothing); None means 1 everywhere.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     material_ids: np.ndarray
+    reflectivity: np.ndarray | None = None
 
     @property
     def num_frames(self) -> int:

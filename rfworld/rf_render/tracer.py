@@ -43,6 +43,7 @@ def trace_one_bounce(
     room_material: wp.array(dtype=wp.int32),
     body: wp.uint64,
     body_material: wp.array(dtype=wp.int32),
+    body_reflectivity: wp.array(dtype=float),
     origin: wp.vec3,
     directions: wp.array(dtype=wp.vec3),
     ray_weight: wp.array(dtype=float),
@@ -60,18 +61,20 @@ def trace_one_bounce(
 ):
     """Per ray: the first hit in the room or on a body, and its complex amplitude (0 on a miss).
 
-    ``ray_weight`` is G(dir) per ray; ``specular_scale`` = sqrt(Pt) / (4 pi);
+    ``body_reflectivity`` scales the body's reflection amplitude per face. ``ray_weight`` is G(dir)
+    per ray; ``specular_scale`` = sqrt(Pt) / (4 pi);
     ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2 pi / lambda [rad/m].
     Outputs are written at row ``frame``.
     """
     r = wp.tid()
     d = directions[r]
     best_t = max_distance
-    found = 0
-    material = 0
-    face = 0
-    u = 0.0
-    v = 0.0
+    found = int(0)
+    material = int(0)
+    reflect_factor = float(1.0)
+    face = int(0)
+    u = float(0.0)
+    v = float(0.0)
     normal = wp.vec3(0.0, 0.0, 1.0)
     q = wp.mesh_query_ray(room, origin, d, best_t)
     if q.result:
@@ -88,6 +91,7 @@ def trace_one_bounce(
             best_t = qb.t
             found = 1
             material = body_material[qb.face]
+            reflect_factor = body_reflectivity[qb.face]
             face = qb.face + 1000003
             u = qb.u
             v = qb.v
@@ -97,7 +101,7 @@ def trace_one_bounce(
         hit_amplitude[frame, r] = wp.vec2(0.0, 0.0)
         return
     cos_i = wp.abs(wp.dot(d, wp.normalize(normal)))
-    gamma = reflection[material]
+    gamma = reflection[material] * reflect_factor
     frac = diffuse[material]
     w = ray_weight[r]
     omega = ray_solid_angle[r]

@@ -26,6 +26,7 @@ class PersonTrack:
       material_index: [num_faces] int32 into ``material_names``.
       material_names: material of the body surface.
       present: [num_frames] bool, True where the person is in the room.
+      reflectivity: factor on the body's reflection amplitude [1] (the identity's clothing).
     """
 
     identity: Identity
@@ -35,6 +36,7 @@ class PersonTrack:
     material_index: np.ndarray
     material_names: tuple[str, ...]
     present: np.ndarray
+    reflectivity: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -86,7 +88,7 @@ def simulate_walk_episode(
     walk = walk_along(path, identity, fps)
     lead = int(round(lead_in_s * fps))
     n_walk = len(walk.root_xy)
-    body = Humanoid(identity.stature_m)
+    body = Humanoid(identity.stature_m, shape=identity.shape)
     keypoints = np.empty((num_frames, 14, 3), dtype=np.float32)
     vertices = np.empty((num_frames, body.num_vertices, 3), dtype=np.float32)
     labels = []
@@ -107,6 +109,7 @@ def simulate_walk_episode(
         material_index=np.zeros(len(body.faces), dtype=np.int32),
         material_names=("skin",),
         present=np.ones(num_frames, dtype=bool),
+        reflectivity=identity.clothing_reflectivity,
     )
     return Episode(
         room=room,

@@ -64,8 +64,74 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def _build_spec(scale: float) -> mujoco.MjSpec:
+@dataclass(frozen=True)
+class BodyShape:
+    """Proportions of a body relative to the CMU model (1.0 = unchanged) [1].
+
+    Attributes:
+      thigh, shank, upper_arm, forearm, torso: segment length factors.
+      shoulder_width, hip_width: factors on the shoulder and hip joint offsets from the midline.
+      limb_girth, torso_girth: factors on the capsule radii of the limbs and of the trunk.
+    """
+
+    thigh: float = 1.0
+    shank: float = 1.0
+    upper_arm: float = 1.0
+    forearm: float = 1.0
+    torso: float = 1.0
+    shoulder_width: float = 1.0
+    hip_width: float = 1.0
+    limb_girth: float = 1.0
+    torso_girth: float = 1.0
+
+
+_SEGMENTS = {
+    # factor: (bodies whose geoms run along the segment, child bodies whose offset is the segment)
+    "thigh": (("lfemur", "rfemur"), ("ltibia", "rtibia")),
+    "shank": (("ltibia", "rtibia"), ("lfoot", "rfoot")),
+    "upper_arm": (("lhumerus", "rhumerus"), ("lradius", "rradius")),
+    "forearm": (("lradius", "rradius", "lwrist", "rwrist"), ("lwrist", "rwrist", "lhand", "rhand")),
+    "torso": (
+        ("lowerback", "upperback", "thorax"),
+        ("upperback", "thorax", "lowerneck", "lclavicle", "rclavicle"),
+    ),
+    "shoulder_width": (("lclavicle", "rclavicle"), ("lhumerus", "rhumerus")),
+    "hip_width": (("lhipjoint", "rhipjoint"), ("lfemur", "rfemur")),
+}
+_LIMB_BODIES = (
+    "lfemur",
+    "rfemur",
+    "ltibia",
+    "rtibia",
+    "lhumerus",
+    "rhumerus",
+    "lradius",
+    "rradius",
+)
+_TRUNK_BODIES = ("root", "lowerback", "upperback", "thorax")
+
+
+def _reshape(spec: mujoco.MjSpec, shape: BodyShape) -> None:
+    """Applies segment lengths, widths and girths to an unscaled spec in place."""
+    for name, (along, children) in _SEGMENTS.items():
+        f = getattr(shape, name)
+        for b in along:
+            for g in spec.body(b).geoms:
+                g.pos = np.asarray(g.pos) * f
+                if g.type == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                    g.size = np.asarray(g.size) * np.array([1.0, f, 1.0])
+        for b in children:
+            spec.body(b).pos = np.asarray(spec.body(b).pos) * f
+    for bodies, f in ((_LIMB_BODIES, shape.limb_girth), (_TRUNK_BODIES, shape.torso_girth)):
+        for b in bodies:
+            for g in spec.body(b).geoms:
+                if g.type in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_SPHERE):
+                    g.size = np.asarray(g.size) * np.array([f, 1.0, 1.0])
+
+
+def _build_spec(scale: float, shape: BodyShape = BodyShape()) -> mujoco.MjSpec:
     spec = mujoco.MjSpec.from_file(_model_path())
+    _reshape(spec, shape)
     for body in spec.bodies:
         body.pos = np.asarray(body.pos) * scale
     for geom in spec.geoms:
@@ -141,18 +207,22 @@ class Humanoid:
     Args:
       stature_m: standing height [m] in the neutral pose, head top to sole.
       mesh_detail: segments around each capsule of the surface mesh.
+      shape: body proportions; the whole body is then scaled to ``stature_m``.
 
     Raises:
       InputError: stature outside ``STATURE_RANGE_M``.
     """
 
-    def __init__(self, stature_m: float = 1.75, mesh_detail: int = 10):
+    def __init__(
+        self, stature_m: float = 1.75, mesh_detail: int = 10, shape: BodyShape = BodyShape()
+    ):
         lo, hi = STATURE_RANGE_M
         if not lo <= stature_m <= hi:
             raise InputError(f"stature {stature_m} m is outside [{lo}, {hi}] m")
         self.stature_m = float(stature_m)
-        scale = stature_m / _unscaled_stature(mesh_detail)
-        self.model = _build_spec(scale).compile()
+        self.shape = shape
+        scale = stature_m / _unscaled_stature(mesh_detail, shape)
+        self.model = _build_spec(scale, shape).compile()
         self.data = mujoco.MjData(self.model)
         self._local, self._vgeom, self.faces = _geom_template(self.model, mesh_detail)
         names = keypoint_names()
@@ -217,10 +287,10 @@ class Humanoid:
         return PosedBody(keypoints=keypoints.astype(np.float32), vertices=vertices)
 
 
-@functools.lru_cache(maxsize=4)
-def _unscaled_stature(mesh_detail: int) -> float:
-    """Height [m] of the unscaled model in the neutral pose (top of head to sole)."""
-    model = _build_spec(1.0).compile()
+@functools.lru_cache(maxsize=512)
+def _unscaled_stature(mesh_detail: int, shape: BodyShape = BodyShape()) -> float:
+    """Height [m] of the unscaled model of ``shape`` in the neutral pose (top of head to sole)."""
+    model = _build_spec(1.0, shape).compile()
     data = mujoco.MjData(model)
     data.qpos[3:7] = _CANONICAL_QUAT
     adr = {model.joint(j).name: model.jnt_qposadr[j] for j in range(model.njnt)}

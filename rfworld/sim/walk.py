@@ -140,7 +140,8 @@ def gait_joints(phase: float, envelope: float, identity: Identity) -> dict[str, 
     """Joint angles [rad] of the procedural gait at ``phase`` with amplitude ``envelope``.
 
     Signs (shared/notes/motion.md): hip flexion = -femurrx, knee flexion = +tibiarx, ankle
-    plantarflexion = +footrx, shoulder flexion = +humerusrx, elbow flexion = +radiusrx.
+    plantarflexion = +footrx, shoulder flexion = +humerusrx, elbow flexion = +radiusrx, forward
+    trunk lean = +lowerbackrx.
     """
     stride_m = identity.walk_speed_mps / (identity.cadence_steps_per_s / 2.0)
     leg_m = 0.53 * identity.stature_m
@@ -165,4 +166,5 @@ def gait_joints(phase: float, envelope: float, identity: Identity) -> dict[str, 
         "rhumerusrx": -0.55 + arm_amp * sin,
         "lradiusrx": 0.25 + 0.3 * envelope * max(0.0, -sin),
         "rradiusrx": 0.25 + 0.3 * envelope * max(0.0, sin),
+        "lowerbackrx": identity.posture_lean_rad,
     }

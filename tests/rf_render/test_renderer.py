@@ -57,3 +57,62 @@ def test_rendering_is_deterministic_and_static_scene_is_static():
     np.testing.assert_array_equal(c.vertical[0], c.vertical[1])
     assert (a.horizontal[:, ~a.fov_horizontal] == 0).all()
     assert np.isfinite(a.horizontal).all() and (a.horizontal >= 0).all()
+
+
+def test_cpu_and_gpu_style_if_kernels_agree():
+    """The per-antenna (CPU) and per-sample (CUDA) IF kernels compute the same sum."""
+    import warp as wp
+
+    from rfworld.rf_render.tracer import synthesize_if, synthesize_if_by_antenna
+
+    rng = np.random.default_rng(4)
+    frames, rays, antennas, samples = 2, 300, 5, 64
+    pts = rng.uniform([-3, 1, -1], [3, 7, 1.5], (frames, rays, 3)).astype(np.float32)
+    amp = rng.normal(size=(frames, rays, 2)).astype(np.float32)
+    amp[:, ::7] = 0.0  # misses
+    rx = rng.uniform(-0.1, 0.1, (antennas, 3)).astype(np.float32)
+    radar = radar_preset("lowres")
+    args = dict(
+        tx=wp.vec3(0.0, 0.0, 0.0),
+        rx=wp.array(rx, dtype=wp.vec3),
+        start_frequency=radar.start_frequency_hz,
+        slope=radar.slope_hz_per_s,
+        sample_period=1.0 / radar.sample_rate_hz,
+    )
+    hp, ha = wp.array(pts, dtype=wp.vec3), wp.array(amp, dtype=wp.vec2)
+    a = wp.zeros((frames, antennas, samples), dtype=wp.vec2)
+    b = wp.zeros((frames, antennas, samples), dtype=wp.vec2)
+    wp.launch(
+        synthesize_if,
+        dim=(frames, antennas, samples),
+        inputs=[hp, ha, rays, *args.values()],
+        outputs=[a],
+        device="cpu",
+    )
+    wp.launch(
+        synthesize_if_by_antenna,
+        dim=(frames, antennas),
+        inputs=[hp, ha, rays, samples, *args.values()],
+        outputs=[b],
+        device="cpu",
+    )
+    a, b = a.numpy(), b.numpy()
+    assert np.linalg.norm(a - b) / np.linalg.norm(a) < 1e-4
+    # And both against float64 numpy.
+    tau = (
+        np.linalg.norm(pts, axis=-1)[:, :, None]
+        + np.linalg.norm(pts[:, :, None, :] - rx[None, None], axis=-1)
+    ) / 299_792_458.0  # [f, r, a]
+    t = np.arange(samples) / radar.sample_rate_hz
+    phase = (
+        2
+        * np.pi
+        * (
+            radar.start_frequency_hz * tau[..., None]
+            + radar.slope_hz_per_s * tau[..., None] * (t - tau[..., None] / 2)
+        )
+    )
+    c = amp[..., 0] + 1j * amp[..., 1]
+    ref = np.einsum("fr,fran->fan", c, np.exp(1j * phase))
+    got = a[..., 0] + 1j * a[..., 1]
+    assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-3
