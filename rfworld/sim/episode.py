@@ -11,7 +11,13 @@ from rfworld.sim.actions import ActionSegment, segments_from_frame_labels
 from rfworld.sim.humanoid import Humanoid
 from rfworld.sim.identity import Identity
 from rfworld.sim.room import Room
-from rfworld.sim.walk import gait_joints, plan_path, walk_along
+from rfworld.sim.walk import (
+    PathFollower,
+    gait_joints,
+    hip_amplitude_for_speed,
+    leg_speed_mps,
+    plan_path,
+)
 
 
 @dataclass(frozen=True)
@@ -85,21 +91,36 @@ def simulate_walk_episode(
         raise InputError(f"duration {duration_s} s at {fps} frames/s gives fewer than 2 frames")
     rng = np.random.default_rng(seed)
     path = plan_path(room, rng)
-    walk = walk_along(path, identity, fps)
-    lead = int(round(lead_in_s * fps))
-    n_walk = len(walk.root_xy)
     body = Humanoid(identity.stature_m, shape=identity.shape)
+    # Walk at the speed the legs actually carry the body, so that locking the stance foot (below)
+    # keeps the pelvis on the planned path instead of drifting from it.
+    hip_amp = hip_amplitude_for_speed(body, identity)
+    walker = PathFollower(
+        path, leg_speed_mps(body, identity, hip_amp), identity.cadence_steps_per_s / 2.0, fps
+    )
+    lead = int(round(lead_in_s * fps))
     keypoints = np.empty((num_frames, 14, 3), dtype=np.float32)
     vertices = np.empty((num_frames, body.num_vertices, 3), dtype=np.float32)
     labels = []
+    root = np.asarray(path[0], dtype=float)
+    planted: tuple[int, np.ndarray] | None = None  # (foot 0 left / 1 right, its planted xy)
     for t in range(num_frames):
-        k = int(np.clip(t - lead, 0, n_walk - 1))
-        env = walk.envelope[k] if lead <= t < lead + n_walk else 0.0
-        posed = body.pose(
-            walk.root_xy[k], walk.heading[k], gait_joints(walk.phase[k], env, identity)
-        )
-        keypoints[t] = posed.keypoints
-        vertices[t] = posed.vertices
+        guess = walker.advance(root) if t >= lead and not walker.done else root
+        env = walker.envelope if t >= lead else 0.0
+        joints = gait_joints(walker.phase, env, identity, hip_amp)
+        posed = body.pose(guess, walker.heading, joints)
+        kp, verts = posed.keypoints.copy(), posed.vertices
+        delta = np.zeros(2)
+        if planted is not None:
+            # The foot that touched the floor at t - 1 does not slide between t - 1 and t.
+            delta = planted[1] - body.foot_centers_xy(verts)[planted[0]]
+            kp[:, :2] += delta
+            verts[:, :2] += delta
+        root = guess + delta
+        contact = int(np.argmin(posed.foot_low_z))
+        planted = (contact, body.foot_centers_xy(verts)[contact].copy())
+        keypoints[t] = kp
+        vertices[t] = verts
         labels.append("walk" if env > 0.0 else "stand")
     person = PersonTrack(
         identity=identity,

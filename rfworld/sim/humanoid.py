@@ -195,10 +195,12 @@ class PosedBody:
     Attributes:
       keypoints: [14, 3] keypoint positions [m], world frame, corpus order.
       vertices: [num_vertices, 3] float32 body surface [m], world frame.
+      foot_low_z: (2,) lowest point [m] of the (left, right) foot.
     """
 
     keypoints: np.ndarray
     vertices: np.ndarray
+    foot_low_z: np.ndarray
 
 
 class Humanoid:
@@ -230,6 +232,13 @@ class Humanoid:
         foot = humanoid_table()["foot_geoms"]
         foot_ids = {self.model.geom(n).id for n in foot}
         self._foot_vertex = np.isin(self._vgeom, list(foot_ids))
+        side = {
+            "l": [self.model.geom(n).id for n in foot if n.startswith("l")],
+            "r": [self.model.geom(n).id for n in foot if n.startswith("r")],
+        }
+        self._foot_sides = np.stack(
+            [np.isin(self._vgeom, side["l"]), np.isin(self._vgeom, side["r"])]
+        )
         self._joint_adr = {
             self.model.joint(j).name: int(self.model.jnt_qposadr[j])
             for j in range(self.model.njnt)
@@ -284,7 +293,12 @@ class Humanoid:
         keypoints[:, 2] += dz
         qpos[2] = dz
         mujoco.mj_kinematics(self.model, self.data)
-        return PosedBody(keypoints=keypoints.astype(np.float32), vertices=vertices)
+        low = np.array([vertices[m, 2].min() for m in self._foot_sides])
+        return PosedBody(keypoints=keypoints.astype(np.float32), vertices=vertices, foot_low_z=low)
+
+    def foot_centers_xy(self, vertices: np.ndarray) -> np.ndarray:
+        """[..., 2, 2] horizontal centroid [m] of the (left, right) foot of ``vertices`` [..., V, 3]."""
+        return np.stack([vertices[..., m, :2].mean(-2) for m in self._foot_sides], axis=-2)
 
 
 @functools.lru_cache(maxsize=512)

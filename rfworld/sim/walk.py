@@ -14,7 +14,7 @@ from rfworld.sim.room import Room
 RAMP_S = 0.5
 """Time [s] to start or stop walking (gait amplitude and speed ramp linearly)."""
 
-HEADING_TIME_CONSTANT_S = 0.2
+HEADING_TIME_CONSTANT_S = 0.12
 """Time constant [s] of the heading's first-order blend towards the walking direction."""
 
 
@@ -79,64 +79,111 @@ def plan_path(
     return _smooth(np.concatenate(legs), grid)
 
 
-@dataclass(frozen=True)
-class WalkTrack:
-    """A walk sampled at the frame rate.
+LOOKAHEAD_M = 0.35
+"""Distance [m] ahead on the path that the walker steers toward (pure pursuit)."""
 
-    Attributes:
-      root_xy: [num_frames, 2] pelvis position on the floor [m].
-      heading: [num_frames] facing direction about +z [rad].
-      phase: [num_frames] gait phase [rad] (one stride = 2 pi).
-      envelope: [num_frames] gait amplitude in [0, 1] (0 = standing).
+
+@dataclass
+class PathFollower:
+    """Walks a path: steers toward a point ``LOOKAHEAD_M`` ahead, ramps the gait up at the start
+    and down near the end. Position is not integrated here: the caller reports where the body really
+    is after planting its feet (:meth:`advance`), so the walk never drifts off the path.
+
+    Args:
+      path: [K, 2] polyline [m].
+      speed_mps: walking speed [m/s] at full gait amplitude.
+      stride_hz: strides (two steps) per second [1/s].
+      fps: frame rate [1/s].
     """
 
-    root_xy: np.ndarray
-    heading: np.ndarray
-    phase: np.ndarray
-    envelope: np.ndarray
+    path: np.ndarray
+    speed_mps: float
+    stride_hz: float
+    fps: float
 
+    def __post_init__(self):
+        seg = np.diff(self.path, axis=0)
+        n = np.maximum(2, np.ceil(np.linalg.norm(seg, axis=1) / 0.02).astype(int))
+        dense = [self.path[:1]] + [
+            a + np.linspace(0, 1, k + 1)[1:, None] * (b - a)
+            for a, b, k in zip(self.path[:-1], self.path[1:], n, strict=True)
+        ]
+        self._points = np.concatenate(dense)
+        steps = np.linalg.norm(np.diff(self._points, axis=0), axis=1)
+        self._arc = np.concatenate([[0.0], np.cumsum(steps)])
+        self.progress_m = 0.0
+        self.heading = float(np.arctan2(seg[0, 1], seg[0, 0]))
+        self.phase = 0.0
+        self.envelope = 0.0
+        self.done = False
 
-def walk_along(path: np.ndarray, identity: Identity, fps: float) -> WalkTrack:
-    """Walks ``path`` at the identity's speed and cadence, ramping up at the start and down at the end."""
-    seg = np.diff(path, axis=0)
-    seg_len = np.linalg.norm(seg, axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-    total = cum[-1]
-    dt = 1.0 / fps
-    v_max = identity.walk_speed_mps
-    stride_hz = identity.cadence_steps_per_s / 2.0
-    s, env, phase = 0.0, 0.0, 0.0
-    heading = float(np.arctan2(seg[0, 1], seg[0, 0]))
-    out_xy, out_h, out_p, out_e = [], [], [], []
-    blend = 1.0 - np.exp(-dt / HEADING_TIME_CONSTANT_S)
-    while True:
-        k = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1))
-        xy = path[k] + seg[k] * ((s - cum[k]) / max(seg_len[k], 1e-9))
-        target = np.arctan2(seg[k, 1], seg[k, 0])
-        heading += blend * float(np.angle(np.exp(1j * (target - heading))))
-        out_xy.append(xy)
-        out_h.append(heading)
-        out_p.append(phase)
-        out_e.append(env)
-        remaining = total - s
-        stopping = v_max * RAMP_S / 2.0
-        if remaining <= stopping:
-            env = max(0.0, env - dt / RAMP_S)
+    @property
+    def length_m(self) -> float:
+        return float(self._arc[-1])
+
+    def _point_at(self, s: float) -> np.ndarray:
+        return self._points[int(np.searchsorted(self._arc, min(s, self._arc[-1])))]
+
+    def advance(self, root_xy: np.ndarray) -> np.ndarray:
+        """Updates gait phase, amplitude and heading for one frame from the body's actual root
+        position; returns the guessed root position [m] for the next pose."""
+        dt = 1.0 / self.fps
+        # Progress along the path never outruns the walker (it would cut corners).
+        reach = self.progress_m + 2.0 * self.speed_mps * dt
+        window = (self._arc >= self.progress_m) & (self._arc <= reach)
+        idx = np.nonzero(window)[0]
+        near = idx[np.argmin(np.linalg.norm(self._points[idx] - root_xy, axis=1))]
+        self.progress_m = max(self.progress_m, float(self._arc[near]))
+        remaining = self.length_m - self.progress_m
+        target = self._point_at(self.progress_m + LOOKAHEAD_M)
+        error = 0.0
+        if np.linalg.norm(target - root_xy) > 0.05:
+            desired = float(np.arctan2(*(target - root_xy)[::-1]))
+            error = float(np.angle(np.exp(1j * (desired - self.heading))))
+            blend = 1.0 - np.exp(-dt / HEADING_TIME_CONSTANT_S)
+            self.heading += blend * error
+        # Slow down into sharp turns (to 30% of full gait when facing 90 deg or more away).
+        goal = float(np.clip(np.cos(error), 0.3, 1.0))
+        if remaining <= self.speed_mps * RAMP_S / 2 + 0.05:
+            self.envelope = max(0.0, self.envelope - dt / RAMP_S)
+            self.done = self.envelope == 0.0
+        elif self.envelope > goal:
+            self.envelope = max(goal, self.envelope - dt / RAMP_S)
         else:
-            env = min(1.0, env + dt / RAMP_S)
-        if env <= 0.0 and remaining <= stopping:
+            self.envelope = min(goal, self.envelope + dt / RAMP_S)
+        self.phase += 2 * np.pi * self.stride_hz * dt * self.envelope
+        step = self.speed_mps * self.envelope * dt
+        return root_xy + step * np.array([np.cos(self.heading), np.sin(self.heading)])
+
+
+def leg_speed_mps(body, identity: Identity, hip_amplitude_rad: float | None = None) -> float:
+    """Walking speed [m/s] at which the gait's stance foot stays still: the distance the left foot
+    travels backward relative to the pelvis over half a stride (phase pi/2 to 3 pi/2), times the
+    cadence (steps per second)."""
+
+    def left_foot_x(phase: float) -> float:
+        joints = gait_joints(phase, 1.0, identity, hip_amplitude_rad)
+        return float(body.foot_centers_xy(body.pose(np.zeros(2), 0.0, joints).vertices)[0, 0])
+
+    return abs(left_foot_x(np.pi / 2) - left_foot_x(3 * np.pi / 2)) * identity.cadence_steps_per_s
+
+
+def hip_amplitude_for_speed(body, identity: Identity) -> float:
+    """Hip flexion amplitude [rad] whose leg speed matches the identity's walking speed (secant)."""
+    target = identity.walk_speed_mps
+    a0, a1 = 0.2, 0.45
+    v0, v1 = leg_speed_mps(body, identity, a0) - target, leg_speed_mps(body, identity, a1) - target
+    for _ in range(4):
+        if abs(v1 - v0) < 1e-9:
             break
-        s = min(total, s + v_max * env * dt)
-        phase += 2 * np.pi * stride_hz * dt * env
-    return WalkTrack(
-        root_xy=np.array(out_xy),
-        heading=np.array(out_h),
-        phase=np.array(out_p),
-        envelope=np.array(out_e),
-    )
+        a0, a1 = a1, float(np.clip(a1 - v1 * (a1 - a0) / (v1 - v0), 0.1, 0.6))
+        v0, v1 = v1, leg_speed_mps(body, identity, a1) - target
+    return a1
 
 
-def gait_joints(phase: float, envelope: float, identity: Identity) -> dict[str, float]:
+def gait_joints(
+    phase: float, envelope: float, identity: Identity, hip_amplitude_rad: float | None = None
+) -> dict[str, float]:
     """Joint angles [rad] of the procedural gait at ``phase`` with amplitude ``envelope``.
 
     Signs (shared/notes/motion.md): hip flexion = -femurrx, knee flexion = +tibiarx, ankle
@@ -145,7 +192,9 @@ def gait_joints(phase: float, envelope: float, identity: Identity) -> dict[str, 
     """
     stride_m = identity.walk_speed_mps / (identity.cadence_steps_per_s / 2.0)
     leg_m = 0.53 * identity.stature_m
-    hip_amp = envelope * float(np.clip(0.33 * stride_m / leg_m, 0.15, 0.5))  # ~ +-20 deg
+    if hip_amplitude_rad is None:
+        hip_amplitude_rad = float(np.clip(0.33 * stride_m / leg_m, 0.15, 0.5))  # ~ +-20 deg
+    hip_amp = envelope * hip_amplitude_rad
     knee_amp = envelope * 1.0
     arm_amp = envelope * identity.arm_swing_rad
     sin, cos = np.sin(phase), np.cos(phase)
@@ -153,8 +202,10 @@ def gait_joints(phase: float, envelope: float, identity: Identity) -> dict[str, 
     # The knee flexes while its leg swings forward (hip flexion increasing).
     knee_l = 0.05 + knee_amp * max(0.0, cos) ** 2
     knee_r = 0.05 + knee_amp * max(0.0, -cos) ** 2
-    ankle_l = 0.15 * envelope * np.sin(phase - 0.6)
-    ankle_r = -0.15 * envelope * np.sin(phase - 0.6)
+    # Push-off: the stance ankle plantarflexes through late stance (it carries the body while the
+    # other foot swings through) and into toe-off.
+    ankle_l = 0.35 * envelope * max(0.0, -sin)
+    ankle_r = 0.35 * envelope * max(0.0, sin)
     return {
         "lfemurrx": -hip_l,
         "rfemurrx": -hip_r,

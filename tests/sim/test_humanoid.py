@@ -69,3 +69,38 @@ def test_walk_episode_labels_bones_and_floor():
     (x0, y0), (x1, y1) = table.footprint_corners().min(0), table.footprint_corners().max(0)
     inside = (root[:, 0] > x0) & (root[:, 0] < x1) & (root[:, 1] > y0) & (root[:, 1] < y1)
     assert not inside.any()
+
+
+SKATE_LIMIT_MPS = 0.02
+PATH_TOLERANCE_M = 0.35
+
+
+def test_walking_keeps_the_contact_foot_planted_and_follows_the_path():
+    from rfworld.sim.plausibility import contact_foot_skate_mps
+    from rfworld.sim.walk import plan_path
+
+    room = shoebox_room("r", (5.0, 6.0, 2.7))
+    ident = draw_identity(4, 0)
+    ep = simulate_walk_episode(room, ident, duration_s=6.0, fps=30, seed=5)
+    person = ep.people[0]
+    body = Humanoid(ident.stature_m, shape=ident.shape)
+    centers = body.foot_centers_xy(person.vertices)
+    low = np.stack([person.vertices[:, m, 2].min(1) for m in body._foot_sides], 1)
+    walking = np.zeros(ep.num_frames, bool)
+    for a in ep.actions:
+        walking[a.start_frame : a.end_frame] |= a.action == "walk"
+    skate = contact_foot_skate_mps(centers, low, ep.fps, walking)
+    assert np.median(skate) <= SKATE_LIMIT_MPS
+    # The body really moves, at a walking pace, and stays near the planned path.
+    root = person.keypoints[:, [8, 11]].mean(1)[:, :2]
+    speed = np.linalg.norm(np.diff(root, axis=0), axis=1) * ep.fps
+    assert 0.6 < np.median(speed[walking[:-1]]) < 2.0
+    path = plan_path(room, np.random.default_rng(5))
+    dense = np.concatenate(
+        [
+            a + np.linspace(0, 1, 50)[:, None] * (b - a)
+            for a, b in zip(path[:-1], path[1:], strict=True)
+        ]
+    )
+    deviation = np.min(np.linalg.norm(root[walking][:, None] - dense[None], axis=-1), axis=1)
+    assert deviation.max() <= PATH_TOLERANCE_M
