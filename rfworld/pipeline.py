@@ -38,10 +38,10 @@ from rfworld.sim import (
     Episode,
     Room,
     draw_identity,
-    simulate_walk_episode,
 )
 from rfworld.sim import keypoint_names as sim_keypoint_names
 from rfworld.sim.room_generator import ROOM_KINDS, generate_room
+from rfworld.sim.timeline import simulate_episode
 
 ROOM_KIND_ORDER = tuple(ROOM_KINDS)
 """Room types assigned to rooms 0, 1, 2, ... in turn."""
@@ -309,7 +309,7 @@ def generate_corpus(
                 device=device,
                 seed=derive_seed(cfg.seed, room.name),
             )
-        episode = simulate_walk_episode(
+        episode = simulate_episode(
             room, identities[item.subject], cfg.duration_s, radar.frame_rate_hz, seed=item.seed
         )
         seq = render_episode(renderers[item.room], episode, seed=item.seed)

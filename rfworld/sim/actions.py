@@ -4,7 +4,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-ACTION_CLASSES: tuple[str, ...] = ("stand", "walk")
+ACTION_CLASSES: tuple[str, ...] = (
+    "stand",
+    "walk",
+    "turn_around",
+    "sit_down",
+    "sit",
+    "stand_up",
+    "wave",
+    "drink",
+    "phone_call",
+    "pick_up",
+    "bend",
+    "squat",
+    "jump",
+    "clap",
+    "kick",
+    "punch",
+    "point",
+    "stretch",
+)
 """Action class names; a class id is its index here."""
 
 

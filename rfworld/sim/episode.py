@@ -8,16 +8,11 @@ import numpy as np
 
 from rfworld.errors import InputError
 from rfworld.sim.actions import ActionSegment, segments_from_frame_labels
-from rfworld.sim.humanoid import Humanoid
 from rfworld.sim.identity import Identity
+from rfworld.sim.motions import ActionParams
+from rfworld.sim.performer import Performer
 from rfworld.sim.room import Room
-from rfworld.sim.walk import (
-    PathFollower,
-    gait_joints,
-    hip_amplitude_for_speed,
-    leg_speed_mps,
-    plan_path,
-)
+from rfworld.sim.walk import plan_path
 
 
 @dataclass(frozen=True)
@@ -91,52 +86,37 @@ def simulate_walk_episode(
         raise InputError(f"duration {duration_s} s at {fps} frames/s gives fewer than 2 frames")
     rng = np.random.default_rng(seed)
     path = plan_path(room, rng)
-    body = Humanoid(identity.stature_m, shape=identity.shape)
-    # Walk at the speed the legs actually carry the body, so that locking the stance foot (below)
-    # keeps the pelvis on the planned path instead of drifting from it.
-    hip_amp = hip_amplitude_for_speed(body, identity)
-    walker = PathFollower(
-        path, leg_speed_mps(body, identity, hip_amp), identity.cadence_steps_per_s / 2.0, fps
-    )
-    lead = int(round(lead_in_s * fps))
-    keypoints = np.empty((num_frames, 14, 3), dtype=np.float32)
-    vertices = np.empty((num_frames, body.num_vertices, 3), dtype=np.float32)
-    labels = []
-    root = np.asarray(path[0], dtype=float)
-    planted: tuple[int, np.ndarray] | None = None  # (foot 0 left / 1 right, its planted xy)
-    for t in range(num_frames):
-        guess = walker.advance(root) if t >= lead and not walker.done else root
-        env = walker.envelope if t >= lead else 0.0
-        joints = gait_joints(walker.phase, env, identity, hip_amp)
-        posed = body.pose(guess, walker.heading, joints)
-        kp, verts = posed.keypoints.copy(), posed.vertices
-        delta = np.zeros(2)
-        if planted is not None:
-            # The foot that touched the floor at t - 1 does not slide between t - 1 and t.
-            delta = planted[1] - body.foot_centers_xy(verts)[planted[0]]
-            kp[:, :2] += delta
-            verts[:, :2] += delta
-        root = guess + delta
-        contact = int(np.argmin(posed.foot_low_z))
-        planted = (contact, body.foot_centers_xy(verts)[contact].copy())
-        keypoints[t] = kp
-        vertices[t] = verts
-        labels.append("walk" if env > 0.0 else "stand")
-    person = PersonTrack(
-        identity=identity,
-        keypoints=keypoints,
-        vertices=vertices,
-        faces=body.faces,
-        material_index=np.zeros(len(body.faces), dtype=np.int32),
-        material_names=("skin",),
-        present=np.ones(num_frames, dtype=bool),
-        reflectivity=identity.clothing_reflectivity,
-    )
+    start_heading = float(np.arctan2(*(path[1] - path[0])[::-1]))
+    p = Performer(identity, fps, path[0], start_heading)
+    p.act("stand", ActionParams(), num_frames, duration_s=lead_in_s)
+    p.walk(path, num_frames - p.num_frames)
+    while p.num_frames < num_frames:
+        p.act("stand", ActionParams(), num_frames - p.num_frames, duration_s=duration_s)
+    return episode_of(room, [p], seed)
+
+
+def episode_of(room: Room, performers: list[Performer], seed: int) -> Episode:
+    """Packs what performers recorded (all the same length) into an :class:`Episode`."""
+    people, actions = [], []
+    for index, p in enumerate(performers):
+        people.append(
+            PersonTrack(
+                identity=p.identity,
+                keypoints=np.stack(p.keypoints).astype(np.float32),
+                vertices=np.stack(p.vertices).astype(np.float32),
+                faces=p.body.faces,
+                material_index=np.zeros(len(p.body.faces), dtype=np.int32),
+                material_names=("skin",),
+                present=np.ones(p.num_frames, dtype=bool),
+                reflectivity=p.identity.clothing_reflectivity,
+            )
+        )
+        actions += segments_from_frame_labels(index, p.labels)
     return Episode(
         room=room,
-        people=(person,),
-        actions=tuple(segments_from_frame_labels(0, labels)),
-        fps=float(fps),
-        num_frames=num_frames,
+        people=tuple(people),
+        actions=tuple(actions),
+        fps=float(performers[0].fps),
+        num_frames=performers[0].num_frames,
         seed=int(seed),
     )

@@ -1,0 +1,117 @@
+"""Each action's keypoints do what the action says (independent geometric checks on keypoints)."""
+
+import numpy as np
+import pytest
+
+from rfworld.sim import draw_identity
+from rfworld.sim.actions import ACTION_CLASSES
+from rfworld.sim.furniture import SEAT_HEIGHT_M
+from rfworld.sim.motions import ACTIONS, ActionParams
+from rfworld.sim.performer import Performer
+from rfworld.sim.room_generator import generate_room
+from rfworld.sim.timeline import IN_PLACE, seat_pose, simulate_episode
+
+HEAD, R_WRIST, L_WRIST, R_HIP, L_HIP, R_ANKLE, L_ANKLE = 0, 4, 7, 8, 11, 10, 13
+NEAR_HEAD_M = 0.2
+SEAT_TOLERANCE_M = 0.10
+
+
+def perform(name, side=1, identity=3):
+    p = Performer(draw_identity(identity, 0), 30, np.zeros(2), 0.0)
+    p.act("stand", ActionParams(), 10)
+    p.act(name, ActionParams(side=side), 10_000)
+    kp = np.stack(p.keypoints)
+    assert p.labels[10:] == [name] * (len(p.labels) - 10)
+    return kp, kp[0]
+
+
+def wrist(side):
+    return R_WRIST if side > 0 else L_WRIST
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_arm_actions(side):
+    w = wrist(side)
+    kp, rest = perform("wave", side)
+    assert (kp[:, w, 2] > kp[:, HEAD, 2] + 0.1).any()  # the hand goes above the head
+    kp, _ = perform("drink", side)
+    assert np.linalg.norm(kp[:, w] - kp[:, HEAD], axis=1).min() < NEAR_HEAD_M
+    kp, _ = perform("phone_call", side)
+    assert np.linalg.norm(kp[:, w] - kp[:, HEAD], axis=1).min() < NEAR_HEAD_M
+    for name in ("point", "punch"):
+        kp, _ = perform(name, side)
+        shoulder = kp[:, [2, 5]].mean(1)
+        reach = kp[:, w, 0] - shoulder[:, 0]  # the person faces +x
+        k = int(np.argmax(reach))
+        assert reach[k] > 0.45 and abs(kp[k, w, 2] - shoulder[k, 2]) < 0.25, name
+    kp, _ = perform("pick_up", side)
+    assert kp[:, w, 2].min() < 0.25  # the hand reaches near the floor
+
+
+def test_both_arm_actions():
+    kp, _ = perform("clap")
+    gap = np.linalg.norm(kp[:, R_WRIST] - kp[:, L_WRIST], axis=1)
+    assert gap.min() < 0.05 and gap.max() > 0.3  # hands meet and part
+    kp, _ = perform("stretch")
+    assert ((kp[:, R_WRIST, 2] > kp[:, HEAD, 2]) & (kp[:, L_WRIST, 2] > kp[:, HEAD, 2])).any()
+
+
+def test_leg_and_body_actions():
+    kp, rest = perform("kick")
+    hips = kp[:, [R_HIP, L_HIP]].mean(1)
+    assert (kp[:, R_ANKLE, 0] - hips[:, 0]).max() > 0.5 and kp[:, R_ANKLE, 2].max() > 0.3
+    kp, rest = perform("squat")
+    assert rest[[R_HIP, L_HIP], 2].mean() - kp[:, [R_HIP, L_HIP], 2].mean(1).min() > 0.35
+    kp, rest = perform("bend")
+    drop = rest[HEAD, 2] - kp[:, HEAD, 2].min()
+    assert (
+        drop > 0.3
+        and np.abs(kp[:, [R_HIP, L_HIP], 2].mean(1) - rest[[R_HIP, L_HIP], 2].mean()).max() < 0.02
+    )
+    kp, rest = perform("jump")
+    feet = kp[:, [R_ANKLE, L_ANKLE], 2].min(1)
+    assert feet.max() > rest[[R_ANKLE, L_ANKLE], 2].min() + 0.15  # both feet leave the floor
+    assert abs(feet[-1] - rest[[R_ANKLE, L_ANKLE], 2].min()) < 0.02  # and land again
+
+
+def test_turn_around_faces_the_other_way():
+    kp, rest = perform("turn_around", side=1)
+    left0 = rest[L_HIP, :2] - rest[R_HIP, :2]
+    left1 = kp[-1, L_HIP, :2] - kp[-1, R_HIP, :2]
+    cos = left0 @ left1 / np.linalg.norm(left0) / np.linalg.norm(left1)
+    assert cos < -0.9
+
+
+def test_sitting_puts_the_hips_at_seat_height_over_the_seat():
+    seen = 0
+    for seed in range(12):
+        room = generate_room("r", "office", seed)
+        ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 30, seed=seed)
+        kp = ep.people[0].keypoints
+        for a in ep.actions:
+            if a.action != "sit" or a.end_frame - a.start_frame < 5:
+                continue
+            hips = kp[a.start_frame : a.end_frame, [R_HIP, L_HIP]].mean(1)
+            seat = min(
+                (f for f in room.furniture if f.kind in SEAT_HEIGHT_M),
+                key=lambda f: np.linalg.norm(hips[:, :2].mean(0) - seat_pose(f)[0]),
+            )
+            assert np.abs(hips[:, 2] - SEAT_HEIGHT_M[seat.kind]).max() <= SEAT_TOLERANCE_M
+            q = seat.footprint_corners()
+            lo, hi = q.min(0), q.max(0)
+            assert ((hips[:, :2] >= lo - 0.05) & (hips[:, :2] <= hi + 0.05)).all()
+            seen += 1
+    assert seen >= 3
+
+
+def test_timelines_use_every_class_and_label_every_frame():
+    assert set(ACTIONS) <= set(ACTION_CLASSES) and "walk" in ACTION_CLASSES
+    used = set()
+    for seed in range(16):
+        room = generate_room("r", ["living_room", "kitchen"][seed % 2], seed)
+        ep = simulate_episode(room, draw_identity(seed, 0), 30.0, 30, seed=seed)
+        acts = ep.actions
+        assert acts[0].start_frame == 0 and acts[-1].end_frame == ep.num_frames
+        assert all(a.end_frame == b.start_frame for a, b in zip(acts, acts[1:], strict=False))
+        used |= {a.action for a in acts}
+    assert set(IN_PLACE) | {"walk", "sit_down", "sit", "stand_up"} <= used | {"stand"}
