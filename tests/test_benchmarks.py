@@ -16,3 +16,8 @@ def test_render_benchmark_runs_and_reports():
     result = _load("render").run("lowres", "cpu", frames=4, rays_azimuth=16, rays_elevation=8)
     assert result["frames"] == 4 and result["rays_per_frame"] == 128
     assert result["frame_pairs_per_s"] > 0
+
+
+def test_sim_benchmark_runs_and_reports():
+    result = _load("sim").run(seconds_per_episode=2.0, episodes=2)
+    assert result["frames"] == 120 and result["frames_per_s_one_core"] > 0
