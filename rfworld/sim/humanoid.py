@@ -224,6 +224,7 @@ class Humanoid:
         self.stature_m = float(stature_m)
         self.shape = shape
         scale = stature_m / _unscaled_stature(mesh_detail, shape)
+        self.scale = scale
         self.model = _build_spec(scale, shape).compile()
         self.data = mujoco.MjData(self.model)
         self._local, self._vgeom, self.faces = _geom_template(self.model, mesh_detail)
@@ -263,10 +264,23 @@ class Humanoid:
             material_names=(material,),
         )
 
-    def _posed_vertices(self) -> np.ndarray:
-        xmat = self.data.geom_xmat[self._vgeom].reshape(-1, 3, 3)
-        xpos = self.data.geom_xpos[self._vgeom]
-        return (np.einsum("vij,vj->vi", xmat, self._local) + xpos).astype(np.float32)
+    def _posed_vertices(
+        self, data: mujoco.MjData | None = None, geom_ids: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Surface vertices [V, 3] from ``data`` (default: this body's), whose geoms are
+        ``geom_ids[g]`` for this model's geom g (default: the same ids)."""
+        data = self.data if data is None else data
+        ids = self._vgeom if geom_ids is None else geom_ids[self._vgeom]
+        xmat = data.geom_xmat[ids].reshape(-1, 3, 3)
+        return (np.einsum("vij,vj->vi", xmat, self._local) + data.geom_xpos[ids]).astype(np.float32)
+
+    def spec(self) -> mujoco.MjSpec:
+        """A fresh spec of this body (same scale and shape), e.g. to add a floor for physics."""
+        return _build_spec(self.scale, self.shape)
+
+    @property
+    def keypoint_site_names(self) -> list[str]:
+        return ["kp_" + n for n in keypoint_names()]
 
     def pose(
         self, root_xy: np.ndarray, heading: float, joints: dict[str, float], root_dz: float = 0.0

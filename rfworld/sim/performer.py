@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rfworld.sim.fall import simulate_fall
 from rfworld.sim.humanoid import Humanoid
 from rfworld.sim.identity import Identity
 from rfworld.sim.motions import ACTIONS, ActionParams
@@ -85,6 +86,17 @@ class Performer:
             guess = walker.advance(self.root)
             joints = gait_joints(walker.phase, walker.envelope, self.identity, self.hip_amplitude)
             self.frame("walk", joints, root_xy=guess, heading=walker.heading)
+
+    def fall(self, push_mps: np.ndarray, frames: int, room=None) -> None:
+        """Falls under MuJoCo physics from the current pose, pushed at ``push_mps`` (3,) [m/s];
+        records ``frames`` frames labelled ``fall``. Nothing can follow a fall."""
+        qpos = self.body.data.qpos.copy()
+        qpos[0:2] = self.root
+        result = simulate_fall(self.body, qpos, push_mps, frames / self.fps, self.fps, room)
+        self.keypoints += list(result.keypoints)
+        self.vertices += list(result.vertices)
+        self.labels += ["fall"] * len(result.keypoints)
+        self.root = result.keypoints[-1, [8, 11], :2].mean(0)
 
     def act(
         self, name: str, params: ActionParams, max_frames: int, duration_s: float | None = None

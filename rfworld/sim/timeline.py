@@ -26,6 +26,12 @@ WALK_PROBABILITY = 0.4
 SEAT_PROBABILITY = 0.15
 """Chance that the next step is to go and sit on a seat (when the room has one)."""
 
+FALL_PROBABILITY = 0.5
+"""Chance that a timeline ends with a fall, when at most ``FALL_WINDOW_S`` remain."""
+
+FALL_WINDOW_S = (2.0, 4.0)
+"""A fall ends the timeline: it starts when this much time [s] is left (a drawn value in range)."""
+
 STEP_TO_SEAT_S = 0.6
 """Time [s] of the last short step that lines a person up in front of a seat."""
 
@@ -98,6 +104,7 @@ def simulate_episode(
     fps: float,
     seed: int,
     actions: tuple[str, ...] | None = None,
+    allow_fall: bool = True,
 ) -> Episode:
     """One person goes about the room for ``duration_s``: walks, in-place actions, sitting down.
 
@@ -108,6 +115,7 @@ def simulate_episode(
       fps: frame rate [1/s].
       seed: seed of the timeline (order, durations, sides, amplitudes, goals).
       actions: in-place actions to draw from (default: all of ``IN_PLACE``).
+      allow_fall: let the timeline end with a fall (physics) with ``FALL_PROBABILITY``.
 
     Raises:
       InputError: bad duration or frame rate, or an unknown action.
@@ -125,14 +133,23 @@ def simulate_episode(
     p = Performer(identity, fps, start, float(rng.uniform(-np.pi, np.pi)))
     seats = [f for f in room.furniture if KINDS[f.kind].surface == "seat"]
     p.act("stand", ActionParams(), total, duration_s=float(rng.uniform(0.5, 1.0)))
+    fall_at = total
+    if allow_fall and rng.random() < FALL_PROBABILITY:
+        fall_at = total - int(round(rng.uniform(*FALL_WINDOW_S) * fps))
     while p.num_frames < total:
+        if p.num_frames >= fall_at:
+            angle = p.heading + float(rng.choice([0.0, np.pi, np.pi / 2, -np.pi / 2]))
+            speed = float(rng.uniform(0.8, 1.5))
+            push = np.array([np.cos(angle) * speed, np.sin(angle) * speed, 0.0])
+            p.fall(push, total - p.num_frames, room)
+            break
         r = rng.random()
         if seats and r < SEAT_PROBABILITY:
-            _sit_on(p, grid, seats[int(rng.integers(len(seats)))], rng, total)
+            _sit_on(p, grid, seats[int(rng.integers(len(seats)))], rng, fall_at)
         elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
             ii, jj = np.nonzero(grid.components() == 1)
             k = int(rng.integers(len(ii)))
-            _walk_to(p, grid, grid.center(ii[k], jj[k]), total)
+            _walk_to(p, grid, grid.center(ii[k], jj[k]), fall_at)
         else:
-            p.act(str(rng.choice(pool)), ActionParams.draw(rng), total - p.num_frames)
+            p.act(str(rng.choice(pool)), ActionParams.draw(rng), fall_at - p.num_frames)
     return episode_of(room, [p], seed)

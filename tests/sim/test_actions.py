@@ -115,3 +115,31 @@ def test_timelines_use_every_class_and_label_every_frame():
         assert all(a.end_frame == b.start_frame for a, b in zip(acts, acts[1:], strict=False))
         used |= {a.action for a in acts}
     assert set(IN_PLACE) | {"walk", "sit_down", "sit", "stand_up"} <= used | {"stand"}
+
+
+def test_fall_is_simulated_and_ends_on_the_floor():
+    from rfworld.sim.fall import simulate_fall
+    from rfworld.sim.humanoid import Humanoid
+
+    body = Humanoid(1.8)
+    body.pose(np.array([1.0, 1.0]), 0.0, {})
+    result = simulate_fall(body, body.data.qpos.copy(), np.array([1.2, 0.0, 0.0]), 3.0, 30)
+    head = result.keypoints[:, HEAD, 2]
+    assert head[0] > 1.5 and head[-1] < 0.5
+    assert result.vertices[..., 2].min() > -0.03  # contacts hold the body at the floor
+    # Free fall at first: the head's vertical speed grows, it is not a keyframed blend.
+    v = np.diff(head[:8]) * 30
+    assert v[-1] < v[0] - 0.5
+    # The pushed body ends up displaced along the push.
+    assert result.keypoints[-1, [R_HIP, L_HIP], 0].mean() > 1.2
+
+
+def test_timelines_can_end_with_a_fall():
+    room = generate_room("r", "corridor", 4)
+    falls = 0
+    for seed in range(6):
+        ep = simulate_episode(room, draw_identity(seed, 0), 12.0, 30, seed=seed)
+        if ep.actions[-1].action == "fall":
+            falls += 1
+            assert ep.people[0].keypoints[-1, HEAD, 2] < 0.5
+    assert falls >= 1
