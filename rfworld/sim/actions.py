@@ -23,6 +23,7 @@ ACTION_CLASSES: tuple[str, ...] = (
     "punch",
     "point",
     "stretch",
+    "fall",
 )
 """Action class names; a class id is its index here."""
 

@@ -115,7 +115,8 @@ def simulate_episode(
       fps: frame rate [1/s].
       seed: seed of the timeline (order, durations, sides, amplitudes, goals).
       actions: in-place actions to draw from (default: all of ``IN_PLACE``).
-      allow_fall: let the timeline end with a fall (physics) with ``FALL_PROBABILITY``.
+      allow_fall: let the timeline end with a fall (physics) with ``FALL_PROBABILITY``, in
+        episodes of at least twice the longest fall window.
 
     Raises:
       InputError: bad duration or frame rate, or an unknown action.
@@ -134,7 +135,8 @@ def simulate_episode(
     seats = [f for f in room.furniture if KINDS[f.kind].surface == "seat"]
     p.act("stand", ActionParams(), total, duration_s=float(rng.uniform(0.5, 1.0)))
     fall_at = total
-    if allow_fall and rng.random() < FALL_PROBABILITY:
+    long_enough = total >= 2 * FALL_WINDOW_S[1] * fps
+    if allow_fall and long_enough and rng.random() < FALL_PROBABILITY:
         fall_at = total - int(round(rng.uniform(*FALL_WINDOW_S) * fps))
     while p.num_frames < total:
         if p.num_frames >= fall_at:
