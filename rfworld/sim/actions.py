@@ -7,6 +7,7 @@ from dataclasses import dataclass
 ACTION_CLASSES: tuple[str, ...] = (
     "stand",
     "walk",
+    "jog",
     "turn_around",
     "sit_down",
     "sit",

@@ -9,7 +9,14 @@ from rfworld.sim.fall import simulate_fall
 from rfworld.sim.humanoid import Humanoid
 from rfworld.sim.identity import Identity
 from rfworld.sim.motions import ACTIONS, ActionParams
-from rfworld.sim.walk import PathFollower, gait_joints, hip_amplitude_for_speed, leg_speed_mps
+from rfworld.sim.walk import (
+    WALK,
+    Gait,
+    PathFollower,
+    gait_joints,
+    hip_amplitude_for_speed,
+    leg_speed_mps,
+)
 
 
 class Performer:
@@ -29,8 +36,7 @@ class Performer:
         self.identity = identity
         self.fps = float(fps)
         self.body = Humanoid(identity.stature_m, shape=identity.shape)
-        self.hip_amplitude = hip_amplitude_for_speed(self.body, identity)
-        self.walk_speed_mps = leg_speed_mps(self.body, identity, self.hip_amplitude)
+        self._gaits: dict[str, tuple[float, float]] = {}
         self.root = np.asarray(root_xy, dtype=float).copy()
         self.heading = float(heading)
         self._planted: tuple[int, np.ndarray] | None = None
@@ -74,18 +80,25 @@ class Performer:
         self.vertices.append(verts)
         self.labels.append(label)
 
-    def walk(self, path: np.ndarray, max_frames: int) -> None:
-        """Walks ``path`` from the current position (label ``walk``), at most ``max_frames``."""
-        walker = PathFollower(
-            path, self.walk_speed_mps, self.identity.cadence_steps_per_s / 2, self.fps
-        )
+    def gait_calibration(self, gait: Gait) -> tuple[float, float]:
+        """(hip amplitude [rad], speed [m/s]) at which this body's stance foot stays still."""
+        if gait.name not in self._gaits:
+            hip = hip_amplitude_for_speed(self.body, self.identity, gait)
+            self._gaits[gait.name] = (hip, leg_speed_mps(self.body, self.identity, hip, gait))
+        return self._gaits[gait.name]
+
+    def walk(self, path: np.ndarray, max_frames: int, gait: Gait = WALK) -> None:
+        """Goes along ``path`` from the current position (label: the gait's name)."""
+        hip, speed = self.gait_calibration(gait)
+        cadence = self.identity.cadence_steps_per_s * gait.cadence_factor
+        walker = PathFollower(path, speed, cadence / 2, self.fps)
         walker.heading = self.heading
         for _ in range(max_frames):
             if walker.done:
                 break
             guess = walker.advance(self.root)
-            joints = gait_joints(walker.phase, walker.envelope, self.identity, self.hip_amplitude)
-            self.frame("walk", joints, root_xy=guess, heading=walker.heading)
+            joints = gait_joints(walker.phase, walker.envelope, self.identity, hip, gait)
+            self.frame(gait.name, joints, root_xy=guess, heading=walker.heading)
 
     def fall(self, push_mps: np.ndarray, frames: int, room=None) -> None:
         """Falls under MuJoCo physics from the current pose, pushed at ``push_mps`` (3,) [m/s];

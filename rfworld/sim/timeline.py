@@ -15,7 +15,7 @@ from rfworld.sim.motions import ACTIONS, ActionParams, sit_flexion_for
 from rfworld.sim.navigation import FloorGrid
 from rfworld.sim.performer import Performer
 from rfworld.sim.room import Furniture, Room
-from rfworld.sim.walk import plan_path, walkable_grid
+from rfworld.sim.walk import JOG, WALK, plan_path, walkable_grid
 
 IN_PLACE = tuple(a for a, spec in ACTIONS.items() if spec.needs is None)
 """Actions done wherever the person stands."""
@@ -57,11 +57,28 @@ def _sit_flexion(p: Performer, seat: Furniture) -> float:
     return sit_flexion_for(SEAT_HEIGHT_M[seat.kind], thigh, shank, float(kp[13, 2]))
 
 
-def _walk_to(p: Performer, grid: FloorGrid, goal: np.ndarray, budget: int) -> None:
-    """Walks from the current position to the free cell nearest ``goal`` (if it is not here)."""
+JOG_PROBABILITY = 0.2
+"""Chance that a walk of at least ``JOG_MIN_M`` is jogged."""
+
+JOG_MIN_M = 3.0
+"""Shortest path [m] worth jogging."""
+
+
+def _walk_to(
+    p: Performer,
+    grid: FloorGrid,
+    goal: np.ndarray,
+    budget: int,
+    rng: np.random.Generator | None = None,
+) -> None:
+    """Goes from the current position to the free cell nearest ``goal`` (if it is not here),
+    sometimes jogging when ``rng`` is given and the way is long."""
     path = grid.shortest_path(_nearest_free(grid, p.root), _nearest_free(grid, goal))
-    if path is not None and len(path) >= 2 and np.linalg.norm(path[-1] - path[0]) > 0.2:
-        p.walk(path, budget - p.num_frames)
+    if path is None or len(path) < 2 or np.linalg.norm(path[-1] - path[0]) <= 0.2:
+        return
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    jog = rng is not None and length >= JOG_MIN_M and rng.random() < JOG_PROBABILITY
+    p.walk(path, budget - p.num_frames, JOG if jog else WALK)
 
 
 def _sit_on(
@@ -151,7 +168,7 @@ def simulate_episode(
         elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
             ii, jj = np.nonzero(grid.components() == 1)
             k = int(rng.integers(len(ii)))
-            _walk_to(p, grid, grid.center(ii[k], jj[k]), fall_at)
+            _walk_to(p, grid, grid.center(ii[k], jj[k]), fall_at, rng)
         else:
             p.act(str(rng.choice(pool)), ActionParams.draw(rng), fall_at - p.num_frames)
     return episode_of(room, [p], seed)

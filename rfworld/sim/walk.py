@@ -156,33 +156,71 @@ class PathFollower:
         return root_xy + step * np.array([np.cos(self.heading), np.sin(self.heading)])
 
 
-def leg_speed_mps(body, identity: Identity, hip_amplitude_rad: float | None = None) -> float:
+@dataclass(frozen=True)
+class Gait:
+    """A way of going: factors on the identity's cadence and speed, and the swing shape.
+
+    Attributes:
+      name: the action label.
+      cadence_factor: steps per second over the identity's walking cadence [1].
+      speed_factor: speed over the identity's walking speed [1].
+      knee_swing_rad: peak knee flexion of the swinging leg [rad].
+      elbow_rad: elbow flexion [rad].
+      lean_rad: extra forward trunk lean [rad].
+    """
+
+    name: str = "walk"
+    cadence_factor: float = 1.0
+    speed_factor: float = 1.0
+    knee_swing_rad: float = 1.0
+    elbow_rad: float = 0.25
+    lean_rad: float = 0.0
+
+
+WALK = Gait()
+JOG = Gait(
+    "jog", cadence_factor=1.35, speed_factor=1.9, knee_swing_rad=1.7, elbow_rad=1.5, lean_rad=0.12
+)
+
+
+def leg_speed_mps(
+    body, identity: Identity, hip_amplitude_rad: float | None = None, gait: Gait = WALK
+) -> float:
     """Walking speed [m/s] at which the gait's stance foot stays still: the distance the left foot
     travels backward relative to the pelvis over half a stride (phase pi/2 to 3 pi/2), times the
     cadence (steps per second)."""
 
     def left_foot_x(phase: float) -> float:
-        joints = gait_joints(phase, 1.0, identity, hip_amplitude_rad)
+        joints = gait_joints(phase, 1.0, identity, hip_amplitude_rad, gait)
         return float(body.foot_centers_xy(body.pose(np.zeros(2), 0.0, joints).vertices)[0, 0])
 
-    return abs(left_foot_x(np.pi / 2) - left_foot_x(3 * np.pi / 2)) * identity.cadence_steps_per_s
+    cadence = identity.cadence_steps_per_s * gait.cadence_factor
+    return abs(left_foot_x(np.pi / 2) - left_foot_x(3 * np.pi / 2)) * cadence
 
 
-def hip_amplitude_for_speed(body, identity: Identity) -> float:
-    """Hip flexion amplitude [rad] whose leg speed matches the identity's walking speed (secant)."""
-    target = identity.walk_speed_mps
+def hip_amplitude_for_speed(body, identity: Identity, gait: Gait = WALK) -> float:
+    """Hip flexion amplitude [rad] whose leg speed matches the gait's speed (secant method)."""
+    target = identity.walk_speed_mps * gait.speed_factor
+
+    def err(a: float) -> float:
+        return leg_speed_mps(body, identity, a, gait) - target
+
     a0, a1 = 0.2, 0.45
-    v0, v1 = leg_speed_mps(body, identity, a0) - target, leg_speed_mps(body, identity, a1) - target
+    v0, v1 = err(a0), err(a1)
     for _ in range(4):
         if abs(v1 - v0) < 1e-9:
             break
-        a0, a1 = a1, float(np.clip(a1 - v1 * (a1 - a0) / (v1 - v0), 0.1, 0.6))
-        v0, v1 = v1, leg_speed_mps(body, identity, a1) - target
+        a0, a1 = a1, float(np.clip(a1 - v1 * (a1 - a0) / (v1 - v0), 0.1, 0.7))
+        v0, v1 = v1, err(a1)
     return a1
 
 
 def gait_joints(
-    phase: float, envelope: float, identity: Identity, hip_amplitude_rad: float | None = None
+    phase: float,
+    envelope: float,
+    identity: Identity,
+    hip_amplitude_rad: float | None = None,
+    gait: Gait = WALK,
 ) -> dict[str, float]:
     """Joint angles [rad] of the procedural gait at ``phase`` with amplitude ``envelope``.
 
@@ -195,7 +233,7 @@ def gait_joints(
     if hip_amplitude_rad is None:
         hip_amplitude_rad = float(np.clip(0.33 * stride_m / leg_m, 0.15, 0.5))  # ~ +-20 deg
     hip_amp = envelope * hip_amplitude_rad
-    knee_amp = envelope * 1.0
+    knee_amp = envelope * gait.knee_swing_rad
     arm_amp = envelope * identity.arm_swing_rad
     sin, cos = np.sin(phase), np.cos(phase)
     hip_l, hip_r = hip_amp * sin, -hip_amp * sin
@@ -215,7 +253,7 @@ def gait_joints(
         "rfootrx": ankle_r,
         "lhumerusrx": -0.55 - arm_amp * sin,
         "rhumerusrx": -0.55 + arm_amp * sin,
-        "lradiusrx": 0.25 + 0.3 * envelope * max(0.0, -sin),
-        "rradiusrx": 0.25 + 0.3 * envelope * max(0.0, sin),
-        "lowerbackrx": identity.posture_lean_rad,
+        "lradiusrx": 0.25 + (gait.elbow_rad - 0.25) * envelope + 0.3 * envelope * max(0.0, -sin),
+        "rradiusrx": 0.25 + (gait.elbow_rad - 0.25) * envelope + 0.3 * envelope * max(0.0, sin),
+        "lowerbackrx": identity.posture_lean_rad + gait.lean_rad * envelope,
     }

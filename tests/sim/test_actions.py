@@ -143,3 +143,19 @@ def test_timelines_can_end_with_a_fall():
             falls += 1
             assert ep.people[0].keypoints[-1, HEAD, 2] < 0.5
     assert falls >= 1
+
+
+def test_jog_is_faster_with_more_knee_flexion_than_walk():
+    from rfworld.sim.walk import JOG, WALK
+
+    out = {}
+    for gait in (WALK, JOG):
+        p = Performer(draw_identity(2, 0), 30, np.zeros(2), 0.0)
+        p.walk(np.array([[0.0, 0.0], [8.0, 0.0]]), 1000, gait)
+        kp = np.stack(p.keypoints)
+        root = kp[:, [R_HIP, L_HIP]].mean(1)[:, :2]
+        knee = np.linalg.norm(kp[:, R_HIP] - kp[:, R_ANKLE], axis=1)  # short = flexed
+        out[gait.name] = (np.median(np.linalg.norm(np.diff(root, axis=0), axis=1)) * 30, knee.min())
+        assert set(p.labels) == {gait.name}
+    assert out["jog"][0] > 1.5 * out["walk"][0]
+    assert out["jog"][1] < out["walk"][1]
