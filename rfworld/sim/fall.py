@@ -28,13 +28,17 @@ SOLIMP = [0.99, 0.999, 0.001]
 
 @dataclass(frozen=True)
 class FallResult:
-    """keypoints [T, 14, 3] and vertices [T, V, 3] [m], world frame, one per output frame."""
+    """keypoints [T, 14, 3] and vertices [T, V, 3] [m], world frame, and qpos [T, nq], one per
+    output frame."""
 
     keypoints: np.ndarray
     vertices: np.ndarray
+    qpos: np.ndarray
 
 
-def _physics_model(body: Humanoid, room: Room | None) -> mujoco.MjModel:
+def physics_model(body: Humanoid, room: Room | None) -> mujoco.MjModel:
+    """The body with a floor plane and (optionally) the room's furniture as static boxes named
+    ``furniture<k>_<part>``."""
     spec = body.spec()
     spec.option.timestep = TIMESTEP_S
     world = spec.worldbody
@@ -82,7 +86,7 @@ def simulate_fall(
       fps: output frame rate [1/s].
       room: furniture to fall against (optional).
     """
-    model = _physics_model(body, room)
+    model = physics_model(body, room)
     model.jnt_stiffness[:] *= STIFFNESS_SCALE
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
@@ -93,10 +97,11 @@ def simulate_fall(
     geom_ids = np.array([model.geom(body.model.geom(g).name).id for g in range(body.model.ngeom)])
     sites = np.array([model.site(n).id for n in body.keypoint_site_names])
     substeps = max(1, int(round(1.0 / (fps * TIMESTEP_S))))
-    keypoints, vertices = [], []
+    keypoints, vertices, qposes = [], [], []
     for _ in range(int(round(seconds * fps))):
         for _ in range(substeps):
             mujoco.mj_step(model, data)
         keypoints.append(data.site_xpos[sites].astype(np.float32).copy())
         vertices.append(body._posed_vertices(data, geom_ids))
-    return FallResult(np.stack(keypoints), np.stack(vertices))
+        qposes.append(data.qpos.copy())
+    return FallResult(np.stack(keypoints), np.stack(vertices), np.stack(qposes))

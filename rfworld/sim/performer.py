@@ -40,6 +40,7 @@ class Performer:
         self.root = np.asarray(root_xy, dtype=float).copy()
         self.heading = float(heading)
         self._planted: tuple[int, np.ndarray] | None = None
+        self.qpos: list[np.ndarray] = []
         self.keypoints: list[np.ndarray] = []
         self.vertices: list[np.ndarray] = []
         self.labels: list[str] = []
@@ -74,6 +75,9 @@ class Performer:
             kp[:, :2] += delta
             verts[:, :2] += delta
         self.root = guess + delta
+        q = self.body.data.qpos.copy()
+        q[0:2] = self.root
+        self.qpos.append(q)
         contact = int(np.argmin(posed.foot_low_z))
         self._planted = (contact, self.body.foot_centers_xy(verts)[contact].copy())
         self.keypoints.append(kp)
@@ -106,6 +110,7 @@ class Performer:
         qpos = self.body.data.qpos.copy()
         qpos[0:2] = self.root
         result = simulate_fall(self.body, qpos, push_mps, frames / self.fps, self.fps, room)
+        self.qpos += list(result.qpos)
         self.keypoints += list(result.keypoints)
         self.vertices += list(result.vertices)
         self.labels += ["fall"] * len(result.keypoints)

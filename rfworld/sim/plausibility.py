@@ -52,3 +52,29 @@ def contact_foot_skate_mps(
     step = foot_centers_xy[idx + 1, contact[:-1]] - foot_centers_xy[idx, contact[:-1]]
     speed = np.linalg.norm(step, axis=-1) * fps
     return speed if frames is None else speed[np.asarray(frames)[:-1]]
+
+
+def furniture_penetration_m(body, qpos: np.ndarray, room) -> np.ndarray:
+    """Deepest penetration [m] of the body's geoms into the furniture per frame (0 if none), from
+    MuJoCo's collision detection on the body's configurations ``qpos`` [T, nq].
+
+    Args:
+      body: the person's ``Humanoid``.
+      qpos: [T, nq] configurations (world root).
+      room: the room whose furniture is checked.
+    """
+    import mujoco
+
+    from rfworld.sim.fall import physics_model
+
+    model = physics_model(body, room)
+    data = mujoco.MjData(model)
+    furniture = np.array([model.geom(g).name.startswith("furniture") for g in range(model.ngeom)])
+    depth = np.zeros(len(qpos))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        for c in data.contact[: data.ncon]:
+            if furniture[c.geom1] != furniture[c.geom2] and c.dist < 0:
+                depth[t] = max(depth[t], -c.dist)
+    return depth

@@ -159,3 +159,20 @@ def test_jog_is_faster_with_more_knee_flexion_than_walk():
         assert set(p.labels) == {gait.name}
     assert out["jog"][0] > 1.5 * out["walk"][0]
     assert out["jog"][1] < out["walk"][1]
+
+
+def test_penetration_measure_sees_a_body_inside_furniture_and_none_outside():
+    from rfworld.sim.humanoid import Humanoid
+    from rfworld.sim.plausibility import furniture_penetration_m
+    from rfworld.sim.room import Furniture, Room, shoebox_room
+
+    base = shoebox_room("p", (5.0, 6.0, 2.7))
+    cabinet = Furniture("cabinet", (2.0, 3.0), (1.0, 0.5, 1.0), 0.0)
+    room = Room(base.name, base.kind, base.size, (cabinet,), base.mesh, base.radar)
+    body = Humanoid(1.75)
+    body.pose(np.array([2.0, 3.15]), 0.0, {})  # pelvis 15 cm inside the cabinet's back half
+    inside = body.data.qpos.copy()
+    body.pose(np.array([2.0, 4.2]), 0.0, {})  # a metre clear of it
+    outside = body.data.qpos.copy()
+    depth = furniture_penetration_m(body, np.stack([inside, outside]), room)
+    assert depth[0] > 0.1 and depth[1] == 0.0
