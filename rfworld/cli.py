@@ -97,6 +97,12 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--duration", type=_positive_float, default=6.0, help="length of each sequence [s]"
     )
+    p.add_argument(
+        "--max-people",
+        type=_int_at_least(1),
+        default=1,
+        help="most people in one sequence, 1 to 3 [count]",
+    )
     p.add_argument("--radar", choices=sorted(PRESETS), default="lowres", help="radar preset")
     p.add_argument(
         "--rays-azimuth",
@@ -125,6 +131,7 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             sequences_per_subject=a.sequences_per_subject,
             duration_s=a.duration,
             radar=a.radar,
+            max_people=a.max_people,
             rays_azimuth=a.rays_azimuth,
             rays_elevation=a.rays_elevation,
             seed=a.seed,

@@ -63,6 +63,7 @@ class CorpusConfig:
       rays_azimuth: primary rays across azimuth (0: the preset's default).
       rays_elevation: primary rays across elevation (0: the preset's default).
       seed: corpus seed; every sequence's seed derives from it and the sequence id.
+      max_people: most people in one sequence (1 to 3).
     """
 
     rooms: int = 2
@@ -73,6 +74,7 @@ class CorpusConfig:
     rays_azimuth: int = 0
     rays_elevation: int = 0
     seed: int = 0
+    max_people: int = 1
 
     def validated(self) -> CorpusConfig:
         """Returns self after checking every field.
@@ -84,6 +86,8 @@ class CorpusConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
+        if not isinstance(self.max_people, int) or not 1 <= self.max_people <= 3:
+            raise InputError(f"--max-people: must be 1, 2 or 3 (got {self.max_people})")
         if not 0.5 <= self.duration_s <= 3600:
             raise InputError(f"--duration: must be in [0.5, 3600] s (got {self.duration_s})")
         for name in ("rays_azimuth", "rays_elevation"):
@@ -107,8 +111,11 @@ DEFAULT_RAYS = {"lowres": (96, 64), "rfpose": (512, 384)}
 
 @dataclass(frozen=True)
 class PlannedSequence:
+    """One sequence of the plan: its id, its people (the first is the primary subject), room and
+    seed."""
+
     sequence_id: str
-    subject: int
+    subjects: tuple[int, ...]
     room: int
     seed: int
 
@@ -120,13 +127,17 @@ def derive_seed(corpus_seed: int, name: str) -> int:
 
 
 def plan_sequences(cfg: CorpusConfig) -> list[PlannedSequence]:
-    """Subject s's k-th sequence plays in room (s + k) mod rooms."""
+    """Subject s's k-th sequence plays in room (s + k) mod rooms, with 1 to ``max_people`` people
+    (drawn from the sequence's seed): s and the next subjects in turn."""
     plan = []
     for s in range(cfg.subjects):
         for k in range(cfg.sequences_per_subject):
             room = (s + k) % cfg.rooms
             sid = f"s{s:03d}_r{room:02d}_{k:02d}"
-            plan.append(PlannedSequence(sid, s, room, derive_seed(cfg.seed, sid)))
+            seed = derive_seed(cfg.seed, sid)
+            count = min(cfg.subjects, 1 + seed % cfg.max_people)
+            people = tuple((s + i) % cfg.subjects for i in range(count))
+            plan.append(PlannedSequence(sid, people, room, seed))
     return plan
 
 
@@ -310,11 +321,15 @@ def generate_corpus(
                 seed=derive_seed(cfg.seed, room.name),
             )
         episode = simulate_episode(
-            room, identities[item.subject], cfg.duration_s, radar.frame_rate_hz, seed=item.seed
+            room,
+            [identities[i] for i in item.subjects],
+            cfg.duration_s,
+            radar.frame_rate_hz,
+            seed=item.seed,
         )
         seq = render_episode(renderers[item.room], episode, seed=item.seed)
         seq = dataclasses.replace(seq, sequence_id=item.sequence_id)
-        writer.add(seq, [item.subject])
+        writer.add(seq, list(item.subjects))
         frames_done += seq.num_frames
         bar.set_postfix(frames_per_s=f"{frames_done / (time.perf_counter() - t0):.1f}")
     writer.finish(split_sequences([p.sequence_id for p in plan], cfg.seed))

@@ -25,6 +25,8 @@ ACTION_CLASSES: tuple[str, ...] = (
     "point",
     "stretch",
     "fall",
+    "shake_hands",
+    "hand_over",
 )
 """Action class names; a class id is its index here."""
 

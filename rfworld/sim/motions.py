@@ -266,6 +266,26 @@ def sit(u, p, seconds):
     return MotionFrame(_seated(p) | _arm(1, 0.5, elbow=0.6) | _arm(-1, 0.5, elbow=0.6))
 
 
+PARTNER_DISTANCE_M = 0.95
+"""Pelvis-to-pelvis distance [m] of two people facing each other for an interaction."""
+
+
+def shake_hands(u, p, seconds):
+    # Right hands reach forward and in to meet a partner PARTNER_DISTANCE_M away, and shake.
+    reach = smooth(min(u, 1 - u) * 4)
+    shake = 0.1 * np.sin(2 * np.pi * 3 * u) * smooth(min(u, 1 - u) * 3)
+    return MotionFrame(_arm(1, (1.2 + shake) * reach, elbow=0.25 * (1 - reach), across=0.6 * reach))
+
+
+def hand_over(u, p, seconds):
+    # Both reach out with the right hand to the midpoint (the object passes) and take it back.
+    reach = smooth(min(u, 1 - u) * 3.5)
+    return MotionFrame(
+        _arm(1, 1.2 * reach, elbow=0.25 * (1 - reach) + 0.2 * reach, across=0.5 * reach)
+        | _trunk(0.1 * reach)
+    )
+
+
 @dataclass(frozen=True)
 class ActionSpec:
     """An action: its motion, base duration [s], and what it needs ("seat" or None)."""
@@ -293,5 +313,7 @@ ACTIONS: dict[str, ActionSpec] = {
     "sit_down": ActionSpec(sit_down, 1.8, needs="seat"),
     "sit": ActionSpec(sit, 3.0, needs="seated"),
     "stand_up": ActionSpec(stand_up, 1.6, needs="seated"),
+    "shake_hands": ActionSpec(shake_hands, 2.5, needs="partner"),
+    "hand_over": ActionSpec(hand_over, 2.5, needs="partner"),
 }
 """In-place actions by name (walking is the gait in ``rfworld.sim.walk``)."""

@@ -11,11 +11,17 @@ from rfworld.errors import InputError
 from rfworld.sim.episode import Episode, episode_of
 from rfworld.sim.furniture import KINDS, SEAT_HEIGHT_M
 from rfworld.sim.identity import Identity
-from rfworld.sim.motions import ACTIONS, ActionParams, sit_flexion_for
+from rfworld.sim.motions import (
+    ACTIONS,
+    PARTNER_DISTANCE_M,
+    ActionParams,
+    sit_flexion_for,
+    smooth,
+)
 from rfworld.sim.navigation import FloorGrid
 from rfworld.sim.performer import Performer
 from rfworld.sim.room import Furniture, Room
-from rfworld.sim.walk import JOG, WALK, plan_path, walkable_grid
+from rfworld.sim.walk import JOG, WALK, walkable_grid
 
 IN_PLACE = tuple(a for a, spec in ACTIONS.items() if spec.needs is None)
 """Actions done wherever the person stands."""
@@ -33,7 +39,10 @@ FALL_WINDOW_S = (2.0, 4.0)
 """A fall ends the timeline: it starts when this much time [s] is left (a drawn value in range)."""
 
 STEP_TO_SEAT_S = 0.6
-"""Time [s] of the last short step that lines a person up in front of a seat."""
+"""Shortest time [s] of the shuffle that lines a person up at a seat or a partner."""
+
+STEP_SPEED_MPS = 0.4
+"""Speed [m/s] of that shuffle when the walk ended farther away."""
 
 
 def seat_pose(seat: Furniture) -> tuple[np.ndarray, float]:
@@ -81,6 +90,22 @@ def _walk_to(
     p.walk(path, budget - p.num_frames, JOG if jog else WALK)
 
 
+def _step_to(p: Performer, where: np.ndarray, heading: float, label: str, budget: int) -> None:
+    """A short shuffle (``STEP_TO_SEAT_S``) that moves the pelvis to ``where`` and turns it to
+    ``heading``; the feet slide (it bridges the last few decimetres of a walk)."""
+    start, h0 = p.root.copy(), p.heading
+    seconds = max(STEP_TO_SEAT_S, float(np.linalg.norm(where - start)) / STEP_SPEED_MPS)
+    n = int(round(seconds * p.fps))
+    turn = float(np.angle(np.exp(1j * (heading - h0))))
+    for i in range(1, n + 1):
+        if p.num_frames >= budget:
+            return
+        w = smooth(i / n)
+        p.frame(
+            label, {}, root_xy=start + w * (where - start), heading=h0 + w * turn, lock_feet=False
+        )
+
+
 def _sit_on(
     p: Performer, grid: FloorGrid, seat: Furniture, rng: np.random.Generator, budget: int
 ) -> None:
@@ -89,20 +114,9 @@ def _sit_on(
     stand_at = target + seat.front * _sit_offset_m(p, params)
     _walk_to(p, grid, stand_at, budget)
     # A short step (feet shuffle) lines the pelvis up and turns the back to the seat.
-    n = int(round(STEP_TO_SEAT_S * p.fps))
-    start, h0 = p.root.copy(), p.heading
-    turn = float(np.angle(np.exp(1j * (heading - h0))))
-    for i in range(1, n + 1):
-        if p.num_frames >= budget:
-            return
-        w = i / n
-        p.frame(
-            "sit_down",
-            {},
-            root_xy=start + w * (stand_at - start),
-            heading=h0 + w * turn,
-            lock_feet=False,
-        )
+    _step_to(p, stand_at, heading, "sit_down", budget)
+    if p.num_frames >= budget:
+        return
     p.act("sit_down", params, budget - p.num_frames)
     p.act("sit", params, budget - p.num_frames, duration_s=float(rng.uniform(2.0, 5.0)))
     p.act("stand_up", params, budget - p.num_frames)
@@ -114,30 +128,136 @@ def _nearest_free(grid, xy: np.ndarray) -> np.ndarray:
     return centers[int(np.argmin(np.linalg.norm(centers - xy, axis=1)))]
 
 
+MAX_PEOPLE = 3
+"""People an episode can hold."""
+
+ZONE_BUFFER_M = 0.6
+"""Gap [m] kept between the floor zones of different people (each walks only in their own)."""
+
+
+def _zones(grid: FloorGrid, count: int, rng: np.random.Generator) -> list[FloorGrid]:
+    """Splits the walkable region into ``count`` zones ``ZONE_BUFFER_M`` apart (nearest of
+    ``count`` far-apart seeds, farthest-point sampling), each its own largest connected part."""
+    main = grid.components() == 1
+    cells = np.argwhere(main)
+    centers = (cells + 0.5) * grid.cell_m
+    seeds = [centers[int(rng.integers(len(centers)))]]
+    while len(seeds) < count:
+        d = np.min([np.linalg.norm(centers - q, axis=1) for q in seeds], axis=0)
+        seeds.append(centers[int(np.argmax(d))])
+    dist = np.stack([np.linalg.norm(centers - q, axis=1) for q in seeds], 1)  # [cells, count]
+    owner = np.argmin(dist, axis=1)
+    zones = []
+    for k in range(count):
+        own = dist[:, k]
+        others = np.min(np.delete(dist, k, axis=1), axis=1) if count > 1 else np.inf
+        # Keep cells nearer to this seed than to any other by at least the buffer (in distance).
+        keep = (owner == k) & (others - own >= ZONE_BUFFER_M)
+        free = np.zeros_like(main)
+        free[cells[keep, 0], cells[keep, 1]] = True
+        zone = FloorGrid(free, grid.cell_m)
+        zones.append(FloorGrid(zone.components() == 1, grid.cell_m))
+    return zones
+
+
+def _meeting_points(a: FloorGrid, b: FloorGrid, full: FloorGrid, rng) -> tuple | None:
+    """A cell in zone ``a`` and one in zone ``b`` ``PARTNER_DISTANCE_M`` apart (within 10 cm) with
+    free floor between them, or None."""
+    ca = (np.argwhere(a.free) + 0.5) * a.cell_m
+    cb = (np.argwhere(b.free) + 0.5) * b.cell_m
+    if not len(ca) or not len(cb):
+        return None
+    for _ in range(400):
+        pa = ca[int(rng.integers(len(ca)))]
+        d = np.linalg.norm(cb - pa, axis=1)
+        near = np.nonzero(np.abs(d - PARTNER_DISTANCE_M) < 0.1)[0]
+        if len(near):
+            pb = cb[near[int(rng.integers(len(near)))]]
+            if full.segment_free(pa, pb):
+                return pa, pb
+    return None
+
+
+def _timeline(
+    p: Performer,
+    room: Room,
+    grid: FloorGrid,
+    seats: list[Furniture],
+    pool,
+    rng: np.random.Generator,
+    total: int,
+    fall_at: int,
+    meeting=None,
+) -> None:
+    """Fills ``p`` up to ``total`` frames; ``meeting`` = (frame, where, partner xy, action)."""
+    while p.num_frames < total:
+        if p.num_frames >= fall_at:
+            angle = p.heading + float(rng.choice([0.0, np.pi, np.pi / 2, -np.pi / 2]))
+            speed = float(rng.uniform(0.8, 1.5))
+            push = np.array([np.cos(angle) * speed, np.sin(angle) * speed, 0.0])
+            p.fall(push, total - p.num_frames, room)
+            return
+        stop = fall_at
+        if meeting is not None:
+            frame, where, partner, action = meeting
+            # Leave early: straight-line distance at a slow pace plus slack for detours and the shuffle.
+            travel = (np.linalg.norm(where - p.root) / 0.5 + 3.0) * p.fps
+            if p.num_frames >= frame - travel:
+                _walk_to(p, grid, where, frame)
+                facing = float(np.arctan2(*(partner - where)[::-1]))
+                _step_to(p, where, facing, "stand", frame)
+                while p.num_frames < frame:
+                    p.frame("stand", {})
+                p.act(action, ActionParams(), total - p.num_frames)
+                meeting = None
+                continue
+            stop = min(stop, int(frame - travel))
+        r = rng.random()
+        if seats and r < SEAT_PROBABILITY:
+            _sit_on(p, grid, seats[int(rng.integers(len(seats)))], rng, stop)
+        elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
+            ii, jj = np.nonzero(grid.free)
+            k = int(rng.integers(len(ii)))
+            _walk_to(p, grid, grid.center(ii[k], jj[k]), stop, rng)
+        else:
+            p.act(str(rng.choice(pool)), ActionParams.draw(rng), max(1, stop - p.num_frames))
+
+
 def simulate_episode(
     room: Room,
-    identity: Identity,
+    identity: Identity | list[Identity],
     duration_s: float,
     fps: float,
     seed: int,
     actions: tuple[str, ...] | None = None,
     allow_fall: bool = True,
+    interaction: bool = True,
 ) -> Episode:
-    """One person goes about the room for ``duration_s``: walks, in-place actions, sitting down.
+    """One to three people go about the room for ``duration_s``: walks (some jogged), in-place
+    actions, sitting on the room's seats, a fall, and for two or more people an interaction
+    (shake hands or hand over) between the first two.
+
+    Each person keeps to a zone of the floor ``ZONE_BUFFER_M`` from the others' zones, so walks
+    never collide; the interaction happens across the gap, the two facing each other
+    ``PARTNER_DISTANCE_M`` apart.
 
     Args:
       room: where.
-      identity: who.
+      identity: who (one identity or a list of up to ``MAX_PEOPLE``).
       duration_s: length [s].
       fps: frame rate [1/s].
-      seed: seed of the timeline (order, durations, sides, amplitudes, goals).
+      seed: seed of the timelines (order, durations, sides, amplitudes, goals).
       actions: in-place actions to draw from (default: all of ``IN_PLACE``).
-      allow_fall: let the timeline end with a fall (physics) with ``FALL_PROBABILITY``, in
+      allow_fall: let a timeline end with a fall (physics) with ``FALL_PROBABILITY``, in
         episodes of at least twice the longest fall window.
+      interaction: schedule an interaction when there are two or more people.
 
     Raises:
-      InputError: bad duration or frame rate, or an unknown action.
+      InputError: bad duration, frame rate or number of people, or an unknown action.
     """
+    people = [identity] if isinstance(identity, Identity) else list(identity)
+    if not 1 <= len(people) <= MAX_PEOPLE:
+        raise InputError(f"an episode holds 1 to {MAX_PEOPLE} people (got {len(people)})")
     if duration_s <= 0 or fps <= 0:
         raise InputError(f"duration ({duration_s} s) and fps ({fps} 1/s) must be positive")
     pool = tuple(actions) if actions is not None else IN_PLACE
@@ -146,29 +266,33 @@ def simulate_episode(
         raise InputError(f"unknown actions {unknown}; known: {', '.join(ACTIONS)}")
     total = int(round(duration_s * fps))
     rng = np.random.default_rng([int(seed), 2718])
-    grid = walkable_grid(room)
-    start = plan_path(room, rng, num_waypoints=1 + 1)[0]
-    p = Performer(identity, fps, start, float(rng.uniform(-np.pi, np.pi)))
-    seats = [f for f in room.furniture if KINDS[f.kind].surface == "seat"]
-    p.act("stand", ActionParams(), total, duration_s=float(rng.uniform(0.5, 1.0)))
-    fall_at = total
-    long_enough = total >= 2 * FALL_WINDOW_S[1] * fps
-    if allow_fall and long_enough and rng.random() < FALL_PROBABILITY:
-        fall_at = total - int(round(rng.uniform(*FALL_WINDOW_S) * fps))
-    while p.num_frames < total:
-        if p.num_frames >= fall_at:
-            angle = p.heading + float(rng.choice([0.0, np.pi, np.pi / 2, -np.pi / 2]))
-            speed = float(rng.uniform(0.8, 1.5))
-            push = np.array([np.cos(angle) * speed, np.sin(angle) * speed, 0.0])
-            p.fall(push, total - p.num_frames, room)
-            break
-        r = rng.random()
-        if seats and r < SEAT_PROBABILITY:
-            _sit_on(p, grid, seats[int(rng.integers(len(seats)))], rng, fall_at)
-        elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
-            ii, jj = np.nonzero(grid.components() == 1)
-            k = int(rng.integers(len(ii)))
-            _walk_to(p, grid, grid.center(ii[k], jj[k]), fall_at, rng)
-        else:
-            p.act(str(rng.choice(pool)), ActionParams.draw(rng), fall_at - p.num_frames)
-    return episode_of(room, [p], seed)
+    full = walkable_grid(room)
+    zones = _zones(full, len(people), rng)
+    meetings: list = [None] * len(people)
+    if interaction and len(people) >= 2 and total >= 10 * fps:
+        pair = _meeting_points(zones[0], zones[1], full, rng)
+        if pair is not None:
+            frame = int(rng.uniform(0.3, 0.6) * total)
+            action = str(rng.choice(["shake_hands", "hand_over"]))
+            meetings[0] = (frame, pair[0], pair[1], action)
+            meetings[1] = (frame, pair[1], pair[0], action)
+    performers = []
+    for k, (who, zone) in enumerate(zip(people, zones, strict=True)):
+        sub = np.random.default_rng([int(seed), 2718, k])
+        cells = np.argwhere(zone.free)
+        start = (cells[int(sub.integers(len(cells)))] + 0.5) * zone.cell_m
+        p = Performer(who, fps, start, float(sub.uniform(-np.pi, np.pi)))
+        seats = [
+            f
+            for f in room.furniture
+            if KINDS[f.kind].surface == "seat"
+            and zone.is_free(np.asarray(f.center_xy) + f.front * 0.6)
+        ]
+        p.act("stand", ActionParams(), total, duration_s=float(sub.uniform(0.5, 1.0)))
+        fall_at = total
+        long_enough = total >= 2 * FALL_WINDOW_S[1] * fps
+        if allow_fall and long_enough and sub.random() < FALL_PROBABILITY:
+            fall_at = total - int(round(sub.uniform(*FALL_WINDOW_S) * fps))
+        _timeline(p, room, zone, seats, pool, sub, total, fall_at, meetings[k])
+        performers.append(p)
+    return episode_of(room, performers, seed)

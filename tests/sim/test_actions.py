@@ -176,3 +176,36 @@ def test_penetration_measure_sees_a_body_inside_furniture_and_none_outside():
     outside = body.data.qpos.copy()
     depth = furniture_penetration_m(body, np.stack([inside, outside]), room)
     assert depth[0] > 0.1 and depth[1] == 0.0
+
+
+def test_two_and_three_people_keep_apart_and_interact():
+    interactions = 0
+    for seed in range(4):
+        n = 2 + seed % 2
+        room = generate_room("r", ["living_room", "office"][seed % 2], seed)
+        ep = simulate_episode(
+            room, [draw_identity(10 + 3 * seed + i, 0) for i in range(n)], 24.0, 30, seed=seed
+        )
+        assert len(ep.people) == n
+        falling = np.zeros((n, ep.num_frames), bool)
+        for a in ep.actions:
+            falling[a.person, a.start_frame : a.end_frame] |= a.action == "fall"
+        pelvis = [p.keypoints[:, [R_HIP, L_HIP]].mean(1)[:, :2] for p in ep.people]
+        for i in range(n):
+            for j in range(i + 1, n):
+                upright = ~(falling[i] | falling[j])
+                gap = np.linalg.norm(pelvis[i] - pelvis[j], axis=1)[upright]
+                assert gap.min() > 0.45, (seed, i, j)
+        meet = [a for a in ep.actions if a.action in ("shake_hands", "hand_over")]
+        if meet:
+            a, b = sorted(meet, key=lambda m: m.person)
+            assert (a.person, b.person) == (0, 1)
+            assert (a.start_frame, a.end_frame, a.action) == (b.start_frame, b.end_frame, b.action)
+            wrists = np.linalg.norm(
+                ep.people[0].keypoints[a.start_frame : a.end_frame, R_WRIST]
+                - ep.people[1].keypoints[a.start_frame : a.end_frame, R_WRIST],
+                axis=1,
+            )
+            assert wrists.min() < 0.25  # the hands meet
+            interactions += 1
+    assert interactions >= 3
