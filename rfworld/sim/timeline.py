@@ -90,6 +90,32 @@ def _walk_to(
     p.walk(path, budget - p.num_frames, JOG if jog else WALK)
 
 
+APPROACH_CLEARANCE_M = 0.15
+"""Clearance [m] from other furniture of the spot where a person stands to sit down."""
+
+
+def _usable_seat(p: Performer, room: Room, zone: FloorGrid, seat: Furniture) -> bool:
+    """A seat this person can sit on: where they stand to sit down is inside the room, clear of
+    every other piece of furniture, and next to their own walkable zone (a chair tucked under a
+    table is not: pulling chairs out is not modelled)."""
+    if KINDS[seat.kind].surface != "seat":
+        return False
+    target, heading = seat_pose(seat)
+    params = ActionParams(sit_flexion=_sit_flexion(p, seat))
+    stand_at = target + seat.front * _sit_offset_m(p, params)
+    w, d, _ = room.size
+    if not (0.3 <= stand_at[0] <= w - 0.3 and 0.3 <= stand_at[1] <= d - 0.3):
+        return False
+    for other in room.furniture:
+        if other is seat:
+            continue
+        q = other.footprint_corners(APPROACH_CLEARANCE_M)
+        lo, hi = q.min(0), q.max(0)
+        if (lo <= stand_at).all() and (stand_at <= hi).all():
+            return False
+    return np.linalg.norm(_nearest_free(zone, stand_at) - stand_at) <= 0.6
+
+
 def _step_to(p: Performer, where: np.ndarray, heading: float, label: str, budget: int) -> None:
     """A short shuffle (``STEP_TO_SEAT_S``) that moves the pelvis to ``where`` and turns it to
     ``heading``; the feet slide (it bridges the last few decimetres of a walk)."""
@@ -282,12 +308,7 @@ def simulate_episode(
         cells = np.argwhere(zone.free)
         start = (cells[int(sub.integers(len(cells)))] + 0.5) * zone.cell_m
         p = Performer(who, fps, start, float(sub.uniform(-np.pi, np.pi)))
-        seats = [
-            f
-            for f in room.furniture
-            if KINDS[f.kind].surface == "seat"
-            and zone.is_free(np.asarray(f.center_xy) + f.front * 0.6)
-        ]
+        seats = [f for f in room.furniture if _usable_seat(p, room, zone, f)]
         p.act("stand", ActionParams(), total, duration_s=float(sub.uniform(0.5, 1.0)))
         fall_at = total
         long_enough = total >= 2 * FALL_WINDOW_S[1] * fps

@@ -85,7 +85,7 @@ def test_turn_around_faces_the_other_way():
 def test_sitting_puts_the_hips_at_seat_height_over_the_seat():
     seen = 0
     for seed in range(12):
-        room = generate_room("r", "office", seed)
+        room = generate_room("r", "living_room", seed)
         ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 30, seed=seed)
         kp = ep.people[0].keypoints
         for a in ep.actions:
