@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from rfworld.datasets.atomic import atomic_write_json
+
 
 def save(out: str, frames: int) -> None:
     from rfworld.rf_render import MaterialTable
@@ -94,11 +96,9 @@ def run(scene_path: str, out: str | None) -> dict:
                 "rays_per_s": frames * n / seconds,
             }
         )
-    text = json.dumps(results, indent=1)
-    print(text)
+    print(json.dumps(results, indent=1))
     if out:
-        with open(out, "w") as f:
-            f.write(text + "\n")
+        atomic_write_json(out, results)
     return results
 
 

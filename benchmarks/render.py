@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from rfworld.datasets.atomic import atomic_write_json
 from rfworld.pipeline import render_episode
 from rfworld.rf_render import MaterialTable, RadarPose, RenderConfig, Renderer, TriangleMesh
 from rfworld.rf_render.radar import radar_preset
@@ -61,11 +62,9 @@ def main() -> None:
     p.add_argument("--out", default=None, help="JSON file to write")
     a = p.parse_args()
     result = run(a.preset, a.device, a.frames, a.rays_azimuth, a.rays_elevation)
-    text = json.dumps(result, indent=1)
-    print(text)
+    print(json.dumps(result, indent=1))
     if a.out:
-        with open(a.out, "w") as f:
-            f.write(text + "\n")
+        atomic_write_json(a.out, result)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import json
 
 import torch
 
+from rfworld.datasets.atomic import atomic_write_json
 from rfworld.learning.roi_align import roi_align
 
 
@@ -54,11 +55,9 @@ def main() -> None:
     p.add_argument("--out", default=None)
     a = p.parse_args()
     result = run(a.device)
-    text = json.dumps(result, indent=1)
-    print(text)
+    print(json.dumps(result, indent=1))
     if a.out:
-        with open(a.out, "w") as f:
-            f.write(text + "\n")
+        atomic_write_json(a.out, result)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import platform
 import time
 from collections import Counter
 
+from rfworld.datasets.atomic import atomic_write_json
 from rfworld.sim import draw_identity
 from rfworld.sim.room_generator import ROOM_KINDS, generate_room
 from rfworld.sim.timeline import simulate_episode
@@ -43,11 +44,9 @@ def main() -> None:
     p.add_argument("--out", default=None)
     a = p.parse_args()
     result = run(a.seconds, a.episodes)
-    text = json.dumps(result, indent=1)
-    print(text)
+    print(json.dumps(result, indent=1))
     if a.out:
-        with open(a.out, "w") as f:
-            f.write(text + "\n")
+        atomic_write_json(a.out, result)
 
 
 if __name__ == "__main__":
