@@ -321,3 +321,29 @@ def validate_dataset_main(argv: Sequence[str] | None = None) -> int:
         return 0 if report.ok else 1
 
     return _run(p.prog, body)
+
+
+def contact_sheet_main(argv: Sequence[str] | None = None) -> int:
+    import os
+
+    p = _Parser(
+        prog="contact_sheet",
+        description="Render one frame of every action class with MuJoCo offscreen.",
+    )
+    p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--columns", type=_int_at_least(1), default=6, help="tiles per row [count]")
+    a = p.parse_args(argv)
+
+    def body():
+        if not Path(a.out).resolve().parent.is_dir():
+            raise InputError(f"--out {a.out}: directory does not exist")
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        from rfworld.datasets.atomic import atomic_write
+        from rfworld.datasets.images import encode_png
+        from rfworld.sim.contact_sheet import render_contact_sheet
+
+        image = render_contact_sheet(a.columns)
+        atomic_write(a.out, lambda tmp: Path(tmp).write_bytes(encode_png(image)))
+        print(f"wrote {a.out} ({image.shape[1]} x {image.shape[0]} pixels)")
+
+    return _run(p.prog, body)
