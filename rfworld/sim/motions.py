@@ -235,13 +235,19 @@ def turn_around(u, p, seconds):
 
 
 HIP_ABOVE_SEAT_M = 0.09
-"""Height [m] of the hip joints above the seat surface when sitting."""
+"""Default height [m] of the hip joints above the seat surface when sitting (a thigh's radius)."""
 
 
-def sit_flexion_for(seat_height_m: float, thigh_m: float, shank_m: float, ankle_m: float) -> float:
+def sit_flexion_for(
+    seat_height_m: float,
+    thigh_m: float,
+    shank_m: float,
+    ankle_m: float,
+    hip_above_seat_m: float = HIP_ABOVE_SEAT_M,
+) -> float:
     """Hip flexion [rad] (knee flexed by the same, shank vertical, foot on the floor) that puts the
-    hip joints ``HIP_ABOVE_SEAT_M`` over a seat: cos(theta) = (h_hip - h_ankle - shank) / thigh."""
-    c = (seat_height_m + HIP_ABOVE_SEAT_M - ankle_m - shank_m) / thigh_m
+    hip joints ``hip_above_seat_m`` over a seat: cos(theta) = (h_hip - h_ankle - shank) / thigh."""
+    c = (seat_height_m + hip_above_seat_m - ankle_m - shank_m) / thigh_m
     return float(np.clip(np.arccos(np.clip(c, -1.0, 1.0)), 1.2, 2.0))
 
 

@@ -63,7 +63,12 @@ def _sit_flexion(p: Performer, seat: Furniture) -> float:
     kp = p.body.pose(np.zeros(2), 0.0, {}).keypoints
     thigh = float(np.linalg.norm(kp[11] - kp[12]))
     shank = float(np.linalg.norm(kp[12] - kp[13]))
-    return sit_flexion_for(SEAT_HEIGHT_M[seat.kind], thigh, shank, float(kp[13, 2]))
+    # The thighs rest on the seat: the hip joints sit one thigh radius (plus 1 cm) above it.
+    model = p.body.model
+    radius = max(float(model.geom_size[model.geom(g).id][0]) for g in ("lfemur_upper", "lfemur"))
+    # Capped so the hips stay within 10 cm of the seat height (the acceptance bound).
+    above = min(radius + 0.01, 0.095)
+    return sit_flexion_for(SEAT_HEIGHT_M[seat.kind], thigh, shank, float(kp[13, 2]), above)
 
 
 JOG_PROBABILITY = 0.2
@@ -72,6 +77,10 @@ JOG_PROBABILITY = 0.2
 JOG_MIN_M = 3.0
 """Shortest path [m] worth jogging."""
 
+JOG_CLEARANCE_M = 0.5
+"""Least clearance [m] from walls and furniture along a path that is jogged (a jogger's path
+tracking is looser and the limbs swing wider)."""
+
 
 def _walk_to(
     p: Performer,
@@ -79,15 +88,39 @@ def _walk_to(
     goal: np.ndarray,
     budget: int,
     rng: np.random.Generator | None = None,
+    room: Room | None = None,
 ) -> None:
     """Goes from the current position to the free cell nearest ``goal`` (if it is not here),
-    sometimes jogging when ``rng`` is given and the way is long."""
+    sometimes jogging when ``rng`` is given, the way is long and (with ``room``) it keeps
+    ``JOG_CLEARANCE_M`` from walls and furniture."""
     path = grid.shortest_path(_nearest_free(grid, p.root), _nearest_free(grid, goal))
     if path is None or len(path) < 2 or np.linalg.norm(path[-1] - path[0]) <= 0.2:
         return
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     jog = rng is not None and length >= JOG_MIN_M and rng.random() < JOG_PROBABILITY
+    if jog and room is not None:
+        jog = _clearance_m(path, room) >= JOG_CLEARANCE_M
     p.walk(path, budget - p.num_frames, JOG if jog else WALK)
+
+
+def _clearance_m(path: np.ndarray, room: Room) -> float:
+    """Least distance [m] from the path (sampled every 5 cm) to a wall or a furniture footprint."""
+    seg = [
+        a + np.linspace(0, 1, max(2, int(np.linalg.norm(b - a) / 0.05)))[:, None] * (b - a)
+        for a, b in zip(path[:-1], path[1:], strict=True)
+    ]
+    pts = np.concatenate(seg)
+    w, d, _ = room.size
+    clear = np.minimum.reduce([pts[:, 0], w - pts[:, 0], pts[:, 1], d - pts[:, 1]])
+    for f in room.furniture:
+        q = f.footprint_corners()
+        lo, hi = (
+            q.min(0),
+            q.max(0),
+        )  # furniture yaws are multiples of 90 deg: boxes are axis-aligned
+        gap = np.maximum(np.maximum(lo - pts, pts - hi), 0.0)
+        clear = np.minimum(clear, np.linalg.norm(gap, axis=1))
+    return float(clear.min())
 
 
 APPROACH_CLEARANCE_M = 0.15
@@ -244,7 +277,7 @@ def _timeline(
         elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
             ii, jj = np.nonzero(grid.free)
             k = int(rng.integers(len(ii)))
-            _walk_to(p, grid, grid.center(ii[k], jj[k]), stop, rng)
+            _walk_to(p, grid, grid.center(ii[k], jj[k]), stop, rng, room)
         else:
             p.act(str(rng.choice(pool)), ActionParams.draw(rng), max(1, stop - p.num_frames))
 
