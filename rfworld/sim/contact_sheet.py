@@ -29,6 +29,7 @@ class Shot:
     action: str
     performers: tuple[Performer, ...]
     seat: Furniture | None = None
+    frame: int = -1
 
 
 def _perform(action: str) -> Shot:
@@ -50,6 +51,19 @@ def _perform(action: str) -> Shot:
         if action == "stand_up":
             p.act("stand_up", params, 18)
         return Shot(action, (p,), seat)
+    elif action in ("lie_down", "lie", "get_up"):
+        from rfworld.sim.room_generator import generate_room
+        from rfworld.sim.timeline import _lie_on
+        from rfworld.sim.walk import walkable_grid
+
+        room = generate_room("sheet", "bedroom", 0)
+        bed = next(f for f in room.furniture if f.kind == "bed")
+        side = np.array([np.cos(bed.yaw), np.sin(bed.yaw)])
+        p = Performer(ident, 30, np.asarray(bed.center_xy) + side * 1.2, 0.0)
+        _lie_on(p, walkable_grid(room), room, bed, np.random.default_rng(0), 10_000)
+        frames = [i for i, label in enumerate(p.labels) if label == action]
+        pick = frames[-8] if action == "lie_down" else frames[len(frames) // 2]
+        return Shot(action, (p,), bed, frame=pick)
     elif action == "fall":
         p.act("stand", ActionParams(), 5)
         p.fall(np.array([0.0, -1.2, 0.0]), 24)
@@ -101,7 +115,7 @@ def _scene(shot: Shot) -> tuple[mujoco.MjModel, mujoco.MjData]:
         model = world.compile()
     data = mujoco.MjData(model)
     for k, p in enumerate(shot.performers):
-        q = p.qpos[-1]
+        q = p.qpos[shot.frame]
         for j in range(p.body.model.njnt):
             name = p.body.model.joint(j).name
             src = p.body.model.jnt_qposadr[j]
@@ -120,7 +134,7 @@ def render_contact_sheet(columns: int = 6, actions: tuple[str, ...] = ACTION_CLA
         shot = _perform(action)
         model, data = _scene(shot)
         cam = mujoco.MjvCamera()
-        centre = np.mean([p.qpos[-1][:3] for p in shot.performers], axis=0)
+        centre = np.mean([p.qpos[shot.frame][:3] for p in shot.performers], axis=0)
         cam.lookat[:] = [centre[0], centre[1], 0.8]
         cam.distance, cam.azimuth, cam.elevation = 3.6, 150.0, -12.0
         with mujoco.Renderer(model, TILE_PX, TILE_PX) as renderer:

@@ -283,7 +283,13 @@ class Humanoid:
         return ["kp_" + n for n in keypoint_names()]
 
     def pose(
-        self, root_xy: np.ndarray, heading: float, joints: dict[str, float], root_dz: float = 0.0
+        self,
+        root_xy: np.ndarray,
+        heading: float,
+        joints: dict[str, float],
+        root_dz: float = 0.0,
+        pitch: float = 0.0,
+        root_z: float | None = None,
     ) -> PosedBody:
         """Poses the body with its lowest foot point on the floor (z = 0), plus ``root_dz``.
 
@@ -292,16 +298,23 @@ class Humanoid:
           heading: facing direction about +z [rad].
           joints: joint angles [rad] by joint name; joints not named take the neutral pose.
           root_dz: extra root height [m] over the foot-on-floor height.
+          pitch: rotation [rad] of the whole body about its left axis (-pi/2: lying on the back,
+            head toward -heading).
+          root_z: absolute root height [m] instead of the foot-on-floor rule (e.g. lying on a bed).
         """
         qpos = self.data.qpos
         qpos[:] = 0.0
         qpos[0:2] = root_xy
-        qpos[3:7] = quat_multiply(_quat_yaw(heading), _CANONICAL_QUAT)
+        tilt = np.array([np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0])
+        qpos[3:7] = quat_multiply(_quat_yaw(heading), quat_multiply(tilt, _CANONICAL_QUAT))
         for name, value in {**self.neutral, **joints}.items():
             qpos[self._joint_adr[name]] = value
         mujoco.mj_kinematics(self.model, self.data)
         vertices = self._posed_vertices()
-        dz = root_dz - float(vertices[self._foot_vertex, 2].min())
+        if root_z is not None:
+            dz = float(root_z)
+        else:
+            dz = root_dz - float(vertices[self._foot_vertex, 2].min())
         vertices[:, 2] += dz
         keypoints = self.data.site_xpos[self._site_ids].copy()
         keypoints[:, 2] += dz

@@ -57,6 +57,8 @@ class Performer:
         root_xy: np.ndarray | None = None,
         heading: float | None = None,
         lock_feet: bool = True,
+        pitch: float = 0.0,
+        root_z: float | None = None,
     ) -> None:
         """Poses and records one frame; the root goes to ``root_xy`` (default: where it is)."""
         guess = self.root if root_xy is None else np.asarray(root_xy, dtype=float)
@@ -67,6 +69,8 @@ class Performer:
             self.heading,
             {"lowerbackrx": self.identity.posture_lean_rad, **joints},
             root_dz=root_dz,
+            pitch=pitch,
+            root_z=root_z,
         )
         kp, verts = posed.keypoints.copy(), posed.vertices
         delta = np.zeros(2)
@@ -117,13 +121,19 @@ class Performer:
         self.root = result.keypoints[-1, [8, 11], :2].mean(0)
 
     def act(
-        self, name: str, params: ActionParams, max_frames: int, duration_s: float | None = None
+        self,
+        name: str,
+        params: ActionParams,
+        max_frames: int,
+        duration_s: float | None = None,
+        label: str | None = None,
     ) -> None:
-        """Performs an in-place action from ``ACTIONS`` (label ``name``), at most ``max_frames``."""
+        """Performs an in-place action from ``ACTIONS`` (labelled ``label``, default ``name``),
+        at most ``max_frames``."""
         spec = ACTIONS[name]
         seconds = duration_s or spec.duration_s / params.speed
         n = max(2, int(round(seconds * self.fps)))
         base = self.heading
         for i in range(min(n, max_frames)):
             m = spec.motion(i / (n - 1), params, n / self.fps)
-            self.frame(name, m.joints, root_dz=m.root_dz, heading=base + m.heading_offset)
+            self.frame(label or name, m.joints, root_dz=m.root_dz, heading=base + m.heading_offset)

@@ -59,7 +59,7 @@ def _sit_offset_m(performer: Performer, params: ActionParams) -> float:
     return float(-probe.root[0])
 
 
-def _sit_flexion(p: Performer, seat: Furniture) -> float:
+def _sit_flexion(p: Performer, seat: Furniture, height_m: float | None = None) -> float:
     kp = p.body.pose(np.zeros(2), 0.0, {}).keypoints
     thigh = float(np.linalg.norm(kp[11] - kp[12]))
     shank = float(np.linalg.norm(kp[12] - kp[13]))
@@ -68,7 +68,8 @@ def _sit_flexion(p: Performer, seat: Furniture) -> float:
     radius = max(float(model.geom_size[model.geom(g).id][0]) for g in ("lfemur_upper", "lfemur"))
     # Capped so the hips stay within 10 cm of the seat height (the acceptance bound).
     above = min(radius + 0.01, 0.095)
-    return sit_flexion_for(SEAT_HEIGHT_M[seat.kind], thigh, shank, float(kp[13, 2]), above)
+    height = SEAT_HEIGHT_M[seat.kind] if height_m is None else height_m
+    return sit_flexion_for(height, thigh, shank, float(kp[13, 2]), above)
 
 
 JOG_PROBABILITY = 0.2
@@ -147,6 +148,97 @@ def _usable_seat(p: Performer, room: Room, zone: FloorGrid, seat: Furniture) -> 
         if (lo <= stand_at).all() and (stand_at <= hi).all():
             return False
     return np.linalg.norm(_nearest_free(zone, stand_at) - stand_at) <= 0.6
+
+
+BED_PROBABILITY = 0.12
+"""Chance that the next step is to go and lie on a bed (when the person's zone reaches one)."""
+
+LIE_S = (3.0, 8.0)
+"""Time [s] spent lying, drawn in this range."""
+
+LIE_TRANSITION_S = 1.6
+"""Time [s] to swing the legs onto the bed and lie back (and the reverse)."""
+
+
+def _bed_side(p: Performer, room: Room, zone: FloorGrid, bed: Furniture):
+    """(where to stand, edge-sitting pelvis xy, facing [rad], sit flexion) beside a free side of
+    ``bed``, or None."""
+    side = np.array([np.cos(bed.yaw), np.sin(bed.yaw)])  # the bed's local +x
+    height = bed.size[2]
+    flex = _sit_flexion(p, bed, height)
+    offset = _sit_offset_m(p, ActionParams(sit_flexion=flex))
+    w, d, _ = room.size
+    for sd in (side, -side):
+        edge = np.asarray(bed.center_xy) + sd * (bed.size[0] / 2 - 0.22)
+        stand_at = edge + sd * offset
+        if not (0.3 <= stand_at[0] <= w - 0.3 and 0.3 <= stand_at[1] <= d - 0.3):
+            continue
+        blocked = False
+        for other in room.furniture:
+            if other is bed:
+                continue
+            q = other.footprint_corners(APPROACH_CLEARANCE_M)
+            if (q.min(0) <= stand_at).all() and (stand_at <= q.max(0)).all():
+                blocked = True
+        if not blocked and np.linalg.norm(_nearest_free(zone, stand_at) - stand_at) <= 0.6:
+            return stand_at, edge, float(np.arctan2(sd[1], sd[0])), flex
+    return None
+
+
+def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budget: int) -> None:
+    """Walks to the bed, sits on its edge, swings the legs up and lies back (``lie_down``), lies
+    still (``lie``) and gets up the same way back (``get_up``)."""
+    found = _bed_side(p, room, grid, bed)
+    if found is None:
+        return
+    stand_at, edge, facing, flex = found
+    params = ActionParams(sit_flexion=flex)
+    _walk_to(p, grid, stand_at, budget)
+    _step_to(p, stand_at, facing, "lie_down", budget)
+    p.act("sit_down", params, budget - p.num_frames, label="lie_down")
+    if p.num_frames >= budget:
+        return
+    lying_heading = float(np.arctan2(bed.front[1], bed.front[0]))  # head toward the headboard
+    turn = float(np.angle(np.exp(1j * (lying_heading - facing))))
+    model = p.body.model
+    pelvis_r = float(model.geom_size[model.geom("root_geom").id][0])
+    seated = (p.root.copy(), float(p.qpos[-1][2]))
+    lying = (np.asarray(bed.center_xy) + bed.front * 0.1, bed.size[2] + pelvis_r + 0.01)
+    n = int(round(LIE_TRANSITION_S * p.fps))
+
+    def blend(w: float, label: str) -> None:
+        xy = seated[0] + w * (lying[0] - seated[0])
+        z = seated[1] + w * (lying[1] - seated[1])
+        legs = (1 - w) * flex
+        joints = {
+            "lfemurrx": -legs,
+            "rfemurrx": -legs,
+            "ltibiarx": legs + 0.05,
+            "rtibiarx": legs + 0.05,
+        }
+        p.frame(
+            label,
+            joints,
+            root_xy=xy,
+            heading=facing + w * turn,
+            lock_feet=False,
+            pitch=-np.pi / 2 * w,
+            root_z=z,
+        )
+
+    for i in range(1, n + 1):
+        if p.num_frames >= budget:
+            return
+        blend(smooth(i / n), "lie_down")
+    for _ in range(int(rng.uniform(*LIE_S) * p.fps)):
+        if p.num_frames >= budget:
+            return
+        blend(1.0, "lie")
+    for i in range(n - 1, -1, -1):
+        if p.num_frames >= budget:
+            return
+        blend(smooth(i / n), "get_up")
+    p.act("stand_up", params, budget - p.num_frames, label="get_up")
 
 
 def _step_to(p: Performer, where: np.ndarray, heading: float, label: str, budget: int) -> None:
@@ -242,6 +334,7 @@ def _timeline(
     room: Room,
     grid: FloorGrid,
     seats: list[Furniture],
+    beds: list[Furniture],
     pool,
     rng: np.random.Generator,
     total: int,
@@ -272,7 +365,9 @@ def _timeline(
                 continue
             stop = min(stop, int(frame - travel))
         r = rng.random()
-        if seats and r < SEAT_PROBABILITY:
+        if beds and rng.random() < BED_PROBABILITY:
+            _lie_on(p, grid, room, beds[int(rng.integers(len(beds)))], rng, stop)
+        elif seats and r < SEAT_PROBABILITY:
             _sit_on(p, grid, seats[int(rng.integers(len(seats)))], rng, stop)
         elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
             ii, jj = np.nonzero(grid.free)
@@ -347,6 +442,7 @@ def simulate_episode(
         long_enough = total >= 2 * FALL_WINDOW_S[1] * fps
         if allow_fall and long_enough and sub.random() < FALL_PROBABILITY:
             fall_at = total - int(round(sub.uniform(*FALL_WINDOW_S) * fps))
-        _timeline(p, room, zone, seats, pool, sub, total, fall_at, meetings[k])
+        beds = [f for f in room.furniture if f.kind == "bed" and _bed_side(p, room, zone, f)]
+        _timeline(p, room, zone, seats, beds, pool, sub, total, fall_at, meetings[k])
         performers.append(p)
     return episode_of(room, performers, seed)

@@ -209,3 +209,31 @@ def test_two_and_three_people_keep_apart_and_interact():
             assert wrists.min() < 0.25  # the hands meet
             interactions += 1
     assert interactions >= 3
+
+
+def test_lying_on_the_bed():
+    lies = 0
+    for seed in range(8):
+        room = generate_room("b", "bedroom", seed)
+        bed = next(f for f in room.furniture if f.kind == "bed")
+        ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 30, seed=seed)
+        kp = ep.people[0].keypoints
+        labels = [a.action for a in ep.actions]
+        for a in ep.actions:
+            if a.action != "lie":
+                continue
+            k = labels.index("lie", 0)
+            assert labels[k - 1] == "lie_down"
+            s = slice(a.start_frame, a.end_frame)
+            pelvis = kp[s, [R_HIP, L_HIP]].mean(1)
+            h = bed.size[2]
+            assert (pelvis[:, 2] > h).all() and (pelvis[:, 2] < h + 0.25).all()
+            assert np.abs(kp[s, HEAD, 2] - kp[s, L_ANKLE, 2]).max() < 0.15  # lying flat
+            q = bed.footprint_corners()
+            assert ((pelvis[:, :2] >= q.min(0)) & (pelvis[:, :2] <= q.max(0))).all()
+            headboard = np.asarray(bed.center_xy) - bed.front * bed.size[1] / 2
+            feet_end = np.asarray(bed.center_xy) + bed.front * bed.size[1] / 2
+            head = kp[a.start_frame, HEAD, :2]
+            assert np.linalg.norm(head - headboard) < np.linalg.norm(head - feet_end)
+            lies += 1
+    assert lies >= 4
