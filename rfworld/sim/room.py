@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfworld.errors import InputError
+from rfworld.sim.furniture import place_parts
 from rfworld.sim.mesh import Mesh, box_mesh, merge_parts
 
 WALL_THICKNESS_M = 0.12
@@ -89,21 +90,6 @@ class Room:
         return [f.footprint_corners(margin) for f in self.furniture]
 
 
-def _table_parts(t: Furniture) -> list[tuple[np.ndarray, np.ndarray, str]]:
-    w, d, h = t.size
-    top = 0.04
-    leg = 0.05
-    cx, cy = t.center_xy
-    c, s = np.cos(t.yaw), np.sin(t.yaw)
-    parts = [(*box_mesh(np.array([cx, cy, h - top / 2]), np.array([w, d, top]), t.yaw), "wood")]
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            lx, ly = sx * (w / 2 - leg), sy * (d / 2 - leg)
-            center = np.array([cx + c * lx - s * ly, cy + s * lx + c * ly, (h - top) / 2])
-            parts.append((*box_mesh(center, np.array([leg, leg, h - top]), t.yaw), "wood"))
-    return parts
-
-
 def shoebox_room(
     name: str,
     size: tuple[float, float, float] = (5.0, 6.0, 2.7),
@@ -138,7 +124,7 @@ def shoebox_room(
     if table_center_xy is None:
         table_center_xy = (width - 0.9, depth * 0.55)
     table = Furniture("table", tuple(table_center_xy), (1.2, 0.8, 0.75), 0.0)
-    parts += _table_parts(table)
+    parts += place_parts(table.kind, table.size, table.center_xy, table.yaw)
     radar = RadarMount(
         position=np.array([width / 2, 0.02, radar_height_m]),
         rotation=np.eye(3),
