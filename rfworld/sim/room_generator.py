@@ -26,6 +26,8 @@ DOOR_HEIGHT_M = 2.1
 ROOM_HEIGHT_RANGE_M = (2.5, 3.0)
 MAX_LAYOUTS = 30
 """Furniture layouts tried before giving up on a room."""
+CHAIR_PULL_M = (0.3, 0.45)
+"""How far [m] chairs at a table or desk stand pulled out from its edge."""
 RADAR_KEEPOUT_M = 1.0
 """Depth [m] in front of the radar kept free of furniture."""
 
@@ -199,7 +201,8 @@ def _place_furniture(spec, rng, width, depth, keepout, door_point) -> list[Furni
                     side = int(rng.integers(4)) if t.kind == "table" else 0
                     yaw = t.yaw + side * np.pi / 2
                     half = (t.size[1] if side % 2 == 0 else t.size[0]) / 2
-                    reach = half + size[1] / 2 + 0.08
+                    # Chairs stand pulled out from the table, so people can sit on them.
+                    reach = half + size[1] / 2 + 0.08 + float(rng.uniform(*CHAIR_PULL_M))
                     front = np.array([-np.sin(yaw), np.cos(yaw)])
                     center = np.asarray(t.center_xy) + front * reach
                     yaw = yaw + np.pi  # the chair faces the table
