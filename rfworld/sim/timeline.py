@@ -311,8 +311,22 @@ def _zones(grid: FloorGrid, count: int, rng: np.random.Generator) -> list[FloorG
     return zones
 
 
-def _meeting_points(a: FloorGrid, b: FloorGrid, full: FloorGrid, rng) -> tuple | None:
-    """A cell in zone ``a`` and one in zone ``b`` ``PARTNER_DISTANCE_M`` apart (within 10 cm) with
+def _partner_distance_m(a: Identity, b: Identity, fps: float) -> float:
+    """Pelvis distance [m] at which two people's outstretched right hands meet: the sum of how far
+    forward of the pelvis each one's right wrist reaches at the peak of shaking hands (rehearsed),
+    less 3 cm so they touch."""
+    reach = []
+    for who in (a, b):
+        probe = Performer(who, fps, np.zeros(2), 0.0)
+        probe.act("shake_hands", ActionParams(), 10_000)
+        reach.append(max(float(kp[4, 0]) for kp in probe.keypoints))
+    return max(0.6, sum(reach) - 0.03)
+
+
+def _meeting_points(
+    a: FloorGrid, b: FloorGrid, full: FloorGrid, rng, distance_m: float = PARTNER_DISTANCE_M
+) -> tuple | None:
+    """A cell in zone ``a`` and one in zone ``b`` ``distance_m`` apart (within 5 cm) with
     free floor between them, or None."""
     ca = (np.argwhere(a.free) + 0.5) * a.cell_m
     cb = (np.argwhere(b.free) + 0.5) * b.cell_m
@@ -321,7 +335,7 @@ def _meeting_points(a: FloorGrid, b: FloorGrid, full: FloorGrid, rng) -> tuple |
     for _ in range(400):
         pa = ca[int(rng.integers(len(ca)))]
         d = np.linalg.norm(cb - pa, axis=1)
-        near = np.nonzero(np.abs(d - PARTNER_DISTANCE_M) < 0.1)[0]
+        near = np.nonzero(np.abs(d - distance_m) < 0.05)[0]
         if len(near):
             pb = cb[near[int(rng.integers(len(near)))]]
             if full.segment_free(pa, pb):
@@ -424,7 +438,8 @@ def simulate_episode(
     zones = _zones(full, len(people), rng)
     meetings: list = [None] * len(people)
     if interaction and len(people) >= 2 and total >= 10 * fps:
-        pair = _meeting_points(zones[0], zones[1], full, rng)
+        distance = _partner_distance_m(people[0], people[1], fps)
+        pair = _meeting_points(zones[0], zones[1], full, rng, distance)
         if pair is not None:
             frame = int(rng.uniform(0.3, 0.6) * total)
             action = str(rng.choice(["shake_hands", "hand_over"]))

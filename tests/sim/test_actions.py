@@ -107,9 +107,9 @@ def test_sitting_puts_the_hips_at_seat_height_over_the_seat():
 def test_timelines_use_every_class_and_label_every_frame():
     assert set(ACTIONS) <= set(ACTION_CLASSES) and "walk" in ACTION_CLASSES
     used = set()
-    for seed in range(16):
+    for seed in range(30):
         room = generate_room("r", ["living_room", "kitchen"][seed % 2], seed)
-        ep = simulate_episode(room, draw_identity(seed, 0), 30.0, 30, seed=seed)
+        ep = simulate_episode(room, draw_identity(seed, 0), 20.0, 30, seed=seed)
         acts = ep.actions
         assert acts[0].start_frame == 0 and acts[-1].end_frame == ep.num_frames
         assert all(a.end_frame == b.start_frame for a, b in zip(acts, acts[1:], strict=False))
