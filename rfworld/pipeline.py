@@ -174,7 +174,9 @@ def boxes_from_keypoints(
     return box.astype(np.float32)
 
 
-def render_episode(renderer: Renderer, episode: Episode, seed: int) -> SequenceData:
+def render_episode(
+    renderer: Renderer, episode: Episode, seed: int, sequence_id: str = ""
+) -> SequenceData:
     """Renders and labels one episode (the boundary from sim + rf_render into datasets)."""
     table = renderer.materials
     people = episode.people
@@ -195,7 +197,7 @@ def render_episode(renderer: Renderer, episode: Episode, seed: int) -> SequenceD
         [[a.person, a.class_id, a.start_frame, a.end_frame] for a in episode.actions], np.int64
     ).reshape(-1, 4)
     return SequenceData(
-        sequence_id="",
+        sequence_id=sequence_id,
         horizontal=maps.horizontal,
         vertical=maps.vertical,
         fov_horizontal=maps.fov_horizontal,
@@ -327,8 +329,7 @@ def generate_corpus(
             radar.frame_rate_hz,
             seed=item.seed,
         )
-        seq = render_episode(renderers[item.room], episode, seed=item.seed)
-        seq = dataclasses.replace(seq, sequence_id=item.sequence_id)
+        seq = render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
         writer.add(seq, list(item.subjects))
         frames_done += seq.num_frames
         bar.set_postfix(frames_per_s=f"{frames_done / (time.perf_counter() - t0):.1f}")

@@ -4,6 +4,7 @@ using the room's seats where an action needs one."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -54,7 +55,14 @@ def seat_pose(seat: Furniture) -> tuple[np.ndarray, float]:
 
 def _sit_offset_m(performer: Performer, params: ActionParams) -> float:
     """How far [m] the pelvis moves back while sitting down with the feet planted (rehearsed)."""
-    probe = Performer(performer.identity, performer.fps, np.zeros(2), 0.0)
+    return _rehearsed_sit_offset_m(performer.identity, performer.fps, params)
+
+
+@functools.lru_cache(maxsize=256)
+def _rehearsed_sit_offset_m(identity: Identity, fps: float, params: ActionParams) -> float:
+    # Seat and bed checks ask this for every seat and person; one rehearsal (a body build and
+    # ~50 poses) serves them all.
+    probe = Performer(identity, fps, np.zeros(2), 0.0)
     probe.act("sit_down", params, 10_000)
     return float(-probe.root[0])
 
