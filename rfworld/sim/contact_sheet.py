@@ -39,12 +39,11 @@ def _perform(action: str) -> Shot:
         p.walk(np.array([[0.0, 0.0], [0.0, -4.0]]), 40, WALK if action == "walk" else JOG)
     elif action in ("sit_down", "sit", "stand_up"):
         seat = Furniture("chair", (0.0, 0.0), (0.46, 0.46, 0.9), np.pi / 2)
-        from rfworld.sim.timeline import _sit_flexion, _sit_offset_m, seat_pose
+        from rfworld.sim.timeline import sitting_spot
 
-        target, heading = seat_pose(seat)
-        params = ActionParams(sit_flexion=_sit_flexion(p, seat))
-        start = target + seat.front * _sit_offset_m(p, params)
-        p = Performer(ident, 30, start, heading)
+        spot = sitting_spot(p, seat)
+        params = ActionParams(sit_flexion=spot.sit_flexion)
+        p = Performer(ident, 30, spot.stand_xy, spot.heading)
         p.act("sit_down", params, 10_000)
         if action == "sit_down":
             p.keypoints, p.qpos = p.keypoints[: len(p.qpos) // 2], p.qpos[: len(p.qpos) // 2]

@@ -255,21 +255,27 @@ def _seated(p: ActionParams) -> dict[str, float]:
     return _legs(p.sit_flexion, p.sit_flexion) | _trunk(0.05)
 
 
+def lap_hands(w: float) -> dict[str, float]:
+    """Both hands moving from hanging (w = 0) to resting on the thighs (w = 1)."""
+    return _arm(1, 0.5 * w, elbow=0.6 * w) | _arm(-1, 0.5 * w, elbow=0.6 * w)
+
+
 def sit_down(u, p, seconds):
-    # Lean forward while the knees and hips bend, then sit back upright.
+    # Lean forward while the knees and hips bend and the hands go to the lap, then sit upright.
     legs = keys(u, [(0.0, _legs(0, 0.05)), (1.0, _legs(p.sit_flexion, p.sit_flexion))])
     lean = 0.6 * np.sin(np.pi * u)
-    return MotionFrame(legs | _trunk(0.05 + lean))
+    return MotionFrame(legs | _trunk(0.05 + lean) | lap_hands(smooth(min(1.0, 2 * u))))
 
 
 def stand_up(u, p, seconds):
     legs = keys(u, [(0.0, _legs(p.sit_flexion, p.sit_flexion)), (1.0, _legs(0, 0.05))])
     lean = 0.7 * np.sin(np.pi * min(1.0, u * 1.2))
-    return MotionFrame(legs | _trunk(0.05 + lean))
+    hands = lap_hands(1.0 - smooth(max(0.0, 2 * u - 1.0)))
+    return MotionFrame(legs | _trunk(0.05 + lean) | hands)
 
 
 def sit(u, p, seconds):
-    return MotionFrame(_seated(p) | _arm(1, 0.5, elbow=0.6) | _arm(-1, 0.5, elbow=0.6))
+    return MotionFrame(_seated(p) | lap_hands(1.0))
 
 
 PARTNER_DISTANCE_M = 0.95
@@ -280,14 +286,14 @@ def shake_hands(u, p, seconds):
     # Right hands reach forward and in to meet a partner PARTNER_DISTANCE_M away, and shake.
     reach = smooth(min(u, 1 - u) * 4)
     shake = 0.1 * np.sin(2 * np.pi * 3 * u) * smooth(min(u, 1 - u) * 3)
-    return MotionFrame(_arm(1, (1.2 + shake) * reach, elbow=0.25 * (1 - reach), across=0.6 * reach))
+    return MotionFrame(_arm(1, (1.2 + shake) * reach, elbow=0.25 * (1 - reach), across=0.4 * reach))
 
 
 def hand_over(u, p, seconds):
     # Both reach out with the right hand to the midpoint (the object passes) and take it back.
     reach = smooth(min(u, 1 - u) * 3.5)
     return MotionFrame(
-        _arm(1, 1.2 * reach, elbow=0.25 * (1 - reach) + 0.2 * reach, across=0.5 * reach)
+        _arm(1, 1.2 * reach, elbow=0.25 * (1 - reach) + 0.2 * reach, across=0.4 * reach)
         | _trunk(0.1 * reach)
     )
 

@@ -49,6 +49,17 @@ class Performer:
     def num_frames(self) -> int:
         return len(self.labels)
 
+    def mark(self) -> tuple:
+        """The current state, for :meth:`rollback`."""
+        return (self.num_frames, self.root.copy(), self.heading, self._planted)
+
+    def rollback(self, mark: tuple) -> None:
+        """Forgets every frame recorded since ``mark`` and returns to that state."""
+        n, root, heading, planted = mark
+        for frames in (self.qpos, self.keypoints, self.vertices, self.labels):
+            del frames[n:]
+        self.root, self.heading, self._planted = root.copy(), heading, planted
+
     def frame(
         self,
         label: str,
@@ -111,7 +122,7 @@ class Performer:
     def fall(self, push_mps: np.ndarray, frames: int, room=None) -> None:
         """Falls under MuJoCo physics from the current pose, pushed at ``push_mps`` (3,) [m/s];
         records ``frames`` frames labelled ``fall``. Nothing can follow a fall."""
-        qpos = self.body.data.qpos.copy()
+        qpos = (self.qpos[-1] if self.qpos else self.body.data.qpos).copy()
         qpos[0:2] = self.root
         result = simulate_fall(self.body, qpos, push_mps, frames / self.fps, self.fps, room)
         self.qpos += list(result.qpos)

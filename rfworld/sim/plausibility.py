@@ -54,6 +54,38 @@ def contact_foot_skate_mps(
     return speed if frames is None else speed[np.asarray(frames)[:-1]]
 
 
+class FurnitureContacts:
+    """Penetration of one body into a room's furniture, from MuJoCo's collision detection.
+
+    Args:
+      body: the person's ``Humanoid``.
+      room: the room whose furniture is checked (the floor is not furniture).
+    """
+
+    def __init__(self, body, room):
+        import mujoco
+
+        from rfworld.sim.fall import physics_model
+
+        self._mujoco = mujoco
+        self.model = physics_model(body, room)
+        self.data = mujoco.MjData(self.model)
+        names = [self.model.geom(g).name for g in range(self.model.ngeom)]
+        self._furniture = np.array([n.startswith("furniture") for n in names])
+
+    def depth_m(self, qpos: np.ndarray) -> float:
+        """Deepest penetration [m] (0 if none) of the body posed at ``qpos`` (nq,) [world root]."""
+        if not self._furniture.any():
+            return 0.0
+        self.data.qpos[:] = qpos
+        self._mujoco.mj_forward(self.model, self.data)
+        deepest = 0.0
+        for c in self.data.contact[: self.data.ncon]:
+            if self._furniture[c.geom1] != self._furniture[c.geom2] and -c.dist > deepest:
+                deepest = float(-c.dist)
+        return deepest
+
+
 def furniture_penetration_m(body, qpos: np.ndarray, room) -> np.ndarray:
     """Deepest penetration [m] of the body's geoms into the furniture per frame (0 if none), from
     MuJoCo's collision detection on the body's configurations ``qpos`` [T, nq].
@@ -63,18 +95,56 @@ def furniture_penetration_m(body, qpos: np.ndarray, room) -> np.ndarray:
       qpos: [T, nq] configurations (world root).
       room: the room whose furniture is checked.
     """
-    import mujoco
+    contacts = FurnitureContacts(body, room)
+    return np.array([contacts.depth_m(q) for q in qpos])
 
-    from rfworld.sim.fall import physics_model
 
-    model = physics_model(body, room)
-    data = mujoco.MjData(model)
-    furniture = np.array([model.geom(g).name.startswith("furniture") for g in range(model.ngeom)])
-    depth = np.zeros(len(qpos))
-    for t, q in enumerate(qpos):
-        data.qpos[:] = q
-        mujoco.mj_forward(model, data)
-        for c in data.contact[: data.ncon]:
-            if furniture[c.geom1] != furniture[c.geom2] and c.dist < 0:
-                depth[t] = max(depth[t], -c.dist)
-    return depth
+class BodyContacts:
+    """Penetration between different people's bodies, from MuJoCo's collision detection on one
+    model holding every body.
+
+    Args:
+      bodies: each person's ``Humanoid``.
+    """
+
+    def __init__(self, bodies: list):
+        import mujoco
+
+        self._mujoco = mujoco
+        parent = mujoco.MjSpec()
+        parent.njmax = parent.nconmax = 2000
+        for k, body in enumerate(bodies):
+            child = body.spec()
+            child.njmax = child.nconmax = 2000
+            parent.attach(child, prefix=f"p{k}_", frame=parent.worldbody.add_frame())
+        self.model = parent.compile()
+        self.data = mujoco.MjData(self.model)
+        self.owner = np.array(
+            [
+                int(self.model.body(self.model.geom_bodyid[g]).name[1:].split("_")[0])
+                for g in range(self.model.ngeom)
+            ]
+        )
+
+    def depth_m(self, qpos: list[np.ndarray], person: int | None = None) -> float:
+        """Deepest penetration [m] (0 if none) between two people posed at ``qpos`` (one (nq_k,)
+        per person, world root); only pairs involving ``person`` when given."""
+        self.data.qpos[:] = np.concatenate(qpos)
+        self._mujoco.mj_forward(self.model, self.data)
+        deepest = 0.0
+        for c in self.data.contact[: self.data.ncon]:
+            a, b = self.owner[c.geom1], self.owner[c.geom2]
+            if a != b and (person is None or person in (a, b)) and -c.dist > deepest:
+                deepest = float(-c.dist)
+        return deepest
+
+
+def body_body_penetration_m(bodies: list, qpos: list[np.ndarray]) -> np.ndarray:
+    """Deepest penetration [m] between the bodies of different people per frame (0 if none).
+
+    Args:
+      bodies: each person's ``Humanoid``.
+      qpos: per person, [T, nq_k] configurations (world root), the same T for all.
+    """
+    contacts = BodyContacts(bodies)
+    return np.array([contacts.depth_m(list(q)) for q in zip(*qpos, strict=True)])

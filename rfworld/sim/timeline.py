@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import types
 
 import numpy as np
 
@@ -16,11 +17,13 @@ from rfworld.sim.motions import (
     ACTIONS,
     PARTNER_DISTANCE_M,
     ActionParams,
+    lap_hands,
     sit_flexion_for,
     smooth,
 )
 from rfworld.sim.navigation import FloorGrid
 from rfworld.sim.performer import Performer
+from rfworld.sim.plausibility import BodyContacts, FurnitureContacts
 from rfworld.sim.room import Furniture, Room
 from rfworld.sim.walk import JOG, WALK, walkable_grid
 
@@ -46,11 +49,60 @@ STEP_SPEED_MPS = 0.4
 """Speed [m/s] of that shuffle when the walk ended farther away."""
 
 
-def seat_pose(seat: Furniture) -> tuple[np.ndarray, float]:
-    """Where the pelvis goes on ``seat`` (xy [m]) and the sitting heading [rad] (facing its front)."""
-    forward = 0.1 if seat.kind == "sofa" else 0.0
-    target = np.asarray(seat.center_xy) + seat.front * forward
-    return target, float(np.arctan2(seat.front[1], seat.front[0]))
+@dataclasses.dataclass(frozen=True)
+class SeatSpot:
+    """How one person sits on one seat.
+
+    Attributes:
+      pelvis_xy: (2,) where the pelvis comes to rest [m].
+      heading: sitting facing direction [rad] (the seat's front).
+      sit_flexion: hip and knee flexion when seated [rad].
+      stand_xy: (2,) where the pelvis is, standing, before sitting down [m] (the feet stay put).
+    """
+
+    pelvis_xy: np.ndarray
+    heading: float
+    sit_flexion: float
+    stand_xy: np.ndarray
+
+
+SEAT_CLEARANCE_M = 0.015
+"""Deepest penetration [m] of the seated body into its seat (MuJoCo contacts) a spot may have."""
+
+SEAT_EDGE_M = 0.08
+"""Least distance [m] from the pelvis to the seat's front edge."""
+
+
+def sitting_spot(p: Performer, seat: Furniture) -> SeatSpot | None:
+    """Where on ``seat`` this person sits: as far back as the thighs rest on the seat without
+    sinking into it (people with short legs perch near the front edge); None if nowhere."""
+    flexion = sit_flexion(p, seat)
+    forward = _perch_m(p.identity, p.fps, seat.kind, tuple(seat.size), flexion)
+    if forward is None:
+        return None
+    pelvis = np.asarray(seat.center_xy) + seat.front * forward
+    offset = _sit_offset_m(p, ActionParams(sit_flexion=flexion))
+    heading = float(np.arctan2(seat.front[1], seat.front[0]))
+    return SeatSpot(pelvis, heading, flexion, pelvis + seat.front * offset)
+
+
+@functools.lru_cache(maxsize=1024)
+def _perch_m(
+    identity: Identity, fps: float, kind: str, size: tuple, flexion: float, side: bool = False
+) -> float | None:
+    # The seated pose tried from the back of the seat forward, against the seat alone; ``side``
+    # sits on the piece's local +x side (a bed's edge) instead of its front.
+    seat = Furniture(kind, (0.0, 0.0), size, np.pi / 2 if side else 0.0)
+    reach = (size[0] if side else size[1]) / 2 - SEAT_EDGE_M
+    probe = Performer(identity, fps, np.zeros(2), float(np.pi / 2))
+    contacts = FurnitureContacts(probe.body, types.SimpleNamespace(furniture=(seat,)))
+    seated = ACTIONS["sit"].motion(0.0, ActionParams(sit_flexion=flexion), 1.0).joints
+    back = 0.1 if kind == "sofa" else 0.0
+    for forward in np.arange(back, reach + 1e-9, 0.02):
+        probe.frame("sit", seated, root_xy=np.array([0.0, forward]), lock_feet=False)
+        if contacts.depth_m(probe.qpos[-1]) <= SEAT_CLEARANCE_M:
+            return float(forward)
+    return None
 
 
 def _sit_offset_m(performer: Performer, params: ActionParams) -> float:
@@ -67,7 +119,9 @@ def _rehearsed_sit_offset_m(identity: Identity, fps: float, params: ActionParams
     return float(-probe.root[0])
 
 
-def _sit_flexion(p: Performer, seat: Furniture, height_m: float | None = None) -> float:
+def sit_flexion(p: Performer, seat: Furniture, height_m: float | None = None) -> float:
+    """Hip and knee flexion [rad] that puts this person's hips a thigh radius over ``seat``
+    (or a surface ``height_m`` high)."""
     kp = p.body.pose(np.zeros(2), 0.0, {}).keypoints
     thigh = float(np.linalg.norm(kp[11] - kp[12]))
     shank = float(np.linalg.norm(kp[12] - kp[13]))
@@ -142,9 +196,10 @@ def _usable_seat(p: Performer, room: Room, zone: FloorGrid, seat: Furniture) -> 
     table is not: pulling chairs out is not modelled)."""
     if KINDS[seat.kind].surface != "seat":
         return False
-    target, heading = seat_pose(seat)
-    params = ActionParams(sit_flexion=_sit_flexion(p, seat))
-    stand_at = target + seat.front * _sit_offset_m(p, params)
+    spot = sitting_spot(p, seat)
+    if spot is None:
+        return False
+    stand_at = spot.stand_xy
     w, d, _ = room.size
     if not (0.3 <= stand_at[0] <= w - 0.3 and 0.3 <= stand_at[1] <= d - 0.3):
         return False
@@ -173,11 +228,14 @@ def _bed_side(p: Performer, room: Room, zone: FloorGrid, bed: Furniture):
     ``bed``, or None."""
     side = np.array([np.cos(bed.yaw), np.sin(bed.yaw)])  # the bed's local +x
     height = bed.size[2]
-    flex = _sit_flexion(p, bed, height)
+    flex = sit_flexion(p, bed, height + EDGE_SIT_RAISE_M)
     offset = _sit_offset_m(p, ActionParams(sit_flexion=flex))
+    inward = _perch_m(p.identity, p.fps, bed.kind, tuple(bed.size), flex, side=True)
+    if inward is None:
+        return None
     w, d, _ = room.size
-    for sd in (side, -side):
-        edge = np.asarray(bed.center_xy) + sd * (bed.size[0] / 2 - 0.22)
+    for sd in (side, -side):  # a bed is symmetric about its long axis
+        edge = np.asarray(bed.center_xy) + sd * inward
         stand_at = edge + sd * offset
         if not (0.3 <= stand_at[0] <= w - 0.3 and 0.3 <= stand_at[1] <= d - 0.3):
             continue
@@ -191,6 +249,14 @@ def _bed_side(p: Performer, room: Room, zone: FloorGrid, bed: Furniture):
         if not blocked and np.linalg.norm(_nearest_free(zone, stand_at) - stand_at) <= 0.6:
             return stand_at, edge, float(np.arctan2(sd[1], sd[0])), flex
     return None
+
+
+EDGE_SIT_RAISE_M = 0.015
+"""Extra hip height [m] when sitting on a bed's edge (a mattress is thicker at the edge than a seat
+cushion's top suggests)."""
+
+EDGE_LIFT_M = 0.025
+"""How far [m] the pelvis rises off the bed's edge while the legs swing up (thighs level)."""
 
 
 def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budget: int) -> None:
@@ -211,41 +277,55 @@ def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budg
     model = p.body.model
     pelvis_r = float(model.geom_size[model.geom("root_geom").id][0])
     seated = (p.root.copy(), float(p.qpos[-1][2]))
+    # Upright, the hip joints sit this far [m] below the root; lying, level with it.
+    hip_drop = seated[1] - float(p.keypoints[-1][[8, 11], 2].mean())
     lying = (np.asarray(bed.center_xy) + bed.front * 0.1, bed.size[2] + pelvis_r + 0.01)
     n = int(round(LIE_TRANSITION_S * p.fps))
 
-    def blend(w: float, label: str) -> None:
-        xy = seated[0] + w * (lying[0] - seated[0])
-        z = seated[1] + w * (lying[1] - seated[1])
-        legs = (1 - w) * flex
-        joints = {
-            "lfemurrx": -legs,
-            "rfemurrx": -legs,
-            "ltibiarx": legs + 0.05,
-            "rtibiarx": legs + 0.05,
+    def pose(
+        label: str, hip: float, knee: float, turn_w: float, back_w: float, lift: float
+    ) -> None:
+        # Seated on the edge (back_w = 0) to lying (back_w = 1), turned toward the headboard by
+        # turn_w; hip and knee flexion [rad] of both legs.
+        xy = seated[0] + back_w * (lying[0] - seated[0])
+        # The hip joints' height is interpolated, so the level thighs never dip.
+        hips_z = seated[1] - hip_drop + back_w * (lying[1] - seated[1] + hip_drop)
+        z = hips_z + hip_drop * np.cos(np.pi / 2 * back_w) + lift
+        joints = lap_hands(1.0) | {
+            "lfemurrx": -hip,
+            "rfemurrx": -hip,
+            "ltibiarx": knee + 0.05,
+            "rtibiarx": knee + 0.05,
         }
-        p.frame(
-            label,
-            joints,
-            root_xy=xy,
-            heading=facing + w * turn,
-            lock_feet=False,
-            pitch=-np.pi / 2 * w,
-            root_z=z,
-        )
+        heading = facing + turn_w * turn
+        pitch = -np.pi / 2 * back_w
+        p.frame(label, joints, root_xy=xy, heading=heading, lock_feet=False, pitch=pitch, root_z=z)
+
+    def swing(w: float, label: str) -> None:
+        # The legs straighten out in front (still off the bed's side), then swing over the
+        # mattress at hip height as the body turns; then the trunk lies back, legs kept level.
+        if w < 0.5:
+            v = smooth(2 * w)
+            hip = flex + v * (np.pi / 2 - flex)
+            pose(label, hip, flex * (1 - v), 0.0, 0.0, EDGE_LIFT_M * v)
+        elif w < 0.75:
+            pose(label, np.pi / 2, 0.0, smooth(4 * w - 2), 0.0, EDGE_LIFT_M)
+        else:
+            v = smooth(4 * w - 3)
+            pose(label, np.pi / 2 * (1 - v), 0.0, 1.0, v, EDGE_LIFT_M * (1 - v))
 
     for i in range(1, n + 1):
         if p.num_frames >= budget:
             return
-        blend(smooth(i / n), "lie_down")
+        swing(i / n, "lie_down")
     for _ in range(int(rng.uniform(*LIE_S) * p.fps)):
         if p.num_frames >= budget:
             return
-        blend(1.0, "lie")
+        swing(1.0, "lie")
     for i in range(n - 1, -1, -1):
         if p.num_frames >= budget:
             return
-        blend(smooth(i / n), "get_up")
+        swing(i / n, "get_up")
     p.act("stand_up", params, budget - p.num_frames, label="get_up")
 
 
@@ -268,9 +348,9 @@ def _step_to(p: Performer, where: np.ndarray, heading: float, label: str, budget
 def _sit_on(
     p: Performer, grid: FloorGrid, seat: Furniture, rng: np.random.Generator, budget: int
 ) -> None:
-    target, heading = seat_pose(seat)
-    params = dataclasses.replace(ActionParams.draw(rng), sit_flexion=_sit_flexion(p, seat))
-    stand_at = target + seat.front * _sit_offset_m(p, params)
+    spot = sitting_spot(p, seat)
+    params = dataclasses.replace(ActionParams.draw(rng), sit_flexion=spot.sit_flexion)
+    stand_at, heading = spot.stand_xy, spot.heading
     _walk_to(p, grid, stand_at, budget)
     # A short step (feet shuffle) lines the pelvis up and turns the back to the seat.
     _step_to(p, stand_at, heading, "sit_down", budget)
@@ -319,16 +399,21 @@ def _zones(grid: FloorGrid, count: int, rng: np.random.Generator) -> list[FloorG
     return zones
 
 
+HANDSHAKE_WRIST_GAP_M = 0.04
+"""Gap [m] between two people's right wrists while shaking hands (palms clasped, a hand length
+of about 18 cm each)."""
+
+
 def _partner_distance_m(a: Identity, b: Identity, fps: float) -> float:
     """Pelvis distance [m] at which two people's outstretched right hands meet: the sum of how far
-    forward of the pelvis each one's right wrist reaches at the peak of shaking hands (rehearsed),
-    less 3 cm so they touch."""
+    forward of the pelvis each one's right wrist reaches at the peak of shaking hands (rehearsed):
+    then ``HANDSHAKE_WRIST_GAP_M`` apart so each hand reaches the other wrist without sinking into it."""
     reach = []
     for who in (a, b):
         probe = Performer(who, fps, np.zeros(2), 0.0)
         probe.act("shake_hands", ActionParams(), 10_000)
         reach.append(max(float(kp[4, 0]) for kp in probe.keypoints))
-    return max(0.6, sum(reach) - 0.03)
+    return max(0.6, sum(reach) + HANDSHAKE_WRIST_GAP_M)
 
 
 def _meeting_points(
@@ -351,6 +436,59 @@ def _meeting_points(
     return None
 
 
+def _eroded(grid: FloorGrid, *keep: np.ndarray) -> FloorGrid:
+    """``grid`` with every free cell next to a blocked one blocked too (but the cells of ``keep``)."""
+    free = grid.free.copy()
+    inner = free[1:-1, 1:-1] & free[:-2, 1:-1] & free[2:, 1:-1] & free[1:-1, :-2] & free[1:-1, 2:]
+    out = np.zeros_like(free)
+    out[1:-1, 1:-1] = inner
+    for xy in keep:
+        out[grid.cell(xy)] = free[grid.cell(xy)]
+    return dataclasses.replace(grid, free=out)
+
+
+PENETRATION_LIMIT_M = 0.02
+"""Deepest body-furniture penetration [m] a timeline step may cause (MuJoCo contacts)."""
+
+FLOOR_TOLERANCE_M = 0.01
+"""How far [m] below the floor a step may put any point of the body."""
+
+
+class _Guard:
+    """Checks a person's new frames for penetration of the furniture and of the people simulated
+    before them (whose frames at the same times are known)."""
+
+    def __init__(self, p: Performer, room: Room, others: list[Performer]):
+        self.p, self.others = p, others
+        self.furniture = FurnitureContacts(p.body, room)
+        self.bodies = BodyContacts([p.body] + [o.body for o in others]) if others else None
+
+    def violated(self, start: int, furniture: bool = True) -> bool:
+        """True if a frame from ``start`` on sinks deeper than ``PENETRATION_LIMIT_M`` into the
+        furniture (when ``furniture``) or another person, or ``FLOOR_TOLERANCE_M`` into the floor."""
+        for t in range(start, self.p.num_frames):
+            if furniture and self.furniture.depth_m(self.p.qpos[t]) > PENETRATION_LIMIT_M:
+                return True
+            if self.p.vertices[t][:, 2].min() < -FLOOR_TOLERANCE_M:
+                return True
+            if self.bodies is not None:
+                q = [self.p.qpos[t]] + [o.qpos[min(t, o.num_frames - 1)] for o in self.others]
+                if self.bodies.depth_m(q, person=0) > PENETRATION_LIMIT_M:
+                    return True
+        return False
+
+
+def _attempt(p: Performer, guard: _Guard | None, step, *args) -> bool:
+    """Runs ``step(*args)``; undoes it and returns False when one of its frames penetrates
+    furniture or another person deeper than ``PENETRATION_LIMIT_M``."""
+    mark = p.mark()
+    step(*args)
+    if guard is not None and guard.violated(mark[0]):
+        p.rollback(mark)
+        return False
+    return True
+
+
 def _timeline(
     p: Performer,
     room: Room,
@@ -362,14 +500,28 @@ def _timeline(
     total: int,
     fall_at: int,
     meeting=None,
+    guard: _Guard | None = None,
 ) -> None:
-    """Fills ``p`` up to ``total`` frames; ``meeting`` = (frame, where, partner xy, action)."""
+    """Fills ``p`` up to ``total`` frames; ``meeting`` = (frame, where, partner xy, action).
+
+    With ``guard``, a step (walk, seat, bed, in-place action) that would sink the body deeper than
+    ``PENETRATION_LIMIT_M`` into furniture or a person simulated before is undone and replaced by a
+    second of standing.
+    """
     while p.num_frames < total:
         if p.num_frames >= fall_at:
-            angle = p.heading + float(rng.choice([0.0, np.pi, np.pi / 2, -np.pi / 2]))
+            # Pushed forward, back or sideways; a fall onto someone else is tried the other ways,
+            # and without a clear way the person stays standing.
             speed = float(rng.uniform(0.8, 1.5))
-            push = np.array([np.cos(angle) * speed, np.sin(angle) * speed, 0.0])
-            p.fall(push, total - p.num_frames, room)
+            for turn in rng.permutation([0.0, np.pi, np.pi / 2, -np.pi / 2]):
+                angle = p.heading + float(turn)
+                push = np.array([np.cos(angle) * speed, np.sin(angle) * speed, 0.0])
+                mark = p.mark()
+                p.fall(push, total - p.num_frames, room)
+                if guard is None or not guard.violated(mark[0], furniture=False):
+                    return
+                p.rollback(mark)
+            p.act("stand", ActionParams(), total - p.num_frames, duration_s=total / p.fps)
             return
         stop = fall_at
         if meeting is not None:
@@ -377,7 +529,16 @@ def _timeline(
             # Leave early: straight-line distance at a slow pace plus slack for detours and the shuffle.
             travel = (np.linalg.norm(where - p.root) / 0.5 + 3.0) * p.fps
             if p.num_frames >= frame - travel:
-                _walk_to(p, grid, where, frame)
+                # The way to a meeting cannot be skipped: a walk that brushes furniture is
+                # retried keeping one, then two
+                # cells farther from it (the last try stands, whatever it touches).
+                way = grid
+                for _ in range(3):
+                    if _attempt(p, guard, _walk_to, p, way, where, frame):
+                        break
+                    way = _eroded(way, p.root, where)
+                else:
+                    _walk_to(p, way, where, frame)
                 facing = float(np.arctan2(*(partner - where)[::-1]))
                 _step_to(p, where, facing, "stand", frame)
                 while p.num_frames < frame:
@@ -388,15 +549,23 @@ def _timeline(
             stop = min(stop, int(frame - travel))
         r = rng.random()
         if beds and rng.random() < BED_PROBABILITY:
-            _lie_on(p, grid, room, beds[int(rng.integers(len(beds)))], rng, stop)
+            bed = beds[int(rng.integers(len(beds)))]
+            done = _attempt(p, guard, _lie_on, p, grid, room, bed, rng, stop)
         elif seats and r < SEAT_PROBABILITY:
-            _sit_on(p, grid, seats[int(rng.integers(len(seats)))], rng, stop)
+            seat = seats[int(rng.integers(len(seats)))]
+            done = _attempt(p, guard, _sit_on, p, grid, seat, rng, stop)
         elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
             ii, jj = np.nonzero(grid.free)
             k = int(rng.integers(len(ii)))
-            _walk_to(p, grid, grid.center(ii[k], jj[k]), stop, rng, room)
+            goal = grid.center(ii[k], jj[k])
+            done = _attempt(p, guard, _walk_to, p, grid, goal, stop, rng, room)
+            if not done:  # a jog swings wider and tracks the path more loosely: walk instead
+                done = _attempt(p, guard, _walk_to, p, grid, goal, stop)
         else:
-            p.act(str(rng.choice(pool)), ActionParams.draw(rng), max(1, stop - p.num_frames))
+            name, params = str(rng.choice(pool)), ActionParams.draw(rng)
+            done = _attempt(p, guard, p.act, name, params, max(1, stop - p.num_frames))
+        if not done:
+            p.act("stand", ActionParams(), max(1, stop - p.num_frames), duration_s=1.0)
 
 
 def simulate_episode(
@@ -409,6 +578,23 @@ def simulate_episode(
     allow_fall: bool = True,
     interaction: bool = True,
 ) -> Episode:
+    """The :class:`Episode` of :func:`simulate_performers` (same arguments)."""
+    performers = simulate_performers(
+        room, identity, duration_s, fps, seed, actions, allow_fall, interaction
+    )
+    return episode_of(room, performers, seed)
+
+
+def simulate_performers(
+    room: Room,
+    identity: Identity | list[Identity],
+    duration_s: float,
+    fps: float,
+    seed: int,
+    actions: tuple[str, ...] | None = None,
+    allow_fall: bool = True,
+    interaction: bool = True,
+) -> list[Performer]:
     """One to three people go about the room for ``duration_s``: walks (some jogged), in-place
     actions, sitting on the room's seats, a fall, and for two or more people an interaction
     (shake hands or hand over) between the first two.
@@ -466,6 +652,7 @@ def simulate_episode(
         if allow_fall and long_enough and sub.random() < FALL_PROBABILITY:
             fall_at = total - int(round(sub.uniform(*FALL_WINDOW_S) * fps))
         beds = [f for f in room.furniture if f.kind == "bed" and _bed_side(p, room, zone, f)]
-        _timeline(p, room, zone, seats, beds, pool, sub, total, fall_at, meetings[k])
+        guard = _Guard(p, room, list(performers))
+        _timeline(p, room, zone, seats, beds, pool, sub, total, fall_at, meetings[k], guard)
         performers.append(p)
-    return episode_of(room, performers, seed)
+    return performers

@@ -9,7 +9,7 @@ from rfworld.sim.furniture import SEAT_HEIGHT_M
 from rfworld.sim.motions import ACTIONS, ActionParams
 from rfworld.sim.performer import Performer
 from rfworld.sim.room_generator import generate_room
-from rfworld.sim.timeline import IN_PLACE, seat_pose, simulate_episode
+from rfworld.sim.timeline import IN_PLACE, simulate_episode
 
 HEAD, R_WRIST, L_WRIST, R_HIP, L_HIP, R_ANKLE, L_ANKLE = 0, 4, 7, 8, 11, 10, 13
 NEAR_HEAD_M = 0.2
@@ -94,7 +94,7 @@ def test_sitting_puts_the_hips_at_seat_height_over_the_seat():
             hips = kp[a.start_frame : a.end_frame, [R_HIP, L_HIP]].mean(1)
             seat = min(
                 (f for f in room.furniture if f.kind in SEAT_HEIGHT_M),
-                key=lambda f: np.linalg.norm(hips[:, :2].mean(0) - seat_pose(f)[0]),
+                key=lambda f: np.linalg.norm(hips[:, :2].mean(0) - np.asarray(f.center_xy)),
             )
             assert np.abs(hips[:, 2] - SEAT_HEIGHT_M[seat.kind]).max() <= SEAT_TOLERANCE_M
             q = seat.footprint_corners()
@@ -213,7 +213,7 @@ def test_two_and_three_people_keep_apart_and_interact():
 
 def test_lying_on_the_bed():
     lies = 0
-    for seed in range(8):
+    for seed in range(12):
         room = generate_room("b", "bedroom", seed)
         bed = next(f for f in room.furniture if f.kind == "bed")
         ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 30, seed=seed)
