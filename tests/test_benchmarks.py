@@ -21,3 +21,9 @@ def test_render_benchmark_runs_and_reports():
 def test_sim_benchmark_runs_and_reports():
     result = _load("sim").run(seconds_per_episode=2.0, episodes=2)
     assert result["frames"] == 120 and result["frames_per_s_one_core"] > 0
+
+
+def test_plausibility_benchmark_runs_and_reports():
+    result = _load("plausibility").run(episodes=2, seconds=3.0, max_people=2)
+    assert result["body_furniture"]["all"]["frames"] == 3 * 90  # one person, then two
+    assert "all" in result["body_body"]

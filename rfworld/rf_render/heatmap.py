@@ -14,11 +14,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfworld.rf_render.grid import ViewGrid
+from rfworld.errors import InputError
 from rfworld.rf_render.radar import SPEED_OF_LIGHT_MPS, RadarConfig
 
 FFT_OVERSAMPLING = 4
 """Zero padding factor of the range FFT."""
+
+WINDOWS = ("hann", "rectangular")
+"""Tapers of the range FFT and of the array sum: Hann (low sidelobes, main lobe twice as wide) or
+rectangular (the c / 2B and lambda / aperture Rayleigh resolution, -13 dB sidelobes)."""
+
+
+def window(name: str, n: int) -> np.ndarray:
+    """[n] float64 taper ``name`` (one of ``WINDOWS``).
+
+    Raises:
+      InputError: unknown name.
+    """
+    if name == "hann":
+        return np.hanning(n + 2)[1:-1]
+    if name == "rectangular":
+        return np.ones(n)
+    raise InputError(f"unknown window {name!r}; choose one of: {', '.join(WINDOWS)}")
 
 
 @dataclass(frozen=True)
@@ -31,42 +48,42 @@ class _ViewTables:
 
 
 class Beamformer:
-    """Precomputes per-view tables once; :meth:`heatmaps` then runs per batch of frames.
+    """Precomputes per-view tables once; :meth:`view` then runs per batch of frames.
 
     The IF's antenna axis holds the horizontal array's elements first, then the vertical array's.
+
+    Args:
+      radar: the radar.
+      range_window: taper of the range FFT (``WINDOWS``).
+      array_window: taper of the sum over a view's elements (``WINDOWS``).
     """
 
-    def __init__(self, radar: RadarConfig):
+    def __init__(self, radar: RadarConfig, range_window: str = "hann", array_window: str = "hann"):
         self.radar = radar
         n = radar.num_samples
         self.n_fft = FFT_OVERSAMPLING * n
-        self.window = np.hanning(n + 2)[1:-1].astype(np.float64)
+        self.window = window(range_window, n)
+        self.array_window = array_window
         k = np.arange(self.n_fft)
         # Multiplying the FFT by exp(+j 2 pi k (n-1)/2 / n_fft) centres the time index.
         self._ramp = np.exp(2j * np.pi * k * ((n - 1) / 2) / self.n_fft).astype(np.complex64)
         self._t_mid = float((n - 1) / 2 / radar.sample_rate_hz)
-        tx = np.asarray(radar.tx_position_m, dtype=np.float64)
-        num_h = len(radar.horizontal_rx_m)
         self.tables = {
-            "horizontal": self._tables(
-                radar.grids.horizontal,
-                tx,
-                radar.array_m("horizontal"),
-                np.arange(num_h),
-                radar.fov_azimuth_rad,
-            ),
-            "vertical": self._tables(
-                radar.grids.vertical,
-                tx,
-                radar.array_m("vertical"),
-                num_h + np.arange(len(radar.vertical_rx_m)),
-                radar.fov_elevation_rad,
-            ),
+            view: self.tables_for(getattr(radar.grids, view).pixel_points_m(), view)
+            for view in ("horizontal", "vertical")
         }
 
-    def _tables(self, grid: ViewGrid, tx, rx, antennas, fov) -> _ViewTables:
+    def tables_for(self, points_m: np.ndarray, view: str) -> _ViewTables:
+        """Tables that image ``view`` at ``points_m`` [..., 3] (radar frame [m]), e.g. a polar grid
+        or a target's exact position."""
         r = self.radar
-        pts = grid.pixel_points_m().reshape(-1, 3)
+        shape = np.shape(points_m)[:-1]
+        pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+        tx = np.asarray(r.tx_position_m, dtype=np.float64)
+        rx = r.array_m(view)
+        num_h = len(r.horizontal_rx_m)
+        antennas = np.arange(len(rx)) + (0 if view == "horizontal" else num_h)
+        fov = r.fov_azimuth_rad if view == "horizontal" else r.fov_elevation_rad
         dist = np.linalg.norm(pts - tx, axis=1)[:, None] + np.linalg.norm(
             pts[:, None, :] - rx[None], axis=2
         )
@@ -76,10 +93,10 @@ class Beamformer:
         valid_range = (bin0 + 1 < self.n_fft).all(axis=1)
         bin0 = np.clip(bin0, 0, self.n_fft - 2)
         cycles = r.start_frequency_hz * tau + r.slope_hz_per_s * tau * (self._t_mid - tau / 2)
-        taper = np.hanning(len(antennas) + 2)[1:-1]
+        taper = window(self.array_window, len(antennas))
         norm = self.window.sum() * taper.sum()
         steer = taper[None, :] * np.exp(-2j * np.pi * cycles) / norm
-        axis = 0 if grid.view == "horizontal" else 2
+        axis = 0 if view == "horizontal" else 2
         angle = np.arctan2(pts[:, axis], pts[:, 1])
         fov_mask = (np.abs(angle) <= fov) & valid_range & (pts[:, 1] > 0)
         return _ViewTables(
@@ -87,7 +104,7 @@ class Beamformer:
             bin0=bin0,
             frac=(kappa - np.floor(kappa)).astype(np.float32),
             steer=steer.astype(np.complex64),
-            fov=fov_mask.reshape(grid.shape),
+            fov=fov_mask.reshape(shape),
         )
 
     def range_spectrum(self, iq: np.ndarray) -> np.ndarray:
@@ -95,10 +112,12 @@ class Beamformer:
         spec = np.fft.fft(iq * self.window, n=self.n_fft, axis=-1)
         return (spec * self._ramp).astype(np.complex64)
 
-    def view(self, spectrum: np.ndarray, view: str) -> np.ndarray:
-        """[frames, depth, cross] float32 power [W] of one view from range spectra."""
-        tab = self.tables[view]
-        grid = getattr(self.radar.grids, view)
+    def view(
+        self, spectrum: np.ndarray, view: str, tables: _ViewTables | None = None
+    ) -> np.ndarray:
+        """[frames, depth, cross] float32 power [W] of one view from range spectra (or
+        [frames, *points] at the points of ``tables`` from :meth:`tables_for`)."""
+        tab = self.tables[view] if tables is None else tables
         sub = spectrum[:, tab.antennas, :]  # [frames, elements, n_fft]
         elem = np.arange(len(tab.antennas))[None, :]
         lo = sub[:, elem, tab.bin0]  # [frames, pixels, elements]
@@ -106,6 +125,6 @@ class Beamformer:
         sampled = lo + tab.frac * (hi - lo)
         field = np.einsum("fpe,pe->fp", sampled, tab.steer)
         power = (field.real**2 + field.imag**2).astype(np.float32)
-        power = power.reshape(len(spectrum), *grid.shape)
+        power = power.reshape(len(spectrum), *tab.fov.shape)
         power[:, ~tab.fov] = 0.0
         return power

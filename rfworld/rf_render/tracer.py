@@ -1,21 +1,35 @@
-"""Warp kernels: rays from the transmitter against the room and body meshes, and IF synthesis.
+"""Warp kernels: ray paths from the transmitter through the room and the bodies, and IF synthesis.
 
-Scattering model (one bounce). A ray of solid angle dOmega [sr] that hits a surface at range r [m] with
-incidence cosine cos(theta) carries, per receive antenna, the complex voltage [sqrt(W)]
+Paths. Each primary ray of solid angle dOmega [sr] is followed through up to K scattering vertices.
+At a vertex the ray either reflects specularly (amplitude |Gamma| sqrt(1 - d)) or is transmitted into
+the solid it hit: across the entry face (sqrt(1 - |Gamma|^2)), through the material
+(exp(-alpha L) over the length L to the exit face) and across the exit face, then on in the same
+direction. Every vertex is connected back to the receiver by a visibility ray, which is attenuated
+the same way by every solid it crosses (metal and bodies stop it). One thread follows one sequence of
+choices (bit j of ``code``: reflect 0 or transmit 1 at vertex j); a vertex is recorded by the thread
+whose later bits are all 0, so every distinct path prefix is counted once.
 
-- specular (physical optics): sqrt(Pt) G(dir) |Gamma| sqrt(1 - d) dOmega / (4 pi) F
-- diffuse (Lambertian, random phase): sqrt(Pt lambda^2 / (4 pi)^3) G(dir) |Gamma| sqrt(d cos(theta) dOmega) / r
+Scattering toward the receiver at a vertex, distance s along the path from the transmitter (the
+ray's unfolded length) and r_o to the receiver, incidence cosine cos(theta_i), scattering cosine
+cos(theta_o), with the chain factor A of the earlier reflections and transmissions:
 
-where G is the one-way amplitude gain sqrt(Gt Gr) in the ray's direction and d the material's diffuse
-fraction. The specular term is the physical-optics integral of cos(theta) dS over the lit surface
-(dS = r^2 dOmega / cos(theta) is the ray's footprint). Each footprint is treated as a flat Gaussian-
-tapered facet whose own PO integral is done analytically: across it the two-way phase varies at
-2 k sin(theta) per metre, which gives F = exp(-(2 k sin(theta) l)^2 / (4 pi)) with the footprint length
-l = r sqrt(dOmega) / cos(theta) along the incidence plane. Facets tile the surface, so the coherent
-sum over rays is the PO integral and converges as the ray count grows (a flat plate tends to
-sigma = 4 pi A^2 / lambda^2, a large sphere to pi a^2, and a small target's power falls as R^-4),
-while sparse rays on oblique surfaces do not leave the sampling noise a point-sampled PO sum would.
-The IF kernels sum every hit's exact per-antenna path phase.
+- specular (physical optics): sqrt(Pt) G |Gamma| sqrt(1 - d) dOmega s / (4 pi r_o) F A
+- diffuse (Lambertian, random phase): sqrt(Pt lambda^2 / (4 pi)^3) G |Gamma| sqrt(d cos(theta_o)
+  dOmega) / r_o A, the phase fixed to a spot of the face, so the rays landing in one spot add
+  coherently (each carries dOmega / sqrt(dOmega_spot) instead of sqrt(dOmega))
+
+where G = sqrt(Gt(departure) Gr(arrival)) is the amplitude gain and d the material's diffuse
+fraction. The specular term is the physical-optics integral of cos(theta_i) dS over the lit surface,
+with the ray's footprint dS = s^2 dOmega / cos(theta_i). Each footprint is treated as a flat
+Gaussian-tapered facet whose own PO integral is done analytically: across it the phase varies at
+k |q_t| per metre, q_t the tangential part of (incident direction - scattered direction), which gives
+F = exp(-(k |q_t| l)^2 / (4 pi)) with the footprint length l = s sqrt(dOmega) / cos(theta_i).
+Monostatically (s = r_o, |q_t| = 2 sin(theta_i)) this is the backscatter of a facet; facets tile the
+surface, so the coherent sum over rays is the PO integral and converges as the ray count grows
+(a flat plate tends to sigma = 4 pi A^2 / lambda^2, a large sphere to pi a^2, and a small target's
+power falls as R^-4). Meshes are closed solids with outward faces, so a hit whose face normal points
+along the ray is an exit face. The IF kernels sum every recorded vertex's exact per-antenna delay,
+(s + |p - rx_a|) / c.
 """
 
 from __future__ import annotations
@@ -27,100 +41,250 @@ wp.config.log_level = wp.LOG_WARNING  # no start-up banner or per-module load li
 SPEED_OF_LIGHT = wp.constant(299792458.0)
 TWO_PI = wp.constant(6.283185307179586)
 NO_MESH = wp.constant(wp.uint64(0))
+EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
+MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
+
+
+@wp.struct
+class Hit:
+    found: int
+    t: float
+    face: int
+    u: float
+    v: float
+    normal: wp.vec3
+    material: int
+    factor: float
+    area: float
+
+
+@wp.struct
+class Materials:
+    """Per material id: |Gamma|, interface transmission, attenuation [1/m], diffuse fraction."""
+
+    reflection: wp.array(dtype=float)
+    transmission: wp.array(dtype=float)
+    attenuation: wp.array(dtype=float)
+    diffuse: wp.array(dtype=float)
+
+
+@wp.struct
+class Scene:
+    room: wp.uint64
+    room_material: wp.array(dtype=wp.int32)
+    room_area: wp.array(dtype=float)
+    body: wp.uint64
+    body_material: wp.array(dtype=wp.int32)
+    body_reflectivity: wp.array(dtype=float)
+    body_area: wp.array(dtype=float)
+
+
+@wp.kernel
+def face_areas(
+    points: wp.array(dtype=wp.vec3), indices: wp.array(dtype=wp.int32), area: wp.array(dtype=float)
+):
+    """Area [m^2] of each triangle."""
+    f = wp.tid()
+    a = points[indices[3 * f]]
+    b = points[indices[3 * f + 1]]
+    c = points[indices[3 * f + 2]]
+    area[f] = 0.5 * wp.length(wp.cross(b - a, c - a))
+
+
+@wp.func
+def closest_hit(scene: Scene, start: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
+    """The nearest hit in the room or on the bodies along ``d`` within ``max_t``."""
+    h = Hit()
+    h.found = 0
+    h.t = max_t
+    h.factor = 1.0
+    q = wp.mesh_query_ray(scene.room, start, d, max_t)
+    if q.result:
+        h.found = 1
+        h.t = q.t
+        h.face = q.face
+        h.u = q.u
+        h.v = q.v
+        h.normal = wp.normalize(q.normal)
+        h.material = scene.room_material[q.face]
+        h.area = scene.room_area[q.face]
+    if scene.body != NO_MESH:
+        qb = wp.mesh_query_ray(scene.body, start, d, h.t)
+        if qb.result:
+            h.found = 1
+            h.t = qb.t
+            h.face = qb.face + 1000003
+            h.u = qb.u
+            h.v = qb.v
+            h.normal = wp.normalize(qb.normal)
+            h.material = scene.body_material[qb.face]
+            h.factor = scene.body_reflectivity[qb.face]
+            h.area = scene.body_area[qb.face]
+    return h
+
+
+@wp.func
+def visibility(scene: Scene, mats: Materials, start: wp.vec3, d: wp.vec3, distance: float) -> float:
+    """Amplitude factor [1] of the way from ``start`` along ``d`` over ``distance`` [m]: the
+    product of every crossed face's transmission and of the absorption inside crossed solids."""
+    amp = float(1.0)
+    pos = start
+    left = distance
+    inside = float(0.0)  # distance travelled since the last entry face
+    for _ in range(MAX_CROSSINGS):
+        h = closest_hit(scene, pos, d, left)
+        if h.found == 0:
+            return amp
+        m = h.material
+        inside += h.t
+        if wp.dot(d, h.normal) < 0.0:
+            amp *= mats.transmission[m]
+            inside = 0.0
+        else:
+            amp *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * inside)
+        if amp < 1.0e-6:
+            return 0.0
+        pos = pos + d * (h.t + EPS)
+        left -= h.t + EPS
+    return 0.0
+
+
+@wp.func
+def amplitude_gain(d: wp.vec3, boresight: wp.vec3, gain0: float, exponent: float) -> float:
+    """One-way amplitude gain sqrt(G0 cos^q) of an antenna toward ``d`` (0 behind it)."""
+    c = wp.max(wp.dot(d, boresight), 0.0)
+    return wp.sqrt(gain0 * wp.pow(c, exponent))
+
+
+SPOTS = wp.constant(16)  # diffuse spots per face edge (SPOTS^2 / 2 spots per face)
 
 
 @wp.func
 def _diffuse_phase(face: int, u: float, v: float, salt: int) -> float:
-    """A random phase [rad] fixed to a spot on a face (about 1/16 of the face across)."""
-    key = face * 289 + int(u * 16.0) * 17 + int(v * 16.0)
+    """A random phase [rad] fixed to a spot on a face (1/SPOTS of the face across)."""
+    key = face * 289 + int(u * float(SPOTS)) * 17 + int(v * float(SPOTS))
     state = wp.rand_init(salt, key)
     return TWO_PI * wp.randf(state)
 
 
 @wp.kernel
-def trace_one_bounce(
-    room: wp.uint64,
-    room_material: wp.array(dtype=wp.int32),
-    body: wp.uint64,
-    body_material: wp.array(dtype=wp.int32),
-    body_reflectivity: wp.array(dtype=float),
+def trace_paths(
+    scene: Scene,
+    mats: Materials,
     origin: wp.vec3,
+    boresight: wp.vec3,
+    gain0: float,
+    exponent: float,
     directions: wp.array(dtype=wp.vec3),
-    ray_weight: wp.array(dtype=float),
     ray_solid_angle: wp.array(dtype=float),
-    reflection: wp.array(dtype=float),
-    diffuse: wp.array(dtype=float),
     specular_scale: float,
     diffuse_scale: float,
     wavenumber: float,
     max_distance: float,
+    bounces: int,
     frame: int,
     salt: int,
-    hit_point: wp.array2d(dtype=wp.vec3),
-    hit_amplitude: wp.array2d(dtype=wp.vec2),
+    vertex_point: wp.array2d(dtype=wp.vec3),
+    vertex_length: wp.array2d(dtype=float),
+    vertex_amplitude: wp.array2d(dtype=wp.vec2),
 ):
-    """Per ray: the first hit in the room or on a body, and its complex amplitude (0 on a miss).
+    """Thread (ray r, choice sequence ``code``): writes up to ``bounces`` vertices at slots
+    ((r * 2^(bounces-1) + code) * bounces + j) of row ``frame``: the vertex point, the path length
+    [m] from the transmitter to it, and its complex amplitude toward the receiver (0: none).
 
-    ``body_reflectivity`` scales the body's reflection amplitude per face. ``ray_weight`` is G(dir)
-    per ray; ``specular_scale`` = sqrt(Pt) / (4 pi);
-    ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2 pi / lambda [rad/m].
-    Outputs are written at row ``frame``.
+    ``specular_scale`` = sqrt(Pt) / (4 pi); ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3);
+    ``wavenumber`` k = 2 pi / lambda [rad/m]; the receiver (for visibility) is at ``origin``;
+    ``max_distance`` [m] is the longest round-trip path the IF band holds (2 x maximum range).
     """
-    r = wp.tid()
-    d = directions[r]
-    best_t = max_distance
-    found = int(0)
-    material = int(0)
-    reflect_factor = float(1.0)
-    face = int(0)
-    u = float(0.0)
-    v = float(0.0)
-    normal = wp.vec3(0.0, 0.0, 1.0)
-    q = wp.mesh_query_ray(room, origin, d, best_t)
-    if q.result:
-        best_t = q.t
-        found = 1
-        material = room_material[q.face]
-        face = q.face
-        u = q.u
-        v = q.v
-        normal = q.normal
-    if body != NO_MESH:
-        qb = wp.mesh_query_ray(body, origin, d, best_t)
-        if qb.result:
-            best_t = qb.t
-            found = 1
-            material = body_material[qb.face]
-            reflect_factor = body_reflectivity[qb.face]
-            face = qb.face + 1000003
-            u = qb.u
-            v = qb.v
-            normal = qb.normal
-    if found == 0:
-        hit_point[frame, r] = origin
-        hit_amplitude[frame, r] = wp.vec2(0.0, 0.0)
-        return
-    cos_i = wp.abs(wp.dot(d, wp.normalize(normal)))
-    gamma = reflection[material] * reflect_factor
-    frac = diffuse[material]
-    w = ray_weight[r]
+    r, code = wp.tid()
+    codes = 1 << (bounces - 1)
+    base = (r * codes + code) * bounces
+    for j in range(bounces):
+        vertex_amplitude[frame, base + j] = wp.vec2(0.0, 0.0)
+        vertex_point[frame, base + j] = origin
+        vertex_length[frame, base + j] = 0.0
+    d0 = directions[r]
     omega = ray_solid_angle[r]
-    cos_c = wp.max(cos_i, 1.0e-3)
-    sin_i = wp.sqrt(wp.max(1.0 - cos_i * cos_i, 0.0))
-    footprint = best_t * wp.sqrt(omega) / cos_c
-    x = 2.0 * wavenumber * sin_i * footprint
-    taper = wp.exp(-x * x / (2.0 * TWO_PI))
-    spec = specular_scale * w * gamma * wp.sqrt(1.0 - frac) * omega * taper
-    diff = diffuse_scale * w * gamma * wp.sqrt(frac * cos_i * omega) / best_t
-    phase = _diffuse_phase(face, u, v, salt)
-    hit_point[frame, r] = origin + d * best_t
-    hit_amplitude[frame, r] = wp.vec2(spec + diff * wp.cos(phase), diff * wp.sin(phase))
+    g_tx = amplitude_gain(d0, boresight, gain0, exponent)
+    pos = origin
+    d = d0
+    chain = float(1.0)
+    travelled = float(0.0)
+    j = int(0)
+    steps = int(0)
+    while j < bounces and steps < bounces + 4:
+        steps += 1
+        h = closest_hit(scene, pos, d, max_distance - travelled)
+        if h.found == 0:
+            return
+        m = h.material
+        p = pos + d * h.t
+        travelled += h.t
+        n = h.normal
+        if wp.dot(d, n) > 0.0:
+            # Leaving a solid the path started in (a radar inside a wall): pass through.
+            chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+            pos = p + d * EPS
+            continue
+        gamma = mats.reflection[m] * h.factor
+        frac = mats.diffuse[m]
+        cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
+        if (code >> j) == 0:
+            to_rx = origin - p
+            r_o = wp.length(to_rx)
+            d_o = to_rx / r_o
+            cos_o = wp.dot(d_o, n)
+            # Paths longer than max_distance beat above the IF band (the anti-alias filter).
+            if cos_o > 0.0 and travelled + r_o <= max_distance:
+                vis = visibility(scene, mats, p + n * EPS, d_o, r_o - EPS)
+                if vis > 0.0:
+                    g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
+                    q = d - d_o
+                    qt = wp.length(q - n * wp.dot(q, n))
+                    footprint = travelled * wp.sqrt(omega) / cos_i
+                    x = wavenumber * qt * footprint
+                    taper = wp.exp(-x * x / (2.0 * TWO_PI))
+                    spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega * taper
+                    spec = spec * travelled / r_o
+                    # Rays in one spot share its phase: each carries omega / sqrt(spot solid
+                    # angle), so a spot's field converges to sqrt(its solid angle) as rays grow
+                    # (sparse rays: sqrt(omega) each, an incoherent sum).
+                    spot = h.area * 2.0 / float(SPOTS * SPOTS) * cos_i / (travelled * travelled)
+                    share = omega / wp.sqrt(wp.max(spot, omega))
+                    diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
+                    phase = _diffuse_phase(h.face, h.u, h.v, salt)
+                    a = chain * vis
+                    vertex_point[frame, base + j] = p
+                    vertex_length[frame, base + j] = travelled
+                    vertex_amplitude[frame, base + j] = wp.vec2(
+                        a * (spec + diff * wp.cos(phase)), a * diff * wp.sin(phase)
+                    )
+        if j == bounces - 1:
+            return
+        if ((code >> j) & 1) == 0:
+            chain *= gamma * wp.sqrt(1.0 - frac)
+            d = d - n * (2.0 * wp.dot(d, n))
+            pos = p + n * EPS
+        else:
+            # Into the solid, to its exit face, and out.
+            chain *= mats.transmission[m]
+            inner = closest_hit(scene, p + d * EPS, d, max_distance - travelled)
+            if inner.found == 0:
+                return
+            me = inner.material
+            chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
+            travelled += inner.t + EPS
+            pos = p + d * (inner.t + 2.0 * EPS)
+        if chain < 1.0e-6:
+            return
+        j += 1
 
 
 @wp.func
-def _path_delay(p: wp.vec3, tx: wp.vec3, rx: wp.vec3) -> float:
-    """Round-trip delay [s] transmitter -> p -> receiver."""
-    return (wp.length(p - tx) + wp.length(p - rx)) / SPEED_OF_LIGHT
+def _path_delay(p: wp.vec3, length: float, rx: wp.vec3) -> float:
+    """Delay [s] of a path ``length`` [m] long from the transmitter to its last vertex ``p``, then to
+    the receiver at ``rx``."""
+    return (length + wp.length(p - rx)) / SPEED_OF_LIGHT
 
 
 @wp.func
@@ -137,9 +301,9 @@ def _cmul(a: wp.vec2, b: wp.vec2) -> wp.vec2:
 @wp.kernel
 def synthesize_if(
     hit_point: wp.array2d(dtype=wp.vec3),
+    hit_length: wp.array2d(dtype=float),
     hit_amplitude: wp.array2d(dtype=wp.vec2),
     num_rays: int,
-    tx: wp.vec3,
     rx: wp.array(dtype=wp.vec3),
     start_frequency: float,
     slope: float,
@@ -158,7 +322,7 @@ def synthesize_if(
         c = hit_amplitude[f, r]
         if c[0] == 0.0 and c[1] == 0.0:
             continue
-        tau = _path_delay(hit_point[f, r], tx, rx_a)
+        tau = _path_delay(hit_point[f, r], hit_length[f, r], rx_a)
         phase = _cycles_to_phase(start_frequency * tau + slope * tau * (t - 0.5 * tau))
         acc += _cmul(c, wp.vec2(wp.cos(phase), wp.sin(phase)))
     out[f, a, n] = acc
@@ -167,10 +331,10 @@ def synthesize_if(
 @wp.kernel
 def synthesize_if_by_antenna(
     hit_point: wp.array2d(dtype=wp.vec3),
+    hit_length: wp.array2d(dtype=float),
     hit_amplitude: wp.array2d(dtype=wp.vec2),
     num_rays: int,
     num_samples: int,
-    tx: wp.vec3,
     rx: wp.array(dtype=wp.vec3),
     start_frequency: float,
     slope: float,
@@ -188,7 +352,7 @@ def synthesize_if_by_antenna(
         c = hit_amplitude[f, r]
         if c[0] == 0.0 and c[1] == 0.0:
             continue
-        tau = _path_delay(hit_point[f, r], tx, rx_a)
+        tau = _path_delay(hit_point[f, r], hit_length[f, r], rx_a)
         phase = _cycles_to_phase(start_frequency * tau - 0.5 * slope * tau * tau)
         step = _cycles_to_phase(slope * tau * sample_period)
         v = _cmul(c, wp.vec2(wp.cos(phase), wp.sin(phase)))

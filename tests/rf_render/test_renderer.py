@@ -73,26 +73,28 @@ def test_cpu_and_gpu_style_if_kernels_agree():
     rx = rng.uniform(-0.1, 0.1, (antennas, 3)).astype(np.float32)
     radar = radar_preset("lowres")
     args = dict(
-        tx=wp.vec3(0.0, 0.0, 0.0),
         rx=wp.array(rx, dtype=wp.vec3),
         start_frequency=radar.start_frequency_hz,
         slope=radar.slope_hz_per_s,
         sample_period=1.0 / radar.sample_rate_hz,
     )
-    hp, ha = wp.array(pts, dtype=wp.vec3), wp.array(amp, dtype=wp.vec2)
+    # Paths from a transmitter at the origin: the length to the last vertex is its distance.
+    length = np.linalg.norm(pts, axis=-1).astype(np.float32)
+    hp, hl = wp.array(pts, dtype=wp.vec3), wp.array(length, dtype=float)
+    ha = wp.array(amp, dtype=wp.vec2)
     a = wp.zeros((frames, antennas, samples), dtype=wp.vec2)
     b = wp.zeros((frames, antennas, samples), dtype=wp.vec2)
     wp.launch(
         synthesize_if,
         dim=(frames, antennas, samples),
-        inputs=[hp, ha, rays, *args.values()],
+        inputs=[hp, hl, ha, rays, *args.values()],
         outputs=[a],
         device="cpu",
     )
     wp.launch(
         synthesize_if_by_antenna,
         dim=(frames, antennas),
-        inputs=[hp, ha, rays, samples, *args.values()],
+        inputs=[hp, hl, ha, rays, samples, *args.values()],
         outputs=[b],
         device="cpu",
     )

@@ -237,3 +237,25 @@ def test_lying_on_the_bed():
             assert np.linalg.norm(head - headboard) < np.linalg.norm(head - feet_end)
             lies += 1
     assert lies >= 4
+
+
+def test_timelines_keep_out_of_furniture_other_people_and_the_floor():
+    from rfworld.sim.plausibility import body_body_penetration_m, furniture_penetration_m
+    from rfworld.sim.timeline import simulate_performers
+
+    for seed, kind in enumerate(["living_room", "bedroom", "office"]):
+        room = generate_room("c", kind, seed)
+        people = [draw_identity(40 + 3 * seed + i, 0) for i in range(seed + 1)]
+        performers = simulate_performers(room, people, 20.0, 30, seed=seed)
+        for p in performers:
+            upright = np.array([label != "fall" for label in p.labels])
+            depth = furniture_penetration_m(p.body, np.stack(p.qpos)[upright], room)
+            assert depth.max(initial=0.0) <= 0.02
+            assert (
+                min(v[:, 2].min() for v, u in zip(p.vertices, upright, strict=True) if u) >= -0.01
+            )
+        if len(performers) > 1:
+            depth = body_body_penetration_m(
+                [p.body for p in performers], [np.stack(p.qpos) for p in performers]
+            )
+            assert depth.max() <= 0.02

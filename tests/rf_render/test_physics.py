@@ -1,0 +1,191 @@
+"""The renderer against radar theory: resolution, the radar equation, RCS, wall loss, convergence."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from rfworld.rf_render import MaterialTable, RadarPose, RenderConfig, Renderer, TriangleMesh
+from rfworld.rf_render.heatmap import Beamformer
+from rfworld.rf_render.radar import SPEED_OF_LIGHT_MPS, radar_preset
+from rfworld.rf_render.renderer import if_from_paths
+
+POSE = RadarPose(np.zeros(3), np.eye(3))  # radar frame = world frame
+TABLE = MaterialTable()
+
+
+def _point_targets(radar, points, amplitudes, range_window="hann", array_window="hann"):
+    """Beamformer and range spectrum of ideal point scatterers at ``points`` [P, 3]."""
+    points = np.asarray(points, float)[None]
+    lengths = np.linalg.norm(points, axis=-1)
+    iq = if_from_paths(radar, POSE, points, lengths, np.asarray(amplitudes)[None])
+    bf = Beamformer(radar, range_window, array_window)
+    return bf, bf.range_spectrum(iq)
+
+
+def _image(bf, spectrum, view, points):
+    return bf.view(spectrum, view, bf.tables_for(np.asarray(points, float), view))[0]
+
+
+@pytest.mark.parametrize("view", ["horizontal", "vertical"])
+def test_point_target_peaks_within_half_a_bin_of_its_range_and_angle(view):
+    radar = radar_preset("rfpose")
+    grid = getattr(radar.grids, view)
+    axis = 0 if view == "horizontal" else 2
+    res_r, res_a = radar.range_resolution_m, radar.angular_resolution_rad(view)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        r, angle = rng.uniform(2.0, 6.0), rng.uniform(-0.4, 0.4)
+        p = np.zeros(3)
+        p[1], p[axis] = r * np.cos(angle), r * np.sin(angle)
+        bf, spec = _point_targets(radar, [p], [1e-6])
+        # The peak on a fine polar grid around the target.
+        rr, aa = np.meshgrid(
+            np.linspace(r - res_r, r + res_r, 81), np.linspace(angle - res_a, angle + res_a, 81)
+        )
+        pts = np.zeros(rr.shape + (3,))
+        pts[..., 1], pts[..., axis] = rr * np.cos(aa), rr * np.sin(aa)
+        img = _image(bf, spec, view, pts)
+        k = np.unravel_index(np.argmax(img), img.shape)
+        assert abs(rr[k] - r) <= res_r / 2 and abs(aa[k] - angle) <= res_a / 2
+        # So does the Cartesian heatmap's brightest pixel (half a bin plus half a pixel).
+        img = bf.view(spec, view)[0]
+        i, j = np.unravel_index(np.argmax(img), img.shape)
+        depth, cross = grid.depth.centers_m()[i], grid.cross.centers_m()[j]
+        half_pixel = np.hypot(grid.depth.step_m, grid.cross.step_m) / 2
+        assert abs(np.hypot(depth, cross) - r) <= res_r / 2 + half_pixel
+        assert abs(np.arctan2(cross, depth) - angle) <= res_a / 2 + half_pixel / r
+        # The beamformer is normalised: a point scatterer's pixel power is its received power.
+        assert _image(bf, spec, view, [p])[0] == pytest.approx(1e-12, rel=0.02)
+
+
+def _resolved(profile) -> bool:
+    """Two targets at the first and last quarter of ``profile`` (a cut through both, half a
+    separation beyond each) are resolved when the power between the brightest points of the two
+    halves dips 0.5 dB or more below the weaker one (a Rayleigh-style criterion)."""
+    half = len(profile) // 2
+    i = int(np.argmax(profile[:half]))
+    j = half + int(np.argmax(profile[half:]))
+    valley = profile[i : j + 1].min()
+    return bool(valley < min(profile[i], profile[j]) * 10 ** (-0.05))
+
+
+@pytest.mark.parametrize("factor, resolved", [(1.0, True), (0.5, False)])
+def test_range_resolution_is_c_over_2b(factor, resolved):
+    """Two equal targets in quadrature, rectangular window: a dip between them at c/2B (Rayleigh),
+    one peak at c/4B."""
+    radar = radar_preset("rfpose")
+    sep = factor * SPEED_OF_LIGHT_MPS / (2 * radar.sampled_bandwidth_hz)
+    r0 = 3.0
+    bf, spec = _point_targets(
+        radar, [[0, r0, 0], [0, r0 + sep, 0]], [1e-6, 1j * 1e-6], "rectangular", "rectangular"
+    )
+    span = np.linspace(r0 - sep / 2, r0 + 1.5 * sep, 400)  # the two targets and the gap between
+    line = np.stack([np.zeros(400), span, np.zeros(400)], 1)
+    profile = _image(bf, spec, "horizontal", line)
+    assert _resolved(profile) == resolved
+
+
+@pytest.mark.parametrize("view", ["horizontal", "vertical"])
+@pytest.mark.parametrize("factor, resolved", [(1.0, True), (0.5, False)])
+def test_angular_resolution_is_wavelength_over_aperture(view, factor, resolved):
+    radar = radar_preset("rfpose")
+    sep = factor * radar.angular_resolution_rad(view)
+    r = 4.0
+    axis = 0 if view == "horizontal" else 2
+
+    def at(angle):
+        p = np.zeros(np.shape(angle) + (3,))
+        p[..., 1] = r * np.cos(angle)
+        p[..., axis] = r * np.sin(angle)
+        return p
+
+    bf, spec = _point_targets(
+        radar, at(np.array([-sep / 2, sep / 2])), [1e-6, 1j * 1e-6], "rectangular", "rectangular"
+    )
+    profile = _image(bf, spec, view, at(np.linspace(-sep, sep, 400)))
+    assert _resolved(profile) == resolved
+
+
+def _narrow_radar(half_width_deg=6.0):
+    r = radar_preset("rfpose")
+    fov = float(np.radians(half_width_deg))
+    return r.replace(fov_azimuth_rad=fov, fov_elevation_rad=fov)
+
+
+def _traced_power(radar, mesh, target_point, rays=160, bounces=1):
+    """Received power [W] imaged exactly at ``target_point`` (horizontal view), free space."""
+    config = RenderConfig(rays, rays, add_noise=False, bounces=bounces)
+    renderer = Renderer(radar, mesh, POSE, config, TABLE, "cpu", seed=2)
+    iq = renderer.if_samples(None, num_frames=1)
+    bf = renderer.beamformer
+    return _image(bf, bf.range_spectrum(iq), "horizontal", [target_point])[0]
+
+
+def _metal(vertices, faces):
+    return TriangleMesh(vertices, faces, np.full(len(faces), TABLE.index("metal"), np.int32))
+
+
+def _expected_power(radar, sigma, r):
+    g = 10 ** (radar.antenna_gain_dbi / 10)
+    lam = radar.wavelength_m
+    return radar.tx_power_w * g**2 * lam**2 * sigma / ((4 * np.pi) ** 3 * r**4)
+
+
+def test_sphere_rcs_and_the_r4_law():
+    """A metal sphere (a = 0.1 m, ka = 13) returns sigma = pi a^2 within 2 dB, and its power falls
+    as R^-4 within 0.5 dB from 1 to 8 m."""
+    radar = _narrow_radar()
+    a = 0.1
+    ratios = []
+    for r in (1.0, 2.0, 4.0, 8.0):
+        sphere = trimesh.creation.icosphere(subdivisions=5, radius=a)
+        mesh = _metal(sphere.vertices + [0.0, r, 0.0], sphere.faces)
+        power = _traced_power(radar, mesh, [0.0, r - a, 0.0])
+        ratios.append(power / _expected_power(radar, np.pi * a**2, r - a))
+    db = 10 * np.log10(ratios)
+    assert np.abs(db).max() <= 2.0, db
+    assert np.ptp(db) <= 1.0, db  # +-0.5 dB around the R^-4 line
+
+
+def test_flat_plate_rcs():
+    """A 0.2 m square metal plate facing the radar at 5 m: sigma = 4 pi A^2 / lambda^2 within 2 dB."""
+    radar = _narrow_radar()
+    side, r = 0.2, 5.0
+    plate = trimesh.creation.box(extents=[side, 0.005, side])
+    mesh = _metal(plate.vertices + [0.0, r, 0.0], plate.faces)
+    power = _traced_power(radar, mesh, [0.0, r - 0.0025, 0.0])
+    sigma = 4 * np.pi * side**4 / radar.wavelength_m**2
+    db = 10 * np.log10(power / _expected_power(radar, sigma, r))
+    assert abs(db) <= 2.0, db
+
+
+def test_a_wall_lowers_a_target_by_twice_its_slab_loss():
+    """A drywall slab between the radar and a metal plate lowers the plate's return by the
+    material's two-way loss (two faces and the absorption between), within 1 dB."""
+    radar = _narrow_radar()
+    r, thickness = 5.0, 0.12
+    plate = trimesh.creation.box(extents=[0.3, 0.005, 0.3])
+    wall = trimesh.creation.box(extents=[3.0, thickness, 3.0])
+    plate_v = plate.vertices + [0.0, r, 0.0]
+    wall_v = wall.vertices + [0.0, 2.5, 0.0]
+    ids = np.concatenate(
+        [
+            np.full(len(plate.faces), TABLE.index("metal")),
+            np.full(len(wall.faces), TABLE.index("drywall")),
+        ]
+    ).astype(np.int32)
+    both = TriangleMesh(
+        np.concatenate([plate_v, wall_v]),
+        np.concatenate([plate.faces, wall.faces + len(plate_v)]),
+        ids,
+    )
+    alone = _metal(plate_v, plate.faces)
+    target = [0.0, r - 0.0025, 0.0]
+    # Paths through the wall need the transmission choice: two vertices.
+    with_wall = _traced_power(radar, both, target, bounces=2)
+    without = _traced_power(radar, alone, target, bounces=2)
+    measured = 10 * np.log10(without / with_wall)
+    expected = 2 * TABLE.materials[TABLE.index("drywall")].at(
+        radar.center_frequency_hz
+    ).slab_loss_db(thickness)
+    assert abs(measured - expected) <= 1.0, (measured, expected)
