@@ -112,10 +112,9 @@ class BodyContacts:
 
         self._mujoco = mujoco
         parent = mujoco.MjSpec()
-        parent.njmax = parent.nconmax = 2000
         for k, body in enumerate(bodies):
             child = body.spec()
-            child.njmax = child.nconmax = 2000
+            child.njmax = child.nconmax = -1  # as the parent's: no attach conflict logged
             parent.attach(child, prefix=f"p{k}_", frame=parent.worldbody.add_frame())
         self.model = parent.compile()
         self.data = mujoco.MjData(self.model)
