@@ -215,7 +215,7 @@ class Renderer:
         )
         mats.diffuse = wp.array([m.diffuse_fraction for m in band], dtype=float, device=dev)
         self._materials = mats
-        rx_radar = np.concatenate([radar.array_m("horizontal"), radar.array_m("vertical")])
+        rx_radar = _receivers_m(radar)
         self._tx = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
         self._rx = wp.array(pose.to_world(rx_radar).astype(np.float32), dtype=wp.vec3, device=dev)
         self._num_antennas = len(rx_radar)
@@ -327,11 +327,19 @@ class Renderer:
             body_area = wp.zeros(len(bodies.faces), dtype=float, device=dev)
         rng = np.random.default_rng([int(seed), 131])
         salt = int(rng.integers(0, 2**31 - 1))
+        # The body mesh keeps its id while its points are refitted: one scene serves every frame.
+        scene = Scene()
+        scene.room = self._room.id
+        scene.room_material = self._room_material
+        scene.room_area = self._room_area
+        scene.body = wp.uint64(0) if body_mesh is None else body_mesh.id
+        scene.body_material = body_material
+        scene.body_reflectivity = body_reflectivity
+        scene.body_area = body_area
         b = self.config.frames_per_launch
         for start in range(0, total, b):
             count = min(b, total - start)
             for k in range(count):
-                body_id = wp.uint64(0)
                 if body_mesh is not None:
                     body_mesh.points.assign(bodies.vertices[start + k].astype(np.float32))
                     body_mesh.refit()
@@ -342,15 +350,6 @@ class Renderer:
                         outputs=[body_area],
                         device=dev,
                     )
-                    body_id = body_mesh.id
-                scene = Scene()
-                scene.room = self._room.id
-                scene.room_material = self._room_material
-                scene.room_area = self._room_area
-                scene.body = body_id
-                scene.body_material = body_material
-                scene.body_reflectivity = body_reflectivity
-                scene.body_area = body_area
                 wp.launch(
                     trace_paths,
                     dim=(self.config.num_rays, 2 ** (self.config.bounces - 1)),
@@ -375,8 +374,7 @@ class Renderer:
                     device=dev,
                 )
             self._synthesize(count)
-            iq = self._iq.numpy()[:count]
-            iq = (iq[..., 0] + 1j * iq[..., 1]).astype(np.complex64)
+            iq = _complex(self._iq.numpy()[:count])
             if self.config.add_noise:
                 sigma = np.sqrt(self.radar.noise_power_w / 2)
                 iq = iq + (
@@ -408,7 +406,7 @@ def if_from_paths(
     """
     dev = check_device(device)
     frames, paths = np.shape(lengths_m)
-    rx = np.concatenate([radar.array_m("horizontal"), radar.array_m("vertical")])
+    rx = _receivers_m(radar)
     amp = np.stack([np.real(amplitudes), np.imag(amplitudes)], axis=-1).astype(np.float32)
     out = wp.zeros((frames, len(rx), radar.num_samples), dtype=wp.vec2, device=dev)
     wp.launch(
@@ -427,5 +425,14 @@ def if_from_paths(
         outputs=[out],
         device=dev,
     )
-    iq = out.numpy()
+    return _complex(out.numpy())
+
+
+def _receivers_m(radar: RadarConfig) -> np.ndarray:
+    """[antennas, 3] receive elements [m], radar frame: the horizontal array's, then the vertical's."""
+    return np.concatenate([radar.array_m("horizontal"), radar.array_m("vertical")])
+
+
+def _complex(iq: np.ndarray) -> np.ndarray:
+    """complex64 from Warp's (re, im) pairs [..., 2]."""
     return (iq[..., 0] + 1j * iq[..., 1]).astype(np.complex64)

@@ -438,7 +438,7 @@ def _meeting_points(
 
 def _eroded(grid: FloorGrid, *keep: np.ndarray) -> FloorGrid:
     """``grid`` with every free cell next to a blocked one blocked too (but the cells of ``keep``)."""
-    free = grid.free.copy()
+    free = grid.free
     inner = free[1:-1, 1:-1] & free[:-2, 1:-1] & free[2:, 1:-1] & free[1:-1, :-2] & free[1:-1, 2:]
     out = np.zeros_like(free)
     out[1:-1, 1:-1] = inner
@@ -478,12 +478,12 @@ class _Guard:
         return False
 
 
-def _attempt(p: Performer, guard: _Guard | None, step, *args) -> bool:
-    """Runs ``step(*args)``; undoes it and returns False when one of its frames penetrates
-    furniture or another person deeper than ``PENETRATION_LIMIT_M``."""
+def _attempt(p: Performer, guard: _Guard | None, step, *args, furniture: bool = True) -> bool:
+    """Runs ``step(*args)``; undoes it and returns False when :meth:`_Guard.violated` finds one of
+    its frames too deep in furniture (when ``furniture``), another person or the floor."""
     mark = p.mark()
     step(*args)
-    if guard is not None and guard.violated(mark[0]):
+    if guard is not None and guard.violated(mark[0], furniture):
         p.rollback(mark)
         return False
     return True
@@ -505,22 +505,21 @@ def _timeline(
     """Fills ``p`` up to ``total`` frames; ``meeting`` = (frame, where, partner xy, action).
 
     With ``guard``, a step (walk, seat, bed, in-place action) that would sink the body deeper than
-    ``PENETRATION_LIMIT_M`` into furniture or a person simulated before is undone and replaced by a
-    second of standing.
+    ``PENETRATION_LIMIT_M`` into furniture or a person simulated before, or ``FLOOR_TOLERANCE_M``
+    into the floor, is undone and replaced by a second of standing.
     """
     while p.num_frames < total:
         if p.num_frames >= fall_at:
-            # Pushed forward, back or sideways; a fall onto someone else is tried the other ways,
-            # and without a clear way the person stays standing.
+            # Pushed forward, back or sideways; a fall onto someone else (or deeper into the floor
+            # than the tolerance) is tried the other ways, and without a clear way the person
+            # stays standing. The furniture is the physics' to handle.
             speed = float(rng.uniform(0.8, 1.5))
             for turn in rng.permutation([0.0, np.pi, np.pi / 2, -np.pi / 2]):
                 angle = p.heading + float(turn)
                 push = np.array([np.cos(angle) * speed, np.sin(angle) * speed, 0.0])
-                mark = p.mark()
-                p.fall(push, total - p.num_frames, room)
-                if guard is None or not guard.violated(mark[0], furniture=False):
+                frames = total - p.num_frames
+                if _attempt(p, guard, p.fall, push, frames, room, furniture=False):
                     return
-                p.rollback(mark)
             p.act("stand", ActionParams(), total - p.num_frames, duration_s=total / p.fps)
             return
         stop = fall_at
@@ -529,9 +528,9 @@ def _timeline(
             # Leave early: straight-line distance at a slow pace plus slack for detours and the shuffle.
             travel = (np.linalg.norm(where - p.root) / 0.5 + 3.0) * p.fps
             if p.num_frames >= frame - travel:
-                # The way to a meeting cannot be skipped: a walk that brushes furniture is
-                # retried keeping one, then two
-                # cells farther from it (the last try stands, whatever it touches).
+                # The way to a meeting cannot be skipped: a walk that brushes furniture is retried
+                # keeping one, then two cells farther from it (the last try stands, whatever it
+                # touches).
                 way = grid
                 for _ in range(3):
                     if _attempt(p, guard, _walk_to, p, way, where, frame):
