@@ -1,8 +1,16 @@
-"""Renderer throughput: frame pairs/s of a walking person in a shoebox room.
+"""Renderer throughput against its floor, on CPU or CUDA, from a scene saved as arrays.
 
-    python benchmarks/render.py --preset lowres --device cpu --frames 64 --out render.json
+    python benchmarks/render.py save --out scene.npz                  # simulate a scene (needs sim)
+    python benchmarks/render.py run --scene scene.npz --device cuda --out render.json
+    python benchmarks/render.py run --device cpu --out render.json     # simulates the scene itself
 
-Also runs as a smoke test in a tiny configuration (tests/test_benchmarks.py).
+For each preset and ray budget: frame pairs/s of ``Renderer.render`` (trace, IF synthesis, range
+FFT and beamforming) and of ``Renderer.if_samples`` (trace and synthesis only), rays/s, and the floor
+measured in the same run on the same device: a bare kernel that casts the same primary rays at the
+same room and body meshes with ``mesh_query_ray`` (closest hit, nothing else). Then time per frame
+against rays per frame and against body triangles (the body mesh subdivided), and, where CUDA is
+present, CPU/CUDA agreement of the heatmaps. The GPU machine has warp but not dm-control, so the
+scene is simulated here and carried there as arrays.
 """
 
 from __future__ import annotations
@@ -13,58 +21,249 @@ import platform
 import time
 
 import numpy as np
+import warp as wp
 
 from rfworld.datasets.atomic import atomic_write_json
-from rfworld.pipeline import render_episode
-from rfworld.rf_render import MaterialTable, RadarPose, RenderConfig, Renderer, TriangleMesh
-from rfworld.rf_render.radar import radar_preset
-from rfworld.sim import draw_identity, shoebox_room, simulate_walk_episode
+from rfworld.rf_render import (
+    BodySequence,
+    MaterialTable,
+    RadarPose,
+    RenderConfig,
+    Renderer,
+    TriangleMesh,
+    radar_preset,
+)
+from rfworld.rf_render.renderer import check_device, ray_directions
 
 
-def run(preset: str, device: str, frames: int, rays_azimuth: int, rays_elevation: int) -> dict:
-    radar = radar_preset(preset)
+def save(out: str, frames: int) -> None:
+    np.savez_compressed(out, **_simulate(frames))
+
+
+def _simulate(frames: int) -> dict:
+    from rfworld.sim import draw_identity, shoebox_room, simulate_walk_episode
+
     room = shoebox_room("bench", (5.0, 6.0, 2.7))
     table = MaterialTable()
     ids = np.array([table.index(n) for n in room.mesh.material_names], np.int32)
-    mesh = TriangleMesh(room.mesh.vertices, room.mesh.faces, ids[room.mesh.material_index])
-    cfg = RenderConfig(rays_azimuth=rays_azimuth, rays_elevation=rays_elevation)
-    renderer = Renderer(
-        radar, mesh, RadarPose(room.radar.position, room.radar.rotation), cfg, table, device=device
+    ep = simulate_walk_episode(room, draw_identity(0, 0), frames / 30.0, 30.0, seed=0)
+    person = ep.people[0]
+    return dict(
+        room_vertices=room.mesh.vertices,
+        room_faces=room.mesh.faces,
+        room_materials=ids[room.mesh.material_index],
+        radar_position=room.radar.position,
+        radar_rotation=room.radar.rotation,
+        body_vertices=person.vertices,
+        body_faces=person.faces,
+        body_materials=np.full(len(person.faces), table.index("skin"), np.int32),
     )
-    episode = simulate_walk_episode(
-        room, draw_identity(0, 0), frames / radar.frame_rate_hz, radar.frame_rate_hz, seed=0
+
+
+@wp.kernel
+def _bare_queries(
+    room: wp.uint64,
+    bodies: wp.array(dtype=wp.uint64),
+    origin: wp.vec3,
+    directions: wp.array(dtype=wp.vec3),
+    max_t: float,
+    hit_t: wp.array2d(dtype=float),
+):
+    """The floor: one closest-hit query per primary ray against the room, then the row's body."""
+    row, r = wp.tid()
+    d = directions[r]
+    t = max_t
+    q = wp.mesh_query_ray(room, origin, d, t)
+    if q.result:
+        t = q.t
+    qb = wp.mesh_query_ray(bodies[row], origin, d, t)
+    if qb.result:
+        t = qb.t
+    hit_t[row, r] = t
+
+
+def _floor_seconds_per_frame(scene, radar, cfg: RenderConfig, device: str, rows: int) -> float:
+    """Seconds per frame of the bare query kernel over ``rows`` frames of refitted bodies."""
+    dev = check_device(device)
+    pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
+    room = wp.Mesh(
+        points=wp.array(scene["room_vertices"].astype(np.float32), dtype=wp.vec3, device=dev),
+        indices=wp.array(scene["room_faces"].astype(np.int32).ravel(), dtype=wp.int32, device=dev),
     )
-    render_episode(renderer, episode, seed=0)  # warm-up: kernel compilation and allocation
+    verts = scene["body_vertices"]
+    idx = wp.array(scene["body_faces"].astype(np.int32).ravel(), dtype=wp.int32, device=dev)
+    meshes = [
+        wp.Mesh(
+            points=wp.array(verts[k % len(verts)].astype(np.float32), dtype=wp.vec3, device=dev),
+            indices=idx,
+        )
+        for k in range(rows)
+    ]
+    ids = wp.array(np.array([m.id for m in meshes], np.uint64), dtype=wp.uint64, device=dev)
+    dirs, _ = ray_directions(radar, cfg, 0)
+    d = wp.array((dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev)
+    origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
+    out = wp.zeros((rows, len(dirs)), dtype=float, device=dev)
+    args = [room.id, ids, origin, d, float(2 * radar.max_range_m)]
+    wp.launch(_bare_queries, dim=out.shape, inputs=args, outputs=[out], device=dev)
+    wp.synchronize_device(dev)
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        wp.launch(_bare_queries, dim=out.shape, inputs=args, outputs=[out], device=dev)
+        wp.synchronize_device(dev)
+        best = min(best, time.perf_counter() - t0)
+    return best / rows
+
+
+def _renderer(scene, preset: str, device: str, rays: tuple[int, int], launch: int, **options):
+    radar = radar_preset(preset)
+    mesh = TriangleMesh(scene["room_vertices"], scene["room_faces"], scene["room_materials"])
+    pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
+    cfg = RenderConfig(rays[0], rays[1], frames_per_launch=launch, **options)
+    return Renderer(radar, mesh, pose, cfg, device=device, seed=0)
+
+
+def _bodies(scene, frames: int | None = None, faces=None, vertices=None) -> BodySequence:
+    v = scene["body_vertices"] if vertices is None else vertices
+    f = scene["body_faces"] if faces is None else faces
+    if frames is not None:
+        v = np.concatenate([v] * (frames // len(v) + 1))[:frames]
+    mats = np.full(len(f), scene["body_materials"][0], np.int32)
+    return BodySequence(v.astype(np.float32), f.astype(np.int32), mats)
+
+
+def _timed(fn, device) -> float:
+    dev = check_device(device)
+    wp.synchronize_device(dev)
     t0 = time.perf_counter()
-    render_episode(renderer, episode, seed=1)
-    elapsed = time.perf_counter() - t0
+    fn()
+    wp.synchronize_device(dev)
+    return time.perf_counter() - t0
+
+
+def measure(scene, preset, device, rays, frames, launch) -> dict:
+    renderer = _renderer(scene, preset, device, rays, launch)
+    warm = _bodies(scene, min(frames, launch))
+    renderer.render(warm)  # compilation and allocation
+    bodies = _bodies(scene, frames)
+    t_if = _timed(lambda: renderer.if_samples(bodies), device)
+    t_all = _timed(lambda: renderer.render(bodies), device)
+    n = renderer.config.num_rays
+    floor = _floor_seconds_per_frame(scene, renderer.radar, renderer.config, device, launch)
+    per_frame = t_all / frames
     return {
         "preset": preset,
         "device": device,
-        "machine": platform.node(),
-        "frames": episode.num_frames,
-        "rays_per_frame": cfg.num_rays,
-        "room_triangles": int(mesh.faces.shape[0]),
-        "body_triangles": int(episode.people[0].faces.shape[0]),
-        "seconds": elapsed,
-        "frame_pairs_per_s": episode.num_frames / elapsed,
-        "rays_per_s": episode.num_frames * cfg.num_rays / elapsed,
+        "rays_per_frame": n,
+        "bounces": renderer.config.bounces,
+        "synthesis": renderer.config.synthesis,
+        "frames": frames,
+        "frames_per_launch": launch,
+        "room_triangles": int(len(scene["room_faces"])),
+        "body_triangles": int(len(bodies.faces)),
+        "frame_pairs_per_s": frames / t_all,
+        "if_frames_per_s": frames / t_if,
+        "rays_per_s": frames * n / t_all,
+        "ms_per_frame": 1e3 * per_frame,
+        "ms_per_frame_trace_and_synthesis": 1e3 * t_if / frames,
+        "floor_ms_per_frame": 1e3 * floor,
+        "ratio_to_floor": per_frame / floor,
+        "ratio_to_floor_trace_and_synthesis": t_if / frames / floor,
     }
+
+
+def agreement(scene, preset, rays) -> list[dict]:
+    """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays."""
+    out = []
+    bodies = _bodies(scene, 4)
+    maps = {}
+    for device in ("cpu", "cuda"):
+        r = _renderer(scene, preset, device, rays, 4, add_noise=False, synthesis="exact")
+        maps[device] = r.render(bodies, seed=1)
+    for view in ("horizontal", "vertical"):
+        a, b = getattr(maps["cuda"], view), getattr(maps["cpu"], view)
+        rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
+        out.append({"preset": preset, "view": view, "synthesis": "exact", "relative_l2": rel})
+    return out
+
+
+def _subdivided(scene, times: int):
+    import trimesh
+
+    v, f = scene["body_vertices"], scene["body_faces"]
+    frames = []
+    for k in range(len(v)):
+        vk, fk = v[k], f
+        for _ in range(times):
+            vk, fk = trimesh.remesh.subdivide(vk, fk)
+        frames.append(vk)
+    return np.stack(frames), fk
+
+
+def run(args) -> dict:
+    scene = dict(np.load(args.scene)) if args.scene else _simulate(args.frames)
+    dev = check_device(args.device)
+    result = {
+        "machine": platform.node(),
+        "device": args.device,
+        "card": dev.name,
+        "warp": wp.config.version,
+        "presets": [],
+        "rays_curve": [],
+        "triangles_curve": [],
+        "agreement": [],
+    }
+    budgets = [tuple(int(x) for x in b.split("x")) for b in args.rays]
+    for preset in args.presets:
+        for rays in budgets:
+            m = measure(scene, preset, args.device, rays, args.frames, args.launch)
+            print(json.dumps(m))
+            result["presets"].append(m)
+    if args.curves:
+        for rays in ((128, 96), (256, 192), (512, 384), (1024, 768), (1448, 1086)):
+            if rays[0] * rays[1] > args.max_rays:
+                continue
+            m = measure(scene, "rfpose", args.device, rays, args.frames, args.launch)
+            print(json.dumps(m))
+            result["rays_curve"].append(m)
+        for times in (0, 1, 2):
+            v, f = _subdivided(scene, times)
+            sub = dict(scene, body_vertices=v, body_faces=f)
+            m = measure(sub, "rfpose", args.device, (512, 384), args.frames, args.launch)
+            print(json.dumps(m))
+            result["triangles_curve"].append(m)
+    if args.device != "cpu":
+        result["agreement"] = agreement(scene, "lowres", (96, 64)) + agreement(
+            scene, "rfpose", (256, 192)
+        )
+        print(json.dumps(result["agreement"]))
+    if args.out:
+        atomic_write_json(args.out, result)
+    return result
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--preset", default="lowres")
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--frames", type=int, default=64)
-    p.add_argument("--rays-azimuth", type=int, default=96)
-    p.add_argument("--rays-elevation", type=int, default=64)
-    p.add_argument("--out", default=None, help="JSON file to write")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("save")
+    s.add_argument("--out", required=True)
+    s.add_argument("--frames", type=int, default=64)
+    r = sub.add_parser("run")
+    r.add_argument("--scene", default=None, help="saved scene (.npz); default: simulate one")
+    r.add_argument("--device", default="cpu")
+    r.add_argument("--presets", nargs="+", default=["lowres"])
+    r.add_argument("--rays", nargs="+", default=["96x64"], help="budgets AZxEL")
+    r.add_argument("--frames", type=int, default=64)
+    r.add_argument("--launch", type=int, default=16, help="frames per launch")
+    r.add_argument("--curves", action="store_true", help="time vs rays and vs triangles")
+    r.add_argument("--max-rays", type=int, default=1_600_000)
+    r.add_argument("--out", default=None, help="JSON file to write")
     a = p.parse_args()
-    result = run(a.preset, a.device, a.frames, a.rays_azimuth, a.rays_elevation)
-    print(json.dumps(result, indent=1))
-    if a.out:
-        atomic_write_json(a.out, result)
+    if a.cmd == "save":
+        save(a.out, a.frames)
+    else:
+        run(a)
 
 
 if __name__ == "__main__":

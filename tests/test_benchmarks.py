@@ -1,6 +1,8 @@
 """Every benchmark also runs as a smoke test in a tiny configuration (no timing asserted)."""
 
+import argparse
 import importlib.util
+import json
 from pathlib import Path
 
 
@@ -12,10 +14,26 @@ def _load(name):
     return module
 
 
-def test_render_benchmark_runs_and_reports():
-    result = _load("render").run("lowres", "cpu", frames=4, rays_azimuth=16, rays_elevation=8)
-    assert result["frames"] == 4 and result["rays_per_frame"] == 128
-    assert result["frame_pairs_per_s"] > 0
+def test_render_benchmark_runs_and_reports(tmp_path):
+    render = _load("render")
+    scene = tmp_path / "scene.npz"
+    render.save(str(scene), frames=4)
+    args = argparse.Namespace(
+        scene=str(scene),
+        device="cpu",
+        presets=["lowres"],
+        rays=["16x8"],
+        frames=4,
+        launch=2,
+        curves=False,
+        max_rays=0,
+        out=str(tmp_path / "render.json"),
+    )
+    result = render.run(args)
+    (m,) = result["presets"]
+    assert m["frames"] == 4 and m["rays_per_frame"] == 128
+    assert m["frame_pairs_per_s"] > 0 and m["floor_ms_per_frame"] > 0
+    assert json.loads((tmp_path / "render.json").read_text())["presets"][0]["frames"] == 4
 
 
 def test_sim_benchmark_runs_and_reports():

@@ -121,3 +121,83 @@ def make_grids(
             Axis("elevation", *elevation_m, shape_vertical[1]),
         ),
     )
+
+
+@dataclass(frozen=True)
+class PolarGrid:
+    """One view on a polar grid: rows are range [m] from the phase centre, columns the angle [rad]
+    from boresight in the view's plane (azimuth toward +x for ``horizontal``, elevation toward +z
+    for ``vertical``), both regular; pixel (i, j) centres at (i + 0.5, j + 0.5) as in :class:`ViewGrid`.
+
+    A radar-frame point p lands at range |p| and angle asin(p_x / |p|) (horizontal) or
+    asin(p_z / |p|) (vertical): the direction cosine its array measures.
+    """
+
+    view: str
+    range_start_m: float
+    range_stop_m: float
+    num_range: int
+    angle_max_rad: float
+    num_angle: int
+
+    def __post_init__(self):
+        if self.num_range < 2 or self.num_angle < 2 or not self.range_stop_m > self.range_start_m:
+            raise InputError("polar grid: need >= 2 pixels per axis and range_stop > range_start")
+        if not 0 < self.angle_max_rad < np.pi / 2:
+            raise InputError("polar grid: angle_max_rad must be in (0, pi / 2)")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.num_range, self.num_angle)
+
+    @property
+    def range_step_m(self) -> float:
+        return (self.range_stop_m - self.range_start_m) / self.num_range
+
+    @property
+    def angle_step_rad(self) -> float:
+        return 2 * self.angle_max_rad / self.num_angle
+
+    def ranges_m(self) -> np.ndarray:
+        """[num_range] row centres [m]."""
+        return self.range_start_m + (np.arange(self.num_range) + 0.5) * self.range_step_m
+
+    def angles_rad(self) -> np.ndarray:
+        """[num_angle] column centres [rad]."""
+        return -self.angle_max_rad + (np.arange(self.num_angle) + 0.5) * self.angle_step_rad
+
+    def pixel_points_m(self) -> np.ndarray:
+        """[range, angle, 3] pixel centres as radar-frame points [m] in the view's plane."""
+        r, a = np.meshgrid(self.ranges_m(), self.angles_rad(), indexing="ij")
+        across, along, zeros = r * np.sin(a), r * np.cos(a), np.zeros_like(r)
+        if self.view == "horizontal":
+            return np.stack([across, along, zeros], axis=-1)
+        return np.stack([zeros, along, across], axis=-1)
+
+    def project(self, points_m: np.ndarray) -> np.ndarray:
+        """Projects radar-frame points [..., 3] [m] to continuous pixel (col, row) [..., 2]."""
+        p = np.asarray(points_m, dtype=np.float64)
+        r = np.linalg.norm(p, axis=-1)
+        across = p[..., 0] if self.view == "horizontal" else p[..., 2]
+        angle = np.arcsin(np.clip(across / np.maximum(r, 1e-12), -1.0, 1.0))
+        col = (angle + self.angle_max_rad) / self.angle_step_rad
+        return np.stack([col, (r - self.range_start_m) / self.range_step_m], axis=-1)
+
+    def to_dict(self) -> dict:
+        return {
+            "axes": ["range", "azimuth" if self.view == "horizontal" else "elevation"],
+            "extent": [
+                [self.range_start_m, self.range_stop_m],
+                [-self.angle_max_rad, self.angle_max_rad],
+            ],
+            "units": ["m", "rad"],
+            "shape": list(self.shape),
+        }
+
+
+def polar_grid(grid: ViewGrid, angle_max_rad: float) -> PolarGrid:
+    """The polar grid matching a Cartesian view grid: range over [0, the grid's farthest depth], the
+    angle over the field of view +-``angle_max_rad``, with the same pixel counts."""
+    return PolarGrid(
+        grid.view, 0.0, grid.depth.stop_m, grid.depth.num, angle_max_rad, grid.cross.num
+    )

@@ -1,7 +1,7 @@
 """From IF samples to heatmaps: windowed range FFT and near-field beamforming onto Cartesian grids.
 
-For each pixel p of a view and each element a of that view's array, the round-trip delay
-tau_a(p) = (|p - tx| + |p - rx_a|) / c is exact (no far-field approximation). The range spectrum is
+For each pixel p of a view and each channel a (a transmitter and a receiver) of that view, the
+round-trip delay tau_a(p) = (|p - tx_a| + |p - rx_a|) / c is exact (no far-field approximation). The range spectrum is
 computed with a centred time index, so a tone's main lobe is real; it is sampled at the fractional
 bin S tau_a(p) N_fft / fs by linear interpolation and phase-compensated with the IF phase at mid-chirp,
 2 pi (f0 tau + S tau t_mid - S tau^2 / 2). The weighted sum over elements is normalised so that a
@@ -40,7 +40,7 @@ def window(name: str, n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _ViewTables:
-    antennas: np.ndarray  # [num_elements] indices into the IF's antenna axis
+    antennas: np.ndarray  # [num_elements] indices into the IF's channel axis
     bin0: np.ndarray  # [num_pixels, num_elements] int64 lower FFT bin
     frac: np.ndarray  # [num_pixels, num_elements] float32 interpolation weight of bin0 + 1
     steer: np.ndarray  # [num_pixels, num_elements] complex64 weight * phase compensation / norm
@@ -50,7 +50,7 @@ class _ViewTables:
 class Beamformer:
     """Precomputes per-view tables once; :meth:`view` then runs per batch of frames.
 
-    The IF's antenna axis holds the horizontal array's elements first, then the vertical array's.
+    The IF's channel axis holds the horizontal view's channels first, then the vertical view's.
 
     Args:
       radar: the radar.
@@ -79,12 +79,11 @@ class Beamformer:
         r = self.radar
         shape = np.shape(points_m)[:-1]
         pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
-        tx = np.asarray(r.tx_position_m, dtype=np.float64)
-        rx = r.array_m(view)
-        num_h = len(r.horizontal_rx_m)
+        tx, rx = r.channels_m(view)
+        num_h = r.num_channels("horizontal")
         antennas = np.arange(len(rx)) + (0 if view == "horizontal" else num_h)
         fov = r.fov_azimuth_rad if view == "horizontal" else r.fov_elevation_rad
-        dist = np.linalg.norm(pts - tx, axis=1)[:, None] + np.linalg.norm(
+        dist = np.linalg.norm(pts[:, None, :] - tx[None], axis=2) + np.linalg.norm(
             pts[:, None, :] - rx[None], axis=2
         )
         tau = dist / SPEED_OF_LIGHT_MPS
@@ -112,19 +111,26 @@ class Beamformer:
         spec = np.fft.fft(iq * self.window, n=self.n_fft, axis=-1)
         return (spec * self._ramp).astype(np.complex64)
 
-    def view(
+    def field(
         self, spectrum: np.ndarray, view: str, tables: _ViewTables | None = None
     ) -> np.ndarray:
-        """[frames, depth, cross] float32 power [W] of one view from range spectra (or
-        [frames, *points] at the points of ``tables`` from :meth:`tables_for`)."""
+        """[frames, depth, cross] complex64 beamformed field [sqrt(W)] of one view from range
+        spectra (or [frames, *points] at the points of ``tables`` from :meth:`tables_for`); 0 outside
+        the field of view."""
         tab = self.tables[view] if tables is None else tables
         sub = spectrum[:, tab.antennas, :]  # [frames, elements, n_fft]
         elem = np.arange(len(tab.antennas))[None, :]
         lo = sub[:, elem, tab.bin0]  # [frames, pixels, elements]
         hi = sub[:, elem, tab.bin0 + 1]
         sampled = lo + tab.frac * (hi - lo)
-        field = np.einsum("fpe,pe->fp", sampled, tab.steer)
-        power = (field.real**2 + field.imag**2).astype(np.float32)
-        power = power.reshape(len(spectrum), *tab.fov.shape)
-        power[:, ~tab.fov] = 0.0
-        return power
+        field = np.einsum("fpe,pe->fp", sampled, tab.steer).astype(np.complex64)
+        field = field.reshape(len(spectrum), *tab.fov.shape)
+        field[:, ~tab.fov] = 0.0
+        return field
+
+    def view(
+        self, spectrum: np.ndarray, view: str, tables: _ViewTables | None = None
+    ) -> np.ndarray:
+        """[frames, depth, cross] float32 power [W] of one view (see :meth:`field`)."""
+        f = self.field(spectrum, view, tables)
+        return (f.real**2 + f.imag**2).astype(np.float32)

@@ -1,9 +1,13 @@
 """The FMCW radar: waveform, antennas, field of view, output grids, and named presets.
 
-Conventions: one transmitter and two receive arrays, a horizontal one along the radar's x axis and a
-vertical one along its z axis (the T-shaped layout of the RF-Pose line). Element positions are in the
-radar frame [m] (x right, y boresight, z up). The IF of a path of delay tau [s] is
-``exp(j 2 pi (f0 tau + S tau t - S tau^2 / 2))`` with slope S = B / Tc [Hz/s] (complex sampling).
+Conventions: two arrays, a horizontal one along the radar's x axis and a vertical one along its z
+axis (the T-shaped layout of the RF-Pose line, or two perpendicular MIMO boards as in HIBER and MMVR).
+Each view is a list of channels, one per (transmitter, receiver) pair: a single transmitter with a
+receive array, or a MIMO virtual array of every TX x RX pair (transmitters fire in turn; the motion
+between their chirps is ignored). Positions are in the radar frame [m] (x right, y boresight, z up);
+rays are launched from ``tx_position_m`` (the phase centre) and every channel's delay is exact. The IF
+of a path of delay tau [s] is ``exp(j 2 pi (f0 tau + S tau t - S tau^2 / 2))`` with slope S = B / Tc
+[Hz/s] (complex sampling).
 """
 
 from __future__ import annotations
@@ -43,13 +47,20 @@ class RadarConfig:
       antenna_gain_dbi: boresight gain of each antenna [dBi].
       pattern_exponent: power pattern G(theta) = G0 cos(theta)^q off boresight [1].
       noise_figure_db: receiver noise figure [dB].
-      tx_position_m: (3,) transmitter position [m], radar frame.
-      horizontal_rx_m: [num_h, 3] horizontal array element positions [m], radar frame.
-      vertical_rx_m: [num_v, 3] vertical array element positions [m], radar frame.
+      tx_position_m: (3,) transmitter (single-TX views) and phase centre the rays leave from [m].
+      horizontal_rx_m: [num_h, 3] horizontal array receive element positions [m], radar frame.
+      vertical_rx_m: [num_v, 3] vertical array receive element positions [m], radar frame.
       fov_azimuth_rad: half-width of the field of view in azimuth [rad].
       fov_elevation_rad: half-width of the field of view in elevation [rad].
       grids: the heatmap grids.
       approximate: True where parameters are reconstructed from papers, not published.
+      horizontal_tx_m: [num_tx, 3] transmitters of the horizontal view's MIMO array [m]; empty: the
+        single ``tx_position_m``.
+      vertical_tx_m: [num_tx, 3] transmitters of the vertical view's MIMO array [m].
+      chirp_interval_s: time between chirp starts [s] (0: back to back, ``chirp_duration_s``).
+      phase_noise_linewidth_hz: 3 dB linewidth of the oscillator's Wiener phase noise [Hz] (0: none);
+        its single-sideband density far from the carrier is linewidth / (pi f^2) [1/Hz], and a path of
+        delay tau sees the residual phi(t) - phi(t - tau), of variance 2 pi linewidth tau [rad^2].
     """
 
     name: str
@@ -71,6 +82,10 @@ class RadarConfig:
     fov_elevation_rad: float
     grids: HeatmapGrids
     approximate: bool = False
+    horizontal_tx_m: tuple[tuple[float, float, float], ...] = ()
+    vertical_tx_m: tuple[tuple[float, float, float], ...] = ()
+    chirp_interval_s: float = 0.0
+    phase_noise_linewidth_hz: float = 0.0
 
     @property
     def slope_hz_per_s(self) -> float:
@@ -108,15 +123,44 @@ class RadarConfig:
         f = 10 ** (self.noise_figure_db / 10)
         return BOLTZMANN_J_PER_K * NOISE_TEMPERATURE_K * f * self.sample_rate_hz
 
-    def array_m(self, view: str) -> np.ndarray:
-        """[num_elements, 3] receive element positions [m] of ``view``'s array."""
-        rx = self.horizontal_rx_m if view == "horizontal" else self.vertical_rx_m
-        return np.asarray(rx, dtype=np.float64)
+    @property
+    def chirp_period_s(self) -> float:
+        """Time between chirp starts [s]."""
+        return self.chirp_interval_s or self.chirp_duration_s
+
+    @property
+    def velocity_resolution_mps(self) -> float:
+        """Doppler bin width lambda / (2 chirps T_chirp) [m/s] (radial velocity)."""
+        return self.wavelength_m / (2 * self.chirps_per_frame * self.chirp_period_s)
+
+    @property
+    def max_velocity_mps(self) -> float:
+        """Unambiguous radial velocity +-lambda / (4 T_chirp) [m/s]."""
+        return self.wavelength_m / (4 * self.chirp_period_s)
+
+    def channels_m(self, view: str) -> tuple[np.ndarray, np.ndarray]:
+        """``view``'s channels: transmitter and receiver positions, each [num_channels, 3] [m],
+        transmitter-major (all receivers of the first transmitter, then of the second...)."""
+        rx = np.asarray(
+            self.horizontal_rx_m if view == "horizontal" else self.vertical_rx_m, np.float64
+        ).reshape(-1, 3)
+        tx = self.horizontal_tx_m if view == "horizontal" else self.vertical_tx_m
+        tx = np.asarray(tx or (self.tx_position_m,), np.float64).reshape(-1, 3)
+        return np.repeat(tx, len(rx), axis=0), np.tile(rx, (len(tx), 1))
+
+    def num_channels(self, view: str) -> int:
+        return len(self.channels_m(view)[0])
+
+    def virtual_m(self, view: str) -> np.ndarray:
+        """[num_channels, 3] virtual element positions tx + rx - phase centre [m]; a single-TX
+        view's are its receive elements."""
+        tx, rx = self.channels_m(view)
+        return tx + rx - np.asarray(self.tx_position_m, np.float64)
 
     def angular_resolution_rad(self, view: str) -> float:
-        """Rayleigh resolution at boresight, wavelength / aperture [rad]."""
+        """Rayleigh resolution at boresight, wavelength / (virtual) aperture [rad]."""
         axis = 0 if view == "horizontal" else 2
-        pos = self.array_m(view)[:, axis]
+        pos = np.unique(np.round(self.virtual_m(view)[:, axis], 9))
         n = len(pos)
         aperture = (pos.max() - pos.min()) * n / (n - 1)
         return self.wavelength_m / aperture
@@ -146,6 +190,10 @@ class RadarConfig:
             "vertical_rx_m": [list(p) for p in self.vertical_rx_m],
             "fov_azimuth_rad": self.fov_azimuth_rad,
             "fov_elevation_rad": self.fov_elevation_rad,
+            "horizontal_tx_m": [list(p) for p in self.horizontal_tx_m],
+            "vertical_tx_m": [list(p) for p in self.vertical_tx_m],
+            "chirp_interval_s": self.chirp_period_s,
+            "phase_noise_linewidth_hz": self.phase_noise_linewidth_hz,
             "derived": {
                 "slope_hz_per_s": self.slope_hz_per_s,
                 "wavelength_m": self.wavelength_m,
@@ -154,6 +202,10 @@ class RadarConfig:
                 "noise_power_w": self.noise_power_w,
                 "angular_resolution_horizontal_rad": self.angular_resolution_rad("horizontal"),
                 "angular_resolution_vertical_rad": self.angular_resolution_rad("vertical"),
+                "channels_horizontal": self.num_channels("horizontal"),
+                "channels_vertical": self.num_channels("vertical"),
+                "velocity_resolution_mps": self.velocity_resolution_mps,
+                "max_velocity_mps": self.max_velocity_mps,
             },
         }
 
@@ -186,6 +238,22 @@ def validate_radar(cfg: RadarConfig) -> RadarConfig:
     for name in positive:
         if not getattr(cfg, name) > 0:
             raise InputError(f"radar {cfg.name}: {name} must be > 0 (got {getattr(cfg, name)})")
+    if cfg.chirps_per_frame < 1:
+        raise InputError(
+            f"radar {cfg.name}: chirps_per_frame must be >= 1 (got {cfg.chirps_per_frame})"
+        )
+    if cfg.chirp_interval_s and cfg.chirp_interval_s < cfg.chirp_duration_s:
+        raise InputError(
+            f"radar {cfg.name}: chirp_interval_s {cfg.chirp_interval_s} s is shorter than the "
+            f"{cfg.chirp_duration_s} s chirp"
+        )
+    if cfg.chirps_per_frame * cfg.chirp_period_s > 1 / cfg.frame_rate_hz:
+        raise InputError(
+            f"radar {cfg.name}: {cfg.chirps_per_frame} chirps of {cfg.chirp_period_s} s do not fit "
+            f"in a frame at {cfg.frame_rate_hz} frames/s"
+        )
+    if cfg.phase_noise_linewidth_hz < 0:
+        raise InputError(f"radar {cfg.name}: phase_noise_linewidth_hz must be >= 0")
     if cfg.num_samples < 8:
         raise InputError(f"radar {cfg.name}: num_samples must be >= 8 (got {cfg.num_samples})")
     if cfg.num_samples / cfg.sample_rate_hz > cfg.chirp_duration_s * (1 + 1e-9):
@@ -207,14 +275,14 @@ def validate_radar(cfg: RadarConfig) -> RadarConfig:
         ("horizontal", cfg.fov_azimuth_rad, 0),
         ("vertical", cfg.fov_elevation_rad, 2),
     ):
-        pos = np.sort(cfg.array_m(view)[:, axis])
+        pos = np.unique(np.round(cfg.virtual_m(view)[:, axis], 9))
         if len(pos) < 2:
             raise InputError(f"radar {cfg.name}: the {view} array needs >= 2 elements")
         spacing = float(np.max(np.diff(pos)))
         limit = lam_min / (1 + np.sin(fov))
         if spacing > limit * (1 + 1e-6):
             raise InputError(
-                f"radar {cfg.name}: {view} element spacing {spacing * 100:.2f} cm aliases inside the "
+                f"radar {cfg.name}: {view} (virtual) element spacing {spacing * 100:.2f} cm aliases inside the "
                 f"+-{np.degrees(fov):.0f} deg field of view (at most {limit * 100:.2f} cm)"
             )
         if not 0 < fov < np.pi / 2:
@@ -282,7 +350,42 @@ def _lowres() -> RadarConfig:
     return _t_array_radar("lowres", 1.0e9, 100e-6, 64, 8, ((48, 48), (48, 24)), False)
 
 
-PRESETS = {"lowres": _lowres, "rfpose": _rfpose}
+def _ti77() -> RadarConfig:
+    # HIBER-like chirp (77 GHz start, 38.5 MHz/us over a 40 us ramp, 256 complex samples at 8 Msps:
+    # 1.23 GHz sampled, 12.2 cm bins, 31 m unambiguous range, 20 frames/s). The arrays are simplified
+    # to two perpendicular 3 TX x 4 RX boards (TI IWR1843-class) whose virtual arrays are 12-element
+    # half-wavelength ULAs, one along x and one along z, both centred on the phase centre; the
+    # grids are HIBER's 5 cm Cartesian planes (8 x 10 m horizontal, 8 x 4 m vertical).
+    fov = float(np.radians(60))
+    start, slope, ramp = 77e9, 38.5e12, 40e-6
+    lam_min = SPEED_OF_LIGHT_MPS / (start + slope * ramp)
+    spacing = lam_min / (1 + np.sin(fov)) * 0.999
+    return RadarConfig(
+        name="ti77",
+        start_frequency_hz=start,
+        bandwidth_hz=slope * ramp,
+        chirp_duration_s=ramp,
+        num_samples=256,
+        sample_rate_hz=8e6,
+        chirps_per_frame=1,
+        frame_rate_hz=20.0,
+        tx_power_w=10 ** (12 / 10) * 1e-3,
+        antenna_gain_dbi=10.0,
+        pattern_exponent=1.0,
+        noise_figure_db=14.0,
+        tx_position_m=(0.0, 0.0, 0.0),
+        horizontal_rx_m=_ula(4, spacing, 0),
+        vertical_rx_m=_ula(4, spacing, 2),
+        fov_azimuth_rad=fov,
+        fov_elevation_rad=fov,
+        grids=make_grids((0.0, 8.0), (-5.0, 5.0), (-1.6, 2.4), (160, 200), (160, 80)),
+        approximate=True,
+        horizontal_tx_m=_ula(3, 4 * spacing, 0),
+        vertical_tx_m=_ula(3, 4 * spacing, 2),
+    )
+
+
+PRESETS = {"lowres": _lowres, "rfpose": _rfpose, "ti77": _ti77}
 """Preset factories by name."""
 
 

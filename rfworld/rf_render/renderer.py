@@ -16,18 +16,31 @@ import numpy as np
 import warp as wp
 
 from rfworld.errors import InputError
-from rfworld.rf_render.heatmap import Beamformer
+from rfworld.rf_render.grid import PolarGrid, polar_grid
+from rfworld.rf_render.heatmap import WINDOWS, Beamformer, window
 from rfworld.rf_render.materials import MaterialTable
 from rfworld.rf_render.radar import RadarConfig
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
     Materials,
     Scene,
+    bin_delays,
     face_areas,
     synthesize_if,
     synthesize_if_by_antenna,
     trace_paths,
 )
+
+SYNTHESES = ("binned", "exact")
+"""IF synthesis: ``exact`` sums every vertex into every IF sample of every channel; ``binned``
+histograms each channel's exact delays into M = BIN_OVERSAMPLING x samples bins and gets the IF by an
+inverse FFT (phase error at most pi / (2 BIN_OVERSAMPLING) rad at the chirp's ends; far cheaper)."""
+
+BIN_OVERSAMPLING = 32
+"""Delay bins per IF sample in binned synthesis."""
+
+PHASE_NOISE_STEPS = 16
+"""Delays at which the residual phase noise is tabulated, over the IF band's longest delay."""
 
 
 @dataclass(frozen=True)
@@ -38,11 +51,15 @@ class RenderConfig:
       rays_azimuth: primary rays across the azimuth field of view.
       rays_elevation: primary rays across the elevation field of view.
       add_noise: add thermal receiver noise (from the radar's noise figure).
-      frames_per_launch: frames traced before one IF-synthesis launch.
+      frames_per_launch: frames traced in one launch (each with all its chirps).
       bounces: scattering vertices per path, K (1: direct returns only; each vertex reflects or
         transmits, so K = 2 adds wall-body multipath and what lies behind walls and furniture).
       range_window: taper of the range FFT (``heatmap.WINDOWS``).
       array_window: taper of each view's sum over elements (``heatmap.WINDOWS``).
+      synthesis: IF synthesis, one of ``SYNTHESES``.
+      doppler: also output range-angle-Doppler power (radars with several chirps per frame).
+      doppler_window: taper over the chirps of a frame (``heatmap.WINDOWS``).
+      polar: also output heatmaps on polar (range x angle) grids.
     """
 
     rays_azimuth: int = 96
@@ -52,6 +69,10 @@ class RenderConfig:
     bounces: int = 2
     range_window: str = "hann"
     array_window: str = "hann"
+    synthesis: str = "binned"
+    doppler: bool = False
+    doppler_window: str = "hann"
+    polar: bool = False
 
     def __post_init__(self):
         for name in ("rays_azimuth", "rays_elevation", "frames_per_launch"):
@@ -59,6 +80,15 @@ class RenderConfig:
                 raise InputError(f"{name} must be >= 1 (got {getattr(self, name)})")
         if not 1 <= self.bounces <= 4:
             raise InputError(f"bounces must be 1 to 4 (got {self.bounces})")
+        if self.synthesis not in SYNTHESES:
+            raise InputError(
+                f"unknown synthesis {self.synthesis!r}; choose one of: {', '.join(SYNTHESES)}"
+            )
+        for name in ("range_window", "array_window", "doppler_window"):
+            if getattr(self, name) not in WINDOWS:
+                raise InputError(
+                    f"unknown {name} {getattr(self, name)!r}; choose one of: {', '.join(WINDOWS)}"
+                )
 
     @property
     def num_rays(self) -> int:
@@ -77,6 +107,10 @@ class RenderConfig:
             "bounces": self.bounces,
             "range_window": self.range_window,
             "array_window": self.array_window,
+            "synthesis": self.synthesis,
+            "doppler": self.doppler,
+            "doppler_window": self.doppler_window,
+            "polar": self.polar,
         }
 
 
@@ -89,12 +123,27 @@ class Heatmaps:
       vertical: [num_frames, depth, elevation] float32 power [W] per pixel.
       fov_horizontal: [depth, azimuth] bool, True inside the field of view (power is 0 outside).
       fov_vertical: [depth, elevation] bool.
+      doppler_horizontal: [num_frames, chirps, depth, azimuth] float32 power [W] per Doppler bin,
+        bin ``chirps // 2`` at zero radial velocity, bin i at (i - chirps // 2) x the radar's
+        ``velocity_resolution_mps`` (positive: moving away); None unless ``RenderConfig.doppler``.
+      doppler_vertical: [num_frames, chirps, depth, elevation] likewise.
+      polar_horizontal: [num_frames, range, azimuth angle] float32 power [W] on ``polar_grids[0]``;
+        None unless ``RenderConfig.polar``.
+      polar_vertical: [num_frames, range, elevation angle] on ``polar_grids[1]``.
+      polar_grids: (horizontal, vertical) polar grids, or None.
+
+    With several chirps per frame, ``horizontal`` and ``vertical`` are the mean power over them.
     """
 
     horizontal: np.ndarray
     vertical: np.ndarray
     fov_horizontal: np.ndarray
     fov_vertical: np.ndarray
+    doppler_horizontal: np.ndarray | None = None
+    doppler_vertical: np.ndarray | None = None
+    polar_horizontal: np.ndarray | None = None
+    polar_vertical: np.ndarray | None = None
+    polar_grids: tuple[PolarGrid, PolarGrid] | None = None
 
 
 def ray_directions(
@@ -148,6 +197,10 @@ def check_device(device: str):
 class Renderer:
     """Renders heatmap pairs of bodies moving in one static room.
 
+    One launch traces ``frames_per_launch`` frames (times their chirps), each row with its own
+    refitted body mesh, and synthesises all their IF samples; the host sees one copy in and one
+    copy out per launch, never one per frame.
+
     Args:
       radar: the radar configuration.
       room: static room mesh (world frame) with material ids from ``materials``.
@@ -158,7 +211,8 @@ class Renderer:
       seed: seed of the ray jitter (fixed for the renderer's life, so static clutter is static).
 
     Raises:
-      InputError: the room reaches beyond the radar's maximum range, or an unknown device.
+      InputError: the room reaches beyond the radar's maximum range, an unknown device, Doppler
+        output from a one-chirp radar, or phase noise with binned synthesis.
     """
 
     def __init__(
@@ -172,7 +226,7 @@ class Renderer:
         seed: int = 0,
     ):
         self.radar = radar
-        self.config = config or RenderConfig()
+        self.config = cfg = config or RenderConfig()
         self.materials = materials or MaterialTable()
         self.pose = pose
         self.device = check_device(device)
@@ -184,21 +238,28 @@ class Renderer:
             )
         if room.material_ids.max(initial=0) >= len(self.materials.materials):
             raise InputError("room material ids exceed the material table")
+        if cfg.doppler and radar.chirps_per_frame < 2:
+            raise InputError(
+                f"Doppler output needs chirps_per_frame >= 2 (radar {radar.name} has "
+                f"{radar.chirps_per_frame})"
+            )
+        if radar.phase_noise_linewidth_hz > 0 and cfg.synthesis != "exact":
+            raise InputError("phase noise needs synthesis 'exact' (binned synthesis has none)")
         dev = self.device
         self._room = wp.Mesh(
             points=wp.array(room.vertices.astype(np.float32), dtype=wp.vec3, device=dev),
             indices=wp.array(room.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev),
         )
         self._room_material = wp.array(room.material_ids.astype(np.int32), device=dev)
-        self._room_area = wp.zeros(len(room.faces), dtype=float, device=dev)
+        self._room_area = wp.zeros((1, len(room.faces)), dtype=float, device=dev)
         wp.launch(
             face_areas,
-            dim=len(room.faces),
-            inputs=[self._room.points, self._room.indices],
+            dim=(1, len(room.faces)),
+            inputs=[self._room.points.reshape((1, -1)), self._room.indices],
             outputs=[self._room_area],
             device=dev,
         )
-        dirs, omega = ray_directions(radar, self.config, seed)
+        dirs, omega = ray_directions(radar, cfg, seed)
         self._dirs = wp.array(
             (dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev
         )
@@ -215,60 +276,103 @@ class Renderer:
         )
         mats.diffuse = wp.array([m.diffuse_fraction for m in band], dtype=float, device=dev)
         self._materials = mats
-        rx_radar = _receivers_m(radar)
-        self._tx = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
-        self._rx = wp.array(pose.to_world(rx_radar).astype(np.float32), dtype=wp.vec3, device=dev)
-        self._num_antennas = len(rx_radar)
-        b = self.config.frames_per_launch
-        n = self.config.num_rays * self.config.slots_per_ray
+        tx, rx = _channels_m(radar)
+        self._origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
+        self._tx = wp.array(pose.to_world(tx).astype(np.float32), dtype=wp.vec3, device=dev)
+        self._rx = wp.array(pose.to_world(rx).astype(np.float32), dtype=wp.vec3, device=dev)
+        self._num_channels = len(rx)
+        self._chirps = radar.chirps_per_frame
+        self._rows = cfg.frames_per_launch * self._chirps
+        n = cfg.num_rays * cfg.slots_per_ray
+        b = self._rows
         self._hit_point = wp.zeros((b, n), dtype=wp.vec3, device=dev)
         self._hit_length = wp.zeros((b, n), dtype=float, device=dev)
         self._hit_amp = wp.zeros((b, n), dtype=wp.vec2, device=dev)
-        self._iq = wp.zeros((b, self._num_antennas, radar.num_samples), dtype=wp.vec2, device=dev)
-        self.beamformer = Beamformer(radar, self.config.range_window, self.config.array_window)
+        shape = (b, self._num_channels, radar.num_samples)
+        if cfg.synthesis == "exact":
+            self._iq = wp.zeros(shape, dtype=wp.vec2, device=dev)
+        else:
+            self._bins = wp.zeros(
+                (b, self._num_channels, BIN_OVERSAMPLING * radar.num_samples),
+                dtype=wp.vec2,
+                device=dev,
+            )
+        self._no_phase_noise = wp.zeros((1, 1, 2), dtype=float, device=dev)
+        self.beamformer = Beamformer(radar, cfg.range_window, cfg.array_window)
+        self.polar_grids = None
+        if cfg.polar:
+            self.polar_grids = (
+                polar_grid(radar.grids.horizontal, radar.fov_azimuth_rad),
+                polar_grid(radar.grids.vertical, radar.fov_elevation_rad),
+            )
+            self._polar_tables = {
+                g.view: self.beamformer.tables_for(g.pixel_points_m(), g.view)
+                for g in self.polar_grids
+            }
         lam = radar.wavelength_m
         self._specular_scale = float(np.sqrt(radar.tx_power_w) / (4 * np.pi))
         self._diffuse_scale = float(np.sqrt(radar.tx_power_w * lam**2 / (4 * np.pi) ** 3))
 
-    def _synthesize(self, count: int) -> None:
-        """IF samples of the first ``count`` traced frames into ``self._iq``."""
+    def _phase_noise(self, rng: np.random.Generator, count: int) -> tuple[wp.array, float]:
+        """Per-row residual phase noise table [count, samples, steps + 1] [rad] and its delay
+        step [s]: phi(t_n) - phi(t_n - m step) of a Wiener phase with the radar's linewidth (the
+        increments before each sample drawn afresh, exact for delays below one sample period)."""
         radar = self.radar
-        common = [
+        if radar.phase_noise_linewidth_hz <= 0:
+            return self._no_phase_noise, 0.0
+        step = radar.sample_rate_hz / radar.slope_hz_per_s / PHASE_NOISE_STEPS
+        sigma = np.sqrt(2 * np.pi * radar.phase_noise_linewidth_hz * step)
+        incr = sigma * rng.standard_normal((count, radar.num_samples, PHASE_NOISE_STEPS))
+        table = np.concatenate([np.zeros(incr.shape[:2] + (1,)), np.cumsum(incr, axis=2)], axis=2)
+        return wp.array(table.astype(np.float32), device=self.device), float(step)
+
+    def _synthesize(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """[count, channels, samples] complex64 noise-free IF of the first ``count`` traced rows."""
+        radar = self.radar
+        paths = [self._hit_point, self._hit_length, self._hit_amp, self.config.bounces]
+        geometry = [
+            self._origin,
+            self._tx,
             self._rx,
             radar.start_frequency_hz,
             radar.slope_hz_per_s,
-            1.0 / radar.sample_rate_hz,
         ]
+        if self.config.synthesis == "binned":
+            self._bins.zero_()
+            num_samples = radar.num_samples
+            t_mid = (num_samples - 1) / 2 / radar.sample_rate_hz
+            bin_delay = radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s)
+            wp.launch(
+                bin_delays,
+                dim=(count, self._hit_amp.shape[1]),
+                inputs=[*paths, *geometry, t_mid, bin_delay],
+                outputs=[self._bins],
+                device=self.device,
+            )
+            bins = _complex(self._bins.numpy()[:count])
+            return (np.fft.ifft(bins, axis=-1)[..., :num_samples] * bins.shape[-1]).astype(
+                np.complex64
+            )
+        noise, tau_step = self._phase_noise(rng, count)
+        tail = [*geometry, 1.0 / radar.sample_rate_hz, noise, tau_step]
         if self.device.is_cpu:
             self._iq.zero_()
             wp.launch(
                 synthesize_if_by_antenna,
-                dim=(count, self._num_antennas),
-                inputs=[
-                    self._hit_point,
-                    self._hit_length,
-                    self._hit_amp,
-                    self._hit_amp.shape[1],
-                    radar.num_samples,
-                    *common,
-                ],
+                dim=(count, self._num_channels),
+                inputs=[*paths, *tail],
                 outputs=[self._iq],
                 device=self.device,
             )
         else:
             wp.launch(
                 synthesize_if,
-                dim=(count, self._num_antennas, radar.num_samples),
-                inputs=[
-                    self._hit_point,
-                    self._hit_length,
-                    self._hit_amp,
-                    self._hit_amp.shape[1],
-                    *common,
-                ],
+                dim=(count, self._num_channels, radar.num_samples),
+                inputs=[*paths, *tail],
                 outputs=[self._iq],
                 device=self.device,
             )
+        return _complex(self._iq.numpy()[:count])
 
     def render(
         self, bodies: BodySequence | None, num_frames: int | None = None, seed: int = 0
@@ -280,27 +384,71 @@ class Renderer:
           num_frames: frame count when ``bodies`` is None.
           seed: seed of the receiver noise and of the diffuse phases.
         """
-        out_h, out_v = [], []
+        views = ("horizontal", "vertical")
+        out = {key: [] for key in ("cartesian", "doppler", "polar")}
+        chirps = self._chirps
+        taper = window(self.config.doppler_window, chirps)[None, :, None, None]
         for iq in self.if_batches(bodies, num_frames, seed):
-            spectrum = self.beamformer.range_spectrum(iq)
-            out_h.append(self.beamformer.view(spectrum, "horizontal"))
-            out_v.append(self.beamformer.view(spectrum, "vertical"))
+            frames = len(iq)
+            spectrum = self.beamformer.range_spectrum(iq.reshape(frames * chirps, *iq.shape[2:]))
+            fields = {v: self.beamformer.field(spectrum, v) for v in views}
+            fields = {v: f.reshape(frames, chirps, *f.shape[1:]) for v, f in fields.items()}
+            out["cartesian"].append({v: _power(f).mean(axis=1) for v, f in fields.items()})
+            if self.config.doppler:
+                spectra = {
+                    v: np.fft.fftshift(np.fft.fft(f * taper, axis=1), axes=1) / taper.sum()
+                    for v, f in fields.items()
+                }
+                out["doppler"].append({v: _power(f) for v, f in spectra.items()})
+            if self.config.polar:
+                polar = {
+                    v: self.beamformer.field(spectrum, v, self._polar_tables[v]) for v in views
+                }
+                out["polar"].append(
+                    {
+                        v: _power(f.reshape(frames, chirps, *f.shape[1:])).mean(axis=1)
+                        for v, f in polar.items()
+                    }
+                )
+
+        def joined(key, view):
+            return np.concatenate([b[view] for b in out[key]]) if out[key] else None
+
         return Heatmaps(
-            horizontal=np.concatenate(out_h),
-            vertical=np.concatenate(out_v),
+            horizontal=joined("cartesian", "horizontal"),
+            vertical=joined("cartesian", "vertical"),
             fov_horizontal=self.beamformer.tables["horizontal"].fov.copy(),
             fov_vertical=self.beamformer.tables["vertical"].fov.copy(),
+            doppler_horizontal=joined("doppler", "horizontal"),
+            doppler_vertical=joined("doppler", "vertical"),
+            polar_horizontal=joined("polar", "horizontal"),
+            polar_vertical=joined("polar", "vertical"),
+            polar_grids=self.polar_grids,
         )
 
     def if_samples(
         self, bodies: BodySequence | None, num_frames: int | None = None, seed: int = 0
     ) -> np.ndarray:
-        """[frames, antennas, samples] complex64 IF samples [sqrt(W)] (horizontal array's
-        elements, then the vertical array's), with noise when the config adds it."""
+        """[frames, chirps, channels, samples] complex64 IF samples [sqrt(W)] (the horizontal
+        view's channels, then the vertical view's), with noise when the config adds it."""
         return np.concatenate(list(self.if_batches(bodies, num_frames, seed)))
 
+    def _row_vertices(self, bodies: BodySequence, first_row: int, count: int) -> np.ndarray:
+        """[rows, vertices, 3] float32 body vertices [m] at each row's chirp start: frame f's
+        vertices moved linearly toward frame f + 1's (or away from f - 1's at the end)."""
+        rows = first_row + np.arange(count)
+        frame, chirp = rows // self._chirps, rows % self._chirps
+        v = bodies.vertices
+        if self._chirps == 1 or len(v) == 1:
+            return np.ascontiguousarray(v[frame], dtype=np.float32)
+        nxt = np.minimum(frame + 1, len(v) - 1)
+        prev = np.where(nxt == frame, frame - 1, frame)
+        per_frame = v[nxt].astype(np.float64) - v[prev]
+        t = (chirp * self.radar.chirp_period_s * self.radar.frame_rate_hz)[:, None, None]
+        return (v[frame] + per_frame * t).astype(np.float32)
+
     def if_batches(self, bodies: BodySequence | None, num_frames: int | None, seed: int):
-        """Yields [frames_per_launch (or fewer), antennas, samples] complex64 IF samples."""
+        """Yields [frames_per_launch (or fewer), chirps, channels, samples] complex64 IF samples."""
         if bodies is None:
             if not num_frames or num_frames < 1:
                 raise InputError("render needs bodies or a positive num_frames")
@@ -308,79 +456,87 @@ class Renderer:
         else:
             total = bodies.num_frames
         dev = self.device
-        body_mesh = None
+        b = self._rows
+        row_bodies = np.zeros(b, np.uint64)
+        meshes = []
         body_material = wp.zeros(1, dtype=wp.int32, device=dev)
         body_reflectivity = wp.ones(1, dtype=float, device=dev)
-        body_area = wp.zeros(1, dtype=float, device=dev)
-        if bodies is not None and len(bodies.faces):
-            body_mesh = wp.Mesh(
-                points=wp.array(bodies.vertices[0].astype(np.float32), dtype=wp.vec3, device=dev),
-                indices=wp.array(
-                    bodies.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev
-                ),
+        body_area = wp.zeros((b, 1), dtype=float, device=dev)
+        has_body = bodies is not None and len(bodies.faces) > 0
+        if has_body:
+            num_faces = len(bodies.faces)
+            body_points = wp.zeros((b, bodies.vertices.shape[1]), dtype=wp.vec3, device=dev)
+            body_points.assign(self._row_vertices(bodies, 0, 1).repeat(b, axis=0))
+            indices = wp.array(
+                bodies.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev
             )
+            # One mesh per row over that row's slice of ``body_points``: ids stay fixed while
+            # the points are rewritten and refitted.
+            meshes = [wp.Mesh(points=body_points[k], indices=indices) for k in range(b)]
+            row_bodies[:] = [m.id for m in meshes]
             body_material = wp.array(bodies.material_ids.astype(np.int32), device=dev)
             refl = bodies.reflectivity
             if refl is None:
-                refl = np.ones(len(bodies.faces), np.float32)
+                refl = np.ones(num_faces, np.float32)
             body_reflectivity = wp.array(np.asarray(refl, np.float32), device=dev)
-            body_area = wp.zeros(len(bodies.faces), dtype=float, device=dev)
+            body_area = wp.zeros((b, num_faces), dtype=float, device=dev)
         rng = np.random.default_rng([int(seed), 131])
         salt = int(rng.integers(0, 2**31 - 1))
-        # The body mesh keeps its id while its points are refitted: one scene serves every frame.
         scene = Scene()
         scene.room = self._room.id
         scene.room_material = self._room_material
-        scene.room_area = self._room_area
-        scene.body = wp.uint64(0) if body_mesh is None else body_mesh.id
+        scene.room_area = self._room_area.reshape((-1,))
+        scene.bodies = wp.array(row_bodies, dtype=wp.uint64, device=dev)
         scene.body_material = body_material
         scene.body_reflectivity = body_reflectivity
         scene.body_area = body_area
-        b = self.config.frames_per_launch
-        for start in range(0, total, b):
-            count = min(b, total - start)
-            for k in range(count):
-                if body_mesh is not None:
-                    body_mesh.points.assign(bodies.vertices[start + k].astype(np.float32))
-                    body_mesh.refit()
-                    wp.launch(
-                        face_areas,
-                        dim=len(bodies.faces),
-                        inputs=[body_mesh.points, body_mesh.indices],
-                        outputs=[body_area],
-                        device=dev,
-                    )
+        cfg = self.config
+        chirps = self._chirps
+        for start in range(0, total * chirps, b):
+            count = min(b, total * chirps - start)
+            if has_body:
+                rows = self._row_vertices(bodies, start, count)
+                if count < b:
+                    rows = np.concatenate([rows, rows[-1:].repeat(b - count, axis=0)])
+                body_points.assign(rows)
+                for mesh in meshes[:count]:
+                    mesh.refit()
                 wp.launch(
-                    trace_paths,
-                    dim=(self.config.num_rays, 2 ** (self.config.bounces - 1)),
-                    inputs=[
-                        scene,
-                        self._materials,
-                        self._tx,
-                        self._boresight,
-                        float(10 ** (self.radar.antenna_gain_dbi / 10)),
-                        float(self.radar.pattern_exponent),
-                        self._dirs,
-                        self._omega,
-                        self._specular_scale,
-                        self._diffuse_scale,
-                        2 * np.pi / self.radar.wavelength_m,
-                        self.radar.max_range_m * 2,
-                        self.config.bounces,
-                        k,
-                        salt,
-                    ],
-                    outputs=[self._hit_point, self._hit_length, self._hit_amp],
+                    face_areas,
+                    dim=(count, num_faces),
+                    inputs=[body_points, indices],
+                    outputs=[body_area],
                     device=dev,
                 )
-            self._synthesize(count)
-            iq = _complex(self._iq.numpy()[:count])
-            if self.config.add_noise:
+            wp.launch(
+                trace_paths,
+                dim=(count, cfg.num_rays, 2 ** (cfg.bounces - 1)),
+                inputs=[
+                    scene,
+                    self._materials,
+                    self._origin,
+                    self._boresight,
+                    float(10 ** (self.radar.antenna_gain_dbi / 10)),
+                    float(self.radar.pattern_exponent),
+                    self._dirs,
+                    self._omega,
+                    self._specular_scale,
+                    self._diffuse_scale,
+                    2 * np.pi / self.radar.wavelength_m,
+                    self.radar.max_range_m * 2,
+                    cfg.bounces,
+                    salt,
+                ],
+                outputs=[self._hit_point, self._hit_length, self._hit_amp],
+                device=dev,
+            )
+            iq = self._synthesize(count, rng)
+            if cfg.add_noise:
                 sigma = np.sqrt(self.radar.noise_power_w / 2)
                 iq = iq + (
                     sigma * (rng.standard_normal(iq.shape) + 1j * rng.standard_normal(iq.shape))
                 ).astype(np.complex64)
-            yield iq
+            yield iq.reshape(count // chirps, chirps, *iq.shape[1:])
 
 
 def if_from_paths(
@@ -402,13 +558,14 @@ def if_from_paths(
       device: Warp device.
 
     Returns:
-      [frames, antennas, samples] complex64, antennas as in :meth:`Renderer.if_samples`.
+      [frames, channels, samples] complex64, channels as in :meth:`Renderer.if_samples`; each path
+      is a single vertex seen from every channel's transmitter and receiver.
     """
     dev = check_device(device)
-    frames, paths = np.shape(lengths_m)
-    rx = _receivers_m(radar)
+    tx, rx = _channels_m(radar)
+    origin = np.asarray(radar.tx_position_m, np.float64)
     amp = np.stack([np.real(amplitudes), np.imag(amplitudes)], axis=-1).astype(np.float32)
-    out = wp.zeros((frames, len(rx), radar.num_samples), dtype=wp.vec2, device=dev)
+    out = wp.zeros((np.shape(lengths_m)[0], len(rx), radar.num_samples), dtype=wp.vec2, device=dev)
     wp.launch(
         synthesize_if,
         dim=out.shape,
@@ -416,11 +573,15 @@ def if_from_paths(
             wp.array(np.asarray(points_m, np.float32), dtype=wp.vec3, device=dev),
             wp.array(np.asarray(lengths_m, np.float32), dtype=float, device=dev),
             wp.array(amp, dtype=wp.vec2, device=dev),
-            paths,
+            1,
+            wp.vec3(*pose.to_world(origin).astype(np.float32)),
+            wp.array(pose.to_world(tx).astype(np.float32), dtype=wp.vec3, device=dev),
             wp.array(pose.to_world(rx).astype(np.float32), dtype=wp.vec3, device=dev),
             radar.start_frequency_hz,
             radar.slope_hz_per_s,
             1.0 / radar.sample_rate_hz,
+            wp.zeros((1, 1, 2), dtype=float, device=dev),
+            0.0,
         ],
         outputs=[out],
         device=dev,
@@ -428,9 +589,16 @@ def if_from_paths(
     return _complex(out.numpy())
 
 
-def _receivers_m(radar: RadarConfig) -> np.ndarray:
-    """[antennas, 3] receive elements [m], radar frame: the horizontal array's, then the vertical's."""
-    return np.concatenate([radar.array_m("horizontal"), radar.array_m("vertical")])
+def _channels_m(radar: RadarConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Transmitter and receiver [channels, 3] [m], radar frame: the horizontal view's channels,
+    then the vertical view's."""
+    (th, rh), (tv, rv) = radar.channels_m("horizontal"), radar.channels_m("vertical")
+    return np.concatenate([th, tv]), np.concatenate([rh, rv])
+
+
+def _power(field: np.ndarray) -> np.ndarray:
+    """float32 |field|^2."""
+    return (field.real**2 + field.imag**2).astype(np.float32)
 
 
 def _complex(iq: np.ndarray) -> np.ndarray:

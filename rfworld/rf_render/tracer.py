@@ -70,30 +70,34 @@ class Materials:
 
 @wp.struct
 class Scene:
+    """The static room and, per row of a launch (a frame or a chirp), the bodies' mesh."""
+
     room: wp.uint64
     room_material: wp.array(dtype=wp.int32)
     room_area: wp.array(dtype=float)
-    body: wp.uint64
+    bodies: wp.array(dtype=wp.uint64)  # [rows] body mesh ids (NO_MESH: no body)
     body_material: wp.array(dtype=wp.int32)
     body_reflectivity: wp.array(dtype=float)
-    body_area: wp.array(dtype=float)
+    body_area: wp.array2d(dtype=float)  # [rows, faces] [m^2]
 
 
 @wp.kernel
 def face_areas(
-    points: wp.array(dtype=wp.vec3), indices: wp.array(dtype=wp.int32), area: wp.array(dtype=float)
+    points: wp.array2d(dtype=wp.vec3),
+    indices: wp.array(dtype=wp.int32),
+    area: wp.array2d(dtype=float),
 ):
-    """Area [m^2] of each triangle."""
-    f = wp.tid()
-    a = points[indices[3 * f]]
-    b = points[indices[3 * f + 1]]
-    c = points[indices[3 * f + 2]]
-    area[f] = 0.5 * wp.length(wp.cross(b - a, c - a))
+    """Area [m^2] of each triangle [row, face] of meshes sharing ``indices``, points [row, vertex]."""
+    row, f = wp.tid()
+    a = points[row, indices[3 * f]]
+    b = points[row, indices[3 * f + 1]]
+    c = points[row, indices[3 * f + 2]]
+    area[row, f] = 0.5 * wp.length(wp.cross(b - a, c - a))
 
 
 @wp.func
-def closest_hit(scene: Scene, start: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
-    """The nearest hit in the room or on the bodies along ``d`` within ``max_t``."""
+def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
+    """The nearest hit in the room or on row ``row``'s bodies along ``d`` within ``max_t``."""
     h = Hit()
     h.found = 0
     h.t = max_t
@@ -108,8 +112,9 @@ def closest_hit(scene: Scene, start: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
         h.normal = wp.normalize(q.normal)
         h.material = scene.room_material[q.face]
         h.area = scene.room_area[q.face]
-    if scene.body != NO_MESH:
-        qb = wp.mesh_query_ray(scene.body, start, d, h.t)
+    body = scene.bodies[row]
+    if body != NO_MESH:
+        qb = wp.mesh_query_ray(body, start, d, h.t)
         if qb.result:
             h.found = 1
             h.t = qb.t
@@ -119,12 +124,14 @@ def closest_hit(scene: Scene, start: wp.vec3, d: wp.vec3, max_t: float) -> Hit:
             h.normal = wp.normalize(qb.normal)
             h.material = scene.body_material[qb.face]
             h.factor = scene.body_reflectivity[qb.face]
-            h.area = scene.body_area[qb.face]
+            h.area = scene.body_area[row, qb.face]
     return h
 
 
 @wp.func
-def visibility(scene: Scene, mats: Materials, start: wp.vec3, d: wp.vec3, distance: float) -> float:
+def visibility(
+    scene: Scene, row: int, mats: Materials, start: wp.vec3, d: wp.vec3, distance: float
+) -> float:
     """Amplitude factor [1] of the way from ``start`` along ``d`` over ``distance`` [m]: the
     product of every crossed face's transmission and of the absorption inside crossed solids."""
     amp = float(1.0)
@@ -132,7 +139,7 @@ def visibility(scene: Scene, mats: Materials, start: wp.vec3, d: wp.vec3, distan
     left = distance
     inside = float(0.0)  # distance travelled since the last entry face
     for _ in range(MAX_CROSSINGS):
-        h = closest_hit(scene, pos, d, left)
+        h = closest_hit(scene, row, pos, d, left)
         if h.found == 0:
             return amp
         m = h.material
@@ -182,21 +189,20 @@ def trace_paths(
     wavenumber: float,
     max_distance: float,
     bounces: int,
-    frame: int,
     salt: int,
     vertex_point: wp.array2d(dtype=wp.vec3),
     vertex_length: wp.array2d(dtype=float),
     vertex_amplitude: wp.array2d(dtype=wp.vec2),
 ):
-    """Thread (ray r, choice sequence ``code``): writes up to ``bounces`` vertices at slots
-    ((r * 2^(bounces-1) + code) * bounces + j) of row ``frame``: the vertex point, the path length
+    """Thread (row, ray r, choice sequence ``code``): writes up to ``bounces`` vertices at slots
+    ((r * 2^(bounces-1) + code) * bounces + j) of ``row``: the vertex point, the path length
     [m] from the transmitter to it, and its complex amplitude toward the receiver (0: none).
 
     ``specular_scale`` = sqrt(Pt) / (4 pi); ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3);
     ``wavenumber`` k = 2 pi / lambda [rad/m]; the receiver (for visibility) is at ``origin``;
     ``max_distance`` [m] is the longest round-trip path the IF band holds (2 x maximum range).
     """
-    r, code = wp.tid()
+    frame, r, code = wp.tid()
     codes = 1 << (bounces - 1)
     base = (r * codes + code) * bounces
     for j in range(bounces):
@@ -214,7 +220,7 @@ def trace_paths(
     steps = int(0)
     while j < bounces and steps < bounces + 4:
         steps += 1
-        h = closest_hit(scene, pos, d, max_distance - travelled)
+        h = closest_hit(scene, frame, pos, d, max_distance - travelled)
         if h.found == 0:
             return
         m = h.material
@@ -236,7 +242,7 @@ def trace_paths(
             cos_o = wp.dot(d_o, n)
             # Paths longer than max_distance beat above the IF band (the anti-alias filter).
             if cos_o > 0.0 and travelled + r_o <= max_distance:
-                vis = visibility(scene, mats, p + n * EPS, d_o, r_o - EPS)
+                vis = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
                 if vis > 0.0:
                     g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
                     q = d - d_o
@@ -268,7 +274,7 @@ def trace_paths(
         else:
             # Into the solid, to its exit face, and out.
             chain *= mats.transmission[m]
-            inner = closest_hit(scene, p + d * EPS, d, max_distance - travelled)
+            inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
             if inner.found == 0:
                 return
             me = inner.material
@@ -281,10 +287,37 @@ def trace_paths(
 
 
 @wp.func
-def _path_delay(p: wp.vec3, length: float, rx: wp.vec3) -> float:
-    """Delay [s] of a path ``length`` [m] long from the transmitter to its last vertex ``p``, then to
-    the receiver at ``rx``."""
+def _channel_delay(
+    hit_point: wp.array2d(dtype=wp.vec3),
+    hit_length: wp.array2d(dtype=float),
+    row: int,
+    slot: int,
+    bounces: int,
+    origin: wp.vec3,
+    tx: wp.vec3,
+    rx: wp.vec3,
+) -> float:
+    """Exact delay [s] of the path recorded in ``slot`` from transmitter ``tx`` to receiver ``rx``.
+
+    The path was traced from ``origin``; its first vertex (slot ``slot - slot % bounces``) is
+    re-measured from ``tx``, and its last vertex connected to ``rx``."""
+    p = hit_point[row, slot]
+    first = hit_point[row, slot - slot % bounces]
+    length = hit_length[row, slot] - wp.length(first - origin) + wp.length(first - tx)
     return (length + wp.length(p - rx)) / SPEED_OF_LIGHT
+
+
+@wp.func
+def _residual_phase_noise(
+    phase_noise: wp.array3d(dtype=float), row: int, n: int, tau: float, tau_step: float
+) -> float:
+    """phi(t_n) - phi(t_n - tau) [rad] by linear interpolation of the row's table
+    [rows, samples, steps + 1], tabulated at delays m * ``tau_step``."""
+    x = tau / tau_step
+    last = phase_noise.shape[2] - 1
+    m = wp.min(int(x), last - 1)
+    w = wp.min(x - float(m), 1.0)
+    return phase_noise[row, n, m] * (1.0 - w) + phase_noise[row, n, m + 1] * w
 
 
 @wp.func
@@ -298,33 +331,47 @@ def _cmul(a: wp.vec2, b: wp.vec2) -> wp.vec2:
     return wp.vec2(a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0])
 
 
+@wp.func
+def _phasor(phase: float) -> wp.vec2:
+    return wp.vec2(wp.cos(phase), wp.sin(phase))
+
+
 @wp.kernel
 def synthesize_if(
     hit_point: wp.array2d(dtype=wp.vec3),
     hit_length: wp.array2d(dtype=float),
     hit_amplitude: wp.array2d(dtype=wp.vec2),
-    num_rays: int,
+    bounces: int,
+    origin: wp.vec3,
+    tx: wp.array(dtype=wp.vec3),
     rx: wp.array(dtype=wp.vec3),
     start_frequency: float,
     slope: float,
     sample_period: float,
+    phase_noise: wp.array3d(dtype=float),
+    tau_step: float,
     out: wp.array3d(dtype=wp.vec2),
 ):
-    """IF sample [frame, antenna, sample]: sum over hits of a exp(j 2 pi (f0 tau + S tau t - S tau^2/2)).
+    """IF sample [row, channel, sample]: the sum over recorded vertices of
+    a exp(j 2 pi (f0 tau + S tau t - S tau^2/2) + j dphi(t, tau)), tau each channel's exact delay.
 
-    One thread per output sample, summing hits in ray order: deterministic; suits GPUs.
+    One thread per output sample, summing in slot order: deterministic; suits GPUs. ``tau_step``
+    <= 0: no phase noise (``phase_noise`` unused).
     """
     f, a, n = wp.tid()
     t = float(n) * sample_period
+    tx_a = tx[a]
     rx_a = rx[a]
     acc = wp.vec2(0.0, 0.0)
-    for r in range(num_rays):
+    for r in range(hit_amplitude.shape[1]):
         c = hit_amplitude[f, r]
         if c[0] == 0.0 and c[1] == 0.0:
             continue
-        tau = _path_delay(hit_point[f, r], hit_length[f, r], rx_a)
+        tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx_a, rx_a)
         phase = _cycles_to_phase(start_frequency * tau + slope * tau * (t - 0.5 * tau))
-        acc += _cmul(c, wp.vec2(wp.cos(phase), wp.sin(phase)))
+        if tau_step > 0.0:
+            phase += _residual_phase_noise(phase_noise, f, n, tau, tau_step)
+        acc += _cmul(c, _phasor(phase))
     out[f, a, n] = acc
 
 
@@ -333,30 +380,75 @@ def synthesize_if_by_antenna(
     hit_point: wp.array2d(dtype=wp.vec3),
     hit_length: wp.array2d(dtype=float),
     hit_amplitude: wp.array2d(dtype=wp.vec2),
-    num_rays: int,
-    num_samples: int,
+    bounces: int,
+    origin: wp.vec3,
+    tx: wp.array(dtype=wp.vec3),
     rx: wp.array(dtype=wp.vec3),
     start_frequency: float,
     slope: float,
     sample_period: float,
+    phase_noise: wp.array3d(dtype=float),
+    tau_step: float,
     out: wp.array3d(dtype=wp.vec2),
 ):
-    """The same sum as :func:`synthesize_if`, one thread per (frame, antenna); suits CPUs.
+    """The same sum as :func:`synthesize_if`, one thread per (row, channel); suits CPUs.
 
-    Per hit, the phase at sample 0 and the per-sample rotation exp(j 2 pi S tau / fs) are computed once
-    and the samples follow by complex multiplication. ``out`` must be zeroed before the launch.
+    Per vertex, the phase at sample 0 and the per-sample rotation exp(j 2 pi S tau / fs) are computed
+    once and the samples follow by complex multiplication. ``out`` must be zeroed before the launch.
     """
     f, a = wp.tid()
+    tx_a = tx[a]
     rx_a = rx[a]
-    for r in range(num_rays):
+    num_samples = out.shape[2]
+    for r in range(hit_amplitude.shape[1]):
         c = hit_amplitude[f, r]
         if c[0] == 0.0 and c[1] == 0.0:
             continue
-        tau = _path_delay(hit_point[f, r], hit_length[f, r], rx_a)
-        phase = _cycles_to_phase(start_frequency * tau - 0.5 * slope * tau * tau)
-        step = _cycles_to_phase(slope * tau * sample_period)
-        v = _cmul(c, wp.vec2(wp.cos(phase), wp.sin(phase)))
-        rot = wp.vec2(wp.cos(step), wp.sin(step))
+        tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx_a, rx_a)
+        v = _cmul(c, _phasor(_cycles_to_phase(start_frequency * tau - 0.5 * slope * tau * tau)))
+        rot = _phasor(_cycles_to_phase(slope * tau * sample_period))
         for n in range(num_samples):
-            out[f, a, n] = out[f, a, n] + v
+            if tau_step > 0.0:
+                noise = _phasor(_residual_phase_noise(phase_noise, f, n, tau, tau_step))
+                out[f, a, n] = out[f, a, n] + _cmul(v, noise)
+            else:
+                out[f, a, n] = out[f, a, n] + v
             v = _cmul(v, rot)
+
+
+@wp.kernel
+def bin_delays(
+    hit_point: wp.array2d(dtype=wp.vec3),
+    hit_length: wp.array2d(dtype=float),
+    hit_amplitude: wp.array2d(dtype=wp.vec2),
+    bounces: int,
+    origin: wp.vec3,
+    tx: wp.array(dtype=wp.vec3),
+    rx: wp.array(dtype=wp.vec3),
+    start_frequency: float,
+    slope: float,
+    t_mid: float,
+    bin_delay: float,
+    bins: wp.array3d(dtype=wp.vec2),
+):
+    """Delay histogram [row, channel, bin] of the recorded vertices, for binned IF synthesis.
+
+    A vertex of delay tau = k dtau + delta (k the nearest bin, ``bin_delay`` dtau = 1 / (M S T),
+    M bins) adds a exp(j 2 pi (f0 tau - S tau^2 / 2 + S delta t_mid)): exact carrier phase, the
+    beat phase S delta t taken at mid-chirp. The IF is then sum_k bins[k] exp(j 2 pi k n / M), an
+    inverse DFT, with a phase error at most pi S dtau T_chirp / 2 = pi N / (2 M) at the chirp's
+    ends. ``bins`` must be zeroed; float atomics make the sum order, so the last bits, vary on CUDA
+    unless ``wp.config.deterministic`` is set.
+    """
+    f, r = wp.tid()
+    c = hit_amplitude[f, r]
+    if c[0] == 0.0 and c[1] == 0.0:
+        return
+    num_bins = bins.shape[2]
+    for a in range(bins.shape[1]):
+        tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx[a], rx[a])
+        k = int(tau / bin_delay + 0.5)
+        if k < num_bins:
+            delta = tau - float(k) * bin_delay
+            cycles = start_frequency * tau - 0.5 * slope * tau * tau + slope * delta * t_mid
+            wp.atomic_add(bins, f, a, k, _cmul(c, _phasor(_cycles_to_phase(cycles))))

@@ -27,8 +27,10 @@ def _image(bf, spectrum, view, points):
 
 
 @pytest.mark.parametrize("view", ["horizontal", "vertical"])
-def test_point_target_peaks_within_half_a_bin_of_its_range_and_angle(view):
-    radar = radar_preset("rfpose")
+@pytest.mark.parametrize("preset", ["rfpose", "ti77"])
+def test_point_target_peaks_within_half_a_bin_of_its_range_and_angle(preset, view):
+    """Also for ti77's MIMO virtual arrays (3 TX x 4 RX per view)."""
+    radar = radar_preset(preset)
     grid = getattr(radar.grids, view)
     axis = 0 if view == "horizontal" else 2
     res_r, res_a = radar.range_resolution_m, radar.angular_resolution_rad(view)
@@ -116,7 +118,7 @@ def _traced_power(radar, mesh, target_point, rays=160, bounces=1):
     """Received power [W] imaged exactly at ``target_point`` (horizontal view), free space."""
     config = RenderConfig(rays, rays, add_noise=False, bounces=bounces)
     renderer = Renderer(radar, mesh, POSE, config, TABLE, "cpu", seed=2)
-    iq = renderer.if_samples(None, num_frames=1)
+    iq = renderer.if_samples(None, num_frames=1)[:, 0]
     bf = renderer.beamformer
     return _image(bf, bf.range_spectrum(iq), "horizontal", [target_point])[0]
 

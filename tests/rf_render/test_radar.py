@@ -11,8 +11,10 @@ from rfworld.rf_render.radar import PRESETS, SPEED_OF_LIGHT_MPS, radar_preset, v
 def test_presets_are_valid_and_cover_their_grids(name):
     cfg = radar_preset(name)
     assert cfg.max_range_m >= cfg.grids.horizontal.depth.stop_m
-    # Range resolution c / 2B for a chirp sampled over its whole ramp.
-    assert cfg.range_resolution_m == pytest.approx(SPEED_OF_LIGHT_MPS / (2 * cfg.bandwidth_hz))
+    # Range resolution c / 2B over the bandwidth swept while sampling.
+    swept = cfg.slope_hz_per_s * cfg.num_samples / cfg.sample_rate_hz
+    assert swept <= cfg.bandwidth_hz * (1 + 1e-9)
+    assert cfg.range_resolution_m == pytest.approx(SPEED_OF_LIGHT_MPS / (2 * swept))
     assert cfg.to_dict()["derived"]["wavelength_m"] == pytest.approx(cfg.wavelength_m)
 
 

@@ -59,62 +59,87 @@ def test_rendering_is_deterministic_and_static_scene_is_static():
     assert np.isfinite(a.horizontal).all() and (a.horizontal >= 0).all()
 
 
-def test_cpu_and_gpu_style_if_kernels_agree():
-    """The per-antenna (CPU) and per-sample (CUDA) IF kernels compute the same sum."""
+def _two_vertex_paths(rng, frames, rays):
+    """Random two-vertex paths from a phase centre at the origin: slots (2 r, 2 r + 1) hold the
+    first and second vertex, lengths along the path."""
+    p1 = rng.uniform([-3, 1, -1], [3, 7, 1.5], (frames, rays, 3))
+    p2 = p1 + rng.uniform(-1.5, 1.5, (frames, rays, 3))
+    pts = np.stack([p1, p2], axis=2).reshape(frames, 2 * rays, 3)
+    l1 = np.linalg.norm(p1, axis=-1)
+    length = np.stack([l1, l1 + np.linalg.norm(p2 - p1, axis=-1)], axis=2).reshape(frames, -1)
+    amp = rng.normal(size=(frames, 2 * rays, 2))
+    amp[:, ::7] = 0.0  # misses
+    return pts, length, amp
+
+
+def test_if_kernels_agree_with_float64_theory_for_mimo_channels():
+    """Per-channel (CPU), per-sample (CUDA) and binned IF kernels against a float64 sum of
+    exp(j 2 pi (f0 tau + S tau t - S tau^2 / 2)) with exact per-channel delays: transmitters off the
+    phase centre see the first vertex from where they are."""
     import warp as wp
 
-    from rfworld.rf_render.tracer import synthesize_if, synthesize_if_by_antenna
+    from rfworld.rf_render.renderer import BIN_OVERSAMPLING
+    from rfworld.rf_render.tracer import bin_delays, synthesize_if, synthesize_if_by_antenna
 
     rng = np.random.default_rng(4)
-    frames, rays, antennas, samples = 2, 300, 5, 64
-    pts = rng.uniform([-3, 1, -1], [3, 7, 1.5], (frames, rays, 3)).astype(np.float32)
-    amp = rng.normal(size=(frames, rays, 2)).astype(np.float32)
-    amp[:, ::7] = 0.0  # misses
-    rx = rng.uniform(-0.1, 0.1, (antennas, 3)).astype(np.float32)
+    frames, rays, channels = 2, 150, 5
     radar = radar_preset("lowres")
-    args = dict(
-        rx=wp.array(rx, dtype=wp.vec3),
-        start_frequency=radar.start_frequency_hz,
-        slope=radar.slope_hz_per_s,
-        sample_period=1.0 / radar.sample_rate_hz,
-    )
-    # Paths from a transmitter at the origin: the length to the last vertex is its distance.
-    length = np.linalg.norm(pts, axis=-1).astype(np.float32)
-    hp, hl = wp.array(pts, dtype=wp.vec3), wp.array(length, dtype=float)
-    ha = wp.array(amp, dtype=wp.vec2)
-    a = wp.zeros((frames, antennas, samples), dtype=wp.vec2)
-    b = wp.zeros((frames, antennas, samples), dtype=wp.vec2)
+    samples = radar.num_samples
+    pts, length, amp = _two_vertex_paths(rng, frames, rays)
+    tx = rng.uniform(-0.1, 0.1, (channels, 3))
+    rx = rng.uniform(-0.1, 0.1, (channels, 3))
+    f32 = np.float32
+    paths = [
+        wp.array(pts.astype(f32), dtype=wp.vec3),
+        wp.array(length.astype(f32), dtype=float),
+        wp.array(amp.astype(f32), dtype=wp.vec2),
+        2,
+        wp.vec3(0.0, 0.0, 0.0),
+        wp.array(tx.astype(f32), dtype=wp.vec3),
+        wp.array(rx.astype(f32), dtype=wp.vec3),
+        radar.start_frequency_hz,
+        radar.slope_hz_per_s,
+    ]
+    tail = [1.0 / radar.sample_rate_hz, wp.zeros((1, 1, 2), dtype=float), 0.0]
+    shape = (frames, channels, samples)
+    a, b = wp.zeros(shape, dtype=wp.vec2), wp.zeros(shape, dtype=wp.vec2)
+    wp.launch(synthesize_if, dim=shape, inputs=[*paths, *tail], outputs=[a], device="cpu")
     wp.launch(
-        synthesize_if,
-        dim=(frames, antennas, samples),
-        inputs=[hp, hl, ha, rays, *args.values()],
-        outputs=[a],
+        synthesize_if_by_antenna, dim=shape[:2], inputs=[*paths, *tail], outputs=[b], device="cpu"
+    )
+    bins = wp.zeros((frames, channels, BIN_OVERSAMPLING * samples), dtype=wp.vec2)
+    t_mid = (samples - 1) / 2 / radar.sample_rate_hz
+    bin_delay = radar.sample_rate_hz / (bins.shape[2] * radar.slope_hz_per_s)
+    wp.launch(
+        bin_delays,
+        dim=pts.shape[:2],
+        inputs=[*paths, t_mid, bin_delay],
+        outputs=[bins],
         device="cpu",
     )
-    wp.launch(
-        synthesize_if_by_antenna,
-        dim=(frames, antennas),
-        inputs=[hp, hl, ha, rays, samples, *args.values()],
-        outputs=[b],
-        device="cpu",
-    )
-    a, b = a.numpy(), b.numpy()
-    assert np.linalg.norm(a - b) / np.linalg.norm(a) < 1e-4
-    # And both against float64 numpy.
+    h = bins.numpy()
+    h = h[..., 0] + 1j * h[..., 1]
+    binned = np.fft.ifft(h, axis=-1)[..., :samples] * h.shape[-1]
+    a, b = (x.numpy() for x in (a, b))
+    a, b = a[..., 0] + 1j * a[..., 1], b[..., 0] + 1j * b[..., 1]
+    # float64 reference: the first vertex from each transmitter, the last to each receiver.
+    first = pts.reshape(frames, rays, 2, 3)[:, :, :1].repeat(2, axis=2).reshape(pts.shape)
+    through = length - np.linalg.norm(first, axis=-1)
     tau = (
-        np.linalg.norm(pts, axis=-1)[:, :, None]
-        + np.linalg.norm(pts[:, :, None, :] - rx[None, None], axis=-1)
-    ) / 299_792_458.0  # [f, r, a]
+        np.linalg.norm(first[:, :, None] - tx[None, None], axis=-1)
+        + through[..., None]
+        + np.linalg.norm(pts[:, :, None] - rx[None, None], axis=-1)
+    ) / 299_792_458.0  # [f, slot, channel]
     t = np.arange(samples) / radar.sample_rate_hz
-    phase = (
-        2
-        * np.pi
-        * (
-            radar.start_frequency_hz * tau[..., None]
-            + radar.slope_hz_per_s * tau[..., None] * (t - tau[..., None] / 2)
-        )
+    cycles = radar.start_frequency_hz * tau[..., None] + radar.slope_hz_per_s * tau[..., None] * (
+        t - tau[..., None] / 2
     )
-    c = amp[..., 0] + 1j * amp[..., 1]
-    ref = np.einsum("fr,fran->fan", c, np.exp(1j * phase))
-    got = a[..., 0] + 1j * a[..., 1]
-    assert np.linalg.norm(got - ref) / np.linalg.norm(ref) < 1e-3
+    ref = np.einsum("fr,fran->fan", amp[..., 0] + 1j * amp[..., 1], np.exp(2j * np.pi * cycles))
+
+    def err(x):
+        return np.linalg.norm(x - ref) / np.linalg.norm(ref)
+
+    assert err(a) < 1e-3 and err(b) < 1e-3
+    assert np.linalg.norm(a - b) / np.linalg.norm(a) < 1e-4
+    # Binned: the beat phase within a bin is taken at mid-chirp, at most pi / 64 rad off.
+    assert err(binned) < 0.025
