@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from rfworld.rf_render import MaterialTable, RadarPose, RenderConfig, Renderer, TriangleMesh
+from rfworld.rf_render import (
+    BodySequence,
+    MaterialTable,
+    RadarPose,
+    RenderConfig,
+    Renderer,
+    TriangleMesh,
+)
 from rfworld.rf_render.heatmap import Beamformer
 from rfworld.rf_render.radar import SPEED_OF_LIGHT_MPS, radar_preset
 from rfworld.rf_render.renderer import if_from_paths
@@ -191,3 +198,51 @@ def test_a_wall_lowers_a_target_by_twice_its_slab_loss():
         radar.center_frequency_hz
     ).slab_loss_db(thickness)
     assert abs(measured - expected) <= 1.0, (measured, expected)
+
+
+def test_a_person_behind_a_drywall_wall_is_detected():
+    """Through-wall: the radar 0.5 m behind a 10 cm drywall wall, a person-sized skin capsule 3 m
+    away in the room beyond (concrete back wall). The background-subtracted heatmap (with minus
+    without the person) peaks within 30 cm of the person's front, 10 dB or more above the thermal
+    noise floor of a heatmap (the radar's noise through the same range FFT and beamformer)."""
+    radar = radar_preset("rfpose")
+    wall = trimesh.creation.box(extents=[6.0, 0.10, 3.0])
+    back = trimesh.creation.box(extents=[6.0, 0.20, 3.0])
+    parts = [
+        (wall.vertices + [0.0, 0.55, 0.3], wall.faces, "drywall"),
+        (back.vertices + [0.0, 6.5, 0.3], back.faces, "concrete"),
+    ]
+    verts, faces, ids, offset = [], [], [], 0
+    for v, f, name in parts:
+        verts.append(v)
+        faces.append(f + offset)
+        ids.append(np.full(len(f), TABLE.index(name)))
+        offset += len(v)
+    room = TriangleMesh(
+        np.concatenate(verts), np.concatenate(faces), np.concatenate(ids).astype(np.int32)
+    )
+    person = trimesh.creation.capsule(height=1.3, radius=0.2, count=[24, 24])
+    centre = np.array([0.4, 3.0, -0.35])
+    body = BodySequence(
+        (person.vertices + centre)[None].astype(np.float32),
+        person.faces.astype(np.int32),
+        np.full(len(person.faces), TABLE.index("skin"), np.int32),
+    )
+    config = RenderConfig(192, 128, add_noise=False, bounces=2)
+    renderer = Renderer(radar, room, POSE, config, TABLE, "cpu", seed=2)
+    with_person = renderer.render(body, seed=5).horizontal[0]
+    empty = renderer.render(None, num_frames=1, seed=5).horizontal[0]
+    grid = radar.grids.horizontal
+    diff = np.abs(with_person - empty)
+    i, j = np.unravel_index(np.argmax(diff), diff.shape)
+    depth, cross = grid.depth.centers_m()[i], grid.cross.centers_m()[j]
+    front = np.array([centre[0], centre[1] - 0.2])
+    assert np.hypot(cross - front[0], depth - np.hypot(front[1], centre[2])) < 0.3
+    rng = np.random.default_rng(0)
+    sigma = np.sqrt(radar.noise_power_w / 2)
+    shape = (8, len(radar.horizontal_rx_m) + len(radar.vertical_rx_m), radar.num_samples)
+    noise = sigma * (rng.standard_normal(shape) + 1j * rng.standard_normal(shape))
+    bf = renderer.beamformer
+    noise_map = bf.view(bf.range_spectrum(noise.astype(np.complex64)), "horizontal")
+    floor = noise_map[:, bf.tables["horizontal"].fov].mean()
+    assert 10 * np.log10(diff[i, j] / floor) > 10
