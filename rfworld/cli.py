@@ -91,11 +91,17 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--sequences-per-subject",
         type=_int_at_least(1),
-        default=1,
-        help="sequences per identity, in different rooms where possible [count]",
+        default=2,
+        help="sequences per identity, each in another room (at least 2 with 2+ rooms) [count]",
     )
     p.add_argument(
-        "--duration", type=_positive_float, default=6.0, help="length of each sequence [s]"
+        "--minutes-per-subject",
+        type=_nonneg_float,
+        default=0.0,
+        help="when > 0: recorded minutes per identity, replacing --sequences-per-subject [min]",
+    )
+    p.add_argument(
+        "--duration", type=_positive_float, default=60.0, help="length of each sequence [s]"
     )
     p.add_argument(
         "--max-people",
@@ -129,6 +135,7 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             rooms=a.rooms,
             subjects=a.subjects,
             sequences_per_subject=a.sequences_per_subject,
+            minutes_per_subject=a.minutes_per_subject,
             duration_s=a.duration,
             radar=a.radar,
             max_people=a.max_people,

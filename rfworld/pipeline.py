@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import subprocess
 import time
 from dataclasses import dataclass
@@ -19,7 +20,7 @@ from tqdm import tqdm
 import rfworld
 from rfworld.datasets.schema import KEYPOINT_NAMES, SKELETON_EDGES
 from rfworld.datasets.sequence import SequenceData
-from rfworld.datasets.splits import split_sequences
+from rfworld.datasets.splits import make_splits, subject_groups
 from rfworld.datasets.writer import CorpusWriter, check_output_dir
 from rfworld.errors import InputError
 from rfworld.rf_render import (
@@ -57,8 +58,11 @@ class CorpusConfig:
     Attributes:
       rooms: number of rooms (>= 1).
       subjects: number of identities (>= 1).
-      sequences_per_subject: sequences per identity, each in a different room where possible.
+      sequences_per_subject: sequences per identity as primary subject, each in another room
+        (at least 2 where there are 2 rooms or more, so re-identification crosses rooms).
       duration_s: length of each sequence [s].
+      minutes_per_subject: when > 0, sets the sequences per identity to
+        ceil(60 minutes_per_subject / duration_s) (at least 2 with 2 rooms or more) [min].
       radar: radar preset name.
       rays_azimuth: primary rays across azimuth (0: the preset's default).
       rays_elevation: primary rays across elevation (0: the preset's default).
@@ -68,13 +72,22 @@ class CorpusConfig:
 
     rooms: int = 2
     subjects: int = 2
-    sequences_per_subject: int = 1
-    duration_s: float = 6.0
+    sequences_per_subject: int = 2
+    duration_s: float = 60.0
     radar: str = "lowres"
     rays_azimuth: int = 0
     rays_elevation: int = 0
     seed: int = 0
     max_people: int = 1
+    minutes_per_subject: float = 0.0
+
+    @property
+    def sessions_per_subject(self) -> int:
+        """Sequences per identity as primary subject (see ``minutes_per_subject``)."""
+        n = self.sequences_per_subject
+        if self.minutes_per_subject > 0:
+            n = math.ceil(60 * self.minutes_per_subject / self.duration_s - 1e-9)
+        return max(n, 2 if self.rooms >= 2 else 1)
 
     def validated(self) -> CorpusConfig:
         """Returns self after checking every field.
@@ -88,6 +101,10 @@ class CorpusConfig:
                 raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
         if not isinstance(self.max_people, int) or not 1 <= self.max_people <= 3:
             raise InputError(f"--max-people: must be 1, 2 or 3 (got {self.max_people})")
+        if not 0 <= self.minutes_per_subject <= 6000:
+            raise InputError(
+                f"--minutes-per-subject: must be in [0, 6000] min (got {self.minutes_per_subject})"
+            )
         if not 0.5 <= self.duration_s <= 3600:
             raise InputError(f"--duration: must be in [0.5, 3600] s (got {self.duration_s})")
         for name in ("rays_azimuth", "rays_elevation"):
@@ -111,8 +128,8 @@ DEFAULT_RAYS = {"lowres": (96, 64), "rfpose": (512, 384), "ti77": (512, 384)}
 
 @dataclass(frozen=True)
 class PlannedSequence:
-    """One sequence of the plan: its id, its people (the first is the primary subject), room and
-    seed."""
+    """One sequence of the plan: its id, its people (identity ids, the first the primary subject),
+    room index and seed."""
 
     sequence_id: str
     subjects: tuple[int, ...]
@@ -127,17 +144,23 @@ def derive_seed(corpus_seed: int, name: str) -> int:
 
 
 def plan_sequences(cfg: CorpusConfig) -> list[PlannedSequence]:
-    """Subject s's k-th sequence plays in room (s + k) mod rooms, with 1 to ``max_people`` people
-    (drawn from the sequence's seed): s and the next subjects in turn."""
+    """Subject s's k-th sequence plays in room (s + k) mod rooms, so each subject visits
+    min(sessions, rooms) rooms; 1 to ``max_people`` people (the count drawn from the sequence's
+    seed), the partners drawn from the primary subject's split group (train / val / test), so the
+    cross-subject and re-ID splits stay identity-disjoint."""
+    groups = subject_groups(cfg.subjects, cfg.seed)
+    members = {g: sorted(i for i, h in groups.items() if h == g) for g in set(groups.values())}
     plan = []
     for s in range(cfg.subjects):
-        for k in range(cfg.sequences_per_subject):
+        others = [i for i in members[groups[s]] if i != s]
+        for k in range(cfg.sessions_per_subject):
             room = (s + k) % cfg.rooms
             sid = f"s{s:03d}_r{room:02d}_{k:02d}"
             seed = derive_seed(cfg.seed, sid)
-            count = min(cfg.subjects, 1 + seed % cfg.max_people)
-            people = tuple((s + i) % cfg.subjects for i in range(count))
-            plan.append(PlannedSequence(sid, people, room, seed))
+            count = min(len(others) + 1, 1 + seed % cfg.max_people)
+            rng = np.random.default_rng([seed, 7])
+            partners = [others[i] for i in rng.permutation(len(others))[: count - 1]]
+            plan.append(PlannedSequence(sid, (s, *partners), room, seed))
     return plan
 
 
@@ -330,8 +353,11 @@ def generate_corpus(
             seed=item.seed,
         )
         seq = render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
-        writer.add(seq, list(item.subjects))
+        writer.add(seq, list(item.subjects), item.room)
         frames_done += seq.num_frames
         bar.set_postfix(frames_per_s=f"{frames_done / (time.perf_counter() - t0):.1f}")
-    writer.finish(split_sequences([p.sequence_id for p in plan], cfg.seed))
+    entries = [
+        {"id": p.sequence_id, "subjects": list(p.subjects), "room_index": p.room} for p in plan
+    ]
+    writer.finish(make_splits(entries, cfg.subjects, cfg.rooms, cfg.seed))
     return Path(out_dir)

@@ -84,7 +84,7 @@ def test_help_gives_units_and_defaults():
     out = run("generate_dataset", "--help")
     assert out.returncode == 0
     text = " ".join(out.stdout.split())
-    assert "[s] (default: 6.0)" in text and "[count] (default: 2)" in text
+    assert "[s] (default: 60.0)" in text and "[count] (default: 2)" in text
 
 
 def test_train_pose_evaluate_and_preview(tiny_corpus, tmp_path):

@@ -12,7 +12,7 @@ from rfworld.datasets.schema import (
     read_split,
 )
 from rfworld.datasets.sequence import SequenceData, write_sequence
-from rfworld.datasets.splits import split_sequences
+from rfworld.datasets.splits import labeled_split_name, make_splits
 from rfworld.datasets.validate import ValidationReport, validate_corpus
 from rfworld.datasets.writer import CorpusWriter, check_output_dir
 
@@ -27,7 +27,8 @@ __all__ = [
     "check_output_dir",
     "read_manifest",
     "read_split",
-    "split_sequences",
+    "labeled_split_name",
+    "make_splits",
     "validate_corpus",
     "write_sequence",
 ]

@@ -24,7 +24,6 @@ SCHEMA_VERSION = 1
 MANIFEST_NAME = "manifest.json"
 SEQUENCES_DIR = "sequences"
 SPLITS_DIR = "splits"
-SPLIT_NAMES = ("train", "val", "test")
 
 KEYPOINT_NAMES: tuple[str, ...] = (
     "head",

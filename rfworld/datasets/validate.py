@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from rfworld.datasets.schema import SPLIT_NAMES, read_manifest, read_split
+from rfworld.datasets.schema import SPLITS_DIR, read_manifest, read_split
 from rfworld.datasets.sequence import file_sha256
+from rfworld.datasets.splits import SPLIT_NAMES, check_splits
 from rfworld.errors import InputError
 
 
@@ -117,15 +119,13 @@ def validate_corpus(corpus_dir: str | Path) -> ValidationReport:
             _check_sequence(path, entry, manifest, report)
         except OSError as exc:
             report.faults.append(f"{entry['id']}: unreadable HDF5 ({exc})")
+    splits = {}
     for split in SPLIT_NAMES:
         try:
-            ids = read_split(root, split)
-        except InputError as exc:
-            report.faults.append(f"splits: {exc}")
+            read_split(root, split)
+        except InputError:
             continue
-        unknown = [i for i in ids if i not in known]
-        if unknown:
-            report.faults.append(f"splits/{split}.json names unknown sequences {unknown[:3]}")
-        if not ids:
-            report.faults.append(f"splits/{split}.json is empty")
+        splits[split] = json.loads((root / SPLITS_DIR / f"{split}.json").read_text())
+    by_id = {e["id"]: e for e in manifest["sequences"]}
+    report.faults.extend(check_splits(splits, by_id, len(manifest["identities"])))
     return report

@@ -83,13 +83,18 @@ class CorpusWriter:
         return path.is_file() and file_sha256(path) == entry["sha256"]
 
     def start(self) -> None:
-        """Creates the directories and writes the manifest of what is finished so far."""
+        """Creates the directories, removes temporary files a killed run left, and writes the
+        manifest of what is finished so far."""
         (self.out / SEQUENCES_DIR).mkdir(parents=True, exist_ok=True)
         (self.out / SPLITS_DIR).mkdir(exist_ok=True)
+        for folder in (self.out, self.out / SEQUENCES_DIR, self.out / SPLITS_DIR):
+            for stale in folder.glob(".*.tmp"):
+                stale.unlink()
         self._write_manifest(complete=False)
 
-    def add(self, seq: SequenceData, subjects: list[int]) -> None:
-        """Writes one sequence and records it in the manifest."""
+    def add(self, seq: SequenceData, subjects: list[int], room_index: int) -> None:
+        """Writes one sequence (its people's identity ids, the first the primary subject, and its
+        room's index) and records it in the manifest."""
         rel = f"{SEQUENCES_DIR}/{seq.sequence_id}.h5"
         digest = write_sequence(self.out / rel, seq)
         self.sequences[seq.sequence_id] = {
@@ -99,15 +104,17 @@ class CorpusWriter:
             "frames": seq.num_frames,
             "fps": seq.fps,
             "room": seq.room,
+            "room_index": int(room_index),
             "subjects": [int(s) for s in subjects],
             "seed": int(seq.seed),
         }
         self._write_manifest(complete=False)
 
-    def finish(self, splits: dict[str, list[str]]) -> None:
-        """Writes the splits and marks the manifest complete."""
-        for name, ids in splits.items():
-            atomic_write_json(self.out / SPLITS_DIR / f"{name}.json", {"sequences": sorted(ids)})
+    def finish(self, splits: dict[str, dict]) -> None:
+        """Writes the splits (name -> ``{"sequences": [...], ...}``) and marks the manifest
+        complete."""
+        for name, record in splits.items():
+            atomic_write_json(self.out / SPLITS_DIR / f"{name}.json", record)
         self._write_manifest(complete=True)
 
     def _write_manifest(self, complete: bool) -> None:
