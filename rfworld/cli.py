@@ -124,6 +124,17 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="corpus seed")
     _device_flag(p)
+    p.add_argument(
+        "--workers",
+        type=_int_at_least(0),
+        default=0,
+        help="simulation processes feeding the renderer [count]; 0 = all cores but one",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a killed run (re-running the same command does the same)",
+    )
     p.add_argument("--out", required=True, help="corpus directory (new, empty, or to resume)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     a = p.parse_args(argv)
@@ -143,7 +154,17 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             rays_elevation=a.rays_elevation,
             seed=a.seed,
         )
-        out = generate_corpus(a.out, cfg, device=a.device, progress=not a.no_progress)
+        from rfworld.pipeline import default_workers
+
+        workers = a.workers or default_workers()
+        out = generate_corpus(
+            a.out,
+            cfg,
+            device=a.device,
+            progress=not a.no_progress,
+            workers=workers,
+            resume=a.resume,
+        )
         print(f"corpus written to {out}")
 
     return _run(p.prog, body)

@@ -6,9 +6,14 @@ the others. ``generate_corpus`` is what the ``generate_dataset`` command runs.
 
 from __future__ import annotations
 
+import collections
+import concurrent.futures
 import dataclasses
 import hashlib
+import itertools
 import math
+import multiprocessing
+import os
 import subprocess
 import time
 from dataclasses import dataclass
@@ -284,17 +289,67 @@ def _room_record(room: Room) -> dict:
     }
 
 
+def _simulate(job: tuple) -> Episode:
+    """One planned sequence's motion (runs in a worker process when there are workers)."""
+    room, identities, duration_s, fps, seed = job
+    return simulate_episode(room, identities, duration_s, fps, seed=seed)
+
+
+def _episodes(jobs: list[tuple], workers: int):
+    """Yields the simulated episodes of ``jobs`` in order: in this process, or from ``workers``
+    processes kept at most two jobs each ahead of the renderer (bounded memory)."""
+    if workers <= 1:
+        for job in jobs:
+            yield _simulate(job)
+        return
+    ctx = multiprocessing.get_context("spawn")  # no inherited Warp or CUDA state
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        pending = collections.deque()
+        queue = iter(jobs)
+        for job in itertools.islice(queue, 2 * workers):
+            pending.append(pool.submit(_simulate, job))
+        while pending:
+            episode = pending.popleft().result()
+            for job in itertools.islice(queue, 1):
+                pending.append(pool.submit(_simulate, job))
+            yield episode
+
+
+def default_workers() -> int:
+    """Simulation processes by default: all cores but the one that renders and writes."""
+    return max(1, (os.cpu_count() or 1) - 1)
+
+
 def generate_corpus(
-    out_dir: str | Path, cfg: CorpusConfig, device: str = "cpu", progress: bool = True
+    out_dir: str | Path,
+    cfg: CorpusConfig,
+    device: str = "cpu",
+    progress: bool = True,
+    workers: int = 1,
+    resume: bool = False,
 ) -> Path:
     """Generates (or resumes) a corpus in ``out_dir``; returns the directory.
+
+    Args:
+      out_dir: corpus directory (new, empty, or a corpus of the same config to resume).
+      cfg: what to generate.
+      device: Warp device that renders.
+      progress: show a progress bar.
+      workers: simulation processes feeding the renderer (1: simulate in this process); the
+        corpus is the same byte for byte whatever the count.
+      resume: require an unfinished or finished corpus of this config in ``out_dir`` (without it,
+        such a corpus is resumed too; a new directory is started).
 
     Raises:
       InputError: bad config or output directory; nothing is written then.
     """
+    if not isinstance(workers, int) or workers < 1:
+        raise InputError(f"--workers: must be an integer >= 1 (got {workers})")
     cfg = cfg.validated()
     config_record = dataclasses.asdict(cfg)
-    check_output_dir(out_dir, config_record)
+    existing = check_output_dir(out_dir, config_record)
+    if resume and not existing:
+        raise InputError(f"--resume: {out_dir} holds no rfworld corpus to resume")
     radar = radar_preset(cfg.radar)
     render_cfg = cfg.render_config()
     check_device(device)
@@ -327,8 +382,18 @@ def generate_corpus(
     writer.start()
     renderers: dict[int, Renderer] = {}
     frames_done, t0 = 0, time.perf_counter()
-    bar = tqdm(todo, desc="sequences", unit="seq", disable=not progress)
-    for item in bar:
+    bar = tqdm(total=len(todo), desc="sequences", unit="seq", disable=not progress)
+    jobs = [
+        (
+            rooms[p.room],
+            [identities[i] for i in p.subjects],
+            cfg.duration_s,
+            radar.frame_rate_hz,
+            p.seed,
+        )
+        for p in todo
+    ]
+    for item, episode in zip(todo, _episodes(jobs, min(workers, len(todo))), strict=True):
         room = rooms[item.room]
         if item.room not in renderers:
             mesh = TriangleMesh(
@@ -345,17 +410,12 @@ def generate_corpus(
                 device=device,
                 seed=derive_seed(cfg.seed, room.name),
             )
-        episode = simulate_episode(
-            room,
-            [identities[i] for i in item.subjects],
-            cfg.duration_s,
-            radar.frame_rate_hz,
-            seed=item.seed,
-        )
         seq = render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
         writer.add(seq, list(item.subjects), item.room)
         frames_done += seq.num_frames
+        bar.update(1)
         bar.set_postfix(frames_per_s=f"{frames_done / (time.perf_counter() - t0):.1f}")
+    bar.close()
     entries = [
         {"id": p.sequence_id, "subjects": list(p.subjects), "room_index": p.room} for p in plan
     ]

@@ -81,3 +81,24 @@ def test_killed_generation_resumes_byte_identical(tmp_path, reference, point):
     got = _files(out)
     assert sorted(got) == sorted(reference)
     assert all(got[k] == reference[k] for k in reference)
+
+
+def test_simulation_workers_give_the_same_bytes(tmp_path, reference):
+    out = tmp_path / "corpus"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SCRIPT, *ARGS, "--workers", "2", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.wait() == 0, proc.stderr.read().decode()
+    assert _files(out) == reference
+
+
+def test_resume_without_a_corpus_is_refused(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT, *ARGS, "--resume", "--out", str(tmp_path / "new")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "no rfworld corpus to resume" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "new").exists()
