@@ -45,3 +45,8 @@ def test_plausibility_benchmark_runs_and_reports():
     result = _load("plausibility").run(episodes=2, seconds=3.0, max_people=2)
     assert result["body_furniture"]["all"]["frames"] == 3 * 90  # one person, then two
     assert "all" in result["body_body"]
+
+
+def test_reader_benchmark_runs_and_reports(tiny_corpus):
+    result = _load("reader").run(str(tiny_corpus), "train", clip_len=20, workers=0, batch_size=2)
+    assert result["frames"] == result["clips"] * 20 > 0 and result["frames_per_s"] > 0

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 from rfworld.datasets.atomic import atomic_write_json
+from rfworld.datasets.card import write_card
 from rfworld.datasets.schema import (
     MANIFEST_NAME,
     SCHEMA_VERSION,
@@ -115,12 +116,16 @@ class CorpusWriter:
         complete."""
         for name, record in splits.items():
             atomic_write_json(self.out / SPLITS_DIR / f"{name}.json", record)
+        write_card(self.out, {**self.header, "sequences": self._entries()})
         self._write_manifest(complete=True)
+
+    def _entries(self) -> list[dict]:
+        return [self.sequences[k] for k in sorted(self.sequences)]
 
     def _write_manifest(self, complete: bool) -> None:
         manifest = {
             **self.header,
             "complete": complete,
-            "sequences": [self.sequences[k] for k in sorted(self.sequences)],
+            "sequences": self._entries(),
         }
         atomic_write_json(self.out / MANIFEST_NAME, manifest)
