@@ -131,6 +131,13 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         help="simulation processes feeding the renderer [count]; 0 = all cores but one",
     )
     p.add_argument(
+        "--executor",
+        choices=["local", "ray"],
+        default="local",
+        help="local processes, or one Ray task per sequence (same bytes)",
+    )
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start one)")
+    p.add_argument(
         "--resume",
         action="store_true",
         help="continue a killed run (re-running the same command does the same)",
@@ -164,6 +171,8 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             progress=not a.no_progress,
             workers=workers,
             resume=a.resume,
+            executor=a.executor,
+            address=a.address,
         )
         print(f"corpus written to {out}")
 

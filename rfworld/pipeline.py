@@ -320,6 +320,82 @@ def default_workers() -> int:
     return max(1, (os.cpu_count() or 1) - 1)
 
 
+def room_renderer(cfg: CorpusConfig, room: Room, device: str) -> Renderer:
+    """The renderer of one corpus room (its ray jitter seeded by the room's name)."""
+    materials = MaterialTable()
+    mesh = TriangleMesh(
+        room.mesh.vertices,
+        room.mesh.faces,
+        _material_ids(materials, room.mesh.material_names, room.mesh.material_index),
+    )
+    return Renderer(
+        radar_preset(cfg.radar),
+        mesh,
+        RadarPose(room.radar.position, room.radar.rotation),
+        cfg.render_config(),
+        materials,
+        device=device,
+        seed=derive_seed(cfg.seed, room.name),
+    )
+
+
+def generate_sequence(cfg: CorpusConfig, item: PlannedSequence, device: str) -> SequenceData:
+    """One planned sequence from scratch (room, people, motion, rendering): what a Ray task runs.
+    Gives the same data as the local executor, which shares rooms and renderers between items."""
+    room = make_room(cfg, item.room)
+    people = [draw_identity(i, cfg.seed) for i in item.subjects]
+    fps = radar_preset(cfg.radar).frame_rate_hz
+    episode = simulate_episode(room, people, cfg.duration_s, fps, seed=item.seed)
+    return render_episode(room_renderer(cfg, room, device), episode, item.seed, item.sequence_id)
+
+
+EXECUTORS = ("local", "ray")
+"""Where sequences are made: ``local`` (simulation workers feeding this process's renderer) or
+``ray`` (one Ray task per sequence, with a GPU share when rendering on CUDA)."""
+
+
+def _local_sequences(cfg, todo, rooms, identities, device, workers):
+    """Yields (item, SequenceData) in plan order."""
+    fps = radar_preset(cfg.radar).frame_rate_hz
+    jobs = [
+        (rooms[p.room], [identities[i] for i in p.subjects], cfg.duration_s, fps, p.seed)
+        for p in todo
+    ]
+    renderers: dict[int, Renderer] = {}
+    for item, episode in zip(todo, _episodes(jobs, min(workers, len(todo))), strict=True):
+        if item.room not in renderers:
+            renderers[item.room] = room_renderer(cfg, rooms[item.room], device)
+        yield item, render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
+
+
+def _ray_sequences(cfg, todo, device, address):
+    """Yields (item, SequenceData) as Ray tasks finish (at most two per CPU in flight)."""
+    try:
+        import ray
+    except ImportError:
+        raise InputError(
+            "--executor ray: Ray is not installed (pip install 'rfworld[ray]')"
+        ) from None
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise InputError(f"--address {address}: cannot reach a Ray cluster ({exc})") from None
+    gpus = 0.5 if device.startswith("cuda") else 0
+    task = ray.remote(num_cpus=1, num_gpus=gpus)(generate_sequence)
+    limit = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
+    queue = iter(todo)
+    running = {}
+    for item in itertools.islice(queue, limit):
+        running[task.remote(cfg, item, "cuda" if gpus else device)] = item
+    while running:
+        (done,), _ = ray.wait(list(running), num_returns=1)
+        item = running.pop(done)
+        for nxt in itertools.islice(queue, 1):
+            running[task.remote(cfg, nxt, "cuda" if gpus else device)] = nxt
+        yield item, ray.get(done)
+
+
 def generate_corpus(
     out_dir: str | Path,
     cfg: CorpusConfig,
@@ -327,6 +403,8 @@ def generate_corpus(
     progress: bool = True,
     workers: int = 1,
     resume: bool = False,
+    executor: str = "local",
+    address: str | None = None,
 ) -> Path:
     """Generates (or resumes) a corpus in ``out_dir``; returns the directory.
 
@@ -339,10 +417,14 @@ def generate_corpus(
         corpus is the same byte for byte whatever the count.
       resume: require an unfinished or finished corpus of this config in ``out_dir`` (without it,
         such a corpus is resumed too; a new directory is started).
+      executor: one of ``EXECUTORS``; both give the same bytes.
+      address: the Ray cluster for ``executor="ray"`` (None: start a local one).
 
     Raises:
       InputError: bad config or output directory; nothing is written then.
     """
+    if executor not in EXECUTORS:
+        raise InputError(f"--executor {executor}: choose one of: {', '.join(EXECUTORS)}")
     if not isinstance(workers, int) or workers < 1:
         raise InputError(f"--workers: must be an integer >= 1 (got {workers})")
     cfg = cfg.validated()
@@ -380,37 +462,13 @@ def generate_corpus(
     writer = CorpusWriter(out_dir, header)
     todo = [p for p in plan if not writer.is_done(p.sequence_id)]
     writer.start()
-    renderers: dict[int, Renderer] = {}
     frames_done, t0 = 0, time.perf_counter()
     bar = tqdm(total=len(todo), desc="sequences", unit="seq", disable=not progress)
-    jobs = [
-        (
-            rooms[p.room],
-            [identities[i] for i in p.subjects],
-            cfg.duration_s,
-            radar.frame_rate_hz,
-            p.seed,
-        )
-        for p in todo
-    ]
-    for item, episode in zip(todo, _episodes(jobs, min(workers, len(todo))), strict=True):
-        room = rooms[item.room]
-        if item.room not in renderers:
-            mesh = TriangleMesh(
-                room.mesh.vertices,
-                room.mesh.faces,
-                _material_ids(materials, room.mesh.material_names, room.mesh.material_index),
-            )
-            renderers[item.room] = Renderer(
-                radar,
-                mesh,
-                RadarPose(room.radar.position, room.radar.rotation),
-                render_cfg,
-                materials,
-                device=device,
-                seed=derive_seed(cfg.seed, room.name),
-            )
-        seq = render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
+    if executor == "ray":
+        made = _ray_sequences(cfg, todo, device, address)
+    else:
+        made = _local_sequences(cfg, todo, rooms, identities, device, workers)
+    for item, seq in made:
         writer.add(seq, list(item.subjects), item.room)
         frames_done += seq.num_frames
         bar.update(1)

@@ -102,3 +102,18 @@ def test_resume_without_a_corpus_is_refused(tmp_path):
     )
     assert proc.returncode == 2 and "no rfworld corpus to resume" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "new").exists()
+
+
+def test_ray_executor_gives_the_same_bytes(tmp_path, reference):
+    """One Ray task per sequence on a small local Ray instance (started by the command)."""
+    pytest.importorskip("ray")
+    out = tmp_path / "corpus"
+    env = dict(os.environ, RAY_ENABLE_UV_RUN_RUNTIME_ENV="0", RAY_USAGE_STATS_ENABLED="0")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SCRIPT, *ARGS, "--executor", "ray", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    assert proc.wait(timeout=300) == 0, proc.stderr.read().decode()[-2000:]
+    assert _files(out) == reference
