@@ -360,6 +360,23 @@ def validate_dataset_main(argv: Sequence[str] | None = None) -> int:
     return _run(p.prog, body)
 
 
+def export_main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="export", description="Write a corpus in the HIBER or MMVR dataset layout.")
+    p.add_argument("corpus", help="corpus directory")
+    p.add_argument("--format", required=True, choices=["hiber", "mmvr"], help="target layout")
+    p.add_argument("--out", required=True, help="output directory (new or empty)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.datasets.export import export_corpus
+
+        n = export_corpus(a.corpus, a.format, a.out, progress=not a.no_progress)
+        print(f"exported {n} sequences to {a.out} ({a.format})")
+
+    return _run(p.prog, body)
+
+
 def contact_sheet_main(argv: Sequence[str] | None = None) -> int:
     import os
 
