@@ -37,6 +37,9 @@ class RadarClipDataset(Dataset):
     - ``sequence`` (int, index into ``self.sequence_ids``) and ``start`` (int, first frame)
 
     HDF5 files are opened lazily per process, so DataLoader workers each hold their own handles.
+    With ``boxes_dir`` (precomputed boxes, e.g. the unsupervised tracker's: ``<id>.npz`` holding
+    ``boxes_horizontal`` and ``boxes_vertical`` [T, slots, 4]), the box items come from there instead
+    of the ground truth.
 
     Raises:
       InputError: missing corpus or split, or no sequence long enough for one clip.
@@ -50,6 +53,7 @@ class RadarClipDataset(Dataset):
         stride: int | None = None,
         max_people: int = 1,
         sequence_ids: list[str] | None = None,
+        boxes_dir: str | Path | None = None,
     ):
         if clip_len < 1:
             raise InputError(f"clip length must be >= 1 frame (got {clip_len})")
@@ -76,6 +80,12 @@ class RadarClipDataset(Dataset):
                 f"split {split!r}: no sequence has {self.clip_len} frames (lower the clip length)"
             )
         self.grids = {k: GridSpec.from_dict(v) for k, v in self.manifest["grids"].items()}
+        self.boxes_dir = None if boxes_dir is None else Path(boxes_dir)
+        if self.boxes_dir is not None:
+            missing = [s for s in self.sequence_ids if not (self.boxes_dir / f"{s}.npz").is_file()]
+            if missing:
+                raise InputError(f"{self.boxes_dir}: no precomputed boxes for {missing[:3]}")
+        self._boxes: dict[str, dict] = {}
         self._handles: dict[str, h5py.File] = {}
         self._pid = os.getpid()
 
@@ -104,8 +114,19 @@ class RadarClipDataset(Dataset):
         ids = np.full(P, -1, np.int64)
         keypoints[:, :p] = lab["keypoints"][s, :p]
         present[:, :p] = lab["present"][s, :p]
-        boxes_h[:, :p] = lab["boxes_horizontal"][s, :p]
-        boxes_v[:, :p] = lab["boxes_vertical"][s, :p]
+        if self.boxes_dir is None:
+            boxes_h[:, :p] = lab["boxes_horizontal"][s, :p]
+            boxes_v[:, :p] = lab["boxes_vertical"][s, :p]
+        else:
+            if c.sequence_id not in self._boxes:
+                with np.load(self.boxes_dir / f"{c.sequence_id}.npz") as z:
+                    self._boxes[c.sequence_id] = {
+                        k: z[k] for k in ("boxes_horizontal", "boxes_vertical")
+                    }
+            pre = self._boxes[c.sequence_id]
+            q = min(P, pre["boxes_horizontal"].shape[1])
+            boxes_h[:, :q] = pre["boxes_horizontal"][s, :q]
+            boxes_v[:, :q] = pre["boxes_vertical"][s, :q]
         ids[:p] = lab["person_ids"][:p]
         actions = np.full((T, P), -1, np.int64)
         for person, cls, a, b in lab["actions"][()]:

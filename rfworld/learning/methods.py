@@ -9,12 +9,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from rfworld.learning.contrastive import CONTRASTIVE, ContrastiveConfig
 from rfworld.learning.masking import frame_mask
 from rfworld.learning.model import (
     FEATURE_STRIDE,
     VIEWS,
     ModelConfig,
     RadarEncoder,
+    ResBlock2d,
     RoiDecoder,
     crop_rois,
 )
@@ -83,10 +85,71 @@ class PredictiveTGUL(nn.Module):
         return {"loss": total_all, "loss_masked": total_masked, "loss_all": total_all}
 
 
-MethodFactory = Callable[[ModelConfig, MaskConfig], nn.Module]
+class MapDecoder(nn.Module):
+    """Whole-map decoder for the methods without ROI: 3 residual blocks and two stride-2
+    deconvolutions from features [N, C, h, w] back to the input's [N, 1, H, W]."""
+
+    def __init__(self, cfg: ModelConfig, in_channels: int):
+        super().__init__()
+        c = in_channels
+        self.blocks = nn.Sequential(*[ResBlock2d(c) for _ in range(cfg.decoder_blocks)])
+        self.up = nn.Sequential(
+            nn.ConvTranspose2d(c, c // 2, 4, stride=2, padding=1),
+            nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(c // 2, c // 4, 4, stride=2, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(c // 4, 1, 3, padding=1),
+        )
+
+    def forward(self, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        y = self.up(self.blocks(x))
+        return F.interpolate(y, size=size, mode="bilinear", align_corners=False)
+
+
+class WholeMapPredictive(nn.Module):
+    """Autoencoding or inpainting without TGUL: the loss over the whole heatmap of every frame
+    (the paper's baselines), no ROI."""
+
+    def __init__(self, cfg: ModelConfig, mask: MaskConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.mask = mask
+        self.encoder = RadarEncoder(cfg)
+        self.decoders = nn.ModuleDict(
+            {v: MapDecoder(cfg, self.encoder.out_channels) for v in VIEWS}
+        )
+
+    def loss(self, x, boxes, gen):
+        b, t = x["horizontal"].shape[:2]
+        m = frame_mask(self.mask.strategy, b, t, gen, self.mask.segments, self.mask.segment_len)
+        m = m.to(x["horizontal"].device)
+        feats = self.encoder({v: x[v] * (~m)[:, :, None, None] for v in VIEWS})
+        total_all, total_masked = 0.0, 0.0
+        for v in VIEWS:
+            f = feats[v].permute(0, 2, 1, 3, 4).flatten(0, 1)  # [B T, C, h, w]
+            pred = self.decoders[v](f, tuple(x[v].shape[2:])).view(b, t, *x[v].shape[2:])
+            ones = torch.ones(b, t, device=pred.device)
+            total_all = total_all + roi_reconstruction_loss(pred, x[v], ones)
+            total_masked = total_masked + roi_reconstruction_loss(pred, x[v], m.float())
+        return {"loss": total_all, "loss_masked": total_masked, "loss_all": total_all}
+
+
+MethodFactory = Callable[[ModelConfig, MaskConfig, ContrastiveConfig], nn.Module]
+
+
+def _contrastive(cls) -> MethodFactory:
+    def make(cfg: ModelConfig, mask: MaskConfig, contrastive: ContrastiveConfig) -> nn.Module:
+        return cls(cfg, contrastive)
+
+    return make
+
 
 METHODS: dict[str, MethodFactory] = {
-    "inpaint_tgul": lambda cfg, mask: PredictiveTGUL(cfg, mask),
-    "autoencoder_tgul": lambda cfg, mask: PredictiveTGUL(cfg, MaskConfig("none")),
+    "autoencoder": lambda cfg, mask, c: WholeMapPredictive(cfg, MaskConfig("none")),
+    "inpaint": lambda cfg, mask, c: WholeMapPredictive(cfg, mask),
+    "autoencoder_tgul": lambda cfg, mask, c: PredictiveTGUL(cfg, MaskConfig("none")),
+    "inpaint_tgul": lambda cfg, mask, c: PredictiveTGUL(cfg, mask),
+    **{name: _contrastive(cls) for name, cls in CONTRASTIVE.items()},
 }
-"""Pretraining methods by name."""
+"""Pretraining methods by name: whole-map autoencoder / inpaint, their TGUL versions (loss in the
+ROI), and the contrastive TGUL methods (``rfworld.learning.contrastive``)."""

@@ -34,6 +34,12 @@ class ModelConfig:
     roi_size: int = 6
     target_size: int = 12
 
+    @property
+    def temporal_reach(self) -> int:
+        """Frames on each side that one output frame of the encoder sees: the stem's 3-frame
+        convolution (1) and two 3-frame convolutions per residual block (2 each)."""
+        return 1 + 2 * self.encoder_blocks
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -88,7 +94,8 @@ class ViewEncoder(nn.Module):
     """Residual 3D-conv stack over one view: [B, T, H, W] -> [B, C, T, H/4, W/4].
 
     Blocks at one third and two thirds of the depth halve the spatial size and double the width;
-    time keeps full resolution (temporal receptive field 2 * blocks + 1 frames).
+    time keeps full resolution (an output frame sees ``ModelConfig.temporal_reach`` frames on each
+    side).
     """
 
     def __init__(self, cfg: ModelConfig):

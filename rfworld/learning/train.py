@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,9 +23,10 @@ from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.reader import RadarClipDataset
-from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest
+from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from rfworld.learning.contrastive import ContrastiveConfig
 from rfworld.learning.inputs import Normalizer, box_anchor_m, person_boxes
 from rfworld.learning.masking import MASKING_STRATEGIES
 from rfworld.learning.methods import METHODS, MaskConfig
@@ -37,8 +39,10 @@ from rfworld.learning.model import (
     RadarEncoder,
     crop_rois,
 )
+from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
+BOX_SOURCES = ("tracker", "truth")
 TASKS = ("pose",)
 
 
@@ -59,6 +63,10 @@ class TrainConfig:
       mask_size: frames per masked segment.
       seed: seed of initialisation, shuffling and masks.
       num_workers: DataLoader worker processes.
+      boxes: ROI source, ``tracker`` (the unsupervised trajectory ROI, cached next to the corpus)
+        or ``truth`` (the ground-truth boxes).
+      temperature, queue_size, momentum, positive_window, cpc_horizon: contrastive settings
+        (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
     """
 
     epochs: int = 50
@@ -73,6 +81,12 @@ class TrainConfig:
     mask_size: int = 5
     seed: int = 0
     num_workers: int = 0
+    boxes: str = "tracker"
+    temperature: float = 0.1
+    queue_size: int = 1024
+    momentum: float = 0.99
+    positive_window: int = 10
+    cpc_horizon: int = 45
 
     def validated(self) -> TrainConfig:
         for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):
@@ -85,6 +99,15 @@ class TrainConfig:
             raise InputError(
                 f"--lr must be > 0 and --weight-decay >= 0 (got {self.lr}, {self.weight_decay})"
             )
+        for name in ("queue_size", "positive_window", "cpc_horizon"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1")
+        if not (self.temperature > 0 and 0 <= self.momentum < 1):
+            raise InputError("--temperature must be > 0 and --momentum in [0, 1)")
+        if self.boxes not in BOX_SOURCES:
+            raise InputError(
+                f"--boxes: unknown {self.boxes!r}; choose one of: {', '.join(BOX_SOURCES)}"
+            )
         if self.mask_strategy not in MASKING_STRATEGIES:
             raise InputError(
                 f"--mask-strategy: unknown {self.mask_strategy!r}; choose one of: "
@@ -94,6 +117,15 @@ class TrainConfig:
 
     def model_config(self) -> ModelConfig:
         return ModelConfig(width=self.width)
+
+    def contrastive_config(self) -> ContrastiveConfig:
+        return ContrastiveConfig(
+            temperature=self.temperature,
+            queue_size=self.queue_size,
+            momentum=self.momentum,
+            positive_window=self.positive_window,
+            cpc_horizon=self.cpc_horizon,
+        )
 
 
 def check_run_dir(out_dir: str | Path, resume: bool) -> bool:
@@ -134,6 +166,17 @@ def _loader(ds: RadarClipDataset, cfg: TrainConfig, shuffle: bool, epoch: int) -
         num_workers=cfg.num_workers,
         drop_last=False,
     )
+
+
+def _dataset(
+    data_dir: str | Path, split: str, cfg: TrainConfig, stride: int, progress: bool = False
+) -> RadarClipDataset:
+    """A split's clips with the configured ROI source (tracking and caching what is missing)."""
+    ds = RadarClipDataset(data_dir, split, cfg.clip_len, stride)  # checks split and clip length
+    if cfg.boxes == "truth":
+        return ds
+    boxes_dir = ensure_tracks(data_dir, read_split(data_dir, split), progress=progress)
+    return RadarClipDataset(data_dir, split, cfg.clip_len, stride, boxes_dir=boxes_dir)
 
 
 def _file_sha256(path: Path) -> str:
@@ -182,7 +225,7 @@ def _fit(
     resuming = check_run_dir(out_dir, resume)
     manifest = read_manifest(data_dir)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
-    ds = RadarClipDataset(data_dir, "train", cfg.clip_len, cfg.stride or cfg.clip_len)
+    ds = _dataset(data_dir, "train", cfg, cfg.stride or cfg.clip_len, progress)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
     state = load_checkpoint(Path(out_dir) / "last.pt") if resuming else None
@@ -215,6 +258,7 @@ def _fit(
         gen.set_state(state["mask_rng"])
     t0 = time.perf_counter()
     clips_seen = 0
+    total_steps = cfg.epochs * math.ceil(len(ds) / cfg.batch_size)
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         sums: dict[str, float] = {}
@@ -232,6 +276,8 @@ def _fit(
                 opt.zero_grad(set_to_none=True)
                 losses["loss"].backward()
                 opt.step()
+                if hasattr(model, "after_step"):  # MoCo queue and key EMA, BYOL target EMA
+                    model.after_step((step + 1) / max(1, total_steps))
                 step += 1
                 batches += 1
                 clips_seen += len(batch["sequence"])
@@ -306,7 +352,9 @@ def pretrain(
         device,
         resume,
         progress,
-        build=lambda grids, samples: METHODS[method](cfg.validated().model_config(), mask),
+        build=lambda grids, samples: METHODS[method](
+            cfg.validated().model_config(), mask, cfg.contrastive_config()
+        ),
         step_loss=step_loss,
         trainable=lambda m: m.parameters(),
         extra_state={},
@@ -418,7 +466,7 @@ def evaluate_pose(
     cfg = TrainConfig(**state["config"])
     manifest = read_manifest(data_dir)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
-    ds = RadarClipDataset(data_dir, split, cfg.clip_len, cfg.clip_len)
+    ds = _dataset(data_dir, split, cfg, cfg.clip_len)
     model = PoseModel(ModelConfig(**state["model_config"]), grids).to(dev)
     model.load_state_dict(state["model"])
     model.eval()
