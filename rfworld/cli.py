@@ -179,76 +179,101 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
     return _run(p.prog, body)
 
 
+# Flags of `train` that set TrainConfig fields: (flag type, help). Defaults come from TrainConfig,
+# then a --config TOML file, then the flags given.
+_TRAIN_FIELDS = {
+    "epochs": (_int_at_least(1), "epochs [count]"),
+    "batch_size": (_int_at_least(1), "clips per step (per process with torchrun)"),
+    "lr": (_positive_float, "Adam learning rate"),
+    "weight_decay": (_nonneg_float, "Adam weight decay"),
+    "clip_len": (_int_at_least(1), "frames per clip [frames]"),
+    "stride": (_int_at_least(0), "frames between clip starts [frames]; 0 = clip length"),
+    "width": (_int_at_least(1), "channels of the first network stage [count]"),
+    "mask_strategy": (str, "random_segments, center_segment, random_frames or none"),
+    "mask_segments": (_int_at_least(1), "masked segments per clip [count]"),
+    "mask_size": (_int_at_least(1), "frames per masked segment [frames]"),
+    "seed": (_int_at_least(0), "training seed"),
+    "num_workers": (_int_at_least(0), "DataLoader worker processes [count]"),
+    "boxes": (str, "ROI source: tracker (unsupervised, cached next to the corpus) or truth"),
+    "temperature": (_positive_float, "contrastive InfoNCE temperature"),
+    "queue_size": (_int_at_least(1), "MoCo queue length [keys]"),
+    "momentum": (_nonneg_float, "MoCo key EMA / BYOL starting tau"),
+    "positive_window": (_int_at_least(1), "frames between a contrastive positive pair [frames]"),
+    "cpc_horizon": (_int_at_least(1), "frames CPC predicts ahead [frames] (45 = 1.5 s at 30/s)"),
+}
+
+
+def _train_config(a: argparse.Namespace):
+    """TrainConfig from its defaults, then ``--config`` (TOML, a [train] table or top-level keys),
+    then the flags given."""
+    import dataclasses
+    import tomllib
+
+    from rfworld.learning.train import TrainConfig
+
+    values = dataclasses.asdict(TrainConfig())
+    if a.config:
+        try:
+            with open(a.config, "rb") as f:
+                doc = tomllib.load(f)
+        except OSError as exc:
+            raise InputError(f"--config {a.config}: cannot read ({exc.strerror})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"--config {a.config}: not valid TOML ({exc})") from None
+        table = doc.get("train", doc)
+        unknown = sorted(set(table) - set(values))
+        if unknown:
+            raise InputError(
+                f"--config {a.config}: unknown keys {unknown}; allowed: {', '.join(sorted(values))}"
+            )
+        for key, value in table.items():
+            if type(value) is not type(values[key]) and not (
+                isinstance(values[key], float) and isinstance(value, int)
+            ):
+                raise InputError(
+                    f"--config {a.config}: {key} must be a {type(values[key]).__name__} "
+                    f"(got {value!r})"
+                )
+            values[key] = type(values[key])(value)
+    for key in _TRAIN_FIELDS:
+        given = getattr(a, key)
+        if given is not None:
+            values[key] = given
+    return TrainConfig(**values)
+
+
 def train_main(argv: Sequence[str] | None = None) -> int:
+    from rfworld.learning.methods import METHODS
+    from rfworld.learning.train import TASKS, TrainConfig
+
+    defaults = TrainConfig()
     p = _Parser(prog="train", description="Pretrain with a TGUL method, or train a task.")
     what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--method", help="pretraining method: inpaint_tgul or autoencoder_tgul")
-    what.add_argument("--task", help="downstream task: pose")
+    what.add_argument("--method", help="pretraining method: " + ", ".join(METHODS))
+    what.add_argument("--task", help="downstream task: " + ", ".join(TASKS))
     p.add_argument("--data", required=True, help="corpus directory")
     p.add_argument("--out", required=True, help="run directory (new or empty; or --resume)")
+    p.add_argument("--config", default=None, help="TOML file of training settings (flags win)")
     p.add_argument(
         "--init", default=None, help="pretraining checkpoint for --task (default: random)"
     )
     p.add_argument("--setting", default="fixed", help="for --task: fixed or finetune")
-    p.add_argument("--epochs", type=_int_at_least(1), default=50, help="epochs [count]")
-    p.add_argument("--batch-size", type=_int_at_least(1), default=128, help="clips per step")
-    p.add_argument("--lr", type=_positive_float, default=1e-3, help="Adam learning rate")
-    p.add_argument("--weight-decay", type=_nonneg_float, default=1e-5, help="Adam weight decay")
-    p.add_argument(
-        "--clip-len", type=_int_at_least(1), default=100, help="frames per clip [frames]"
-    )
-    p.add_argument(
-        "--stride",
-        type=_int_at_least(0),
-        default=0,
-        help="frames between clip starts [frames]; 0 = clip length",
-    )
-    p.add_argument(
-        "--width",
-        type=_int_at_least(1),
-        default=16,
-        help="channels of the first network stage [count]",
-    )
-    p.add_argument(
-        "--mask-strategy",
-        default="random_segments",
-        help="random_segments, center_segment, random_frames or none",
-    )
-    p.add_argument(
-        "--mask-segments", type=_int_at_least(1), default=5, help="masked segments per clip [count]"
-    )
-    p.add_argument(
-        "--mask-size", type=_int_at_least(1), default=5, help="frames per masked segment [frames]"
-    )
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="training seed")
-    p.add_argument(
-        "--num-workers",
-        type=_int_at_least(0),
-        default=0,
-        help="DataLoader worker processes [count]",
-    )
+    for key, (kind, text) in _TRAIN_FIELDS.items():
+        p.add_argument(
+            "--" + key.replace("_", "-"),
+            type=kind,
+            default=None,
+            help=f"{text} (default: {getattr(defaults, key)})",
+        )
     _device_flag(p)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     a = p.parse_args(argv)
 
     def body():
-        from rfworld.learning.train import TASKS, TrainConfig, pretrain, train_pose
+        from rfworld.learning.train import pretrain, train_pose
 
-        cfg = TrainConfig(
-            epochs=a.epochs,
-            batch_size=a.batch_size,
-            lr=a.lr,
-            weight_decay=a.weight_decay,
-            clip_len=a.clip_len,
-            stride=a.stride,
-            width=a.width,
-            mask_strategy=a.mask_strategy,
-            mask_segments=a.mask_segments,
-            mask_size=a.mask_size,
-            seed=a.seed,
-            num_workers=a.num_workers,
-        )
+        cfg = _train_config(a)
         if not Path(a.data).is_dir():
             raise InputError(f"--data {a.data}: no such corpus directory")
         if a.method is not None:
@@ -274,10 +299,37 @@ def train_main(argv: Sequence[str] | None = None) -> int:
                 resume=a.resume,
                 progress=not a.no_progress,
             )
-        print(
-            f"final loss {metrics['final_loss']:.5f}; checkpoint {a.out}/last.pt, "
-            f"metrics {a.out}/metrics.json"
-        )
+        if metrics is not None:  # None on the non-zero ranks of a torchrun
+            print(
+                f"final loss {metrics['final_loss']:.5f}; checkpoint {a.out}/last.pt, "
+                f"metrics {a.out}/metrics.json"
+            )
+
+    return _run(p.prog, body)
+
+
+def track_main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(
+        prog="track",
+        description="Compute the unsupervised trajectory ROI of a corpus (cached next to it) and "
+        "score it against the ground-truth boxes.",
+    )
+    p.add_argument("corpus", help="corpus directory")
+    p.add_argument("--split", default=None, help="a split name (default: every sequence)")
+    p.add_argument("--out", default=None, help="also write the score JSON here")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.datasets.atomic import atomic_write_json
+        from rfworld.learning.tracker import score_corpus
+
+        if a.out is not None and not Path(a.out).resolve().parent.is_dir():
+            raise InputError(f"--out {a.out}: directory does not exist")
+        result = score_corpus(a.corpus, a.split, progress=not a.no_progress)
+        print(json.dumps(result, indent=1))
+        if a.out:
+            atomic_write_json(a.out, result)
 
     return _run(p.prog, body)
 

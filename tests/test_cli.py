@@ -6,6 +6,8 @@ import sys
 
 import pytest
 
+from rfworld.cli import train_main
+
 BIN = {
     name: [
         sys.executable,
@@ -155,3 +157,45 @@ def test_train_pose_evaluate_and_preview(tiny_corpus, tmp_path):
     assert scored["mean_error_mm"] > 0 and len(scored["per_joint_error_mm"]) == 14
     out = run("validate_dataset", tiny_corpus)
     assert out.returncode == 0 and "OK" in out.stdout
+
+
+def test_train_reads_a_toml_config_and_flags_win(tiny_corpus, tmp_path):
+    import torch
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text("[train]\nwidth = 4\nlr = 0.002\nclip_len = 20\nepochs = 5\nboxes = 'truth'\n")
+    out = tmp_path / "run"
+    rc = train_main(
+        ["--method", "autoencoder_tgul", "--data", str(tiny_corpus), "--out", str(out),
+         "--config", str(cfg), "--epochs", "1", "--batch-size", "4", "--no-progress"]
+    )  # fmt: skip
+    assert rc == 0
+    state = torch.load(out / "last.pt", weights_only=True)
+    c = state["config"]
+    assert (c["width"], c["lr"], c["clip_len"], c["boxes"]) == (4, 0.002, 20, "truth")
+    assert c["epochs"] == 1 and c["batch_size"] == 4  # flags over the file
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [("[train]\nwidht = 4\n", "unknown keys ['widht']"), ("width = 'four'\n", "width must be a int"),
+     ("width = [\n", "not valid TOML")],
+)  # fmt: skip
+def test_bad_toml_config_is_one_line_exit_2(tiny_corpus, tmp_path, capsys, text, needle):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    out = tmp_path / "run"
+    rc = train_main(
+        [
+            "--method",
+            "inpaint_tgul",
+            "--data",
+            str(tiny_corpus),
+            "--out",
+            str(out),
+            "--config",
+            str(cfg),
+        ]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and needle in err[0] and not out.exists()

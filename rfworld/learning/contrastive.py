@@ -191,7 +191,8 @@ class SimCLRTGUL(nn.Module):
         t1, t2 = _frame_pairs(b, t, self.ccfg.positive_window, gen)
         a, c = gather_with_grad(_pick(za, t1)), gather_with_grad(_pick(zb, t2))
         loss = nt_xent(a, c, self.ccfg.temperature)
-        return {"loss": loss}
+        # Negatives per query, all processes' clips counted: 2 N_total - 2.
+        return {"loss": loss, "negatives": torch.tensor(float(2 * len(a) - 2))}
 
 
 class MoCoTGUL(nn.Module):

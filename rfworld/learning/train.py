@@ -205,6 +205,54 @@ class PoseModel(nn.Module):
         return box_anchor_m(boxes, self.grids)[:, :, None, :] + offsets
 
 
+class _StepModule(nn.Module):
+    """Routes a training step through ``forward`` so DistributedDataParallel syncs its gradients."""
+
+    def __init__(self, model: nn.Module, step_loss):
+        super().__init__()
+        self.model = model
+        self.step_loss = step_loss
+
+    def forward(self, x, batch, dev, gen):
+        return self.step_loss(self.model, x, batch, dev, gen)
+
+
+@dataclass(frozen=True)
+class _Dist:
+    """This process's place in a torchrun job (rank 0 of 1 without one)."""
+
+    rank: int = 0
+    world: int = 1
+    local_rank: int = 0
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def _distributed(dev: torch.device) -> _Dist:
+    """Joins the torchrun job described by the environment (gloo on CPU, NCCL on CUDA)."""
+    import os
+
+    import torch.distributed as dist
+
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return _Dist()
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if dev.type == "cuda" else "gloo")
+    return _Dist(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", "0")))
+
+
+def _tensorboard(out: Path):
+    """A SummaryWriter under ``RUN/tb``, or None where TensorBoard is not installed."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(out / "tb"))
+
+
 def _fit(
     kind: str,
     name: str,
@@ -218,14 +266,36 @@ def _fit(
     step_loss,
     trainable,
     extra_state: dict,
-) -> dict:
-    """The shared epoch loop with checkpoints, logs, metrics and resume."""
+) -> dict | None:
+    """The shared epoch loop with checkpoints, logs, metrics and resume.
+
+    Under ``torchrun --nproc-per-node N`` every process trains on its shard of the clips (batch
+    size per process), gradients are averaged by DistributedDataParallel (batch norm synchronised on
+    CUDA), contrastive negatives are gathered across processes, and rank 0 alone writes; the other
+    ranks return None. On CUDA the steps run under bf16 autocast. Logs: ``RUN/log.jsonl`` (one line
+    per step) and TensorBoard scalars under ``RUN/tb`` when TensorBoard is installed.
+    """
+    import contextlib
+
+    import torch.distributed as torch_dist
+    from torch.nn.parallel import DistributedDataParallel
+    from torch.utils.data.distributed import DistributedSampler
+
     cfg = cfg.validated()
     dev = _device(device)
-    resuming = check_run_dir(out_dir, resume)
+    place = _distributed(dev)
+    if dev.type == "cuda" and place.world > 1:
+        dev = torch.device("cuda", place.local_rank)
+    resuming = (
+        check_run_dir(out_dir, resume) if place.main else (Path(out_dir) / "last.pt").is_file()
+    )
     manifest = read_manifest(data_dir)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
-    ds = _dataset(data_dir, "train", cfg, cfg.stride or cfg.clip_len, progress)
+    if place.world > 1 and not place.main:
+        torch_dist.barrier()  # rank 0 tracks and caches first
+    ds = _dataset(data_dir, "train", cfg, cfg.stride or cfg.clip_len, progress and place.main)
+    if place.world > 1 and place.main:
+        torch_dist.barrier()
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
     state = load_checkpoint(Path(out_dir) / "last.pt") if resuming else None
@@ -251,63 +321,111 @@ def _fit(
         opt.load_state_dict(state["optimizer"])
         start_epoch, step, history = state["epoch"], state["step"], list(state["history"])
         set_rng_state(state["rng"])
+    stepper: nn.Module = _StepModule(model, step_loss)
+    if place.world > 1:
+        if dev.type == "cuda":
+            stepper = nn.SyncBatchNorm.convert_sync_batchnorm(stepper)
+        stepper = DistributedDataParallel(
+            stepper,
+            device_ids=[dev.index] if dev.type == "cuda" else None,
+            find_unused_parameters=True,
+        )
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    gen = torch.Generator().manual_seed(cfg.seed + 7)
-    if state is not None:
+    if place.main:
+        out.mkdir(parents=True, exist_ok=True)
+    gen = torch.Generator().manual_seed(cfg.seed + 7 + 1000 * place.rank)
+    if state is not None and place.main:
         gen.set_state(state["mask_rng"])
+    autocast = (
+        (lambda: torch.autocast("cuda", dtype=torch.bfloat16))
+        if dev.type == "cuda"
+        else contextlib.nullcontext
+    )
+    board = _tensorboard(out) if place.main else None
+    sampler = (
+        DistributedSampler(ds, place.world, place.rank, shuffle=True, seed=cfg.seed)
+        if place.world > 1
+        else None
+    )
+    per_epoch = math.ceil((len(sampler) if sampler is not None else len(ds)) / cfg.batch_size)
+    total_steps = cfg.epochs * per_epoch
     t0 = time.perf_counter()
     clips_seen = 0
-    total_steps = cfg.epochs * math.ceil(len(ds) / cfg.batch_size)
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         sums: dict[str, float] = {}
         batches = 0
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+            loader = DataLoader(
+                ds, batch_size=cfg.batch_size, sampler=sampler, num_workers=cfg.num_workers
+            )
+        else:
+            loader = _loader(ds, cfg, True, epoch)
         bar = tqdm(
-            _loader(ds, cfg, True, epoch),
+            loader,
             desc=f"{name} epoch {epoch + 1}/{cfg.epochs}",
             unit="batch",
-            disable=not progress,
+            disable=not (progress and place.main),
         )
-        with open(out / "log.jsonl", "a") as log:
+        log = open(out / "log.jsonl", "a") if place.main else None  # noqa: SIM115
+        try:
             for batch in bar:
                 x = normalizer(batch, dev)
-                losses = step_loss(model, x, batch, dev, gen)
+                with autocast():
+                    losses = stepper(x, batch, dev, gen)
                 opt.zero_grad(set_to_none=True)
-                losses["loss"].backward()
+                losses["loss"].float().backward()
                 opt.step()
                 if hasattr(model, "after_step"):  # MoCo queue and key EMA, BYOL target EMA
                     model.after_step((step + 1) / max(1, total_steps))
                 step += 1
                 batches += 1
-                clips_seen += len(batch["sequence"])
+                clips_seen += len(batch["sequence"]) * place.world
                 vals = {k: float(v.detach()) for k, v in losses.items()}
                 for k, v in vals.items():
                     sums[k] = sums.get(k, 0.0) + v
-                log.write(json.dumps({"epoch": epoch, "step": step, **vals}) + "\n")
+                if log is not None:
+                    log.write(json.dumps({"epoch": epoch, "step": step, **vals}) + "\n")
+                if board is not None:
+                    for k, v in vals.items():
+                        board.add_scalar(f"{name}/{k}", v, step)
                 bar.set_postfix(loss=f"{vals['loss']:.4f}")
+        finally:
+            if log is not None:
+                log.close()
         history.append({"epoch": epoch + 1, **{k: v / batches for k, v in sums.items()}})
-        save_checkpoint(
-            out / "last.pt",
-            {
-                "kind": kind,
-                "name": name,
-                "config": dataclasses.asdict(cfg),
-                "model_config": cfg.model_config().to_dict(),
-                "model": model.state_dict(),
-                "optimizer": opt.state_dict(),
-                "scheduler": None,
-                "epoch": epoch + 1,
-                "step": step,
-                "history": history,
-                "rng": rng_state(),
-                "mask_rng": gen.get_state(),
-                "normalizer": normalizer.state(),
-                "grids": manifest["grids"],
-                **extra_state,
-            },
-        )
+        if place.main:
+            save_checkpoint(
+                out / "last.pt",
+                {
+                    "kind": kind,
+                    "name": name,
+                    "config": dataclasses.asdict(cfg),
+                    "model_config": cfg.model_config().to_dict(),
+                    "model": model.state_dict(),
+                    "optimizer": opt.state_dict(),
+                    "scheduler": None,
+                    "epoch": epoch + 1,
+                    "step": step,
+                    "history": history,
+                    "rng": rng_state(),
+                    "mask_rng": gen.get_state(),
+                    "normalizer": normalizer.state(),
+                    "grids": manifest["grids"],
+                    "world_size": place.world,
+                    **extra_state,
+                },
+            )
+        if place.world > 1:
+            torch_dist.barrier()
     elapsed = time.perf_counter() - t0
+    if board is not None:
+        board.close()
+    if place.world > 1:
+        torch_dist.destroy_process_group()
+    if not place.main:
+        return None
     metrics = {
         "kind": kind,
         "name": name,
@@ -317,6 +435,7 @@ def _fit(
         "final_loss": history[-1]["loss"] if history else None,
         "clips_per_s": clips_seen / elapsed if clips_seen else None,
         "device": str(dev),
+        "world_size": place.world,
     }
     atomic_write_json(out / "metrics.json", metrics)
     return metrics
