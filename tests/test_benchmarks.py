@@ -50,3 +50,15 @@ def test_plausibility_benchmark_runs_and_reports():
 def test_reader_benchmark_runs_and_reports(tiny_corpus):
     result = _load("reader").run(str(tiny_corpus), "train", clip_len=20, workers=0, batch_size=2)
     assert result["frames"] == result["clips"] * 20 > 0 and result["frames_per_s"] > 0
+
+
+def test_train_benchmark_runs_and_reports():
+    args = argparse.Namespace(
+        device="cpu", methods=["inpaint_tgul", "simclr_tgul"], sequences=3, frames=40,
+        clip_len=20, batch_size=2, width=4, epochs=1, steps=1, workers=0, out=None,
+    )  # fmt: skip
+    result = _load("train").run(args)
+    assert [m["method"] for m in result["methods"]] == ["inpaint_tgul", "simclr_tgul"]
+    assert all(
+        m["model_only_clips_per_s"] > 0 and m["train_clips_per_s"] > 0 for m in result["methods"]
+    )

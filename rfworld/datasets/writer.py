@@ -111,12 +111,13 @@ class CorpusWriter:
         }
         self._write_manifest(complete=False)
 
-    def finish(self, splits: dict[str, dict]) -> None:
-        """Writes the splits (name -> ``{"sequences": [...], ...}``) and marks the manifest
-        complete."""
+    def finish(self, splits: dict[str, dict], card: bool = True) -> None:
+        """Writes the splits (name -> ``{"sequences": [...], ...}``), the dataset card (unless
+        ``card`` is False) and marks the manifest complete."""
         for name, record in splits.items():
             atomic_write_json(self.out / SPLITS_DIR / f"{name}.json", record)
-        write_card(self.out, {**self.header, "sequences": self._entries()})
+        if card:
+            write_card(self.out, {**self.header, "sequences": self._entries()})
         self._write_manifest(complete=True)
 
     def _entries(self) -> list[dict]:
