@@ -1,4 +1,5 @@
-"""Pose metrics: mean per-joint position error in mm, absolute (radar frame) and root-relative."""
+"""Metrics: pose error [mm] (absolute in the radar frame, root-relative, per joint, people matched
+by identity); temporal action detection mAP (ActivityNet); re-identification mAP and CMC."""
 
 from __future__ import annotations
 
@@ -44,4 +45,194 @@ def pose_error(pred_m: np.ndarray, true_m: np.ndarray, valid: np.ndarray) -> Pos
         root_relative_mm=float(err_rel.mean()),
         per_joint_mm=tuple(float(v) for v in err.mean(0)),
         count=int(valid.sum()),
+    )
+
+
+def pose_error_by_identity(
+    pred_m: np.ndarray,
+    pred_ids: np.ndarray,
+    true_m: np.ndarray,
+    true_ids: np.ndarray,
+    present: np.ndarray,
+) -> PoseError:
+    """Pose error with people matched by identity, whatever their order.
+
+    Args:
+      pred_m: [T, P, 14, 3] predictions [m]; pred_ids: [P] their identities.
+      true_m: [T, Q, 14, 3] truth [m]; true_ids: [Q]; present: [T, Q] the person is in the frame.
+      Every present true person must have a prediction of the same identity.
+
+    Raises:
+      ValueError: a present person without a prediction of its identity.
+    """
+    column = {int(i): k for k, i in enumerate(np.asarray(pred_ids))}
+    missing = [int(i) for i in true_ids if int(i) not in column]
+    if missing:
+        raise ValueError(f"no prediction for identities {missing}")
+    order = [column[int(i)] for i in true_ids]
+    p = np.asarray(pred_m)[:, order]
+    return pose_error(
+        p.reshape(-1, *p.shape[2:]),
+        np.asarray(true_m).reshape(-1, *p.shape[2:]),
+        np.asarray(present, bool).reshape(-1),
+    )
+
+
+# --- Temporal action detection (ActivityNet definition) -------------------------------------
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A temporal segment [start, end) in frames of one sequence; ``score`` for detections."""
+
+    sequence: str
+    label: int
+    start: float
+    end: float
+    score: float = 1.0
+
+
+def temporal_iou(a_start, a_end, b_start, b_end) -> np.ndarray:
+    """Intersection over union of intervals [start, end) (broadcasting)."""
+    inter = np.clip(np.minimum(a_end, b_end) - np.maximum(a_start, b_start), 0, None)
+    union = (a_end - a_start) + (b_end - b_start) - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1), 0.0)
+
+
+def interpolated_ap(tp: np.ndarray, num_gt: int) -> float:
+    """All-point interpolated average precision of a ranked list of hits ``tp`` (1 / 0) against
+    ``num_gt`` positives: the area under the precision envelope max_{k' >= k} precision(k')
+    over recall steps (VOC 2010+ / ActivityNet)."""
+    if num_gt == 0:
+        return float("nan")
+    tp = np.asarray(tp, np.float64)
+    if len(tp) == 0:
+        return 0.0
+    hits = np.cumsum(tp)
+    precision = hits / np.arange(1, len(tp) + 1)
+    recall = hits / num_gt
+    p = np.concatenate([[0.0], precision, [0.0]])
+    r = np.concatenate([[0.0], recall, [recall[-1]]])
+    for i in range(len(p) - 2, -1, -1):
+        p[i] = max(p[i], p[i + 1])
+    steps = np.flatnonzero(r[1:] != r[:-1]) + 1
+    return float(np.sum((r[steps] - r[steps - 1]) * p[steps]))
+
+
+def detection_ap(
+    detections: list[Segment], truth: list[Segment], label: int, threshold: float
+) -> float:
+    """AP of one class at temporal IoU ``threshold``.
+
+    Detections of the class are ranked by score (ties keep their input order: a stable sort);
+    each one matches the not yet matched ground-truth segment of highest IoU in its sequence if
+    that IoU >= threshold (a true positive), else it is a false positive, including duplicates of
+    a matched segment and detections in sequences without ground truth. NaN when the class has no
+    ground truth.
+    """
+    dets = sorted((d for d in detections if d.label == label), key=lambda d: -d.score)
+    gts: dict[str, list[Segment]] = {}
+    for g in truth:
+        if g.label == label:
+            gts.setdefault(g.sequence, []).append(g)
+    num_gt = sum(len(v) for v in gts.values())
+    used = {s: np.zeros(len(v), bool) for s, v in gts.items()}
+    tp = np.zeros(len(dets))
+    for k, d in enumerate(dets):
+        cands = gts.get(d.sequence)
+        if not cands:
+            continue
+        iou = temporal_iou(
+            d.start, d.end, np.array([g.start for g in cands]), np.array([g.end for g in cands])
+        )
+        iou = np.where(used[d.sequence], -1.0, iou)
+        j = int(np.argmax(iou))
+        if iou[j] >= threshold:
+            used[d.sequence][j] = True
+            tp[k] = 1.0
+    return interpolated_ap(tp, num_gt)
+
+
+def detection_map(
+    detections: list[Segment], truth: list[Segment], num_classes: int, threshold: float
+) -> tuple[float, list[float]]:
+    """mAP over the classes that have ground truth (a class with no detections scores 0), and
+    the per-class APs (NaN for classes without ground truth)."""
+    aps = [detection_ap(detections, truth, c, threshold) for c in range(num_classes)]
+    valid = [a for a in aps if not np.isnan(a)]
+    return (float(np.mean(valid)) if valid else float("nan")), aps
+
+
+def frames_to_segments(
+    sequence: str, scores: np.ndarray, background: int | None = None, min_len: int = 1
+) -> list[Segment]:
+    """Per-frame class scores [T, C] (probabilities) to scored segments: runs of frames whose
+    top class is c become a segment of class c scored by its mean probability of c. Frames of the
+    ``background`` class, if any, make no segment."""
+    top = np.argmax(scores, axis=1)
+    out = []
+    start = 0
+    for t in range(1, len(top) + 1):
+        if t == len(top) or top[t] != top[start]:
+            c = int(top[start])
+            if c != background and t - start >= min_len:
+                out.append(Segment(sequence, c, start, t, float(scores[start:t, c].mean())))
+            start = t
+    return out
+
+
+# --- Re-identification -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ReidScore:
+    """Re-ID over the queries that have a valid gallery match (others are skipped and counted)."""
+
+    mean_ap: float
+    cmc: dict[int, float]
+    queries: int
+    skipped: int
+
+
+def reid_scores(
+    query: np.ndarray,
+    query_ids: np.ndarray,
+    query_sessions: np.ndarray,
+    gallery: np.ndarray,
+    gallery_ids: np.ndarray,
+    gallery_sessions: np.ndarray,
+    ranks: tuple[int, ...] = (1, 5),
+) -> ReidScore:
+    """mAP and CMC-k with cosine distance.
+
+    Per query, gallery items of its identity from its own session are dropped (sessions play the
+    role of cameras). Queries with no remaining gallery item of their identity are skipped. The
+    gallery is ranked by distance with a stable sort that puts, among equal distances, the
+    non-matches first (pessimistic: a collapsed encoder cannot score by gallery order). AP is
+    the mean of the precision at each hit (not interpolated); CMC-k the share of queries with a
+    hit in the top k.
+    """
+    q = query / np.maximum(np.linalg.norm(query, axis=1, keepdims=True), 1e-12)
+    g = gallery / np.maximum(np.linalg.norm(gallery, axis=1, keepdims=True), 1e-12)
+    dist = 1.0 - q @ g.T
+    aps, hits_at = [], {k: [] for k in ranks}
+    skipped = 0
+    for i in range(len(q)):
+        keep = ~((gallery_ids == query_ids[i]) & (gallery_sessions == query_sessions[i]))
+        match = (gallery_ids == query_ids[i])[keep]
+        if not match.any():
+            skipped += 1
+            continue
+        d = dist[i][keep]
+        order = np.lexsort((match.astype(int), d))  # by distance, then non-matches first
+        m = match[order]
+        positions = np.flatnonzero(m) + 1
+        aps.append(float(np.mean(np.arange(1, len(positions) + 1) / positions)))
+        for k in ranks:
+            hits_at[k].append(bool(m[:k].any()))
+    return ReidScore(
+        mean_ap=float(np.mean(aps)) if aps else float("nan"),
+        cmc={k: float(np.mean(v)) if v else float("nan") for k, v in hits_at.items()},
+        queries=len(aps),
+        skipped=skipped,
     )
