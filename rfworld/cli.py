@@ -6,6 +6,8 @@ Bad input prints one line naming the flag and what is allowed, exits with code 2
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -206,7 +208,6 @@ _TRAIN_FIELDS = {
 def _train_config(a: argparse.Namespace):
     """TrainConfig from its defaults, then ``--config`` (TOML, a [train] table or top-level keys),
     then the flags given."""
-    import dataclasses
     import tomllib
 
     from rfworld.learning.train import TrainConfig
@@ -242,6 +243,25 @@ def _train_config(a: argparse.Namespace):
     return TrainConfig(**values)
 
 
+def _training_split(a: argparse.Namespace, default: str) -> str:
+    from rfworld.datasets.splits import LABELED_FRACTIONS, labeled_split_name
+
+    if a.labeled_fraction is not None:
+        if a.method is not None:
+            raise InputError("--labeled-fraction is for --task; use --pretrain-data with --method")
+        if a.labeled_fraction == 1:
+            return "train"
+        if a.labeled_fraction not in LABELED_FRACTIONS:
+            allowed = ", ".join(f"{f:g}" for f in (*LABELED_FRACTIONS, 1))
+            raise InputError(f"--labeled-fraction {a.labeled_fraction:g}: choose one of {allowed}")
+        return labeled_split_name(a.labeled_fraction)
+    if a.pretrain_data is not None:
+        if a.method is None:
+            raise InputError("--pretrain-data is for --method; use --labeled-fraction with --task")
+        return a.pretrain_data
+    return default
+
+
 def train_main(argv: Sequence[str] | None = None) -> int:
     from rfworld.learning.methods import METHODS
     from rfworld.learning.train import TASKS, TrainConfig
@@ -258,6 +278,17 @@ def train_main(argv: Sequence[str] | None = None) -> int:
         "--init", default=None, help="pretraining checkpoint for --task (default: random)"
     )
     p.add_argument("--setting", default="fixed", help="for --task: fixed or finetune")
+    p.add_argument(
+        "--labeled-fraction",
+        type=float,
+        default=None,
+        help="for --task: train on this saved fraction of the training split: 0.01, 0.1, 0.5 or 1",
+    )
+    p.add_argument(
+        "--pretrain-data",
+        default=None,
+        help="for --method: the split to pretrain on, e.g. train_10pct (default: train)",
+    )
     for key, (kind, text) in _TRAIN_FIELDS.items():
         p.add_argument(
             "--" + key.replace("_", "-"),
@@ -274,6 +305,7 @@ def train_main(argv: Sequence[str] | None = None) -> int:
         from rfworld.learning.train import pretrain, train_pose
 
         cfg = _train_config(a)
+        cfg = dataclasses.replace(cfg, split=_training_split(a, cfg.split))
         if not Path(a.data).is_dir():
             raise InputError(f"--data {a.data}: no such corpus directory")
         if a.method is not None:
@@ -289,7 +321,10 @@ def train_main(argv: Sequence[str] | None = None) -> int:
         else:
             if a.task not in TASKS:
                 raise InputError(f"--task: unknown {a.task!r}; choose one of: {', '.join(TASKS)}")
-            metrics = train_pose(
+            from rfworld.learning.tasks import train_task
+
+            run = train_pose if a.task == "pose" else functools.partial(train_task, a.task)
+            metrics = run(
                 a.data,
                 a.out,
                 cfg,
@@ -304,6 +339,22 @@ def train_main(argv: Sequence[str] | None = None) -> int:
                 f"final loss {metrics['final_loss']:.5f}; checkpoint {a.out}/last.pt, "
                 f"metrics {a.out}/metrics.json"
             )
+
+    return _run(p.prog, body)
+
+
+def report_main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="report", description="Markdown tables (TGUL tables 1 and 2) of evaluations.")
+    p.add_argument("runs", help="directory holding evaluation JSONs (evaluate --out)")
+    p.add_argument("--out", default=None, help="markdown file (default: RUNS/report.md)")
+    a = p.parse_args(argv)
+
+    def body():
+        from rfworld.learning.report import build_report
+
+        if not Path(a.runs).is_dir():
+            raise InputError(f"{a.runs}: no such directory")
+        print(f"wrote {build_report(a.runs, a.out)}")
 
     return _run(p.prog, body)
 
@@ -336,31 +387,31 @@ def track_main(argv: Sequence[str] | None = None) -> int:
 
 def evaluate_main(argv: Sequence[str] | None = None) -> int:
     p = _Parser(prog="evaluate", description="Score a task checkpoint on a corpus split.")
-    p.add_argument("--task", required=True, help="task: pose")
+    p.add_argument("--task", required=True, help="task: pose, action or reid")
     p.add_argument("--checkpoint", required=True, help="checkpoint from train --task")
     p.add_argument("--data", required=True, help="corpus directory")
-    p.add_argument("--split", default="test", help="split name")
+    p.add_argument(
+        "--split", default="test", help="split name (reid always uses reid_query / reid_gallery)"
+    )
     p.add_argument("--out", default=None, help="also write the result JSON here")
     _device_flag(p)
     a = p.parse_args(argv)
 
     def body():
         from rfworld.datasets.atomic import atomic_write_json
-        from rfworld.learning.train import TASKS, evaluate_pose
+        from rfworld.learning.tasks import evaluate_task
+        from rfworld.learning.train import TASKS
 
         if a.task not in TASKS:
             raise InputError(f"--task: unknown {a.task!r}; choose one of: {', '.join(TASKS)}")
         if a.out is not None and Path(a.out).exists():
             raise InputError(f"--out {a.out}: exists; choose a new file")
-        result = evaluate_pose(a.checkpoint, a.data, a.split, device=a.device)
+        if a.out is not None and not Path(a.out).resolve().parent.is_dir():
+            raise InputError(f"--out {a.out}: directory does not exist")
+        result = evaluate_task(a.task, a.checkpoint, a.data, a.split, device=a.device)
         if a.out is not None:
             atomic_write_json(a.out, result)
-        print(
-            f"pose {a.split}: mean keypoint error {result['mean_error_mm']:.1f} mm "
-            f"(root-relative {result['root_relative_error_mm']:.1f} mm, "
-            f"{result['frames_scored']} frames)"
-        )
-        print(json.dumps(result, indent=1))
+        print(json.dumps(result["metrics"], indent=1))
 
     return _run(p.prog, body)
 

@@ -154,6 +154,8 @@ def test_train_pose_evaluate_and_preview(tiny_corpus, tmp_path):
     )
     assert out.returncode == 0, out.stderr
     scored = json.loads(result.read_text())
+    assert scored["kind"] == "evaluation" and len(scored["manifest_sha256"]) == 64
+    scored = scored["metrics"]
     assert scored["mean_error_mm"] > 0 and len(scored["per_joint_error_mm"]) == 14
     out = run("validate_dataset", tiny_corpus)
     assert out.returncode == 0 and "OK" in out.stdout

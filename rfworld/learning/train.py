@@ -43,7 +43,7 @@ from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
 BOX_SOURCES = ("tracker", "truth")
-TASKS = ("pose",)
+TASKS = ("pose", "action", "reid")
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,8 @@ class TrainConfig:
         or ``truth`` (the ground-truth boxes).
       temperature, queue_size, momentum, positive_window, cpc_horizon: contrastive settings
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
+      split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
+        pretraining on a subset; the re-ID task keeps only its ``reid_train`` identities).
     """
 
     epochs: int = 50
@@ -87,6 +89,7 @@ class TrainConfig:
     momentum: float = 0.99
     positive_window: int = 10
     cpc_horizon: int = 45
+    split: str = "train"
 
     def validated(self) -> TrainConfig:
         for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):
@@ -169,14 +172,27 @@ def _loader(ds: RadarClipDataset, cfg: TrainConfig, shuffle: bool, epoch: int) -
 
 
 def _dataset(
-    data_dir: str | Path, split: str, cfg: TrainConfig, stride: int, progress: bool = False
+    data_dir: str | Path,
+    split: str,
+    cfg: TrainConfig,
+    stride: int,
+    progress: bool = False,
+    within: list[str] | None = None,
 ) -> RadarClipDataset:
-    """A split's clips with the configured ROI source (tracking and caching what is missing)."""
-    ds = RadarClipDataset(data_dir, split, cfg.clip_len, stride)  # checks split and clip length
+    """A split's clips (only its sequences in ``within``, when given) with the configured ROI
+    source (tracking and caching what is missing)."""
+    ids = read_split(data_dir, split)
+    if within is not None:
+        ids = [i for i in ids if i in set(within)]
+        if not ids:
+            raise InputError(f"split {split!r} has no sequence of the task's training split")
+    ds = RadarClipDataset(data_dir, split, cfg.clip_len, stride, sequence_ids=ids)
     if cfg.boxes == "truth":
         return ds
-    boxes_dir = ensure_tracks(data_dir, read_split(data_dir, split), progress=progress)
-    return RadarClipDataset(data_dir, split, cfg.clip_len, stride, boxes_dir=boxes_dir)
+    boxes_dir = ensure_tracks(data_dir, ids, progress=progress)
+    return RadarClipDataset(
+        data_dir, split, cfg.clip_len, stride, sequence_ids=ids, boxes_dir=boxes_dir
+    )
 
 
 def _file_sha256(path: Path) -> str:
@@ -266,6 +282,7 @@ def _fit(
     step_loss,
     trainable,
     extra_state: dict,
+    within: list[str] | None = None,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
 
@@ -293,7 +310,9 @@ def _fit(
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
     if place.world > 1 and not place.main:
         torch_dist.barrier()  # rank 0 tracks and caches first
-    ds = _dataset(data_dir, "train", cfg, cfg.stride or cfg.clip_len, progress and place.main)
+    ds = _dataset(
+        data_dir, cfg.split, cfg, cfg.stride or cfg.clip_len, progress and place.main, within
+    )
     if place.world > 1 and place.main:
         torch_dist.barrier()
     torch.manual_seed(cfg.seed)
@@ -548,6 +567,7 @@ def train_pose(
         "task": "pose",
         "setting": setting,
         "init": str(init) if init else "random",
+        "init_method": init_state["name"] if init_state is not None else "random",
         "init_sha256": _file_sha256(Path(init)) if init else None,
     }
     return _fit(

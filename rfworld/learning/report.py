@@ -1,0 +1,139 @@
+"""``report RUNS_DIR``: markdown tables in the layout of TGUL's tables 1 and 2 from evaluation JSONs.
+
+Every ``*.json`` under the directory whose ``kind`` is ``evaluation`` (written by ``evaluate
+--out``) is one cell source. One table per setting (fixed feature, fine-tune) and training split
+(labelled fraction): rows are the pretraining methods the tasks started from (``random`` for
+random init), columns the tasks' metrics, and a second column group gives the relative improvement
+over random init (pose error: lower is better). One bar chart per task compares the methods.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from rfworld.datasets.atomic import atomic_write, atomic_write_text
+from rfworld.errors import InputError
+
+COLUMNS = (
+    ("pose", "mean_error_mm", "pose error [mm]", False),
+    ("action", "map_at_0.1", "action mAP@0.1", True),
+    ("action", "map_at_0.5", "action mAP@0.5", True),
+    ("reid", "map", "re-ID mAP", True),
+    ("reid", "cmc_1", "re-ID CMC-1", True),
+)
+"""(task, metric key, heading, higher is better)."""
+
+
+def collect(runs_dir: str | Path) -> list[dict]:
+    """Every evaluation result under ``runs_dir``."""
+    out = []
+    for path in sorted(Path(runs_dir).rglob("*.json")):
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(doc, dict) and doc.get("kind") == "evaluation":
+            out.append({**doc, "path": str(path)})
+    return out
+
+
+def _fmt(v) -> str:
+    return "-" if v is None else f"{v:.1f}" if abs(v) >= 10 else f"{v:.3f}"
+
+
+def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Writes ``report.md`` (default: in ``runs_dir``) and ``report_<task>.png``; returns the path.
+
+    Raises:
+      InputError: no evaluation results under ``runs_dir``.
+    """
+    results = collect(runs_dir)
+    if not results:
+        raise InputError(f"{runs_dir}: no evaluation JSON (write them with evaluate --out)")
+    path = Path(out) if out else Path(runs_dir) / "report.md"
+    tables: dict[tuple[str, str], dict[str, dict]] = {}
+    for r in results:
+        key = (r.get("setting") or "?", r.get("train_split") or "train")
+        row = tables.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
+        for task, metric, _, _ in COLUMNS:
+            if r["task"] == task and metric in r["metrics"]:
+                row[(task, metric)] = float(r["metrics"][metric])
+    lines = [
+        "# Downstream results",
+        "",
+        f"From {len(results)} evaluation files under `{runs_dir}`.",
+        "",
+    ]
+    for (setting, split), rows in sorted(tables.items()):
+        title = {"fixed": "Fixed feature extractor", "finetune": "Fine-tune"}.get(setting, setting)
+        lines += [f"## {title}, trained on `{split}`", ""]
+        heads = [c[2] for c in COLUMNS]
+        lines.append(
+            "| init | "
+            + " | ".join(heads)
+            + " | "
+            + " | ".join(f"vs random: {h}" for h in heads)
+            + " |"
+        )
+        lines.append("|---" * (1 + 2 * len(COLUMNS)) + "|")
+        base = rows.get("random", {})
+        order = ["random"] + sorted(k for k in rows if k != "random")
+        for name in [n for n in order if n in rows]:
+            vals = rows[name]
+            cells = [_fmt(vals.get((t, m))) for t, m, _, _ in COLUMNS]
+            rel = []
+            for t, m, _, higher in COLUMNS:
+                v, b = vals.get((t, m)), base.get((t, m))
+                if v is None or b is None or b == 0 or name == "random":
+                    rel.append("-")
+                else:
+                    gain = (v - b) / abs(b) if higher else (b - v) / abs(b)
+                    rel.append(f"{100 * gain:+.1f} %")
+            lines.append(f"| {name} | " + " | ".join(cells) + " | " + " | ".join(rel) + " |")
+        lines.append("")
+    lines += [
+        "Relative improvement: (metric - random) / random, and (random - error) / random for the "
+        "pose error, so positive is better everywhere.",
+        "",
+    ]
+    for task in sorted({c[0] for c in COLUMNS}):
+        png = path.with_name(f"report_{task}.png")
+        if _plot(tables, task, png):
+            lines.append(f"![{task}]({png.name})")
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def _plot(tables, task: str, png: Path) -> bool:
+    cols = [c for c in COLUMNS if c[0] == task]
+    series = []
+    for (setting, split), rows in sorted(tables.items()):
+        for name, vals in sorted(rows.items()):
+            v = vals.get((cols[0][0], cols[0][1]))
+            if v is not None:
+                series.append((f"{name}\n{setting}/{split}", v))
+    if not series:
+        return False
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(max(4.0, 0.9 * len(series) + 1), 3.2), dpi=100)
+    ax = fig.add_subplot()
+    ax.bar(range(len(series)), [v for _, v in series], color="#4c72b0")
+    ax.set_xticks(range(len(series)), [n for n, _ in series], fontsize=6)
+    ax.set_ylabel(cols[0][2], fontsize=8)
+    ax.set_title(task, fontsize=9)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(buf.getvalue())
+
+    atomic_write(png, write)
+    return True

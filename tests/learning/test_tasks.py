@@ -1,0 +1,60 @@
+"""Every task in both settings, from random init and from a pretraining checkpoint, writes its
+evaluation JSON; report renders them."""
+
+import json
+
+import pytest
+
+from rfworld.cli import evaluate_main, report_main, train_main
+
+COMMON = ["--epochs", "1", "--batch-size", "3", "--clip-len", "40", "--stride", "5", "--width", "4",
+          "--no-progress"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def pretrained(tiny_corpus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("pre") / "inpaint_tgul"
+    assert train_main(["--method", "inpaint_tgul", "--data", str(tiny_corpus), "--out", str(out),
+                       *COMMON]) == 0  # fmt: skip
+    return out / "last.pt"
+
+
+@pytest.mark.parametrize("task", ["pose", "action", "reid"])
+def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tmp_path, capsys):
+    runs = tmp_path / "runs"
+    for init in (None, pretrained):
+        for setting in ("fixed", "finetune"):
+            name = f"{task}_{setting}_{'pre' if init else 'random'}"
+            args = ["--task", task, "--setting", setting, "--data", str(tiny_corpus),
+                    "--out", str(runs / name), *COMMON]  # fmt: skip
+            if init:
+                args += ["--init", str(init)]
+            assert train_main(args) == 0
+            out = runs / name / "eval.json"
+            assert evaluate_main(["--task", task, "--checkpoint", str(runs / name / "last.pt"),
+                                  "--data", str(tiny_corpus), "--out", str(out)]) == 0  # fmt: skip
+            doc = json.loads(out.read_text())
+            assert doc["task"] == task and doc["setting"] == setting
+            assert doc["init_method"] == ("inpaint_tgul" if init else "random")
+            assert len(doc["checkpoint_sha256"]) == len(doc["config_sha256"]) == 64
+    key = {"pose": "mean_error_mm", "action": "map_at_0.5", "reid": "map"}[task]
+    assert key in doc["metrics"]
+    assert report_main([str(runs)]) == 0
+    text = (runs / "report.md").read_text()
+    assert "## Fixed feature extractor" in text and "## Fine-tune" in text
+    assert "| inpaint_tgul |" in text and "| random |" in text
+    assert (runs / f"report_{task}.png").is_file()
+    capsys.readouterr()
+
+
+def test_labeled_fraction_trains_on_the_saved_subset(tiny_corpus, tmp_path, capsys):
+    out = tmp_path / "pose10"
+    assert train_main(["--task", "pose", "--labeled-fraction", "0.1", "--data", str(tiny_corpus),
+                       "--out", str(out), *COMMON]) == 0  # fmt: skip
+    import torch
+
+    assert torch.load(out / "last.pt", weights_only=True)["config"]["split"] == "train_10pct"
+    rc = train_main(["--task", "pose", "--labeled-fraction", "0.3", "--data", str(tiny_corpus),
+                     "--out", str(tmp_path / "bad"), *COMMON])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "0.01, 0.1, 0.5, 1" in err[0]
