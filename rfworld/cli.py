@@ -106,6 +106,12 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         "--duration", type=_positive_float, default=60.0, help="length of each sequence [s]"
     )
     p.add_argument(
+        "--through-wall",
+        type=_nonneg_float,
+        default=0.0,
+        help="share of rooms whose radar is in the adjacent room, behind a wall [0..1]",
+    )
+    p.add_argument(
         "--max-people",
         type=_int_at_least(1),
         default=1,
@@ -159,6 +165,7 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             duration_s=a.duration,
             radar=a.radar,
             max_people=a.max_people,
+            through_wall=a.through_wall,
             rays_azimuth=a.rays_azimuth,
             rays_elevation=a.rays_elevation,
             seed=a.seed,

@@ -66,6 +66,8 @@ class CorpusConfig:
       sequences_per_subject: sequences per identity as primary subject, each in another room
         (at least 2 where there are 2 rooms or more, so re-identification crosses rooms).
       duration_s: length of each sequence [s].
+      through_wall: share of the rooms (seeded per room) whose radar sits in the adjacent room,
+        0.3-1.0 m behind the radar wall, seeing through it [0..1].
       minutes_per_subject: when > 0, sets the sequences per identity to
         ceil(60 minutes_per_subject / duration_s) (at least 2 with 2 rooms or more) [min].
       radar: radar preset name.
@@ -85,6 +87,7 @@ class CorpusConfig:
     seed: int = 0
     max_people: int = 1
     minutes_per_subject: float = 0.0
+    through_wall: float = 0.0
 
     @property
     def sessions_per_subject(self) -> int:
@@ -106,6 +109,8 @@ class CorpusConfig:
                 raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
         if not isinstance(self.max_people, int) or not 1 <= self.max_people <= 3:
             raise InputError(f"--max-people: must be 1, 2 or 3 (got {self.max_people})")
+        if not 0 <= self.through_wall <= 1:
+            raise InputError(f"--through-wall: must be in [0, 1] (got {self.through_wall})")
         if not 0 <= self.minutes_per_subject <= 6000:
             raise InputError(
                 f"--minutes-per-subject: must be in [0, 6000] min (got {self.minutes_per_subject})"
@@ -170,10 +175,12 @@ def plan_sequences(cfg: CorpusConfig) -> list[PlannedSequence]:
 
 
 def make_room(cfg: CorpusConfig, index: int) -> Room:
-    """Room ``index`` of the corpus: the room types in turn, each layout seeded by its name."""
+    """Room ``index`` of the corpus: the room types in turn, each layout seeded by its name; a
+    ``through_wall`` share of them (seeded) with the radar behind the wall."""
     kind = ROOM_KIND_ORDER[index % len(ROOM_KIND_ORDER)]
     name = f"room{index:02d}"
-    return generate_room(name, kind, derive_seed(cfg.seed, name))
+    behind = derive_seed(cfg.seed, f"{name}:through_wall") % 10_000 < cfg.through_wall * 10_000
+    return generate_room(name, kind, derive_seed(cfg.seed, name), through_wall=behind)
 
 
 def _material_ids(table: MaterialTable, names: tuple[str, ...], index: np.ndarray) -> np.ndarray:

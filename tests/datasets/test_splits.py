@@ -95,3 +95,17 @@ def test_check_splits_names_each_fault(break_it, fault):
     break_it(splits, splits["train"]["sequences"][0])
     faults = check_splits(splits, {e["id"]: e for e in entries}, 30)
     assert any(fault in f for f in faults), faults
+
+
+def test_through_wall_share_of_rooms():
+    from rfworld.pipeline import make_room
+
+    def behind(share):
+        cfg = CorpusConfig(rooms=10, subjects=2, through_wall=share)
+        return [make_room(cfg, i).through_wall for i in range(10)]
+
+    assert not any(behind(0.0)) and all(behind(1.0))
+    mixed = behind(0.5)
+    assert 0 < sum(mixed) < 10
+    room = make_room(CorpusConfig(rooms=1, subjects=1, through_wall=1.0), 0)
+    assert room.radar.position[1] < -0.3  # behind the wall at y = 0
