@@ -60,6 +60,11 @@ class RenderConfig:
       doppler: also output range-angle-Doppler power (radars with several chirps per frame).
       doppler_window: taper over the chirps of a frame (``heatmap.WINDOWS``).
       polar: also output heatmaps on polar (range x angle) grids.
+      deterministic: make the float atomics of binned synthesis run-to-run deterministic on CUDA
+        (Warp's ``DeterministicMode.RUN_TO_RUN`` for the tracer module, for every renderer of the
+        process from then on; slower). The CPU backend is single-threaded and always deterministic;
+        without this option CUDA results vary in the last bits between runs (the sum order of the
+        atomics), and ``synthesis="exact"`` is deterministic on both.
     """
 
     rays_azimuth: int = 96
@@ -73,6 +78,7 @@ class RenderConfig:
     doppler: bool = False
     doppler_window: str = "hann"
     polar: bool = False
+    deterministic: bool = False
 
     def __post_init__(self):
         for name in ("rays_azimuth", "rays_elevation", "frames_per_launch"):
@@ -111,6 +117,7 @@ class RenderConfig:
             "doppler": self.doppler,
             "doppler_window": self.doppler_window,
             "polar": self.polar,
+            "deterministic": self.deterministic,
         }
 
 
@@ -246,6 +253,16 @@ class Renderer:
         if radar.phase_noise_linewidth_hz > 0 and cfg.synthesis != "exact":
             raise InputError("phase noise needs synthesis 'exact' (binned synthesis has none)")
         dev = self.device
+        if cfg.deterministic:
+            from rfworld.rf_render import tracer
+
+            wp.set_module_options(
+                {
+                    "deterministic": wp.DeterministicMode.RUN_TO_RUN,
+                    "deterministic_max_records": max(1, radar.num_channels("horizontal") * 2),
+                },
+                module=tracer,
+            )
         self._room = wp.Mesh(
             points=wp.array(room.vertices.astype(np.float32), dtype=wp.vec3, device=dev),
             indices=wp.array(room.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev),

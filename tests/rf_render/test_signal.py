@@ -159,3 +159,16 @@ def test_binned_synthesis_matches_exact_synthesis():
         diff_db = 10 * np.log10(b[strong] / e[strong])
         assert np.sqrt(np.mean(diff_db**2)) < 0.1
         assert np.linalg.norm(b - e) / np.linalg.norm(e) < 0.03
+
+
+def test_fixed_seed_gives_identical_heatmaps_on_cpu_also_in_deterministic_mode():
+    radar = radar_preset("lowres")
+    body = _moving_sphere([0.3, 2.5, 0.0], [0.5, 0.4, 0.0], 3, radar.frame_rate_hz)
+    maps = []
+    for deterministic in (False, False, True):
+        cfg = RenderConfig(32, 24, deterministic=deterministic)
+        r = Renderer(radar, _far_floor(), POSE, cfg, TABLE, "cpu", seed=2)
+        maps.append(r.render(body, seed=7))
+    for m in maps[1:]:
+        assert np.array_equal(m.horizontal, maps[0].horizontal)
+        assert np.array_equal(m.vertical, maps[0].vertical)
