@@ -45,6 +45,15 @@ def roi_reconstruction_loss(
     return (per_frame * frame_weight).sum() / frame_weight.sum().clamp_min(1.0)
 
 
+def _encode_masked(encoder, mask: MaskConfig, x: dict[str, torch.Tensor], gen: torch.Generator):
+    """The frame mask [B, T] (True: zeroed) drawn for ``x`` and the encoder features of the
+    masked clip."""
+    b, t = x["horizontal"].shape[:2]
+    m = frame_mask(mask.strategy, b, t, gen, mask.segments, mask.segment_len)
+    m = m.to(x["horizontal"].device)
+    return m, encoder({v: x[v] * (~m)[:, :, None, None] for v in VIEWS})
+
+
 class PredictiveTGUL(nn.Module):
     """Autoencoding or inpainting with the loss inside the trajectory ROI (TGUL section 5.2).
 
@@ -66,10 +75,7 @@ class PredictiveTGUL(nn.Module):
     ) -> dict[str, torch.Tensor]:
         """Returns {"loss", "loss_masked", "loss_all"} for inputs {view: [B, T, H, W]}."""
         b, t = x["horizontal"].shape[:2]
-        m = frame_mask(self.mask.strategy, b, t, gen, self.mask.segments, self.mask.segment_len)
-        m = m.to(x["horizontal"].device)
-        masked = {v: x[v] * (~m)[:, :, None, None] for v in VIEWS}
-        feats = self.encoder(masked)
+        m, feats = _encode_masked(self.encoder, self.mask, x, gen)
         r, s = self.cfg.roi_size, self.cfg.target_size
         total_all, total_masked = 0.0, 0.0
         for v in VIEWS:
@@ -121,9 +127,7 @@ class WholeMapPredictive(nn.Module):
 
     def loss(self, x, boxes, gen):
         b, t = x["horizontal"].shape[:2]
-        m = frame_mask(self.mask.strategy, b, t, gen, self.mask.segments, self.mask.segment_len)
-        m = m.to(x["horizontal"].device)
-        feats = self.encoder({v: x[v] * (~m)[:, :, None, None] for v in VIEWS})
+        m, feats = _encode_masked(self.encoder, self.mask, x, gen)
         total_all, total_masked = 0.0, 0.0
         for v in VIEWS:
             f = feats[v].permute(0, 2, 1, 3, 4).flatten(0, 1)  # [B T, C, h, w]

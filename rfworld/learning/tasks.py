@@ -99,7 +99,12 @@ class ReidModel(nn.Module):
         return self.embed(self.frames(self.encoder(x), boxes).mean(1))
 
 
-def _load_init(init: str | None, cfg):
+def load_init(init: str | None, cfg):
+    """The pretraining checkpoint ``init`` (None: random init) and ``cfg`` with its width.
+
+    Raises:
+      InputError: not a pretraining checkpoint.
+    """
     state = load_checkpoint(init) if init else None
     if state is not None and state.get("kind") != "pretrain":
         raise InputError(f"--init {init}: not a pretraining checkpoint")
@@ -108,7 +113,8 @@ def _load_init(init: str | None, cfg):
     return state, cfg
 
 
-def _prepare(model: nn.Module, init_state, setting: str) -> nn.Module:
+def prepare_encoder(model: nn.Module, init_state, setting: str) -> nn.Module:
+    """Loads the pretrained encoder into ``model`` (if any) and freezes it for ``fixed``."""
     if init_state is not None:
         enc = {
             k[len("encoder.") :]: v
@@ -142,14 +148,14 @@ def train_task(
 
     if setting not in SETTINGS:
         raise InputError(f"--setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}")
-    init_state, cfg = _load_init(init, cfg)
+    init_state, cfg = load_init(init, cfg)
     manifest = read_manifest(data_dir)
     within = None
     if task == "action":
         classes = len(manifest["action_classes"])
 
         def build(grids, samples):
-            return _prepare(ActionModel(cfg.model_config(), classes), init_state, setting)
+            return prepare_encoder(ActionModel(cfg.model_config(), classes), init_state, setting)
 
         def step_loss(model, x, batch, dev, gen):
             if setting == "fixed":
@@ -170,7 +176,9 @@ def train_task(
         index = {pid: k for k, pid in enumerate(train_ids)}
 
         def build(grids, samples):
-            return _prepare(ReidModel(cfg.model_config(), len(train_ids)), init_state, setting)
+            return prepare_encoder(
+                ReidModel(cfg.model_config(), len(train_ids)), init_state, setting
+            )
 
         def step_loss(model, x, batch, dev, gen):
             if setting == "fixed":

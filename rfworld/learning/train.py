@@ -536,26 +536,14 @@ def train_pose(
     """
     if setting not in SETTINGS:
         raise InputError(f"--setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}")
-    init_state = load_checkpoint(init) if init else None
-    if init_state is not None and init_state.get("kind") != "pretrain":
-        raise InputError(f"--init {init}: not a pretraining checkpoint")
-    if init_state is not None and init_state["model_config"]["width"] != cfg.width:
-        cfg = dataclasses.replace(cfg, width=int(init_state["model_config"]["width"]))
+    from rfworld.learning.tasks import load_init, prepare_encoder
+
+    init_state, cfg = load_init(init, cfg)
 
     def build(grids, samples):
         model = PoseModel(cfg.model_config(), grids)
         model.head.init_mean_offset(mean_keypoint_offset(samples, grids))
-        if init_state is not None:
-            enc = {
-                k[len("encoder.") :]: v
-                for k, v in init_state["model"].items()
-                if k.startswith("encoder.")
-            }
-            model.encoder.load_state_dict(enc)
-        if setting == "fixed":
-            for p in model.encoder.parameters():
-                p.requires_grad_(False)
-        return model
+        return prepare_encoder(model, init_state, setting)
 
     def step_loss(model, x, batch, dev, gen):
         if setting == "fixed":
