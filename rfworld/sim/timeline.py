@@ -463,11 +463,11 @@ class _Guard:
         self.furniture = FurnitureContacts(p.body, room)
         self.bodies = BodyContacts([p.body] + [o.body for o in others]) if others else None
 
-    def violated(self, start: int, furniture: bool = True) -> bool:
+    def violated(self, start: int) -> bool:
         """True if a frame from ``start`` on sinks deeper than ``PENETRATION_LIMIT_M`` into the
-        furniture (when ``furniture``) or another person, or ``FLOOR_TOLERANCE_M`` into the floor."""
+        furniture or another person, or ``FLOOR_TOLERANCE_M`` into the floor."""
         for t in range(start, self.p.num_frames):
-            if furniture and self.furniture.depth_m(self.p.qpos[t]) > PENETRATION_LIMIT_M:
+            if self.furniture.depth_m(self.p.qpos[t]) > PENETRATION_LIMIT_M:
                 return True
             if self.p.vertices[t][:, 2].min() < -FLOOR_TOLERANCE_M:
                 return True
@@ -478,12 +478,12 @@ class _Guard:
         return False
 
 
-def _attempt(p: Performer, guard: _Guard | None, step, *args, furniture: bool = True) -> bool:
+def _attempt(p: Performer, guard: _Guard | None, step, *args) -> bool:
     """Runs ``step(*args)``; undoes it and returns False when :meth:`_Guard.violated` finds one of
-    its frames too deep in furniture (when ``furniture``), another person or the floor."""
+    its frames too deep in furniture, another person or the floor."""
     mark = p.mark()
     step(*args)
-    if guard is not None and guard.violated(mark[0], furniture):
+    if guard is not None and guard.violated(mark[0]):
         p.rollback(mark)
         return False
     return True
@@ -510,15 +510,16 @@ def _timeline(
     """
     while p.num_frames < total:
         if p.num_frames >= fall_at:
-            # Pushed forward, back or sideways; a fall onto someone else (or deeper into the floor
-            # than the tolerance) is tried the other ways, and without a clear way the person
-            # stays standing. The furniture is the physics' to handle.
+            # Pushed forward, back or sideways (MuJoCo physics, furniture colliding); a fall that
+            # sinks deeper than the limits into furniture, someone else or the floor (soft
+            # contacts let a hard landing in) is tried the other ways, and without a clear way
+            # the person stays standing.
             speed = float(rng.uniform(0.8, 1.5))
             for turn in rng.permutation([0.0, np.pi, np.pi / 2, -np.pi / 2]):
                 angle = p.heading + float(turn)
                 push = np.array([np.cos(angle) * speed, np.sin(angle) * speed, 0.0])
                 frames = total - p.num_frames
-                if _attempt(p, guard, p.fall, push, frames, room, furniture=False):
+                if _attempt(p, guard, p.fall, push, frames, room):
                     return
             p.act("stand", ActionParams(), total - p.num_frames, duration_s=total / p.fps)
             return
