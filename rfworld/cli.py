@@ -114,7 +114,7 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--max-people",
         type=_int_at_least(1),
-        default=1,
+        default=3,
         help="most people in one sequence, 1 to 3 [count]",
     )
     p.add_argument("--radar", choices=sorted(PRESETS), default="lowres", help="radar preset")

@@ -85,7 +85,7 @@ class CorpusConfig:
     rays_azimuth: int = 0
     rays_elevation: int = 0
     seed: int = 0
-    max_people: int = 1
+    max_people: int = 3
     minutes_per_subject: float = 0.0
     through_wall: float = 0.0
 
