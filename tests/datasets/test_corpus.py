@@ -5,6 +5,7 @@ import shutil
 
 import h5py
 import numpy as np
+import torch
 
 from rfworld.datasets import validate_corpus
 from rfworld.datasets.reader import RadarClipDataset
@@ -120,3 +121,17 @@ def test_boxes_contain_the_projected_keypoints(tiny_corpus):
                 uv[..., 1] <= box[..., None, 3]
             ).all()
     assert json.loads((tiny_corpus / "splits" / "test.json").read_text())["sequences"]
+
+
+def test_reader_gives_the_same_clips_through_dataloader_workers(tiny_corpus):
+    """Each worker process opens its own HDF5 handles; the batches match in-process reading."""
+    from torch.utils.data import DataLoader
+
+    ds = RadarClipDataset(tiny_corpus, "train", clip_len=20, stride=10)
+    ds[0]  # a handle opened in the parent must not leak into the workers
+    one = list(DataLoader(ds, batch_size=2, num_workers=0))
+    two = list(DataLoader(ds, batch_size=2, num_workers=2))
+    assert len(one) == len(two)
+    for a, b in zip(one, two, strict=True):
+        for key in ("horizontal", "vertical", "keypoints", "boxes_horizontal", "actions"):
+            assert torch.equal(a[key], b[key])
