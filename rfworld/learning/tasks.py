@@ -21,6 +21,7 @@ import hashlib
 import json
 from pathlib import Path
 
+import h5py
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -216,13 +217,6 @@ def _restore(checkpoint, data_dir, device):
     return state, dev, cfg, manifest
 
 
-def _clips(data_dir, split, cfg, sequence_ids=None, stride=None):
-    from rfworld.learning.train import _dataset
-
-    ds = _dataset(data_dir, split, cfg, stride or cfg.clip_len, within=sequence_ids)
-    return ds
-
-
 def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size=8) -> dict:
     """Action detection mAP at temporal IoU 0.1 and 0.5 on a split (whole sequences)."""
     state, dev, cfg, manifest = _restore(checkpoint, data_dir, device)
@@ -234,7 +228,9 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
     model.load_state_dict(state["model"])
     model.eval()
     norm = Normalizer(**state["normalizer"])
-    ds = _clips(data_dir, split, cfg, stride=max(1, cfg.clip_len // 2))
+    from rfworld.learning.train import _dataset
+
+    ds = _dataset(data_dir, split, cfg, max(1, cfg.clip_len // 2))
     entries = {e["id"]: e for e in manifest["sequences"]}
     sums = {s: np.zeros((entries[s]["frames"], state["num_classes"])) for s in ds.sequence_ids}
     counts = {s: np.zeros(entries[s]["frames"]) for s in ds.sequence_ids}
@@ -250,8 +246,6 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
                 sums[sid][sl] += row
                 counts[sid][sl] += 1
     detections: list[Segment] = []
-    import h5py
-
     for sid in ds.sequence_ids:
         covered = counts[sid] > 0
         scores = sums[sid][covered] / counts[sid][covered][:, None]
@@ -280,6 +274,8 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
 
 def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
     """Re-ID mAP, CMC-1 and CMC-5 on the saved query / gallery split."""
+    from rfworld.learning.train import _dataset
+
     state, dev, cfg, manifest = _restore(checkpoint, data_dir, device)
     if state.get("kind") != "reid":
         raise InputError(f"--checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)")
@@ -289,7 +285,7 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
     norm = Normalizer(**state["normalizer"])
     feats = {}
     for part in ("reid_query", "reid_gallery"):
-        ds: RadarClipDataset = _clips(data_dir, part, cfg)
+        ds: RadarClipDataset = _dataset(data_dir, part, cfg, cfg.clip_len)
         rows, ids, sessions = [], [], []
         with torch.no_grad():
             for batch in DataLoader(ds, batch_size=batch_size):
