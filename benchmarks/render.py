@@ -173,18 +173,60 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
     }
 
 
+def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
+    """[ms per frame] of each CUDA activity (kernels, copies) of ``render``, from Warp's timing."""
+    renderer = _renderer(scene, preset, device, rays, launch)
+    renderer.render(_bodies(scene, launch))
+    bodies = _bodies(scene, frames)
+    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+    renderer.render(bodies)
+    results = wp.timing_end()
+    totals: dict[str, float] = {}
+    for r in results:
+        name = r.name.split("_", 1)[0] if r.name.startswith("memcpy") else r.name
+        totals[name] = totals.get(name, 0.0) + r.elapsed / frames
+    top = dict(sorted(totals.items(), key=lambda kv: -kv[1]))
+    return {"preset": preset, "rays_per_frame": renderer.config.num_rays, "ms_per_frame": top}
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
 def agreement(scene, preset, rays) -> list[dict]:
     """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays."""
     out = []
     bodies = _bodies(scene, 4)
-    maps = {}
-    for device in ("cpu", "cuda"):
-        r = _renderer(scene, preset, device, rays, 4, add_noise=False, synthesis="exact")
-        maps[device] = r.render(bodies, seed=1)
-    for view in ("horizontal", "vertical"):
-        a, b = getattr(maps["cuda"], view), getattr(maps["cpu"], view)
-        rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
-        out.append({"preset": preset, "view": view, "synthesis": "exact", "relative_l2": rel})
+    for synthesis in ("exact", "binned"):
+        maps = {}
+        for device in ("cpu", "cuda"):
+            r = _renderer(scene, preset, device, rays, 4, add_noise=False, synthesis=synthesis)
+            maps[device] = r.render(bodies, seed=1)
+        for view in ("horizontal", "vertical"):
+            rel = _relative(getattr(maps["cuda"], view), getattr(maps["cpu"], view))
+            out.append({"preset": preset, "view": view, "synthesis": synthesis, "relative_l2": rel})
+    return out
+
+
+def determinism(scene, preset, rays) -> list[dict]:
+    """Two CUDA renders of the same frames and seed (binned synthesis, whose float atomics vary in
+    sum order), first in the default mode and then with ``RenderConfig(deterministic=True)``."""
+    out = []
+    bodies = _bodies(scene, 8)
+    for deterministic in (False, True):
+        r = _renderer(scene, preset, "cuda", rays, 4, deterministic=deterministic)
+        a, b = r.render(bodies, seed=3), r.render(bodies, seed=3)
+        for view in ("horizontal", "vertical"):
+            x, y = getattr(a, view), getattr(b, view)
+            out.append(
+                {
+                    "preset": preset,
+                    "deterministic": deterministic,
+                    "view": view,
+                    "identical": bool(np.array_equal(x, y)),
+                    "relative_l2": _relative(x, y),
+                }
+            )
     return out
 
 
@@ -213,6 +255,8 @@ def run(args) -> dict:
         "rays_curve": [],
         "triangles_curve": [],
         "agreement": [],
+        "kernels": [],
+        "determinism": [],
     }
     budgets = [tuple(int(x) for x in b.split("x")) for b in args.rays]
     for preset in args.presets:
@@ -234,10 +278,17 @@ def run(args) -> dict:
             print(json.dumps(m))
             result["triangles_curve"].append(m)
     if args.device != "cpu":
+        for preset in args.presets:
+            k = kernel_breakdown(scene, preset, args.device, budgets[-1], args.frames, args.launch)
+            print(json.dumps(k))
+            result["kernels"].append(k)
         result["agreement"] = agreement(scene, "lowres", (96, 64)) + agreement(
             scene, "rfpose", (256, 192)
         )
         print(json.dumps(result["agreement"]))
+        # Last: deterministic mode stays on for the tracer module once set.
+        result["determinism"] = determinism(scene, "rfpose", (256, 192))
+        print(json.dumps(result["determinism"]))
     if args.out:
         atomic_write_json(args.out, result)
     return result

@@ -203,6 +203,7 @@ def train_task(
         task, task, data_dir, out_dir, cfg, device, resume, progress,
         build=build, step_loss=step_loss, trainable=lambda m: m.parameters(), extra_state=extra,
         within=within,
+        normalizer=init_state["normalizer"] if init_state is not None else None,
     )  # fmt: skip
 
 

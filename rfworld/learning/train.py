@@ -283,8 +283,12 @@ def _fit(
     trainable,
     extra_state: dict,
     within: list[str] | None = None,
+    normalizer: dict | None = None,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
+
+    ``normalizer`` is the input statistics to use instead of fitting them (a pretrained encoder's:
+    frozen features are only meaningful on the inputs they were trained on).
 
     Under ``torchrun --nproc-per-node N`` every process trains on its shard of the clips (batch
     size per process), gradients are averaged by DistributedDataParallel (batch norm synchronised on
@@ -328,6 +332,8 @@ def _fit(
     samples = [ds[i] for i in range(min(len(ds), 8))]
     if state is not None:
         normalizer = Normalizer(**state["normalizer"])
+    elif normalizer is not None:
+        normalizer = Normalizer(**normalizer)
     else:
         normalizer = Normalizer.fit(samples)
     model = build(grids, samples).to(dev)
@@ -571,6 +577,7 @@ def train_pose(
         step_loss=step_loss,
         trainable=lambda m: m.parameters(),
         extra_state=extra,
+        normalizer=init_state["normalizer"] if init_state is not None else None,
     )
 
 

@@ -18,6 +18,13 @@ import warp as wp
 from rfworld.errors import InputError
 from rfworld.rf_render.grid import PolarGrid, polar_grid
 from rfworld.rf_render.heatmap import WINDOWS, Beamformer, window
+from rfworld.rf_render.imaging import (
+    DeviceImager,
+    chirp_mean_power,
+    inverse_fft_rows,
+    take_samples,
+    upload_tables,
+)
 from rfworld.rf_render.materials import MaterialTable
 from rfworld.rf_render.radar import RadarConfig
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
@@ -38,6 +45,8 @@ inverse FFT (phase error at most pi / (2 BIN_OVERSAMPLING) rad at the chirp's en
 
 BIN_OVERSAMPLING = 32
 """Delay bins per IF sample in binned synthesis."""
+
+VIEWS = ("horizontal", "vertical")
 
 PHASE_NOISE_STEPS = 16
 """Delays at which the residual phase noise is tabulated, over the IF band's longest delay."""
@@ -305,10 +314,8 @@ class Renderer:
         self._hit_point = wp.zeros((b, n), dtype=wp.vec3, device=dev)
         self._hit_length = wp.zeros((b, n), dtype=float, device=dev)
         self._hit_amp = wp.zeros((b, n), dtype=wp.vec2, device=dev)
-        shape = (b, self._num_channels, radar.num_samples)
-        if cfg.synthesis == "exact":
-            self._iq = wp.zeros(shape, dtype=wp.vec2, device=dev)
-        else:
+        self._iq = wp.zeros((b, self._num_channels, radar.num_samples), dtype=wp.vec2, device=dev)
+        if cfg.synthesis == "binned":
             self._bins = wp.zeros(
                 (b, self._num_channels, BIN_OVERSAMPLING * radar.num_samples),
                 dtype=wp.vec2,
@@ -316,16 +323,25 @@ class Renderer:
             )
         self._no_phase_noise = wp.zeros((1, 1, 2), dtype=float, device=dev)
         self.beamformer = Beamformer(radar, cfg.range_window, cfg.array_window)
+        self.imager = DeviceImager(self.beamformer, b, self._num_channels, dev)
+        tables = {("cartesian", v): self.beamformer.tables[v] for v in VIEWS}
         self.polar_grids = None
         if cfg.polar:
             self.polar_grids = (
                 polar_grid(radar.grids.horizontal, radar.fov_azimuth_rad),
                 polar_grid(radar.grids.vertical, radar.fov_elevation_rad),
             )
-            self._polar_tables = {
-                g.view: self.beamformer.tables_for(g.pixel_points_m(), g.view)
-                for g in self.polar_grids
-            }
+            for g in self.polar_grids:
+                tables["polar", g.view] = self.beamformer.tables_for(g.pixel_points_m(), g.view)
+        self._tables = {key: upload_tables(t, dev) for key, t in tables.items()}
+        self._fields = {
+            key: wp.zeros((b, t.num_pixels), dtype=wp.vec2, device=dev)
+            for key, t in self._tables.items()
+        }
+        self._powers = {
+            key: wp.zeros((cfg.frames_per_launch, t.num_pixels), dtype=float, device=dev)
+            for key, t in self._tables.items()
+        }
         lam = radar.wavelength_m
         self._specular_scale = float(np.sqrt(radar.tx_power_w) / (4 * np.pi))
         self._diffuse_scale = float(np.sqrt(radar.tx_power_w * lam**2 / (4 * np.pi) ** 3))
@@ -343,8 +359,10 @@ class Renderer:
         table = np.concatenate([np.zeros(incr.shape[:2] + (1,)), np.cumsum(incr, axis=2)], axis=2)
         return wp.array(table.astype(np.float32), device=self.device), float(step)
 
-    def _synthesize(self, count: int, rng: np.random.Generator) -> np.ndarray:
-        """[count, channels, samples] complex64 noise-free IF of the first ``count`` traced rows."""
+    def _synthesize(self, first_row: int, count: int, rng: np.random.Generator, noise_seed: int):
+        """Leaves the IF [count, channels, samples] of the first ``count`` traced rows, with
+        thermal noise when the config adds it, in ``self._iq`` on the device; ``first_row`` is the
+        sequence row of the launch's first row (it indexes the noise)."""
         radar = self.radar
         paths = [self._hit_point, self._hit_length, self._hit_amp, self.config.bounces]
         geometry = [
@@ -354,10 +372,10 @@ class Renderer:
             radar.start_frequency_hz,
             radar.slope_hz_per_s,
         ]
+        source = self._iq
         if self.config.synthesis == "binned":
             self._bins.zero_()
-            num_samples = radar.num_samples
-            t_mid = (num_samples - 1) / 2 / radar.sample_rate_hz
+            t_mid = (radar.num_samples - 1) / 2 / radar.sample_rate_hz
             bin_delay = radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s)
             wp.launch(
                 bin_delays,
@@ -366,30 +384,28 @@ class Renderer:
                 outputs=[self._bins],
                 device=self.device,
             )
-            bins = _complex(self._bins.numpy()[:count])
-            return (np.fft.ifft(bins, axis=-1)[..., :num_samples] * bins.shape[-1]).astype(
-                np.complex64
-            )
-        noise, tau_step = self._phase_noise(rng, count)
-        tail = [*geometry, 1.0 / radar.sample_rate_hz, noise, tau_step]
-        if self.device.is_cpu:
-            self._iq.zero_()
-            wp.launch(
-                synthesize_if_by_antenna,
-                dim=(count, self._num_channels),
-                inputs=[*paths, *tail],
-                outputs=[self._iq],
-                device=self.device,
-            )
+            bins = self._bins
+            inverse_fft_rows(bins.reshape((bins.shape[0] * bins.shape[1], bins.shape[2])))
+            source = bins
         else:
+            noise, tau_step = self._phase_noise(rng, count)
+            tail = [*geometry, 1.0 / radar.sample_rate_hz, noise, tau_step]
+            self._iq.zero_()
+            if self.device.is_cpu:
+                kernel, dim = synthesize_if_by_antenna, (count, self._num_channels)
+            else:
+                kernel, dim = synthesize_if, (count, self._num_channels, radar.num_samples)
             wp.launch(
-                synthesize_if,
-                dim=(count, self._num_channels, radar.num_samples),
-                inputs=[*paths, *tail],
-                outputs=[self._iq],
-                device=self.device,
+                kernel, dim=dim, inputs=[*paths, *tail], outputs=[self._iq], device=self.device
             )
-        return _complex(self._iq.numpy()[:count])
+        sigma = np.sqrt(radar.noise_power_w / 2) if self.config.add_noise else 0.0
+        wp.launch(
+            take_samples,
+            dim=(count, self._num_channels, radar.num_samples),
+            inputs=[source, first_row, float(sigma), noise_seed],
+            outputs=[self._iq],
+            device=self.device,
+        )
 
     def render(
         self, bodies: BodySequence | None, num_frames: int | None = None, seed: int = 0
@@ -401,32 +417,34 @@ class Renderer:
           num_frames: frame count when ``bodies`` is None.
           seed: seed of the receiver noise and of the diffuse phases.
         """
-        views = ("horizontal", "vertical")
         out = {key: [] for key in ("cartesian", "doppler", "polar")}
         chirps = self._chirps
         taper = window(self.config.doppler_window, chirps)[None, :, None, None]
-        for iq in self.if_batches(bodies, num_frames, seed):
-            frames = len(iq)
-            spectrum = self.beamformer.range_spectrum(iq.reshape(frames * chirps, *iq.shape[2:]))
-            fields = {v: self.beamformer.field(spectrum, v) for v in views}
-            fields = {v: f.reshape(frames, chirps, *f.shape[1:]) for v, f in fields.items()}
-            out["cartesian"].append({v: _power(f).mean(axis=1) for v, f in fields.items()})
-            if self.config.doppler:
-                spectra = {
-                    v: np.fft.fftshift(np.fft.fft(f * taper, axis=1), axes=1) / taper.sum()
-                    for v, f in fields.items()
-                }
-                out["doppler"].append({v: _power(f) for v, f in spectra.items()})
-            if self.config.polar:
-                polar = {
-                    v: self.beamformer.field(spectrum, v, self._polar_tables[v]) for v in views
-                }
-                out["polar"].append(
-                    {
-                        v: _power(f.reshape(frames, chirps, *f.shape[1:])).mean(axis=1)
-                        for v, f in polar.items()
-                    }
-                )
+        for count in self._launches(bodies, num_frames, seed):
+            frames = count // chirps
+            spectra = self.imager.spectra(self._iq, count)
+            for kind in ("cartesian", "polar") if self.config.polar else ("cartesian",):
+                maps = {}
+                for v in VIEWS:
+                    tables, field = self._tables[kind, v], self._fields[kind, v]
+                    self.imager.field(spectra, count, tables, field)
+                    power = self._powers[kind, v]
+                    wp.launch(
+                        chirp_mean_power,
+                        dim=(frames, tables.num_pixels),
+                        inputs=[field, chirps],
+                        outputs=[power],
+                        device=self.device,
+                    )
+                    # A copy: on the CPU, .numpy() is a view the next launch overwrites.
+                    maps[v] = power.numpy()[:frames].reshape(frames, *tables.shape).copy()
+                    if kind == "cartesian" and self.config.doppler:
+                        f = _complex(field.numpy()[:count]).reshape(frames, chirps, *tables.shape)
+                        spectrum = np.fft.fftshift(np.fft.fft(f * taper, axis=1), axes=1)
+                        maps["doppler", v] = _power(spectrum / taper.sum())
+                out[kind].append({v: maps[v] for v in VIEWS})
+                if ("doppler", "horizontal") in maps:
+                    out["doppler"].append({v: maps["doppler", v] for v in VIEWS})
 
         def joined(key, view):
             return np.concatenate([b[view] for b in out[key]]) if out[key] else None
@@ -466,6 +484,13 @@ class Renderer:
 
     def if_batches(self, bodies: BodySequence | None, num_frames: int | None, seed: int):
         """Yields [frames_per_launch (or fewer), chirps, channels, samples] complex64 IF samples."""
+        for count in self._launches(bodies, num_frames, seed):
+            iq = _complex(self._iq.numpy()[:count])
+            yield iq.reshape(count // self._chirps, self._chirps, *iq.shape[1:])
+
+    def _launches(self, bodies: BodySequence | None, num_frames: int | None, seed: int):
+        """Traces and synthesises launch after launch, yielding the row count of each while its
+        IF (with noise) lies in ``self._iq`` on the device."""
         if bodies is None:
             if not num_frames or num_frames < 1:
                 raise InputError("render needs bodies or a positive num_frames")
@@ -499,6 +524,7 @@ class Renderer:
             body_area = wp.zeros((b, num_faces), dtype=float, device=dev)
         rng = np.random.default_rng([int(seed), 131])
         salt = int(rng.integers(0, 2**31 - 1))
+        noise_seed = int(rng.integers(0, 2**31 - 1))
         scene = Scene()
         scene.room = self._room.id
         scene.room_material = self._room_material
@@ -547,13 +573,8 @@ class Renderer:
                 outputs=[self._hit_point, self._hit_length, self._hit_amp],
                 device=dev,
             )
-            iq = self._synthesize(count, rng)
-            if cfg.add_noise:
-                sigma = np.sqrt(self.radar.noise_power_w / 2)
-                iq = iq + (
-                    sigma * (rng.standard_normal(iq.shape) + 1j * rng.standard_normal(iq.shape))
-                ).astype(np.complex64)
-            yield iq.reshape(count // chirps, chirps, *iq.shape[1:])
+            self._synthesize(start, count, rng, noise_seed)
+            yield count
 
 
 def if_from_paths(

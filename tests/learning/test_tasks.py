@@ -14,8 +14,9 @@ COMMON = ["--epochs", "1", "--batch-size", "3", "--clip-len", "40", "--stride", 
 @pytest.fixture(scope="module")
 def pretrained(tiny_corpus, tmp_path_factory):
     out = tmp_path_factory.mktemp("pre") / "inpaint_tgul"
+    # Another stride than the tasks': other first clips, so other fitted input statistics.
     assert train_main(["--method", "inpaint_tgul", "--data", str(tiny_corpus), "--out", str(out),
-                       *COMMON]) == 0  # fmt: skip
+                       *COMMON, "--stride", "9"]) == 0  # fmt: skip
     return out / "last.pt"
 
 
@@ -30,6 +31,13 @@ def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tm
             if init:
                 args += ["--init", str(init)]
             assert train_main(args) == 0
+            if init:  # a pretrained encoder sees inputs normalised as in its pretraining
+                import torch
+
+                def stats(path):
+                    return torch.load(path, weights_only=True)["normalizer"]
+
+                assert stats(runs / name / "last.pt") == stats(init)
             out = runs / name / "eval.json"
             assert evaluate_main(["--task", task, "--checkpoint", str(runs / name / "last.pt"),
                                   "--data", str(tiny_corpus), "--out", str(out)]) == 0  # fmt: skip

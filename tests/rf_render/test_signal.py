@@ -136,12 +136,9 @@ def test_batching_does_not_change_the_heatmaps():
     many = RenderConfig(32, 24, frames_per_launch=3)
     a = Renderer(radar, room, POSE, one, TABLE, "cpu", seed=2).render(body, seed=4)
     b = Renderer(radar, room, POSE, many, TABLE, "cpu", seed=2).render(body, seed=4)
-    # Noise is drawn per launch, so compare noise-free renders exactly and noisy ones in shape.
-    assert a.horizontal.shape == b.horizontal.shape
-    quiet = [RenderConfig(32, 24, add_noise=False, frames_per_launch=k) for k in (1, 3)]
-    a, b = (Renderer(radar, room, POSE, c, TABLE, "cpu", seed=2).render(body) for c in quiet)
-    np.testing.assert_allclose(a.horizontal, b.horizontal, rtol=1e-5, atol=1e-30)
-    np.testing.assert_allclose(a.vertical, b.vertical, rtol=1e-5, atol=1e-30)
+    # The noise of a sample is indexed by its row of the sequence, not of the launch.
+    np.testing.assert_array_equal(a.horizontal, b.horizontal)
+    np.testing.assert_array_equal(a.vertical, b.vertical)
 
 
 def test_binned_synthesis_matches_exact_synthesis():
