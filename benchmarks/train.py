@@ -127,6 +127,17 @@ def model_only(method: str, cfg: TrainConfig, shapes, device: str, steps: int) -
     return steps * b / (time.perf_counter() - t0)
 
 
+def _steady_clips_per_s(log: Path, batch_size: int) -> float | None:
+    """Clips/s of the steps after the first epoch (loader workers started, kernels warm), from
+    the steps' elapsed times in ``log.jsonl`` (full batches only)."""
+    lines = [json.loads(x) for x in log.read_text().splitlines()]
+    later = [x for x in lines if x["epoch"] > 0]
+    if len(later) < 2:
+        return None
+    steps = len(later) - 1
+    return steps * batch_size / (later[-1]["elapsed_s"] - later[0]["elapsed_s"])
+
+
 def run(args) -> dict:
     work = Path(tempfile.mkdtemp(prefix="rfworld-trainbench-"))
     corpus = synthetic_corpus(work / "corpus", args.sequences, args.frames)
@@ -145,6 +156,7 @@ def run(args) -> dict:
         )  # fmt: skip
         alone = model_only(method, cfg, shapes, args.device, args.steps)
         metrics = pretrain(method, corpus, work / method, cfg, device=args.device, progress=False)
+        steady = _steady_clips_per_s(work / method / "log.jsonl", cfg.batch_size)
         row = {
             "method": method,
             "batch_size": cfg.batch_size,
@@ -153,6 +165,8 @@ def run(args) -> dict:
             "model_only_clips_per_s": alone,
             "train_clips_per_s": metrics["clips_per_s"],
             "loader_share": metrics["clips_per_s"] / alone,
+            "train_steady_clips_per_s": steady,
+            "steady_loader_share": steady / alone if steady else None,
         }
         print(json.dumps(row))
         result["methods"].append(row)

@@ -30,7 +30,7 @@ class Normalizer:
     def __call__(self, batch: dict, device: torch.device) -> dict[str, torch.Tensor]:
         out = {}
         for v in ("horizontal", "vertical"):
-            x = torch.log10(batch[v].to(device).float() + POWER_FLOOR_W)
+            x = torch.log10(batch[v].to(device, non_blocking=True).float() + POWER_FLOOR_W)
             out[v] = (x - self.mean[v]) / self.std[v]
         return out
 

@@ -25,6 +25,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -110,7 +113,7 @@ def motion_map(background_removed: np.ndarray, frames: int, blur_px: tuple[int, 
     copies frame 1) plus the background-removed magnitude, blurred over ``blur_px``."""
     d = np.abs(np.diff(background_removed, axis=0, prepend=background_removed[:1]))
     d[0] = d[1] if len(d) > 1 else 0.0
-    d = _box_filter(d, frames, 0) + np.abs(background_removed)
+    d = _box_filter(d, frames, 0) + np.maximum(background_removed, 0.0)
     d = _box_filter(d, blur_px[0], 1)
     return _box_filter(d, blur_px[1], 2)
 
@@ -314,15 +317,34 @@ def _truth(f: h5py.File, keypoint_names: list[str]) -> dict:
     }
 
 
+def _track_one(root: Path, entry: dict, grids: dict, cfg: TrackerConfig, out: Path) -> str:
+    """Tracks one sequence and writes its boxes atomically; returns its id."""
+    with h5py.File(root / entry["file"], "r") as f:
+        tr = track_sequence(
+            f["radar/horizontal"][()], f["radar/vertical"][()], grids, entry["fps"], cfg
+        )
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **asdict(tr))
+
+    atomic_write(out / f"{entry['id']}.npz", write)
+    return entry["id"]
+
+
 def ensure_tracks(
     corpus_dir: str | Path,
     sequence_ids: list[str] | None = None,
     config: TrackerConfig | None = None,
     progress: bool = True,
+    workers: int = 0,
 ) -> Path:
     """Tracks every listed sequence (default: all) whose boxes are not cached yet; returns the
     cache folder, holding ``<sequence id>.npz`` with ``boxes_horizontal``, ``boxes_vertical``
-    [T, P, 4], ``centers_m`` [T, P, 3] and ``active`` [T, P] (written atomically)."""
+    [T, P, 4], ``centers_m`` [T, P, 3] and ``active`` [T, P] (written atomically).
+
+    ``workers``: processes tracking sequences side by side (0: all cores but one; 1: this process).
+    """
     cfg = (config or TrackerConfig()).validated()
     root = Path(corpus_dir)
     manifest = read_manifest(root)
@@ -332,17 +354,20 @@ def ensure_tracks(
     atomic_write_json(out / "config.json", cfg.to_dict())
     entries = [e for e in manifest["sequences"] if sequence_ids is None or e["id"] in sequence_ids]
     todo = [e for e in entries if not (out / f"{e['id']}.npz").is_file()]
-    for e in tqdm(todo, desc="tracking", unit="seq", disable=not progress or not todo):
-        with h5py.File(root / e["file"], "r") as f:
-            tr = track_sequence(
-                f["radar/horizontal"][()], f["radar/vertical"][()], grids, e["fps"], cfg
-            )
-
-        def write(tmp: str, tr=tr) -> None:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **asdict(tr))
-
-        atomic_write(out / f"{e['id']}.npz", write)
+    procs = min(workers or max(1, (os.cpu_count() or 1) - 1), len(todo))
+    bar = tqdm(total=len(todo), desc="tracking", unit="seq", disable=not progress or not todo)
+    with bar:
+        if procs <= 1:
+            for e in todo:
+                _track_one(root, e, grids, cfg, out)
+                bar.update()
+        else:
+            spawn = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(procs, mp_context=spawn) as pool:
+                jobs = [pool.submit(_track_one, root, e, grids, cfg, out) for e in todo]
+                for job in as_completed(jobs):
+                    job.result()
+                    bar.update()
     return out
 
 

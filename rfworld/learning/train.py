@@ -159,15 +159,38 @@ def _device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def _loader(ds: RadarClipDataset, cfg: TrainConfig, shuffle: bool, epoch: int) -> DataLoader:
-    g = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
+class EpochSampler(torch.utils.data.Sampler):
+    """A seeded permutation per epoch (``set_epoch``, as ``DistributedSampler``), so one loader
+    with persistent workers serves every epoch in an order that depends on the seed and epoch only
+    (a resumed run sees the same batches)."""
+
+    def __init__(self, size: int, seed: int):
+        self.size, self.seed, self.epoch = size, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self):
+        g = torch.Generator().manual_seed(self.seed * 1000 + self.epoch)
+        return iter(torch.randperm(self.size, generator=g).tolist())
+
+    def __len__(self) -> int:
+        return self.size
+
+
+def _loader(ds: RadarClipDataset, cfg: TrainConfig, sampler, pin: bool) -> DataLoader:
+    """One loader for the whole run: workers persist across epochs (no restart per epoch), batches
+    are prefetched and, for a GPU, page-locked (``pin``) so copies run asynchronously."""
+    workers = cfg.num_workers
     return DataLoader(
         ds,
         batch_size=cfg.batch_size,
-        shuffle=shuffle,
-        generator=g,
-        num_workers=cfg.num_workers,
+        sampler=sampler,
+        num_workers=workers,
         drop_last=False,
+        pin_memory=pin,
+        persistent_workers=workers > 0,
+        prefetch_factor=4 if workers > 0 else None,
     )
 
 
@@ -370,9 +393,10 @@ def _fit(
     sampler = (
         DistributedSampler(ds, place.world, place.rank, shuffle=True, seed=cfg.seed)
         if place.world > 1
-        else None
+        else EpochSampler(len(ds), cfg.seed)
     )
-    per_epoch = math.ceil((len(sampler) if sampler is not None else len(ds)) / cfg.batch_size)
+    loader = _loader(ds, cfg, sampler, pin=dev.type == "cuda")
+    per_epoch = math.ceil(len(sampler) / cfg.batch_size)
     total_steps = cfg.epochs * per_epoch
     t0 = time.perf_counter()
     clips_seen = 0
@@ -380,13 +404,7 @@ def _fit(
         model.train()
         sums: dict[str, float] = {}
         batches = 0
-        if sampler is not None:
-            sampler.set_epoch(epoch)
-            loader = DataLoader(
-                ds, batch_size=cfg.batch_size, sampler=sampler, num_workers=cfg.num_workers
-            )
-        else:
-            loader = _loader(ds, cfg, True, epoch)
+        sampler.set_epoch(epoch)
         bar = tqdm(
             loader,
             desc=f"{name} epoch {epoch + 1}/{cfg.epochs}",
@@ -411,7 +429,9 @@ def _fit(
                 for k, v in vals.items():
                     sums[k] = sums.get(k, 0.0) + v
                 if log is not None:
-                    log.write(json.dumps({"epoch": epoch, "step": step, **vals}) + "\n")
+                    elapsed_s = round(time.perf_counter() - t0, 4)
+                    line = {"epoch": epoch, "step": step, "elapsed_s": elapsed_s, **vals}
+                    log.write(json.dumps(line) + "\n")
                 if board is not None:
                     for k, v in vals.items():
                         board.add_scalar(f"{name}/{k}", v, step)
