@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,6 +14,40 @@ from torch.utils.data import Dataset
 
 from rfworld.datasets.schema import GridSpec, read_manifest, read_split
 from rfworld.errors import InputError
+
+
+def match_tracks_to_people(
+    centers_m: np.ndarray, active: np.ndarray, pelvis_m: np.ndarray, present: np.ndarray
+) -> np.ndarray:
+    """Per frame, the one-to-one assignment of present people to active tracks with the least
+    summed pelvis-to-track distance (every assignment tried; a person gets no track only when
+    fewer tracks than people are active).
+
+    Args:
+      centers_m: [T, S, 3] track positions [m]; active: [T, S] bool.
+      pelvis_m: [T, P, 3] people's pelvis positions [m]; present: [T, P] bool.
+
+    Returns:
+      [T, P] int64 track slot per person and frame, -1 for none (or an absent person).
+    """
+    t_count, slots = active.shape
+    people = present.shape[1]
+    width = max(slots, people)
+    dist = np.linalg.norm(pelvis_m[:, :, None, :] - centers_m[:, None, :, :], axis=-1)
+    cost = np.full((t_count, people, width), 1e6)  # a missing or inactive track: last resort
+    cost[:, :, :slots] = np.where(active[:, None, :], dist, 1e6)
+    cost[~present] = 0.0
+    best = np.full(t_count, np.inf)
+    choice = np.zeros((t_count, people), np.int64)
+    for perm in itertools.permutations(range(width), people):
+        total = cost[:, np.arange(people), list(perm)].sum(axis=1)
+        better = total < best
+        best[better] = total[better]
+        choice[better] = perm
+    slot_active = np.zeros((t_count, width), bool)
+    slot_active[:, :slots] = active
+    matched = np.take_along_axis(slot_active, choice, axis=1) & present
+    return np.where(matched, choice, -1)
 
 
 @dataclass(frozen=True)
@@ -39,7 +74,10 @@ class RadarClipDataset(Dataset):
     HDF5 files are opened lazily per process, so DataLoader workers each hold their own handles.
     With ``boxes_dir`` (precomputed boxes, e.g. the unsupervised tracker's: ``<id>.npz`` holding
     ``boxes_horizontal`` and ``boxes_vertical`` [T, slots, 4]), the box items come from there instead
-    of the ground truth.
+    of the ground truth: the track slots in their own order (label-free use, e.g. pretraining), or
+    with ``match_people`` each person's matched track (:func:`match_tracks_to_people` on the files'
+    ``centers_m`` and ``active``; zeros where a person has none), so a supervised task pairs a
+    person's labels with the box around that person.
 
     Raises:
       InputError: missing corpus or split, or no sequence long enough for one clip.
@@ -54,6 +92,7 @@ class RadarClipDataset(Dataset):
         max_people: int = 1,
         sequence_ids: list[str] | None = None,
         boxes_dir: str | Path | None = None,
+        match_people: bool = False,
     ):
         if clip_len < 1:
             raise InputError(f"clip length must be >= 1 frame (got {clip_len})")
@@ -85,6 +124,7 @@ class RadarClipDataset(Dataset):
             missing = [s for s in self.sequence_ids if not (self.boxes_dir / f"{s}.npz").is_file()]
             if missing:
                 raise InputError(f"{self.boxes_dir}: no precomputed boxes for {missing[:3]}")
+        self.match_people = bool(match_people)
         self._boxes: dict[str, dict] = {}
         self._handles: dict[str, h5py.File] = {}
         self._pid = os.getpid()
@@ -98,6 +138,24 @@ class RadarClipDataset(Dataset):
         if rel not in self._handles:
             self._handles[rel] = h5py.File(self.root / rel, "r")
         return self._handles[rel]
+
+    def _precomputed(self, sequence_id: str, labels: h5py.Group) -> dict[str, np.ndarray]:
+        """A sequence's precomputed boxes [T, slots or people, 4] by view (see the class)."""
+        with np.load(self.boxes_dir / f"{sequence_id}.npz") as z:
+            boxes = {k: z[k] for k in ("boxes_horizontal", "boxes_vertical", "centers_m", "active")}
+        if not self.match_people:
+            return boxes
+        names = list(self.manifest["keypoint_names"])
+        hips = [names.index("r_hip"), names.index("l_hip")]
+        pelvis = labels["keypoints"][()][:, :, hips].mean(axis=2)
+        slot = match_tracks_to_people(
+            boxes["centers_m"], boxes["active"], pelvis, labels["present"][()]
+        )
+        out = {}
+        for view in ("boxes_horizontal", "boxes_vertical"):
+            picked = np.take_along_axis(boxes[view], np.maximum(slot, 0)[..., None], axis=1)
+            out[view] = np.where(slot[..., None] >= 0, picked, 0.0).astype(np.float32)
+        return out
 
     def __getitem__(self, k: int) -> dict:
         c = self.clips[k]
@@ -119,10 +177,7 @@ class RadarClipDataset(Dataset):
             boxes_v[:, :p] = lab["boxes_vertical"][s, :p]
         else:
             if c.sequence_id not in self._boxes:
-                with np.load(self.boxes_dir / f"{c.sequence_id}.npz") as z:
-                    self._boxes[c.sequence_id] = {
-                        k: z[k] for k in ("boxes_horizontal", "boxes_vertical")
-                    }
+                self._boxes[c.sequence_id] = self._precomputed(c.sequence_id, lab)
             pre = self._boxes[c.sequence_id]
             q = min(P, pre["boxes_horizontal"].shape[1])
             boxes_h[:, :q] = pre["boxes_horizontal"][s, :q]

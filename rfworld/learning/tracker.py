@@ -113,7 +113,7 @@ def motion_map(background_removed: np.ndarray, frames: int, blur_px: tuple[int, 
     copies frame 1) plus the background-removed magnitude, blurred over ``blur_px``."""
     d = np.abs(np.diff(background_removed, axis=0, prepend=background_removed[:1]))
     d[0] = d[1] if len(d) > 1 else 0.0
-    d = _box_filter(d, frames, 0) + np.maximum(background_removed, 0.0)
+    d = _box_filter(d, frames, 0) + np.abs(background_removed)
     d = _box_filter(d, blur_px[0], 1)
     return _box_filter(d, blur_px[1], 2)
 

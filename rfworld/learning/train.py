@@ -201,9 +201,11 @@ def _dataset(
     stride: int,
     progress: bool = False,
     within: list[str] | None = None,
+    match_people: bool = True,
 ) -> RadarClipDataset:
     """A split's clips (only its sequences in ``within``, when given) with the configured ROI
-    source (tracking and caching what is missing)."""
+    source (tracking and caching what is missing); tracker boxes matched to the labelled people
+    (``match_people``, for supervised tasks) or in the tracker's own slot order (pretraining)."""
     ids = read_split(data_dir, split)
     if within is not None:
         ids = [i for i in ids if i in set(within)]
@@ -214,7 +216,13 @@ def _dataset(
         return ds
     boxes_dir = ensure_tracks(data_dir, ids, progress=progress)
     return RadarClipDataset(
-        data_dir, split, cfg.clip_len, stride, sequence_ids=ids, boxes_dir=boxes_dir
+        data_dir,
+        split,
+        cfg.clip_len,
+        stride,
+        sequence_ids=ids,
+        boxes_dir=boxes_dir,
+        match_people=match_people,
     )
 
 
@@ -338,7 +346,13 @@ def _fit(
     if place.world > 1 and not place.main:
         torch_dist.barrier()  # rank 0 tracks and caches first
     ds = _dataset(
-        data_dir, cfg.split, cfg, cfg.stride or cfg.clip_len, progress and place.main, within
+        data_dir,
+        cfg.split,
+        cfg,
+        cfg.stride or cfg.clip_len,
+        progress and place.main,
+        within,
+        match_people=kind != "pretrain",
     )
     if place.world > 1 and place.main:
         torch_dist.barrier()

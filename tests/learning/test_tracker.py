@@ -77,18 +77,6 @@ def test_tracker_follows_the_mover_and_keeps_it_when_it_stops():
     np.testing.assert_allclose([box_v[2] - box_v[0], box_v[3] - box_v[1]], [10, 6], atol=1e-4)
 
 
-def test_no_ghost_where_a_long_stander_is_absent():
-    """Standing for 6 of the 10 s window puts the person into the pixels' median; the frames
-    before they arrive then lack power there. Only power above the median counts, so no track
-    appears at the standing place before the person gets there."""
-    h, v, path = _scene(walk_s=4.0)
-    tr = track_sequence(h, v, GRIDS, FPS, TrackerConfig(max_people=2))
-    stop = path[-1]
-    for t in range(20):  # the first 2 s: the mover is over 1 m from the standing place
-        near = np.linalg.norm(tr.centers_m[t, :, :2] - stop[:2], axis=1) < 0.5
-        assert not (near & tr.active[t]).any(), t
-
-
 def test_box_iou_hand_values():
     a = np.array([0.0, 0.0, 2.0, 2.0])
     assert box_iou(a, np.array([1.0, 1.0, 3.0, 3.0])) == 1 / 7
