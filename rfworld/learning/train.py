@@ -202,6 +202,7 @@ def _dataset(
     progress: bool = False,
     within: list[str] | None = None,
     match_people: bool = True,
+    max_people: int = 1,
 ) -> RadarClipDataset:
     """A split's clips (only its sequences in ``within``, when given) with the configured ROI
     source (tracking and caching what is missing); tracker boxes matched to the labelled people
@@ -211,15 +212,13 @@ def _dataset(
         ids = [i for i in ids if i in set(within)]
         if not ids:
             raise InputError(f"split {split!r} has no sequence of the task's training split")
-    ds = RadarClipDataset(data_dir, split, cfg.clip_len, stride, sequence_ids=ids)
-    if cfg.boxes == "truth":
-        return ds
-    boxes_dir = ensure_tracks(data_dir, ids, progress=progress)
+    boxes_dir = None if cfg.boxes == "truth" else ensure_tracks(data_dir, ids, progress=progress)
     return RadarClipDataset(
         data_dir,
         split,
         cfg.clip_len,
         stride,
+        max_people=max_people,
         sequence_ids=ids,
         boxes_dir=boxes_dir,
         match_people=match_people,
@@ -241,15 +240,26 @@ class PoseModel(nn.Module):
         self.head = PoseHead(cfg, self.encoder.out_channels)
 
     def forward(self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor]) -> torch.Tensor:
-        """x {view: [B, T, H, W]}, boxes {view: [B, T, 4]} -> [B, T, 14, 3] keypoints [m]."""
-        b, t = x["horizontal"].shape[:2]
+        """x {view: [B, T, H, W]}, boxes {view: [B, T, 4]} -> [B, T, 14, 3] keypoints [m], or
+        boxes {view: [B, T, P, 4]} (P people, one encoder pass) -> [B, T, P, 14, 3]."""
+        one = boxes["horizontal"].dim() == 3
+        if one:
+            boxes = {v: b[:, :, None] for v, b in boxes.items()}
+        b, t, people = boxes["horizontal"].shape[:3]
         feats = self.encoder(x)
-        rois = {
-            v: crop_rois(feats[v], boxes[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(0, 1)
-            for v in VIEWS
-        }
-        offsets = self.head(rois).view(b, t, -1, 3)
-        return box_anchor_m(boxes, self.grids)[:, :, None, :] + offsets
+        out = []
+        for k in range(people):
+            box = {v: boxes[v][:, :, k] for v in VIEWS}
+            rois = {
+                v: crop_rois(feats[v], box[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(
+                    0, 1
+                )
+                for v in VIEWS
+            }
+            offsets = self.head(rois).view(b, t, -1, 3)
+            out.append(box_anchor_m(box, self.grids)[:, :, None, :] + offsets)
+        pred = torch.stack(out, 2)
+        return pred[:, :, 0] if one else pred
 
 
 class _StepModule(nn.Module):
@@ -315,6 +325,7 @@ def _fit(
     extra_state: dict,
     within: list[str] | None = None,
     normalizer: dict | None = None,
+    max_people: int = 1,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
 
@@ -353,6 +364,7 @@ def _fit(
         progress and place.main,
         within,
         match_people=kind != "pretrain",
+        max_people=max_people,
     )
     if place.world > 1 and place.main:
         torch_dist.barrier()
@@ -539,20 +551,45 @@ def pretrain(
     )
 
 
+POSE_PEOPLE = 3
+"""People per clip the pose task reads (the corpus holds 1 to 3 per sequence)."""
+
+
+def boxed(batch: dict) -> torch.Tensor:
+    """[B, T, P] bool: the person is present and has a box of positive area in both views (a
+    tracker may have no track for them)."""
+
+    def area(b):
+        return (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
+
+    return (
+        batch["present"]
+        & (area(batch["boxes_horizontal"]) > 0)
+        & (area(batch["boxes_vertical"]) > 0)
+    )
+
+
+def all_boxes(batch: dict, device: torch.device) -> dict[str, torch.Tensor]:
+    """{view: [B, T, P, 4]} boxes of every person slot."""
+    return {v: batch[f"boxes_{v}"].to(device).float() for v in VIEWS}
+
+
 def mean_keypoint_offset(clips: list[dict], grids: dict[str, GridSpec]) -> torch.Tensor:
-    """[14, 3] mean offset [m] of the keypoints from their box anchor over present frames."""
+    """[14, 3] mean offset [m] of the keypoints from their box anchor over boxed person-frames."""
     offsets = []
     for c in clips:
-        boxes = {v: c[f"boxes_{v}"][:, 0] for v in VIEWS}
-        anchor = box_anchor_m(boxes, grids)  # [T, 3]
-        present = c["present"][:, 0]
-        offsets.append((c["keypoints"][:, 0] - anchor[:, None, :])[present])
-    return torch.cat(offsets).mean(0) if offsets else torch.zeros(14, 3)
+        anchor = box_anchor_m({v: c[f"boxes_{v}"] for v in VIEWS}, grids)  # [T, P, 3]
+        keep = boxed({k: c[k][None] for k in ("present", "boxes_horizontal", "boxes_vertical")})[0]
+        offsets.append((c["keypoints"] - anchor[..., None, :])[keep])
+    offsets = torch.cat(offsets) if offsets else torch.zeros(0, 14, 3)
+    return offsets.mean(0) if len(offsets) else torch.zeros(14, 3)
 
 
 def _keypoint_loss(pred: torch.Tensor, batch: dict, dev) -> torch.Tensor:
-    true = batch["keypoints"][:, :, 0].to(dev)
-    valid = batch["present"][:, :, 0].to(dev).float()
+    """Mean keypoint distance [m] over person-frames that are present and boxed; pred and the
+    labels [B, T, P, 14, 3]."""
+    true = batch["keypoints"].to(dev)
+    valid = boxed(batch).to(dev).float()
     dist = torch.linalg.norm(pred - true, dim=-1).mean(-1)
     return (dist * valid).sum() / valid.sum().clamp_min(1.0)
 
@@ -588,7 +625,7 @@ def train_pose(
     def step_loss(model, x, batch, dev, gen):
         if setting == "fixed":
             model.encoder.eval()  # frozen features: batch norm statistics stay as pretrained
-        pred = model(x, person_boxes(batch, dev))
+        pred = model(x, all_boxes(batch, dev))
         return {"loss": _keypoint_loss(pred, batch, dev)}
 
     extra = {
@@ -612,6 +649,7 @@ def train_pose(
         trainable=lambda m: m.parameters(),
         extra_state=extra,
         normalizer=init_state["normalizer"] if init_state is not None else None,
+        max_people=POSE_PEOPLE,
     )
 
 
@@ -634,19 +672,22 @@ def evaluate_pose(
     cfg = TrainConfig(**state["config"])
     manifest = read_manifest(data_dir)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
-    ds = _dataset(data_dir, split, cfg, cfg.clip_len)
+    ds = _dataset(data_dir, split, cfg, cfg.clip_len, max_people=POSE_PEOPLE)
     model = PoseModel(ModelConfig(**state["model_config"]), grids).to(dev)
     model.load_state_dict(state["model"])
     model.eval()
     normalizer = Normalizer(**state["normalizer"])
-    preds, trues, valid = [], [], []
+    preds, trues, valid, has_box = [], [], [], []
     with torch.no_grad():
         for batch in DataLoader(ds, batch_size=batch_size):
-            pred = model(normalizer(batch, dev), person_boxes(batch, dev))
+            pred = model(normalizer(batch, dev), all_boxes(batch, dev))
             preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
-            trues.append(batch["keypoints"][:, :, 0].numpy().reshape(-1, 14, 3))
-            valid.append(batch["present"][:, :, 0].numpy().reshape(-1))
-    err: PoseError = pose_error(np.concatenate(preds), np.concatenate(trues), np.concatenate(valid))
+            trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
+            valid.append(batch["present"].numpy().reshape(-1))
+            has_box.append(boxed(batch).numpy().reshape(-1))
+    # Every present person-frame is scored, also those without a box (a tracker miss).
+    present, has_box = np.concatenate(valid), np.concatenate(has_box)
+    err: PoseError = pose_error(np.concatenate(preds), np.concatenate(trues), present)
     return {
         "task": "pose",
         "split": split,
@@ -656,6 +697,7 @@ def evaluate_pose(
         "root_relative_error_mm": err.root_relative_mm,
         "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
         "frames_scored": err.count,
+        "person_frames_without_box": int((present & ~has_box).sum()),
         "init": state.get("init"),
         "setting": state.get("setting"),
     }

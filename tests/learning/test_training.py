@@ -77,3 +77,47 @@ def test_resume_continues_exactly(tiny_corpus, tmp_path):
         progress=False,
     )
     assert [e["loss"] for e in resumed["epochs"]] == [e["loss"] for e in whole["epochs"]]
+
+
+def test_pose_model_scores_every_person_with_one_encoder_pass():
+    """Boxes [B, T, P, 4] give each person the prediction a one-person call with their box gives;
+    the loss skips person-frames that are absent or have no box."""
+    import torch
+
+    from rfworld.datasets.schema import GridSpec
+    from rfworld.learning.model import ModelConfig
+    from rfworld.learning.train import PoseModel, _keypoint_loss
+
+    grids = {
+        "horizontal": GridSpec.from_dict(
+            {"axes": ["depth", "azimuth"], "extent_m": [[0, 8], [-4, 4]], "shape": [16, 16]}
+        ),
+        "vertical": GridSpec.from_dict(
+            {"axes": ["depth", "elevation"], "extent_m": [[0, 8], [-1.6, 2]], "shape": [16, 8]}
+        ),
+    }
+    torch.manual_seed(0)
+    model = PoseModel(ModelConfig(width=4, encoder_blocks=3, decoder_blocks=1), grids).eval()
+    x = {"horizontal": torch.randn(2, 5, 16, 16), "vertical": torch.randn(2, 5, 16, 8)}
+    boxes = {
+        "horizontal": torch.tensor([[2.0, 3, 8, 9], [6, 1, 12, 7]]).expand(2, 5, 2, 4),
+        "vertical": torch.tensor([[3.0, 1, 9, 5], [5, 2, 11, 7]]).expand(2, 5, 2, 4),
+    }
+    with torch.no_grad():
+        both = model(x, boxes)
+        each = [model(x, {v: b[:, :, k] for v, b in boxes.items()}) for k in range(2)]
+    assert both.shape == (2, 5, 2, 14, 3)
+    for k in range(2):
+        torch.testing.assert_close(both[:, :, k], each[k])
+    present = torch.ones(2, 5, 2, dtype=torch.bool)
+    present[0, :, 1] = False  # person 1 of clip 0 absent
+    bh = boxes["horizontal"].clone()
+    bh[1, 0, 0] = 0.0  # person 0 of clip 1, frame 0: no track
+    batch = {"keypoints": torch.zeros(2, 5, 2, 14, 3), "present": present,
+             "boxes_horizontal": bh, "boxes_vertical": boxes["vertical"]}  # fmt: skip
+    pred = torch.zeros(2, 5, 2, 14, 3)
+    pred[..., 0] = 1.0  # 1 m off everywhere ...
+    pred[0, :, 1, :, 0] = 7.0  # ... except where absent ...
+    pred[1, 0, 0, :, 0] = 9.0  # ... or unboxed
+    loss = _keypoint_loss(pred, batch, torch.device("cpu"))
+    assert abs(float(loss) - 1.0) < 1e-6
