@@ -553,7 +553,7 @@ class Renderer:
                 )
             wp.launch(
                 trace_paths,
-                dim=(count, cfg.num_rays, 2 ** (cfg.bounces - 1)),
+                dim=(count, cfg.num_rays),
                 inputs=[
                     scene,
                     self._materials,

@@ -174,6 +174,58 @@ def _diffuse_phase(face: int, u: float, v: float, salt: int) -> float:
     return TWO_PI * wp.randf(state)
 
 
+@wp.struct
+class Vertex:
+    """Where a path meets its next scattering surface (``found`` 0: it leaves the scene)."""
+
+    found: int
+    hit: Hit
+    point: wp.vec3
+    chain: float
+    travelled: float
+    steps: int
+
+
+@wp.func
+def next_vertex(
+    scene: Scene,
+    row: int,
+    mats: Materials,
+    pos: wp.vec3,
+    d: wp.vec3,
+    chain: float,
+    travelled: float,
+    max_distance: float,
+    steps: int,
+    max_steps: int,
+) -> Vertex:
+    """Follows the ray from ``pos`` along ``d`` to the next face it enters, passing through the
+    exit faces of a solid it starts in (a radar inside a wall) with that solid's loss; ``chain``
+    [1] and ``travelled`` [m] carry on from the path so far; at most ``max_steps`` queries in all."""
+    out = Vertex()
+    out.found = 0
+    while steps < max_steps:
+        steps += 1
+        h = closest_hit(scene, row, pos, d, max_distance - travelled)
+        if h.found == 0:
+            break
+        m = h.material
+        p = pos + d * h.t
+        travelled += h.t
+        if wp.dot(d, h.normal) > 0.0:
+            chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+            pos = p + d * EPS
+            continue
+        out.found = 1
+        out.hit = h
+        out.point = p
+        out.chain = chain
+        out.travelled = travelled
+        break
+    out.steps = steps
+    return out
+
+
 @wp.kernel
 def trace_paths(
     scene: Scene,
@@ -194,7 +246,8 @@ def trace_paths(
     vertex_length: wp.array2d(dtype=float),
     vertex_amplitude: wp.array2d(dtype=wp.vec2),
 ):
-    """Thread (row, ray r, choice sequence ``code``): writes up to ``bounces`` vertices at slots
+    """Thread (row, ray r): follows every choice sequence ``code`` of the ray in turn (they share
+    the first vertex, found once) and writes up to ``bounces`` vertices at slots
     ((r * 2^(bounces-1) + code) * bounces + j) of ``row``: the vertex point, the path length
     [m] from the transmitter to it, and its complex amplitude toward the receiver (0: none).
 
@@ -202,88 +255,87 @@ def trace_paths(
     ``wavenumber`` k = 2 pi / lambda [rad/m]; the receiver (for visibility) is at ``origin``;
     ``max_distance`` [m] is the longest round-trip path the IF band holds (2 x maximum range).
     """
-    frame, r, code = wp.tid()
+    frame, r = wp.tid()
     codes = 1 << (bounces - 1)
-    base = (r * codes + code) * bounces
-    for j in range(bounces):
-        vertex_amplitude[frame, base + j] = wp.vec2(0.0, 0.0)
-        vertex_point[frame, base + j] = origin
-        vertex_length[frame, base + j] = 0.0
+    for slot in range(r * codes * bounces, (r + 1) * codes * bounces):
+        vertex_amplitude[frame, slot] = wp.vec2(0.0, 0.0)
+        vertex_point[frame, slot] = origin
+        vertex_length[frame, slot] = 0.0
     d0 = directions[r]
     omega = ray_solid_angle[r]
     g_tx = amplitude_gain(d0, boresight, gain0, exponent)
-    pos = origin
-    d = d0
-    chain = float(1.0)
-    travelled = float(0.0)
-    j = int(0)
-    steps = int(0)
-    while j < bounces and steps < bounces + 4:
-        steps += 1
-        h = closest_hit(scene, frame, pos, d, max_distance - travelled)
-        if h.found == 0:
-            return
-        m = h.material
-        p = pos + d * h.t
-        travelled += h.t
-        n = h.normal
-        if wp.dot(d, n) > 0.0:
-            # Leaving a solid the path started in (a radar inside a wall): pass through.
-            chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
-            pos = p + d * EPS
-            continue
-        gamma = mats.reflection[m] * h.factor
-        frac = mats.diffuse[m]
-        cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
-        if (code >> j) == 0:
-            to_rx = origin - p
-            r_o = wp.length(to_rx)
-            d_o = to_rx / r_o
-            cos_o = wp.dot(d_o, n)
-            # Paths longer than max_distance beat above the IF band (the anti-alias filter).
-            if cos_o > 0.0 and travelled + r_o <= max_distance:
-                vis = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
-                if vis > 0.0:
-                    g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
-                    q = d - d_o
-                    qt = wp.length(q - n * wp.dot(q, n))
-                    footprint = travelled * wp.sqrt(omega) / cos_i
-                    x = wavenumber * qt * footprint
-                    taper = wp.exp(-x * x / (2.0 * TWO_PI))
-                    spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega * taper
-                    spec = spec * travelled / r_o
-                    # Rays in one spot share its phase: each carries omega / sqrt(spot solid
-                    # angle), so a spot's field converges to sqrt(its solid angle) as rays grow
-                    # (sparse rays: sqrt(omega) each, an incoherent sum).
-                    spot = h.area * 2.0 / float(SPOTS * SPOTS) * cos_i / (travelled * travelled)
-                    share = omega / wp.sqrt(wp.max(spot, omega))
-                    diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
-                    phase = _diffuse_phase(h.face, h.u, h.v, salt)
-                    a = chain * vis
-                    vertex_point[frame, base + j] = p
-                    vertex_length[frame, base + j] = travelled
-                    vertex_amplitude[frame, base + j] = wp.vec2(
-                        a * (spec + diff * wp.cos(phase)), a * diff * wp.sin(phase)
-                    )
-        if j == bounces - 1:
-            return
-        if ((code >> j) & 1) == 0:
-            chain *= gamma * wp.sqrt(1.0 - frac)
-            d = d - n * (2.0 * wp.dot(d, n))
-            pos = p + n * EPS
-        else:
-            # Into the solid, to its exit face, and out.
-            chain *= mats.transmission[m]
-            inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
-            if inner.found == 0:
-                return
-            me = inner.material
-            chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
-            travelled += inner.t + EPS
-            pos = p + d * (inner.t + 2.0 * EPS)
-        if chain < 1.0e-6:
-            return
-        j += 1
+    max_steps = bounces + 4
+    first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
+    if first.found == 0:
+        return
+    for code in range(codes):
+        base = (r * codes + code) * bounces
+        cur = first
+        d = d0
+        j = int(0)
+        while cur.found == 1:
+            h = cur.hit
+            p = cur.point
+            chain = cur.chain
+            travelled = cur.travelled
+            m = h.material
+            n = h.normal
+            gamma = mats.reflection[m] * h.factor
+            frac = mats.diffuse[m]
+            cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
+            if (code >> j) == 0:
+                to_rx = origin - p
+                r_o = wp.length(to_rx)
+                d_o = to_rx / r_o
+                cos_o = wp.dot(d_o, n)
+                # Paths longer than max_distance beat above the IF band (the anti-alias filter).
+                if cos_o > 0.0 and travelled + r_o <= max_distance:
+                    vis = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
+                    if vis > 0.0:
+                        g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
+                        q = d - d_o
+                        qt = wp.length(q - n * wp.dot(q, n))
+                        footprint = travelled * wp.sqrt(omega) / cos_i
+                        x = wavenumber * qt * footprint
+                        taper = wp.exp(-x * x / (2.0 * TWO_PI))
+                        spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega * taper
+                        spec = spec * travelled / r_o
+                        # Rays in one spot share its phase: each carries omega / sqrt(spot solid
+                        # angle), so a spot's field converges to sqrt(its solid angle) as rays
+                        # grow (sparse rays: sqrt(omega) each, an incoherent sum).
+                        spot = h.area * 2.0 / float(SPOTS * SPOTS) * cos_i / (travelled * travelled)
+                        share = omega / wp.sqrt(wp.max(spot, omega))
+                        diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
+                        phase = _diffuse_phase(h.face, h.u, h.v, salt)
+                        a = chain * vis
+                        vertex_point[frame, base + j] = p
+                        vertex_length[frame, base + j] = travelled
+                        vertex_amplitude[frame, base + j] = wp.vec2(
+                            a * (spec + diff * wp.cos(phase)), a * diff * wp.sin(phase)
+                        )
+            if j == bounces - 1:
+                break
+            pos = p
+            if ((code >> j) & 1) == 0:
+                chain *= gamma * wp.sqrt(1.0 - frac)
+                d = d - n * (2.0 * wp.dot(d, n))
+                pos = p + n * EPS
+            else:
+                # Into the solid, to its exit face, and out.
+                chain *= mats.transmission[m]
+                inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
+                if inner.found == 0:
+                    break
+                me = inner.material
+                chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
+                travelled += inner.t + EPS
+                pos = p + d * (inner.t + 2.0 * EPS)
+            if chain < 1.0e-6:
+                break
+            j += 1
+            cur = next_vertex(
+                scene, frame, mats, pos, d, chain, travelled, max_distance, cur.steps, max_steps
+            )
 
 
 @wp.func
