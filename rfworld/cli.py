@@ -139,6 +139,13 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         help="simulation processes feeding the renderer [count]; 0 = all cores but one",
     )
     p.add_argument(
+        "--render-workers",
+        type=_int_at_least(0),
+        default=0,
+        help="render processes [count]; 0 = one per GPU with --device cuda, else none (the main "
+        "process renders)",
+    )
+    p.add_argument(
         "--executor",
         choices=["local", "ray"],
         default="local",
@@ -182,6 +189,7 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             resume=a.resume,
             executor=a.executor,
             address=a.address,
+            render_workers=a.render_workers or None,
         )
         print(f"corpus written to {out}")
 

@@ -361,18 +361,67 @@ EXECUTORS = ("local", "ray")
 ``ray`` (one Ray task per sequence, with a GPU share when rendering on CUDA)."""
 
 
-def _local_sequences(cfg, todo, rooms, identities, device, workers):
-    """Yields (item, SequenceData) in plan order."""
+def render_devices(device: str, render_workers: int | None) -> list[str]:
+    """The device of each render process: for a bare ``cuda``, one per GPU of the host (or
+    ``render_workers`` of them, spread over the GPUs in turn); else ``render_workers`` (default 1)
+    on ``device``.
+
+    Raises:
+      InputError: ``render_workers`` below 1.
+    """
+    if render_workers is not None and render_workers < 1:
+        raise InputError(f"--render-workers: must be >= 1 (got {render_workers})")
+    if device == "cuda":
+        import warp as wp
+
+        gpus = max(1, wp.get_cuda_device_count())
+        return [f"cuda:{k % gpus}" for k in range(render_workers or gpus)]
+    return [device] * (render_workers or 1)
+
+
+_WORKER_RENDERERS: dict = {}
+"""Renderers a render process keeps, by (room index, device)."""
+
+
+def _render_job(cfg: CorpusConfig, item: PlannedSequence, room: Room, episode, device: str):
+    """One sequence rendered in a render process (renderers kept per room and device)."""
+    key = (item.room, device)
+    if key not in _WORKER_RENDERERS:
+        _WORKER_RENDERERS[key] = room_renderer(cfg, room, device)
+    return render_episode(_WORKER_RENDERERS[key], episode, item.seed, item.sequence_id)
+
+
+def _local_sequences(cfg, todo, rooms, identities, devices, workers):
+    """Yields (item, SequenceData) in plan order: simulation in ``workers`` processes (or here),
+    rendering here on ``devices[0]`` or, with several devices, in one spawned process per entry
+    (each sequence on ``devices[k % len(devices)]``, at most two per process in flight)."""
     fps = radar_preset(cfg.radar).frame_rate_hz
     jobs = [
         (rooms[p.room], [identities[i] for i in p.subjects], cfg.duration_s, fps, p.seed)
         for p in todo
     ]
-    renderers: dict[int, Renderer] = {}
-    for item, episode in zip(todo, _episodes(jobs, min(workers, len(todo))), strict=True):
-        if item.room not in renderers:
-            renderers[item.room] = room_renderer(cfg, rooms[item.room], device)
-        yield item, render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
+    episodes = zip(todo, _episodes(jobs, min(workers, len(todo))), strict=True)
+    if len(devices) == 1:
+        renderers: dict[int, Renderer] = {}
+        for item, episode in episodes:
+            if item.room not in renderers:
+                renderers[item.room] = room_renderer(cfg, rooms[item.room], devices[0])
+            yield item, render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(len(devices), mp_context=ctx) as pool:
+        pending = collections.deque()
+        for k, (item, episode) in enumerate(episodes):
+            device = devices[k % len(devices)]
+            pending.append(
+                (item, pool.submit(_render_job, cfg, item, rooms[item.room], episode, device))
+            )
+            while len(pending) > 2 * len(devices):
+                done, future = pending.popleft()
+                yield done, future.result()
+        while pending:
+            done, future = pending.popleft()
+            yield done, future.result()
 
 
 def _ray_sequences(cfg, todo, device, address):
@@ -412,6 +461,7 @@ def generate_corpus(
     resume: bool = False,
     executor: str = "local",
     address: str | None = None,
+    render_workers: int | None = None,
 ) -> Path:
     """Generates (or resumes) a corpus in ``out_dir``; returns the directory.
 
@@ -426,6 +476,8 @@ def generate_corpus(
         such a corpus is resumed too; a new directory is started).
       executor: one of ``EXECUTORS``; both give the same bytes.
       address: the Ray cluster for ``executor="ray"`` (None: start a local one).
+      render_workers: render processes of the local executor (:func:`render_devices`; None: one
+        per GPU for ``device="cuda"``, else rendering in this process); same bytes on the CPU.
 
     Raises:
       InputError: bad config or output directory; nothing is written then.
@@ -442,6 +494,7 @@ def generate_corpus(
     radar = radar_preset(cfg.radar)
     render_cfg = cfg.render_config()
     check_device(device)
+    devices = render_devices(device, render_workers)
     if sim_keypoint_names() != KEYPOINT_NAMES:
         raise AssertionError("simulator keypoints differ from the corpus schema")
     plan = plan_sequences(cfg)
@@ -474,7 +527,7 @@ def generate_corpus(
     if executor == "ray":
         made = _ray_sequences(cfg, todo, device, address)
     else:
-        made = _local_sequences(cfg, todo, rooms, identities, device, workers)
+        made = _local_sequences(cfg, todo, rooms, identities, devices, workers)
     for item, seq in made:
         writer.add(seq, list(item.subjects), item.room)
         frames_done += seq.num_frames

@@ -83,10 +83,17 @@ def test_killed_generation_resumes_byte_identical(tmp_path, reference, point):
     assert all(got[k] == reference[k] for k in reference)
 
 
-def test_simulation_workers_give_the_same_bytes(tmp_path, reference):
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["--workers", "2"],  # simulation processes feeding this process's renderer
+        ["--workers", "1", "--render-workers", "2"],  # two render processes (one per GPU on CUDA)
+    ],
+)
+def test_worker_processes_give_the_same_bytes(tmp_path, reference, flags):
     out = tmp_path / "corpus"
     proc = subprocess.Popen(
-        [sys.executable, "-c", SCRIPT, *ARGS, "--workers", "2", "--out", str(out)],
+        [sys.executable, "-c", SCRIPT, *ARGS, *flags, "--out", str(out)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
