@@ -22,6 +22,7 @@ import numpy as np
 import warp as wp
 
 from rfworld.rf_render.heatmap import Beamformer, _ViewTables
+from rfworld.rf_render.tracer import _cmul
 
 
 def fft_block_dim(size: int) -> int:
@@ -45,11 +46,6 @@ def row_fft(size: int, inverse: bool):
         wp.tile_store(x, t, offset=(i, 0))
 
     return fft_rows
-
-
-@wp.func
-def _cmul(a: wp.vec2, b: wp.vec2) -> wp.vec2:
-    return wp.vec2(a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0])
 
 
 @wp.kernel(enable_backward=False)
