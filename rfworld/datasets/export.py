@@ -25,9 +25,9 @@ MMVR (MERL, ECCV 2024; its loader globs ``*_meta.npz``)::
     OUT/PNN/dDsS/000/FFFFF_{radar,pose,bbox,mask,meta}.npz
     OUT/data_split.npz    data_split_dict = [{split: {"P1S1": [...], "P2S1": [...]}}]
 
-PNN is the primary subject, D the room (1-based; MMVR calls it the day, and its loader looks up
-per-day normalisation constants, which exist for its own days 1-9 only), S the subject's session
-number. ``radar``: ``hm_hori`` (256, 128) depth 0-8 m x azimuth -1..4 m and ``hm_vert`` (256, 128)
+PNN is the primary subject, D the day (MMVR's loader looks up per-day normalisation constants,
+which exist for its days 1-9 only, so room r is written as day r mod 9 + 1 and the room index goes
+into ``meta``), S the subject's session number (unique per subject, so folders never collide). ``radar``: ``hm_hori`` (256, 128) depth 0-8 m x azimuth -1..4 m and ``hm_vert`` (256, 128)
 depth 0-8 m x elevation -2..3 m, float32 power, NaN outside the field of view; ``pose``: ``kp``
 (persons, 17, 3) COCO-17 virtual-camera pixels and visibility, plus ``kp3d`` (persons, 17, 3) [m];
 ``bbox``: ``bbox_i``, ``bbox_hori``, ``bbox_vert`` (persons, 4) xyxy. The split types are named after
@@ -74,6 +74,9 @@ class TargetGrid:
 
 
 HIBER_GRID = TargetGrid((0.0, 8.0), (-5.0, 5.0), (160, 200))
+MMVR_DAYS = 9
+"""Days MMVR's loader has normalisation constants for (d1 to d9)."""
+
 MMVR_GRIDS = {
     "horizontal": TargetGrid((0.0, 8.0), (-1.0, 4.0), (256, 128)),
     "vertical": TargetGrid((0.0, 8.0), (-2.0, 3.0), (256, 128)),
@@ -238,8 +241,9 @@ def export_corpus(corpus_dir: str | Path, fmt: str, out_dir: str | Path, progres
         else:
             subject = int(entry["subjects"][0])
             sessions[subject] = sessions.get(subject, 0) + 1
-            rel = f"P{subject:02d}/d{env}s{sessions[subject]}/000"
-            _export_mmvr(out / rel, data, grids)
+            day = (env - 1) % MMVR_DAYS + 1
+            rel = f"P{subject:02d}/d{day}s{sessions[subject]}/000"
+            _export_mmvr(out / rel, data, grids, env - 1)
             listing[split]["P1S1" if people == 1 else "P2S1"].append(rel)
     if fmt == "mmvr":
         split_dict = np.array([listing], dtype=object)
@@ -266,7 +270,7 @@ def _export_hiber(base: Path, data: dict, grids: dict, group: str) -> None:
         )
 
 
-def _export_mmvr(base: Path, data: dict, grids: dict) -> None:
+def _export_mmvr(base: Path, data: dict, grids: dict, room_index: int) -> None:
     cam = VIRTUAL_CAMERA["mmvr"]
     hori = _fov_nan(data, grids, "horizontal", MMVR_GRIDS["horizontal"])
     vert = _fov_nan(data, grids, "vertical", MMVR_GRIDS["vertical"])
@@ -299,6 +303,7 @@ def _export_mmvr(base: Path, data: dict, grids: dict) -> None:
         _save_npz(
             base / f"{stem}_meta.npz",
             frame=np.int64(t),
+            room_index=np.int64(room_index),
             person_ids=data["person_ids"],
             present=present[t],
         )

@@ -1,6 +1,7 @@
 """HIBER and MMVR exports read back the way those datasets' loaders read them."""
 
 import json
+import re
 from glob import glob
 from pathlib import Path
 
@@ -106,6 +107,11 @@ def test_mmvr_layout_reads_like_its_loader(tiny_corpus, tmp_path):
         for key in ("bbox_i", "bbox_hori", "bbox_vert"):
             assert bbox[key].shape == (len(kp), 4)
     assert np.load(parent / f"{file_id}_mask.npz")["mask"].shape[0] == len(kp)
+    # dDsS: days 1-9 only (the loader's normalisation table); the room is kept in meta.
+    for s in sessions:
+        day = int(re.match(r"P\d+/d(\d+)s\d+/000", s).group(1))
+        room = int(np.load(sorted(glob(str(out / s / "*_meta.npz")))[0])["room_index"])
+        assert 1 <= day <= 9 and day == room % 9 + 1
 
 
 def test_export_refuses_a_foreign_directory(tiny_corpus, tmp_path, capsys):
