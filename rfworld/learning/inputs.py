@@ -66,3 +66,26 @@ def box_anchor_m(boxes: dict[str, torch.Tensor], grids: dict[str, GridSpec]) -> 
     _, z = centre_m("vertical")
     y = torch.sqrt(torch.clamp(depth_h**2 - z**2, min=1e-4))
     return torch.stack([x, y, z], -1)
+
+
+TASK_PEOPLE = 3
+"""People per clip the supervised tasks read (the corpus holds 1 to 3 per sequence)."""
+
+
+def boxed(batch: dict) -> torch.Tensor:
+    """[B, T, P] bool: the person is present and has a box of positive area in both views (a
+    tracker may have no track for them)."""
+
+    def area(b):
+        return (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
+
+    return (
+        batch["present"]
+        & (area(batch["boxes_horizontal"]) > 0)
+        & (area(batch["boxes_vertical"]) > 0)
+    )
+
+
+def all_boxes(batch: dict, device: torch.device) -> dict[str, torch.Tensor]:
+    """{view: [B, T, P, 4]} boxes of every person slot."""
+    return {v: batch[f"boxes_{v}"].to(device).float() for v in ("horizontal", "vertical")}

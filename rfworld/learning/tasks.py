@@ -3,15 +3,18 @@ each a sub-network on the encoder's per-frame ROI features, trained in the fixed
 fine-tune setting from random init or any pretraining checkpoint, and evaluated with the metrics
 of ``rfworld.learning.metrics``.
 
-- ``action``: per frame, a residual block per view, pooling, then two temporal convolutions give
-  class scores; trained with cross-entropy on the primary person's labelled frames. Evaluation runs
-  over whole sequences (clips tiled, overlaps averaged), turns per-frame probabilities into scored
-  segments (runs of the top class) and reports mAP at temporal IoU 0.1 and 0.5 against the
-  primary person's ground-truth segments.
-- ``reid``: per frame as above, averaged over the clip, a linear embedding; trained as
-  classification over the ``reid_train`` identities. Evaluation embeds every clip of the
-  ``reid_query`` and ``reid_gallery`` sequences (one item per clip, the primary person, its
+- ``action``: per frame and person, a residual block per view on the person's ROI, pooling, then
+  two temporal convolutions give class scores; trained with cross-entropy on every person's
+  labelled, boxed frames. Evaluation runs over whole sequences (clips tiled, overlaps averaged),
+  per person, turns per-frame probabilities into scored segments (runs of the top class, within
+  the frames where the person is present) and reports mAP at temporal IoU 0.1 and 0.5 against all
+  people's ground-truth segments (a detection can only match its own person's segments).
+- ``reid``: per frame as above, averaged over the clip's boxed frames, a linear embedding; trained
+  as classification over the ``reid_train`` identities. Evaluation embeds every person of every clip
+  of the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and person present, its
   sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance).
+
+Boxes are the ground truth or the tracker's, matched to the people (``rfworld.datasets.reader``).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
-from rfworld.learning.inputs import Normalizer, person_boxes
+from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments, reid_scores
 from rfworld.learning.model import (
     FEATURE_STRIDE,
@@ -66,8 +69,26 @@ class _FrameFeatures(nn.Module):
         return torch.cat(parts, -1)
 
 
+def _per_person(boxes: dict[str, torch.Tensor], one_person) -> torch.Tensor:
+    """Runs ``one_person({view: [B, T, 4]})`` for every person of boxes {view: [B, T, P, 4]} and
+    stacks the results on a new axis 2 (or 1 for results without a time axis)."""
+    people = boxes["horizontal"].shape[2]
+    out = [one_person({v: b[:, :, k] for v, b in boxes.items()}) for k in range(people)]
+    return torch.stack(out, 2 if out[0].dim() >= 3 else 1)
+
+
+def _has_box(boxes: dict[str, torch.Tensor]) -> torch.Tensor:
+    """[B, T] the box has positive area in both views."""
+    ok = None
+    for b in boxes.values():
+        pos = ((b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])) > 0
+        ok = pos if ok is None else ok & pos
+    return ok
+
+
 class ActionModel(nn.Module):
-    """Encoder + per-frame ROI features + temporal convolutions -> class logits [B, T, classes]."""
+    """Encoder + per-frame ROI features + temporal convolutions -> class logits [B, T, classes]
+    for boxes {view: [B, T, 4]}, or [B, T, P, classes] for P people (one encoder pass)."""
 
     def __init__(self, cfg: ModelConfig, num_classes: int):
         super().__init__()
@@ -81,12 +102,19 @@ class ActionModel(nn.Module):
         )
 
     def forward(self, x, boxes):
-        f = self.frames(self.encoder(x), boxes)  # [B, T, 2C]
-        return self.temporal(f.transpose(1, 2)).transpose(1, 2)
+        feats = self.encoder(x)
+
+        def one(box):
+            f = self.frames(feats, box)  # [B, T, 2C]
+            return self.temporal(f.transpose(1, 2)).transpose(1, 2)
+
+        return one(boxes) if boxes["horizontal"].dim() == 3 else _per_person(boxes, one)
 
 
 class ReidModel(nn.Module):
-    """Encoder + clip-averaged ROI features -> embedding [B, D]; a classifier for training."""
+    """Encoder + ROI features averaged over the clip's boxed frames (all frames if none) ->
+    embedding [B, D] for boxes {view: [B, T, 4]}, or [B, P, D] for P people; a classifier for
+    training."""
 
     def __init__(self, cfg: ModelConfig, num_identities: int):
         super().__init__()
@@ -97,7 +125,15 @@ class ReidModel(nn.Module):
         self.classify = nn.Linear(REID_DIM, max(1, num_identities))
 
     def forward(self, x, boxes):
-        return self.embed(self.frames(self.encoder(x), boxes).mean(1))
+        feats = self.encoder(x)
+
+        def one(box):
+            f = self.frames(feats, box)  # [B, T, 2C]
+            w = _has_box(box).float()
+            w = torch.where(w.sum(1, keepdim=True) > 0, w, torch.ones_like(w))
+            return self.embed((f * w[..., None]).sum(1) / w.sum(1)[:, None])
+
+        return one(boxes) if boxes["horizontal"].dim() == 3 else _per_person(boxes, one)
 
 
 def load_init(init: str | None, cfg):
@@ -161,11 +197,13 @@ def train_task(
         def step_loss(model, x, batch, dev, gen):
             if setting == "fixed":
                 model.encoder.eval()
-            logits = model(x, person_boxes(batch, dev))
-            labels = batch["actions"][:, :, 0].to(dev)
+            logits = model(x, all_boxes(batch, dev))  # [B, T, P, classes]
+            labels = torch.where(boxed(batch), batch["actions"], -1).to(dev)
+            if not (labels >= 0).any():
+                return {"loss": logits.float().sum() * 0.0}
             return {
                 "loss": F.cross_entropy(
-                    logits.flatten(0, 1).float(), labels.flatten(), ignore_index=-1
+                    logits.flatten(0, 2).float(), labels.flatten(), ignore_index=-1
                 )
             }
 
@@ -184,9 +222,15 @@ def train_task(
         def step_loss(model, x, batch, dev, gen):
             if setting == "fixed":
                 model.encoder.eval()
-            emb = model(x, person_boxes(batch, dev))
-            target = torch.tensor([index[int(p)] for p in batch["person_ids"][:, 0]], device=dev)
-            return {"loss": F.cross_entropy(model.classify(emb).float(), target)}
+            emb = model(x, all_boxes(batch, dev))  # [B, P, D]
+            ids = batch["person_ids"]
+            keep = boxed(batch).any(1) & torch.tensor(
+                [[int(p) in index for p in row] for row in ids.tolist()], dtype=torch.bool
+            )
+            if not keep.any():
+                return {"loss": emb.float().sum() * 0.0}
+            target = torch.tensor([index[int(p)] for p in ids[keep]], device=dev)
+            return {"loss": F.cross_entropy(model.classify(emb[keep.to(dev)]).float(), target)}
 
         extra = {"identities": train_ids}
     else:
@@ -204,6 +248,7 @@ def train_task(
         build=build, step_loss=step_loss, trainable=lambda m: m.parameters(), extra_state=extra,
         within=within,
         normalizer=init_state["normalizer"] if init_state is not None else None,
+        max_people=TASK_PEOPLE,
     )  # fmt: skip
 
 
@@ -231,36 +276,51 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
     norm = Normalizer(**state["normalizer"])
     from rfworld.learning.train import _dataset
 
-    ds = _dataset(data_dir, split, cfg, max(1, cfg.clip_len // 2))
+    ds = _dataset(data_dir, split, cfg, max(1, cfg.clip_len // 2), max_people=TASK_PEOPLE)
     entries = {e["id"]: e for e in manifest["sequences"]}
-    sums = {s: np.zeros((entries[s]["frames"], state["num_classes"])) for s in ds.sequence_ids}
-    counts = {s: np.zeros(entries[s]["frames"]) for s in ds.sequence_ids}
-    truth: list[Segment] = []
+    shape = {s: (entries[s]["frames"], TASK_PEOPLE) for s in ds.sequence_ids}
+    sums = {s: np.zeros((*shape[s], state["num_classes"])) for s in ds.sequence_ids}
+    counts = {s: np.zeros(shape[s]) for s in ds.sequence_ids}
+    present = {s: np.zeros(shape[s], bool) for s in ds.sequence_ids}
     with torch.no_grad():
         for batch in DataLoader(ds, batch_size=batch_size):
-            probs = torch.softmax(model(norm(batch, dev), person_boxes(batch, dev)).float(), -1)
-            for row, seq, start in zip(
-                probs.cpu().numpy(), batch["sequence"], batch["start"], strict=True
+            probs = torch.softmax(model(norm(batch, dev), all_boxes(batch, dev)).float(), -1)
+            for row, here, seq, start in zip(
+                probs.cpu().numpy(),
+                batch["present"].numpy(),
+                batch["sequence"],
+                batch["start"],
+                strict=True,
             ):
                 sid = ds.sequence_ids[int(seq)]
                 sl = slice(int(start), int(start) + cfg.clip_len)
                 sums[sid][sl] += row
                 counts[sid][sl] += 1
+                present[sid][sl] |= here
     detections: list[Segment] = []
+    truth: list[Segment] = []
     for sid in ds.sequence_ids:
-        covered = counts[sid] > 0
-        scores = sums[sid][covered] / counts[sid][covered][:, None]
-        first = int(np.flatnonzero(covered)[0])
-        detections += [
-            dataclasses.replace(d, start=d.start + first, end=d.end + first)
-            for d in frames_to_segments(sid, scores)
-        ]
-        last = first + int(covered.sum())
+        scored = (counts[sid] > 0) & present[sid]  # [frames, people]
         with h5py.File(Path(data_dir) / entries[sid]["file"], "r") as f:
-            for person, cls, a, b in f["labels/actions"][()].reshape(-1, 4):
-                lo, hi = max(int(a), first), min(int(b), last)
-                if person == 0 and lo < hi:
-                    truth.append(Segment(sid, int(cls), lo, hi))
+            labelled = f["labels/actions"][()].reshape(-1, 4)
+        for person in range(TASK_PEOPLE):
+            video = f"{sid}#{person}"  # a detection matches its own person's segments only
+            frames = np.flatnonzero(scored[:, person])
+            for run in np.split(frames, np.flatnonzero(np.diff(frames) > 1) + 1):
+                if len(run) == 0:
+                    continue
+                first, last = int(run[0]), int(run[-1]) + 1
+                mean = sums[sid][first:last, person] / counts[sid][first:last, person][:, None]
+                detections += [
+                    dataclasses.replace(d, start=d.start + first, end=d.end + first)
+                    for d in frames_to_segments(video, mean)
+                ]
+            for who, cls, a, b in labelled:
+                if who != person:
+                    continue
+                inside = frames[(frames >= a) & (frames < b)]
+                if len(inside):  # the labelled part that was scored
+                    truth.append(Segment(video, int(cls), int(inside[0]), int(inside[-1]) + 1))
     result = {"task": "action", "split": split}
     for thr in ACTION_THRESHOLDS:
         m, aps = detection_map(detections, truth, state["num_classes"], thr)
@@ -286,15 +346,16 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
     norm = Normalizer(**state["normalizer"])
     feats = {}
     for part in ("reid_query", "reid_gallery"):
-        ds: RadarClipDataset = _dataset(data_dir, part, cfg, cfg.clip_len)
+        ds: RadarClipDataset = _dataset(data_dir, part, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
         rows, ids, sessions = [], [], []
         with torch.no_grad():
             for batch in DataLoader(ds, batch_size=batch_size):
-                rows += list(
-                    model(norm(batch, dev), person_boxes(batch, dev)).float().cpu().numpy()
-                )
-                ids += [int(p) for p in batch["person_ids"][:, 0]]
-                sessions += [ds.sequence_ids[int(k)] for k in batch["sequence"]]
+                emb = model(norm(batch, dev), all_boxes(batch, dev)).float().cpu().numpy()
+                here = batch["present"].any(1).numpy() & (batch["person_ids"].numpy() >= 0)
+                for b, k in zip(*np.nonzero(here), strict=True):  # every person in the clip
+                    rows.append(emb[b, k])
+                    ids.append(int(batch["person_ids"][b, k]))
+                    sessions.append(ds.sequence_ids[int(batch["sequence"][b])])
         feats[part] = (np.array(rows), np.array(ids), np.array(sessions))
     q, g = feats["reid_query"], feats["reid_gallery"]
     score = reid_scores(q[0], q[1], q[2], g[0], g[1], g[2])

@@ -27,7 +27,14 @@ from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest, rea
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from rfworld.learning.contrastive import ContrastiveConfig
-from rfworld.learning.inputs import Normalizer, box_anchor_m, person_boxes
+from rfworld.learning.inputs import (
+    TASK_PEOPLE,
+    Normalizer,
+    all_boxes,
+    box_anchor_m,
+    boxed,
+    person_boxes,
+)
 from rfworld.learning.masking import MASKING_STRATEGIES
 from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.metrics import PoseError, pose_error
@@ -551,29 +558,6 @@ def pretrain(
     )
 
 
-POSE_PEOPLE = 3
-"""People per clip the pose task reads (the corpus holds 1 to 3 per sequence)."""
-
-
-def boxed(batch: dict) -> torch.Tensor:
-    """[B, T, P] bool: the person is present and has a box of positive area in both views (a
-    tracker may have no track for them)."""
-
-    def area(b):
-        return (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
-
-    return (
-        batch["present"]
-        & (area(batch["boxes_horizontal"]) > 0)
-        & (area(batch["boxes_vertical"]) > 0)
-    )
-
-
-def all_boxes(batch: dict, device: torch.device) -> dict[str, torch.Tensor]:
-    """{view: [B, T, P, 4]} boxes of every person slot."""
-    return {v: batch[f"boxes_{v}"].to(device).float() for v in VIEWS}
-
-
 def mean_keypoint_offset(clips: list[dict], grids: dict[str, GridSpec]) -> torch.Tensor:
     """[14, 3] mean offset [m] of the keypoints from their box anchor over boxed person-frames."""
     offsets = []
@@ -649,7 +633,7 @@ def train_pose(
         trainable=lambda m: m.parameters(),
         extra_state=extra,
         normalizer=init_state["normalizer"] if init_state is not None else None,
-        max_people=POSE_PEOPLE,
+        max_people=TASK_PEOPLE,
     )
 
 
@@ -672,7 +656,7 @@ def evaluate_pose(
     cfg = TrainConfig(**state["config"])
     manifest = read_manifest(data_dir)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
-    ds = _dataset(data_dir, split, cfg, cfg.clip_len, max_people=POSE_PEOPLE)
+    ds = _dataset(data_dir, split, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
     model = PoseModel(ModelConfig(**state["model_config"]), grids).to(dev)
     model.load_state_dict(state["model"])
     model.eval()

@@ -66,3 +66,36 @@ def test_labeled_fraction_trains_on_the_saved_subset(tiny_corpus, tmp_path, caps
                      "--out", str(tmp_path / "bad"), *COMMON])  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "0.01, 0.1, 0.5, 1" in err[0]
+
+
+def test_action_and_reid_models_score_every_person_with_one_encoder_pass():
+    """Boxes [B, T, P, 4] give each person what a one-person call with their box gives; re-ID
+    averages only over frames with a box."""
+    import torch
+
+    from rfworld.learning.model import ModelConfig
+    from rfworld.learning.tasks import ActionModel, ReidModel
+
+    torch.manual_seed(0)
+    cfg = ModelConfig(width=4, encoder_blocks=3, decoder_blocks=1)
+    x = {"horizontal": torch.randn(2, 6, 16, 16), "vertical": torch.randn(2, 6, 16, 8)}
+    boxes = {
+        "horizontal": torch.tensor([[2.0, 3, 8, 9], [6, 1, 12, 7]]).expand(2, 6, 2, 4).clone(),
+        "vertical": torch.tensor([[3.0, 1, 9, 5], [5, 2, 11, 7]]).expand(2, 6, 2, 4).clone(),
+    }
+    for model in (ActionModel(cfg, 5).eval(), ReidModel(cfg, 3).eval()):
+        with torch.no_grad():
+            both = model(x, boxes)
+            each = [model(x, {v: b[:, :, k] for v, b in boxes.items()}) for k in range(2)]
+        axis = 2 if isinstance(model, ActionModel) else 1
+        assert both.shape[axis] == 2
+        for k in range(2):
+            torch.testing.assert_close(both.select(axis, k), each[k])
+    reid = ReidModel(cfg, 3).eval()
+    one = {v: b[:, :, 0].clone() for v, b in boxes.items()}
+    cut = {v: b.clone() for v, b in one.items()}
+    cut["horizontal"][:, 3:] = 0.0  # frames 3-5 without a box
+    with torch.no_grad():
+        feats = reid.encoder(x)
+        frames = reid.frames(feats, cut)[:, :3].mean(1)
+        torch.testing.assert_close(reid(x, cut), reid.embed(frames))
