@@ -72,18 +72,19 @@ TASK_PEOPLE = 3
 """People per clip the supervised tasks read (the corpus holds 1 to 3 per sequence)."""
 
 
+def has_box(boxes: dict[str, torch.Tensor]) -> torch.Tensor:
+    """[...] bool: the boxes {view: [..., 4]} have positive area in every view."""
+    ok = None
+    for b in boxes.values():
+        pos = ((b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])) > 0
+        ok = pos if ok is None else ok & pos
+    return ok
+
+
 def boxed(batch: dict) -> torch.Tensor:
     """[B, T, P] bool: the person is present and has a box of positive area in both views (a
     tracker may have no track for them)."""
-
-    def area(b):
-        return (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
-
-    return (
-        batch["present"]
-        & (area(batch["boxes_horizontal"]) > 0)
-        & (area(batch["boxes_vertical"]) > 0)
-    )
+    return batch["present"] & has_box({v: batch[f"boxes_{v}"] for v in ("horizontal", "vertical")})
 
 
 def all_boxes(batch: dict, device: torch.device) -> dict[str, torch.Tensor]:

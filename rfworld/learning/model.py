@@ -142,6 +142,14 @@ def crop_rois(
     return out.reshape(b, t, c, size, size)
 
 
+def per_person(boxes: dict[str, torch.Tensor], one_person) -> torch.Tensor:
+    """Runs ``one_person({view: [B, T, 4]})`` for every person of boxes {view: [B, T, P, 4]} and
+    stacks the results on a new person axis: 2 for per-frame results [B, T, ...], else 1."""
+    people = boxes["horizontal"].shape[2]
+    out = [one_person({v: b[:, :, k] for v, b in boxes.items()}) for k in range(people)]
+    return torch.stack(out, 2 if out[0].dim() >= 3 else 1)
+
+
 class RoiDecoder(nn.Module):
     """Spatial deconvolution decoder: ROI features [N, C, r, r] -> ROI of the input [N, 1, 2r, 2r]."""
 

@@ -35,7 +35,7 @@ from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
-from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed
+from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments, reid_scores
 from rfworld.learning.model import (
     FEATURE_STRIDE,
@@ -44,6 +44,7 @@ from rfworld.learning.model import (
     RadarEncoder,
     ResBlock2d,
     crop_rois,
+    per_person,
 )
 
 ACTION_THRESHOLDS = (0.1, 0.5)
@@ -69,23 +70,6 @@ class _FrameFeatures(nn.Module):
         return torch.cat(parts, -1)
 
 
-def _per_person(boxes: dict[str, torch.Tensor], one_person) -> torch.Tensor:
-    """Runs ``one_person({view: [B, T, 4]})`` for every person of boxes {view: [B, T, P, 4]} and
-    stacks the results on a new axis 2 (or 1 for results without a time axis)."""
-    people = boxes["horizontal"].shape[2]
-    out = [one_person({v: b[:, :, k] for v, b in boxes.items()}) for k in range(people)]
-    return torch.stack(out, 2 if out[0].dim() >= 3 else 1)
-
-
-def _has_box(boxes: dict[str, torch.Tensor]) -> torch.Tensor:
-    """[B, T] the box has positive area in both views."""
-    ok = None
-    for b in boxes.values():
-        pos = ((b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])) > 0
-        ok = pos if ok is None else ok & pos
-    return ok
-
-
 class ActionModel(nn.Module):
     """Encoder + per-frame ROI features + temporal convolutions -> class logits [B, T, classes]
     for boxes {view: [B, T, 4]}, or [B, T, P, classes] for P people (one encoder pass)."""
@@ -108,7 +92,7 @@ class ActionModel(nn.Module):
             f = self.frames(feats, box)  # [B, T, 2C]
             return self.temporal(f.transpose(1, 2)).transpose(1, 2)
 
-        return one(boxes) if boxes["horizontal"].dim() == 3 else _per_person(boxes, one)
+        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
 
 
 class ReidModel(nn.Module):
@@ -129,11 +113,11 @@ class ReidModel(nn.Module):
 
         def one(box):
             f = self.frames(feats, box)  # [B, T, 2C]
-            w = _has_box(box).float()
+            w = has_box(box).float()
             w = torch.where(w.sum(1, keepdim=True) > 0, w, torch.ones_like(w))
             return self.embed((f * w[..., None]).sum(1) / w.sum(1)[:, None])
 
-        return one(boxes) if boxes["horizontal"].dim() == 3 else _per_person(boxes, one)
+        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
 
 
 def load_init(init: str | None, cfg):

@@ -45,6 +45,7 @@ from rfworld.learning.model import (
     PoseHead,
     RadarEncoder,
     crop_rois,
+    per_person,
 )
 from rfworld.learning.tracker import ensure_tracks
 
@@ -249,14 +250,10 @@ class PoseModel(nn.Module):
     def forward(self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor]) -> torch.Tensor:
         """x {view: [B, T, H, W]}, boxes {view: [B, T, 4]} -> [B, T, 14, 3] keypoints [m], or
         boxes {view: [B, T, P, 4]} (P people, one encoder pass) -> [B, T, P, 14, 3]."""
-        one = boxes["horizontal"].dim() == 3
-        if one:
-            boxes = {v: b[:, :, None] for v, b in boxes.items()}
-        b, t, people = boxes["horizontal"].shape[:3]
         feats = self.encoder(x)
-        out = []
-        for k in range(people):
-            box = {v: boxes[v][:, :, k] for v in VIEWS}
+
+        def one(box):
+            b, t = box["horizontal"].shape[:2]
             rois = {
                 v: crop_rois(feats[v], box[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(
                     0, 1
@@ -264,9 +261,9 @@ class PoseModel(nn.Module):
                 for v in VIEWS
             }
             offsets = self.head(rois).view(b, t, -1, 3)
-            out.append(box_anchor_m(box, self.grids)[:, :, None, :] + offsets)
-        pred = torch.stack(out, 2)
-        return pred[:, :, 0] if one else pred
+            return box_anchor_m(box, self.grids)[:, :, None, :] + offsets
+
+        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
 
 
 class _StepModule(nn.Module):

@@ -6,6 +6,9 @@ computed with a centred time index, so a tone's main lobe is real; it is sampled
 bin S tau_a(p) N_fft / fs by linear interpolation and phase-compensated with the IF phase at mid-chirp,
 2 pi (f0 tau + S tau t_mid - S tau^2 / 2). The weighted sum over elements is normalised so that a
 single point scatterer's pixel power equals its received power per antenna [W].
+
+The renderer runs these steps on the device (``imaging.py``); this numpy version builds the pixel
+tables it uploads and is the reference its tests compare against.
 """
 
 from __future__ import annotations
