@@ -142,8 +142,9 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         "--render-workers",
         type=_int_at_least(0),
         default=0,
-        help="render processes [count]; 0 = one per GPU with --device cuda, else none (the main "
-        "process renders)",
+        help="render processes, each rendering and writing whole sequences [count]; 0 = one per "
+        "GPU with --device cuda, else none (the main process renders); on the CPU, one per core "
+        "is fastest",
     )
     p.add_argument(
         "--executor",

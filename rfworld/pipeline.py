@@ -26,7 +26,7 @@ import rfworld
 from rfworld.datasets.schema import KEYPOINT_NAMES, SKELETON_EDGES
 from rfworld.datasets.sequence import SequenceData
 from rfworld.datasets.splits import make_splits, subject_groups
-from rfworld.datasets.writer import CorpusWriter, check_output_dir
+from rfworld.datasets.writer import CorpusWriter, check_output_dir, write_entry
 from rfworld.errors import InputError
 from rfworld.rf_render import (
     BodySequence,
@@ -380,21 +380,29 @@ def render_devices(device: str, render_workers: int | None) -> list[str]:
 
 
 _WORKER_RENDERERS: dict = {}
-"""Renderers a render process keeps, by (room index, device)."""
+"""Renderers a render process keeps, by (room index, device); the two used last (each holds its
+launch buffers, hundreds of MB at large ray budgets)."""
 
 
-def _render_job(cfg: CorpusConfig, item: PlannedSequence, room: Room, episode, device: str):
-    """One sequence rendered in a render process (renderers kept per room and device)."""
+def _render_job(
+    cfg: CorpusConfig, item: PlannedSequence, room: Room, episode, device: str, out: Path
+) -> dict:
+    """One sequence rendered and written by a render process (renderers kept per room and
+    device); returns its manifest entry."""
     key = (item.room, device)
-    if key not in _WORKER_RENDERERS:
-        _WORKER_RENDERERS[key] = room_renderer(cfg, room, device)
-    return render_episode(_WORKER_RENDERERS[key], episode, item.seed, item.sequence_id)
+    renderer = _WORKER_RENDERERS.pop(key, None) or room_renderer(cfg, room, device)
+    _WORKER_RENDERERS[key] = renderer  # most recent last
+    while len(_WORKER_RENDERERS) > 2:
+        _WORKER_RENDERERS.pop(next(iter(_WORKER_RENDERERS)))
+    seq = render_episode(renderer, episode, item.seed, item.sequence_id)
+    return write_entry(out, seq, list(item.subjects), item.room)
 
 
-def _local_sequences(cfg, todo, rooms, identities, devices, workers):
-    """Yields (item, SequenceData) in plan order: simulation in ``workers`` processes (or here),
-    rendering here on ``devices[0]`` or, with several devices, in one spawned process per entry
-    (each sequence on ``devices[k % len(devices)]``, at most two per process in flight)."""
+def _local_sequences(cfg, todo, rooms, identities, devices, workers, out: Path):
+    """Writes the sequences of ``todo`` and yields their manifest entries in plan order:
+    simulation in ``workers`` processes (or here), rendering and writing here on ``devices[0]``
+    or, with several devices, in one spawned process per entry (each sequence on ``devices[k %
+    len(devices)]``, at most two per process in flight)."""
     fps = radar_preset(cfg.radar).frame_rate_hz
     jobs = [
         (rooms[p.room], [identities[i] for i in p.subjects], cfg.duration_s, fps, p.seed)
@@ -406,22 +414,20 @@ def _local_sequences(cfg, todo, rooms, identities, devices, workers):
         for item, episode in episodes:
             if item.room not in renderers:
                 renderers[item.room] = room_renderer(cfg, rooms[item.room], devices[0])
-            yield item, render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
+            seq = render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
+            yield write_entry(out, seq, list(item.subjects), item.room)
         return
     ctx = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(len(devices), mp_context=ctx) as pool:
         pending = collections.deque()
         for k, (item, episode) in enumerate(episodes):
             device = devices[k % len(devices)]
-            pending.append(
-                (item, pool.submit(_render_job, cfg, item, rooms[item.room], episode, device))
-            )
+            room = rooms[item.room]
+            pending.append(pool.submit(_render_job, cfg, item, room, episode, device, out))
             while len(pending) > 2 * len(devices):
-                done, future = pending.popleft()
-                yield done, future.result()
+                yield pending.popleft().result()
         while pending:
-            done, future = pending.popleft()
-            yield done, future.result()
+            yield pending.popleft().result()
 
 
 def _ray_sequences(cfg, todo, device, address):
@@ -525,12 +531,15 @@ def generate_corpus(
     frames_done, t0 = 0, time.perf_counter()
     bar = tqdm(total=len(todo), desc="sequences", unit="seq", disable=not progress)
     if executor == "ray":
-        made = _ray_sequences(cfg, todo, device, address)
+        made = (
+            write_entry(out_dir, seq, list(item.subjects), item.room)
+            for item, seq in _ray_sequences(cfg, todo, device, address)
+        )
     else:
-        made = _local_sequences(cfg, todo, rooms, identities, devices, workers)
-    for item, seq in made:
-        writer.add(seq, list(item.subjects), item.room)
-        frames_done += seq.num_frames
+        made = _local_sequences(cfg, todo, rooms, identities, devices, workers, Path(out_dir))
+    for entry in made:
+        writer.record(entry)
+        frames_done += entry["frames"]
         bar.update(1)
         bar.set_postfix(frames_per_s=f"{frames_done / (time.perf_counter() - t0):.1f}")
     bar.close()

@@ -58,6 +58,23 @@ def check_output_dir(out_dir: str | Path, config: dict) -> bool:
     return False
 
 
+def write_entry(out: str | Path, seq: SequenceData, subjects: list[int], room_index: int) -> dict:
+    """Writes one sequence file into corpus ``out`` (atomically) and returns its manifest entry."""
+    rel = f"{SEQUENCES_DIR}/{seq.sequence_id}.h5"
+    digest = write_sequence(Path(out) / rel, seq)
+    return {
+        "id": seq.sequence_id,
+        "file": rel,
+        "sha256": digest,
+        "frames": seq.num_frames,
+        "fps": seq.fps,
+        "room": seq.room,
+        "room_index": int(room_index),
+        "subjects": [int(s) for s in subjects],
+        "seed": int(seq.seed),
+    }
+
+
 class CorpusWriter:
     """Writes one corpus into ``out_dir``.
 
@@ -96,19 +113,11 @@ class CorpusWriter:
     def add(self, seq: SequenceData, subjects: list[int], room_index: int) -> None:
         """Writes one sequence (its people's identity ids, the first the primary subject, and its
         room's index) and records it in the manifest."""
-        rel = f"{SEQUENCES_DIR}/{seq.sequence_id}.h5"
-        digest = write_sequence(self.out / rel, seq)
-        self.sequences[seq.sequence_id] = {
-            "id": seq.sequence_id,
-            "file": rel,
-            "sha256": digest,
-            "frames": seq.num_frames,
-            "fps": seq.fps,
-            "room": seq.room,
-            "room_index": int(room_index),
-            "subjects": [int(s) for s in subjects],
-            "seed": int(seq.seed),
-        }
+        self.record(write_entry(self.out, seq, subjects, room_index))
+
+    def record(self, entry: dict) -> None:
+        """Records a sequence file already written by :func:`write_entry` (in any process)."""
+        self.sequences[entry["id"]] = entry
         self._write_manifest(complete=False)
 
     def finish(self, splits: dict[str, dict], card: bool = True) -> None:
