@@ -4,8 +4,9 @@ Both resample the heatmaps onto the target dataset's Cartesian grid (bilinear, p
 NaN outside rfworld's grid and field of view, as the target does), convert boxes to the target grid's
 pixels and keypoints to the target's joints. Neither dataset's camera exists here: image keypoints
 and boxes come from a virtual pinhole camera at the radar looking along its boresight
-(``VIRTUAL_CAMERA``), and silhouettes / segmentation masks are not rendered (HIBER's SILHOUETTE is
-not written; MMVR's ``mask`` is all zeros).
+(``VIRTUAL_CAMERA``). MMVR's segmentation ``mask`` is approximated from the skeleton in that camera
+(capsules around the bones, the torso, a head disc: ``rfworld.datasets.silhouette``); HIBER's
+SILHOUETTE is not written.
 
 HIBER (github.com/Intelligent-Perception-Lab/HIBER, HIBERTools README)::
 
@@ -46,6 +47,7 @@ from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write, atomic_write_json
 from rfworld.datasets.schema import COCO17_FROM_OURS, GridSpec, read_manifest, read_split
+from rfworld.datasets.silhouette import skeleton_masks
 from rfworld.errors import InputError
 
 FORMATS = ("hiber", "mmvr")
@@ -298,7 +300,9 @@ def _export_mmvr(base: Path, data: dict, grids: dict, room_index: int) -> None:
         )
         _save_npz(
             base / f"{stem}_mask.npz",
-            mask=np.zeros((len(present[t]), cam.height, cam.width), np.uint8),
+            mask=skeleton_masks(
+                data["keypoints"][t], present[t], cam.width, cam.height, cam.focal_px
+            ),
         )
         _save_npz(
             base / f"{stem}_meta.npz",

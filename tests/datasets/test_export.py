@@ -106,7 +106,15 @@ def test_mmvr_layout_reads_like_its_loader(tiny_corpus, tmp_path):
     with np.load(parent / f"{file_id}_bbox.npz") as bbox:
         for key in ("bbox_i", "bbox_hori", "bbox_vert"):
             assert bbox[key].shape == (len(kp), 4)
-    assert np.load(parent / f"{file_id}_mask.npz")["mask"].shape[0] == len(kp)
+    mask = np.load(parent / f"{file_id}_mask.npz")["mask"]
+    assert mask.shape == (len(kp), 480, 640)
+    # Each present person's silhouette covers their image keypoints inside the image.
+    present = kp[:, 0, 2] > 0
+    assert present.any()
+    for p in np.flatnonzero(present):
+        inside = [(int(v), int(u)) for u, v, _ in kp[p] if 0 <= u < 640 and 0 <= v < 480]
+        assert inside and all(mask[p][v, u] for v, u in inside)
+    assert not mask[~present].any()
     # dDsS: days 1-9 only (the loader's normalisation table); the room is kept in meta.
     for s in sessions:
         day = int(re.match(r"P\d+/d(\d+)s\d+/000", s).group(1))
