@@ -379,21 +379,27 @@ def render_devices(device: str, render_workers: int | None) -> list[str]:
     return [device] * (render_workers or 1)
 
 
-_WORKER_RENDERERS: dict = {}
-"""Renderers a render process keeps, by (room index, device); the two used last (each holds its
-launch buffers, hundreds of MB at large ray budgets)."""
+_RENDERERS: dict = {}
+"""Renderers a rendering process keeps, by (corpus config, room index, device), the most recently
+used last (each holds its launch buffers, hundreds of MB at large ray budgets)."""
 
 
 def _render_job(
-    cfg: CorpusConfig, item: PlannedSequence, room: Room, episode, device: str, out: Path
+    cfg: CorpusConfig,
+    item: PlannedSequence,
+    room: Room,
+    episode,
+    device: str,
+    out: Path,
+    keep: int = 2,
 ) -> dict:
-    """One sequence rendered and written by a render process (renderers kept per room and
-    device); returns its manifest entry."""
-    key = (item.room, device)
-    renderer = _WORKER_RENDERERS.pop(key, None) or room_renderer(cfg, room, device)
-    _WORKER_RENDERERS[key] = renderer  # most recent last
-    while len(_WORKER_RENDERERS) > 2:
-        _WORKER_RENDERERS.pop(next(iter(_WORKER_RENDERERS)))
+    """Renders and writes one sequence (in this process or a render process), keeping the
+    ``keep`` renderers used last; returns its manifest entry."""
+    key = (cfg, item.room, device)
+    renderer = _RENDERERS.pop(key, None) or room_renderer(cfg, room, device)
+    _RENDERERS[key] = renderer  # most recent last
+    while len(_RENDERERS) > keep:
+        _RENDERERS.pop(next(iter(_RENDERERS)))
     seq = render_episode(renderer, episode, item.seed, item.sequence_id)
     return write_entry(out, seq, list(item.subjects), item.room)
 
@@ -410,12 +416,8 @@ def _local_sequences(cfg, todo, rooms, identities, devices, workers, out: Path):
     ]
     episodes = zip(todo, _episodes(jobs, min(workers, len(todo))), strict=True)
     if len(devices) == 1:
-        renderers: dict[int, Renderer] = {}
         for item, episode in episodes:
-            if item.room not in renderers:
-                renderers[item.room] = room_renderer(cfg, rooms[item.room], devices[0])
-            seq = render_episode(renderers[item.room], episode, item.seed, item.sequence_id)
-            yield write_entry(out, seq, list(item.subjects), item.room)
+            yield _render_job(cfg, item, rooms[item.room], episode, devices[0], out, len(rooms))
         return
     ctx = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(len(devices), mp_context=ctx) as pool:

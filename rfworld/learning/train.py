@@ -220,7 +220,13 @@ def _dataset(
         ids = [i for i in ids if i in set(within)]
         if not ids:
             raise InputError(f"split {split!r} has no sequence of the task's training split")
-    boxes_dir = None if cfg.boxes == "truth" else ensure_tracks(data_dir, ids, progress=progress)
+    # Checks the clips first: a bad clip length fails before any tracking is done or cached.
+    ds = RadarClipDataset(
+        data_dir, split, cfg.clip_len, stride, max_people=max_people, sequence_ids=ids
+    )
+    if cfg.boxes == "truth":
+        return ds
+    boxes_dir = ensure_tracks(data_dir, ids, progress=progress)
     return RadarClipDataset(
         data_dir,
         split,
