@@ -484,13 +484,20 @@ def export_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("corpus", help="corpus directory")
     p.add_argument("--format", required=True, choices=["hiber", "mmvr"], help="target layout")
     p.add_argument("--out", required=True, help="output directory (new or empty)")
+    p.add_argument(
+        "--silhouettes",
+        action="store_true",
+        help="hiber: also write SILHOUETTE (skeleton silhouettes, 2 MB per person and frame)",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     a = p.parse_args(argv)
 
     def body():
         from rfworld.datasets.export import export_corpus
 
-        n = export_corpus(a.corpus, a.format, a.out, progress=not a.no_progress)
+        n = export_corpus(
+            a.corpus, a.format, a.out, progress=not a.no_progress, silhouettes=a.silhouettes
+        )
         print(f"exported {n} sequences to {a.out} ({a.format})")
 
     return _run(p.prog, body)

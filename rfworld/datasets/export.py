@@ -6,7 +6,8 @@ pixels and keypoints to the target's joints. Neither dataset's camera exists her
 and boxes come from a virtual pinhole camera at the radar looking along its boresight
 (``VIRTUAL_CAMERA``). MMVR's segmentation ``mask`` is approximated from the skeleton in that camera
 (capsules around the bones, the torso, a head disc: ``rfworld.datasets.silhouette``); HIBER's
-SILHOUETTE is not written.
+SILHOUETTE files are the same silhouettes at its camera's 1640 x 1248, written only when asked
+(``silhouettes=True``, ``export --silhouettes``: 2 MB per person and annotation frame, as HIBER's).
 
 HIBER (github.com/Intelligent-Perception-Lab/HIBER, HIBERTools README)::
 
@@ -202,9 +203,16 @@ def _fov_nan(data: dict, grids: dict, view: str, dst: TargetGrid) -> np.ndarray:
     return power.astype(np.float32)
 
 
-def export_corpus(corpus_dir: str | Path, fmt: str, out_dir: str | Path, progress: bool = True):
+def export_corpus(
+    corpus_dir: str | Path,
+    fmt: str,
+    out_dir: str | Path,
+    progress: bool = True,
+    silhouettes: bool = False,
+):
     """Writes corpus ``corpus_dir`` in format ``fmt`` (``FORMATS``) into ``out_dir``; returns the
-    number of sequences written.
+    number of sequences written. ``silhouettes``: also HIBER's SILHOUETTE files (skeleton
+    silhouettes at HIBER's camera resolution: 2 MB per person and annotation frame).
 
     Raises:
       InputError: unknown format, no corpus, or a non-empty ``out_dir`` that is not such an export.
@@ -239,6 +247,7 @@ def export_corpus(corpus_dir: str | Path, fmt: str, out_dir: str | Path, progres
                 data,
                 grids,
                 f"{env:02d}_{groups[env]:02d}",
+                silhouettes,
             )
         else:
             subject = int(entry["subjects"][0])
@@ -253,7 +262,7 @@ def export_corpus(corpus_dir: str | Path, fmt: str, out_dir: str | Path, progres
     return len(entries)
 
 
-def _export_hiber(base: Path, data: dict, grids: dict, group: str) -> None:
+def _export_hiber(base: Path, data: dict, grids: dict, group: str, silhouettes: bool) -> None:
     cam = VIRTUAL_CAMERA["hiber"]
     frames = len(data["horizontal"]) // 2
     for view, folder in (("horizontal", "HORIZONTAL_HEATMAPS"), ("vertical", "VERTICAL_HEATMAPS")):
@@ -270,6 +279,11 @@ def _export_hiber(base: Path, data: dict, grids: dict, group: str) -> None:
         _save_npy(
             ann / "BOUNDINGBOX" / folder / f"{group}.npy", _boxes_to(b, grids[view], HIBER_GRID)
         )
+    if silhouettes:  # (persons, 1248, 1640) bool per annotation frame, as HIBER's
+        present = data["present"][0 : 2 * frames : 2]
+        for f in range(frames):
+            masks = skeleton_masks(kp[f], present[f], cam.width, cam.height, cam.focal_px)
+            _save_npy(ann / "SILHOUETTE" / group / f"{f:04d}.npy", masks.astype(bool))
 
 
 def _export_mmvr(base: Path, data: dict, grids: dict, room_index: int) -> None:

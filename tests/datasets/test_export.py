@@ -130,3 +130,28 @@ def test_export_refuses_a_foreign_directory(tiny_corpus, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "not an rfworld hiber export" in err[0]
     assert sorted(p.name for p in other.iterdir()) == ["keep.txt"]
+
+
+def test_hiber_silhouettes_cover_the_image_keypoints(tiny_corpus, tmp_path):
+    out = tmp_path / "hiber"
+    export_corpus(tiny_corpus, "hiber", out, progress=False, silhouettes=True)
+    groups = sorted(glob(str(out / "*" / "*" / "ANNOTATIONS" / "2DPOSE" / "*.npy")))
+    assert groups
+    drawn = 0
+    for g in groups:
+        g = Path(g)
+        pose2d = np.load(g)  # (frames, persons, 14, 2)
+        files = sorted((g.parents[1] / "SILHOUETTE" / g.stem).glob("*.npy"))
+        assert len(files) == len(pose2d)
+        for f in (0, len(files) - 1):
+            mask = np.load(files[f])
+            assert mask.shape == (pose2d.shape[1], 1248, 1640) and mask.dtype == bool
+            for p in range(pose2d.shape[1]):
+                u, v = pose2d[f, p, :, 0], pose2d[f, p, :, 1]
+                inside = (u >= 0) & (u < 1640) & (v >= 0) & (v < 1248)
+                drawn += bool(mask[p].any())
+                if mask[p].any():  # present people: their keypoints lie in their silhouette
+                    assert (
+                        inside.any() and mask[p][v[inside].astype(int), u[inside].astype(int)].all()
+                    )
+    assert drawn > 0
