@@ -143,6 +143,12 @@ class DeviceTables:
         return self.bin0.shape[0]
 
 
+def complex_array(z: np.ndarray, device) -> wp.array:
+    """A complex numpy array as a Warp array of float32 (re, im) pairs on ``device``."""
+    pairs = np.stack([np.real(z), np.imag(z)], axis=-1).astype(np.float32)
+    return wp.array(pairs, dtype=wp.vec2, device=device)
+
+
 def upload_tables(tables: _ViewTables, device) -> DeviceTables:
     """Copies a view's tables to ``device``, folding the field-of-view mask into the weights."""
     steer = tables.steer * tables.fov.reshape(-1)[:, None]
@@ -150,11 +156,7 @@ def upload_tables(tables: _ViewTables, device) -> DeviceTables:
         antennas=wp.array(tables.antennas.astype(np.int32), dtype=int, device=device),
         bin0=wp.array(tables.bin0.astype(np.int32), dtype=int, device=device),
         frac=wp.array(tables.frac.astype(np.float32), dtype=float, device=device),
-        steer=wp.array(
-            np.stack([steer.real, steer.imag], axis=-1).astype(np.float32),
-            dtype=wp.vec2,
-            device=device,
-        ),
+        steer=complex_array(steer, device),
         shape=tuple(tables.fov.shape),
     )
 
@@ -173,18 +175,11 @@ class DeviceImager:
         n_fft = beamformer.n_fft
         if n_fft & (n_fft - 1):
             raise ValueError(f"the range FFT size must be a power of two (got {n_fft})")
-        self.beamformer = beamformer
         self.device = device
         self.num_channels = num_channels
         self._taper = wp.array(beamformer.window.astype(np.float32), dtype=float, device=device)
-        ramp = beamformer._ramp
-        self._ramp = wp.array(
-            np.stack([ramp.real, ramp.imag], axis=-1).astype(np.float32),
-            dtype=wp.vec2,
-            device=device,
-        )
+        self._ramp = complex_array(beamformer._ramp, device)
         self._spectra = wp.zeros((rows * num_channels, n_fft), dtype=wp.vec2, device=device)
-        self._fft = row_fft(n_fft, inverse=False)
 
     def spectra(self, iq: wp.array, count: int) -> wp.array:
         """Centring-free range spectra [count * A, n_fft] of the first ``count`` rows of
@@ -197,13 +192,7 @@ class DeviceImager:
             outputs=[self._spectra],
             device=self.device,
         )
-        wp.launch_tiled(
-            self._fft,
-            dim=[count * self.num_channels],
-            inputs=[self._spectra],
-            block_dim=fft_block_dim(n_fft),
-            device=self.device,
-        )
+        fft_rows(self._spectra, inverse=False, rows=count * self.num_channels)
         return self._spectra
 
     def field(self, spectra: wp.array, count: int, tables: DeviceTables, out: wp.array) -> None:
@@ -225,11 +214,12 @@ class DeviceImager:
         )
 
 
-def inverse_fft_rows(x: wp.array) -> None:
-    """Unnormalised inverse FFT of each row of ``x`` [rows, size] in place (numpy's ifft x size)."""
+def fft_rows(x: wp.array, inverse: bool, rows: int | None = None) -> None:
+    """Unnormalised FFT (numpy's ``fft``) or inverse FFT (numpy's ``ifft`` x size) of the first
+    ``rows`` (default: all) rows of ``x`` [rows, size], in place."""
     wp.launch_tiled(
-        row_fft(x.shape[1], inverse=True),
-        dim=[x.shape[0]],
+        row_fft(x.shape[1], inverse=inverse),
+        dim=[x.shape[0] if rows is None else rows],
         inputs=[x],
         block_dim=fft_block_dim(x.shape[1]),
         device=x.device,

@@ -21,7 +21,8 @@ from rfworld.rf_render.heatmap import WINDOWS, Beamformer, window
 from rfworld.rf_render.imaging import (
     DeviceImager,
     chirp_mean_power,
-    inverse_fft_rows,
+    complex_array,
+    fft_rows,
     take_samples,
     upload_tables,
 )
@@ -385,7 +386,7 @@ class Renderer:
                 device=self.device,
             )
             bins = self._bins
-            inverse_fft_rows(bins.reshape((bins.shape[0] * bins.shape[1], bins.shape[2])))
+            fft_rows(bins.reshape((bins.shape[0] * bins.shape[1], bins.shape[2])), inverse=True)
             source = bins
         else:
             noise, tau_step = self._phase_noise(rng, count)
@@ -602,7 +603,6 @@ def if_from_paths(
     dev = check_device(device)
     tx, rx = _channels_m(radar)
     origin = np.asarray(radar.tx_position_m, np.float64)
-    amp = np.stack([np.real(amplitudes), np.imag(amplitudes)], axis=-1).astype(np.float32)
     out = wp.zeros((np.shape(lengths_m)[0], len(rx), radar.num_samples), dtype=wp.vec2, device=dev)
     wp.launch(
         synthesize_if,
@@ -610,7 +610,7 @@ def if_from_paths(
         inputs=[
             wp.array(np.asarray(points_m, np.float32), dtype=wp.vec3, device=dev),
             wp.array(np.asarray(lengths_m, np.float32), dtype=float, device=dev),
-            wp.array(amp, dtype=wp.vec2, device=dev),
+            complex_array(amplitudes, dev),
             1,
             wp.vec3(*pose.to_world(origin).astype(np.float32)),
             wp.array(pose.to_world(tx).astype(np.float32), dtype=wp.vec3, device=dev),

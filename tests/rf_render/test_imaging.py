@@ -15,7 +15,7 @@ from rfworld.rf_render import (
     TriangleMesh,
 )
 from rfworld.rf_render.heatmap import Beamformer
-from rfworld.rf_render.imaging import inverse_fft_rows, row_fft, take_samples
+from rfworld.rf_render.imaging import fft_rows, take_samples
 from rfworld.rf_render.radar import radar_preset
 
 POSE = RadarPose(np.zeros(3), np.eye(3))
@@ -36,11 +36,11 @@ def test_tile_ffts_match_numpy(size):
     rng = np.random.default_rng(size)
     z = rng.standard_normal((5, size)) + 1j * rng.standard_normal((5, size))
     forward = _pairs(z)
-    wp.launch_tiled(row_fft(size, inverse=False), dim=[5], inputs=[forward], block_dim=32)
+    fft_rows(forward, inverse=False)
     ref = np.fft.fft(z, axis=-1)
     assert np.abs(_complex(forward) - ref).max() <= 1e-5 * np.abs(ref).max()
     inverse = _pairs(z)
-    inverse_fft_rows(inverse)
+    fft_rows(inverse, inverse=True)
     ref = np.fft.ifft(z, axis=-1) * size
     assert np.abs(_complex(inverse) - ref).max() <= 1e-5 * np.abs(ref).max()
 
