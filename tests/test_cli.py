@@ -87,6 +87,10 @@ def test_help_gives_units_and_defaults():
     assert out.returncode == 0
     text = " ".join(out.stdout.split())
     assert "[s] (default: 60.0)" in text and "[count] (default: 2)" in text
+    train = " ".join(run("train", "--help").stdout.split())
+    assert "(default: 50)" in train and "(default: train)" in train
+    assert "(default: None)" not in train and "(default: False)" not in train
+    assert train.count("(default:") == train.count("default")
 
 
 def test_train_pose_evaluate_and_preview(tiny_corpus, tmp_path):

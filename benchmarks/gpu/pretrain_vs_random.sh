@@ -1,4 +1,5 @@
-# Pretrain inpaint_tgul on the corpus, then pose (fixed features) from random init and from it.
+# Pretrain inpaint_tgul on the corpus, then each task (fixed features) from random init and from it,
+# at each labelled fraction and seed of SPECS ("FRACTION:EPOCHS:SEED,SEED ...", default "1:10:0").
 set -x
 D=${DATA:-$HOME/c10}; R=${RUNS:-$HOME/runs}; DEV=${DEVICE:-cuda}
 COMMON="--data $D --device $DEV --batch-size ${BATCH:-32} --width ${WIDTH:-16} --clip-len ${CLIP:-100} --stride ${STRIDE:-50} --num-workers ${NW:-8} --no-progress"
@@ -6,18 +7,27 @@ START=$(date +%s)
 if [ "${PHASE:-all}" != pose ]; then
 benchmarks/gpu/rf track $D --split test --out $OUT/track_test.json --no-progress 2>&1 | tail -3
 echo "track seconds: $(( $(date +%s) - START ))"
-benchmarks/gpu/rf train --method inpaint_tgul --out $R/inpaint_tgul --epochs ${PRE_EPOCHS:-10} $COMMON 2>&1 | tail -3
+RESUME=""; [ -f $R/inpaint_tgul/last.pt ] && RESUME="--resume"
+benchmarks/gpu/rf train --method inpaint_tgul --out $R/inpaint_tgul --epochs ${PRE_EPOCHS:-10} $RESUME $COMMON 2>&1 | tail -3
 echo "pretrain seconds: $(( $(date +%s) - START ))"
 cp $R/inpaint_tgul/log.jsonl $R/inpaint_tgul/metrics.json $OUT/ 2>/dev/null
 fi
 [ "${PHASE:-all}" = pre ] && exit 0
 for task in ${TASKS:-pose}; do
+for spec in ${SPECS:-1:10:0}; do
+IFS=: read frac epochs seeds <<< "$spec"
+for seed in ${seeds//,/ }; do
 for init in random $R/inpaint_tgul/last.pt; do
-  [ $init = random ] && name=${task}_fixed_random && I="" || { name=${task}_fixed_inpaint_tgul; I="--init $init"; }
-  benchmarks/gpu/rf train --task $task --setting fixed $I --out $R/$name --epochs ${POSE_EPOCHS:-10} $COMMON 2>&1 | tail -1
+  [ $init = random ] && { kind=random; I=""; } || { kind=inpaint_tgul; I="--init $init"; }
+  name=${task}_fixed_${kind}_f${frac}_s${seed}
+  [ -f $R/$name/eval.json ] && continue
+  rm -rf $R/$name
+  benchmarks/gpu/rf train --task $task --setting fixed $I --labeled-fraction $frac --seed $seed --out $R/$name --epochs $epochs $COMMON 2>&1 | tail -1
   benchmarks/gpu/rf evaluate --task $task --checkpoint $R/$name/last.pt --data $D --split test --device $DEV --out $R/$name/eval.json > /dev/null 2>&1
-  mkdir -p $OUT/$name && cp $R/$name/eval.json $R/$name/metrics.json $OUT/$name/ && python -c "import json,sys; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
+  mkdir -p $OUT/$name && cp $R/$name/eval.json $R/$name/metrics.json $OUT/$name/ && python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
   echo "$name seconds: $(( $(date +%s) - START ))"
+done
+done
 done
 done
 benchmarks/gpu/rf report $R 2>&1 | tail -1; cp $R/report*.md $R/report*.png $OUT/ 2>/dev/null; true

@@ -50,6 +50,21 @@ def match_tracks_to_people(
     return np.where(matched, choice, -1)
 
 
+def person_keypoints(
+    corpus_dir: str | Path, sequence_ids: list[str], max_people: int | None = None
+) -> np.ndarray:
+    """Keypoints [N, 14, 3] [m] (radar frame) of every present person-frame of the sequences, the
+    first ``max_people`` people of each (all by default); labels only, no heatmaps are read."""
+    root = Path(corpus_dir)
+    files = {e["id"]: e["file"] for e in read_manifest(root)["sequences"]}
+    out = [np.zeros((0, 14, 3), np.float32)]
+    for sid in sequence_ids:
+        with h5py.File(root / files[sid], "r") as f:
+            k = f["labels/keypoints"][:, :max_people]
+            out.append(k[f["labels/present"][:, :max_people]])
+    return np.concatenate(out)
+
+
 @dataclass(frozen=True)
 class ClipIndex:
     """Clip ``k`` covers frames [start, start + length) of sequence ``sequence_id``."""

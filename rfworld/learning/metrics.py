@@ -11,6 +11,25 @@ ROOT_JOINTS = (8, 11)
 """Root = midpoint of r_hip and l_hip."""
 
 
+def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
+    """Root-relative error [mm] of always answering the mean root-relative pose of ``train_m``
+    [N, 14, 3] [m] on ``test_m`` [M, 14, 3] [m]: the floor a pose model must beat to have learned
+    anything about the body's shape.
+
+    Raises:
+      ValueError: a bad shape or an empty set.
+    """
+    train_m, test_m = np.asarray(train_m, np.float64), np.asarray(test_m, np.float64)
+    if train_m.ndim != 3 or train_m.shape[1:] != test_m.shape[1:] or train_m.shape[-1] != 3:
+        raise ValueError(f"need [N, K, 3] and [M, K, 3] (got {train_m.shape}, {test_m.shape})")
+    if not len(train_m) or not len(test_m):
+        raise ValueError("mean pose baseline needs keypoints in both sets")
+    roots = list(ROOT_JOINTS)
+    mean = (train_m - train_m[:, roots].mean(1, keepdims=True)).mean(0)
+    rel = test_m - test_m[:, roots].mean(1, keepdims=True)
+    return float(np.linalg.norm(rel - mean, axis=-1).mean() * 1000.0)
+
+
 @dataclass(frozen=True)
 class PoseError:
     """Mean L2 keypoint errors [mm] over valid (frame, person) pairs and the 14 keypoints."""

@@ -12,11 +12,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from rfworld.datasets.atomic import atomic_write, atomic_write_text
 from rfworld.errors import InputError
 
 COLUMNS = (
     ("pose", "mean_error_mm", "pose error [mm]", False),
+    ("pose", "root_relative_error_mm", "pose root-relative [mm]", False),
     ("action", "map_at_0.1", "action mAP@0.1", True),
     ("action", "map_at_0.5", "action mAP@0.5", True),
     ("reid", "map", "re-ID mAP", True),
@@ -52,13 +55,27 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     if not results:
         raise InputError(f"{runs_dir}: no evaluation JSON (write them with evaluate --out)")
     path = Path(out) if out else Path(runs_dir) / "report.md"
-    tables: dict[tuple[str, str], dict[str, dict]] = {}
+    # (setting, split) -> init -> (task, metric) -> values of every run (seeds average)
+    runs: dict[tuple[str, str], dict[str, dict]] = {}
+    floors: dict[tuple[str, str], list[float]] = {}
     for r in results:
         key = (r.get("setting") or "?", r.get("train_split") or "train")
-        row = tables.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
+        row = runs.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
         for task, metric, _, _ in COLUMNS:
             if r["task"] == task and metric in r["metrics"]:
-                row[(task, metric)] = float(r["metrics"][metric])
+                row.setdefault((task, metric), []).append(float(r["metrics"][metric]))
+        if "mean_pose_root_relative_error_mm" in r["metrics"]:
+            floors.setdefault(key, []).append(
+                float(r["metrics"]["mean_pose_root_relative_error_mm"])
+            )
+    tables = {
+        key: {name: {k: float(np.mean(v)) for k, v in row.items()} for name, row in rows.items()}
+        for key, rows in runs.items()
+    }
+    counts = {
+        key: {name: max(len(v) for v in row.values()) for name, row in rows.items() if row}
+        for key, rows in runs.items()
+    }
     lines = [
         "# Downstream results",
         "",
@@ -70,13 +87,13 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
         lines += [f"## {title}, trained on `{split}`", ""]
         heads = [c[2] for c in COLUMNS]
         lines.append(
-            "| init | "
+            "| init | runs | "
             + " | ".join(heads)
             + " | "
             + " | ".join(f"vs random: {h}" for h in heads)
             + " |"
         )
-        lines.append("|---" * (1 + 2 * len(COLUMNS)) + "|")
+        lines.append("|---" * (2 + 2 * len(COLUMNS)) + "|")
         base = rows.get("random", {})
         order = ["random"] + sorted(k for k in rows if k != "random")
         for name in [n for n in order if n in rows]:
@@ -90,11 +107,20 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
                 else:
                     gain = (v - b) / abs(b) if higher else (b - v) / abs(b)
                     rel.append(f"{100 * gain:+.1f} %")
-            lines.append(f"| {name} | " + " | ".join(cells) + " | " + " | ".join(rel) + " |")
+            n = counts[(setting, split)].get(name, 0)
+            lines.append(f"| {name} | {n} | " + " | ".join(cells) + " | " + " | ".join(rel) + " |")
         lines.append("")
+        if (setting, split) in floors:
+            floor = float(np.mean(floors[(setting, split)]))
+            lines += [
+                f"Mean training pose (no model), root-relative: {_fmt(floor)} mm; a root-relative "
+                "error at or above it means the body's shape was not learned.",
+                "",
+            ]
     lines += [
         "Relative improvement: (metric - random) / random, and (random - error) / random for the "
-        "pose error, so positive is better everywhere.",
+        "pose errors, so positive is better everywhere. Each cell is the mean over the `runs` "
+        "evaluations of that init (seeds).",
         "",
     ]
     for task in sorted({c[0] for c in COLUMNS}):

@@ -22,7 +22,7 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write_json
-from rfworld.datasets.reader import RadarClipDataset
+from rfworld.datasets.reader import RadarClipDataset, person_keypoints
 from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
@@ -37,7 +37,7 @@ from rfworld.learning.inputs import (
 )
 from rfworld.learning.masking import MASKING_STRATEGIES
 from rfworld.learning.methods import METHODS, MaskConfig
-from rfworld.learning.metrics import PoseError, pose_error
+from rfworld.learning.metrics import ROOT_JOINTS, PoseError, mean_pose_error_mm, pose_error
 from rfworld.learning.model import (
     FEATURE_STRIDE,
     VIEWS,
@@ -573,12 +573,21 @@ def mean_keypoint_offset(clips: list[dict], grids: dict[str, GridSpec]) -> torch
 
 
 def _keypoint_loss(pred: torch.Tensor, batch: dict, dev) -> torch.Tensor:
-    """Mean keypoint distance [m] over person-frames that are present and boxed; pred and the
-    labels [B, T, P, 14, 3]."""
+    """Pose loss [m] over person-frames that are present and boxed; pred and the labels
+    [B, T, P, 14, 3]: the root's distance plus the mean root-relative keypoint distance.
+
+    Split so that the body's shape is learned even while its place is uncertain: with the plain
+    mean keypoint distance a box that is off by more than the body's size pulls every keypoint the
+    same way, and the head learns little beyond the mean pose.
+    """
     true = batch["keypoints"].to(dev)
     valid = boxed(batch).to(dev).float()
-    dist = torch.linalg.norm(pred - true, dim=-1).mean(-1)
-    return (dist * valid).sum() / valid.sum().clamp_min(1.0)
+    roots = list(ROOT_JOINTS)
+    pred_root = pred[..., roots, :].mean(-2, keepdim=True)
+    true_root = true[..., roots, :].mean(-2, keepdim=True)
+    place = torch.linalg.norm(pred_root - true_root, dim=-1)[..., 0]
+    shape = torch.linalg.norm((pred - pred_root) - (true - true_root), dim=-1).mean(-1)
+    return ((place + shape) * valid).sum() / valid.sum().clamp_min(1.0)
 
 
 def train_pose(
@@ -674,7 +683,10 @@ def evaluate_pose(
             has_box.append(boxed(batch).numpy().reshape(-1))
     # Every present person-frame is scored, also those without a box (a tracker miss).
     present, has_box = np.concatenate(valid), np.concatenate(has_box)
-    err: PoseError = pose_error(np.concatenate(preds), np.concatenate(trues), present)
+    trues = np.concatenate(trues)
+    err: PoseError = pose_error(np.concatenate(preds), trues, present)
+    trained_on = read_split(data_dir, cfg.split)
+    floor = mean_pose_error_mm(person_keypoints(data_dir, trained_on, TASK_PEOPLE), trues[present])
     return {
         "task": "pose",
         "split": split,
@@ -682,6 +694,7 @@ def evaluate_pose(
         "checkpoint_sha256": _file_sha256(Path(checkpoint)),
         "mean_error_mm": err.mean_mm,
         "root_relative_error_mm": err.root_relative_mm,
+        "mean_pose_root_relative_error_mm": floor,
         "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
         "frames_scored": err.count,
         "person_frames_without_box": int((present & ~has_box).sum()),

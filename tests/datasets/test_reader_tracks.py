@@ -85,3 +85,19 @@ def test_reader_pairs_labels_with_the_matched_track(tiny_corpus, tmp_path):
         for view in ("boxes_horizontal", "boxes_vertical"):
             np.testing.assert_array_equal(a[view].numpy()[on], c[view].numpy()[on])
             assert (b[view].numpy()[:, 0] == 0).all()  # slot 0 as written: the decoy's zeros
+
+
+def test_person_keypoints_are_the_present_person_frames_of_the_clips(tiny_corpus):
+    """The labels-only reader gives the keypoints the clip dataset gives where people are present."""
+    import torch
+
+    from rfworld.datasets.reader import person_keypoints
+    from rfworld.datasets.schema import read_split
+
+    ids = read_split(tiny_corpus, "train")
+    ds = RadarClipDataset(tiny_corpus, "train", clip_len=45, max_people=1)
+    clips = [ds[k] for k in range(len(ds))]
+    expected = torch.cat([c["keypoints"][c["present"]] for c in clips]).numpy()
+    got = person_keypoints(tiny_corpus, ids, max_people=1)
+    assert got.shape == expected.shape and len(got) > 0
+    np.testing.assert_array_equal(got, expected)

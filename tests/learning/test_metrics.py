@@ -9,6 +9,8 @@ from rfworld.learning.metrics import (
     detection_map,
     frames_to_segments,
     interpolated_ap,
+    mean_pose_error_mm,
+    pose_error,
     pose_error_by_identity,
     reid_scores,
     temporal_iou,
@@ -194,3 +196,23 @@ def test_pose_error_is_invariant_to_the_order_of_people_and_skips_absent_frames(
     assert a.count == 7
     with pytest.raises(ValueError, match="no prediction"):
         pose_error_by_identity(pred, np.array([10, 30]), true, ids, present)
+
+
+def test_mean_pose_baseline_by_hand_and_against_pose_error():
+    """Two training poses whose root-relative mean is known; the baseline is translation-invariant
+    and equals pose_error's root-relative error of the mean pose placed anywhere."""
+    base = np.zeros((14, 3))
+    base[:, 2] = np.linspace(-0.9, 0.8, 14)
+    base[[8, 11], 2] = 0.0  # hips at the root
+    train = np.stack([base, base * 1.2]) + np.array([[[1.0, 2.0, 0.0]], [[-3.0, 0.5, 1.0]]])
+    test = (base * 1.1)[None] + np.array([[[0.3, 0.0, 0.0]]])
+    # Mean root-relative pose = 1.1 * base, so the baseline is exact on this test pose.
+    assert mean_pose_error_mm(train, test) == pytest.approx(0.0, abs=1e-9)
+    rng = np.random.default_rng(1)
+    train, test = rng.normal(size=(20, 14, 3)), rng.normal(size=(7, 14, 3))
+    roots = test[:, [8, 11]].mean(1, keepdims=True)
+    mean = (train - train[:, [8, 11]].mean(1, keepdims=True)).mean(0)
+    brute = pose_error(mean + roots + 5.0, test, np.ones(7, bool)).root_relative_mm
+    assert mean_pose_error_mm(train, test) == pytest.approx(brute)
+    with pytest.raises(ValueError, match="both sets"):
+        mean_pose_error_mm(train, test[:0])

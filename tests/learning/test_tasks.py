@@ -99,3 +99,23 @@ def test_action_and_reid_models_score_every_person_with_one_encoder_pass():
         feats = reid.encoder(x)
         frames = reid.frames(feats, cut)[:, :3].mean(1)
         torch.testing.assert_close(reid(x, cut), reid.embed(frames))
+
+
+def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
+    """Two random-init runs (seeds) average in one row; the gain is against that mean."""
+    from rfworld.learning.report import build_report
+
+    def write(name, init, error, rel):
+        doc = {"kind": "evaluation", "task": "pose", "setting": "fixed", "train_split": "train",
+               "init_method": init, "metrics": {"mean_error_mm": error, "root_relative_error_mm": rel,
+                                                "mean_pose_root_relative_error_mm": 180.0}}  # fmt: skip
+        (tmp_path / f"{name}.json").write_text(json.dumps(doc))
+
+    write("r0", "random", 400.0, 200.0)
+    write("r1", "random", 600.0, 220.0)
+    write("p0", "inpaint_tgul", 450.0, 150.0)
+    text = build_report(tmp_path).read_text()
+    assert "| random | 2 | 500.0 | 210.0 |" in text
+    # (500 - 450) / 500 = +10 %, (210 - 150) / 210 = +28.6 %
+    assert "| inpaint_tgul | 1 | 450.0 | 150.0 |" in text and "+10.0 % | +28.6 %" in text
+    assert "root-relative: 180.0 mm" in text

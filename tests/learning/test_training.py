@@ -121,3 +121,11 @@ def test_pose_model_scores_every_person_with_one_encoder_pass():
     pred[1, 0, 0, :, 0] = 9.0  # ... or unboxed
     loss = _keypoint_loss(pred, batch, torch.device("cpu"))
     assert abs(float(loss) - 1.0) < 1e-6
+    # The loss is the root's distance plus the mean root-relative distance: moving one keypoint
+    # (not a hip) 0.14 m adds 0.14 / 14 m; moving a hip also moves the root by half as much.
+    pred[..., 0, 1] = 0.14
+    assert abs(float(_keypoint_loss(pred, batch, torch.device("cpu"))) - 1.01) < 1e-6
+    pred[..., 0, 1] = 0.0
+    pred[..., 8, 1] = 0.2  # r_hip: root 0.1 m off in y, every other keypoint 0.1 m, r_hip 0.1 m
+    expected = np.hypot(1.0, 0.1) + 0.1
+    assert abs(float(_keypoint_loss(pred, batch, torch.device("cpu"))) - expected) < 1e-6

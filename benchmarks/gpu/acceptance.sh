@@ -1,0 +1,19 @@
+# Issue-6 acceptance in two calls on one warm machine. STEP=1: the 10 x 30 corpus with RENDER_WORKERS
+# render processes (GPU utilisation sampled each second into $OUT/gpu_util.csv), then inpaint_tgul
+# pretraining for up to PRE_SECONDS. STEP=2: pretraining finished (resumed), then pose with fixed
+# features from random init and from the checkpoint for each spec of SPECS (FRACTION:EPOCHS:SEEDS).
+export PYTHONPATH=$PWD:$HOME/site WARP_CACHE_PATH=$HOME/warpcache
+START=$(date +%s)
+if [ "${STEP:-1}" = 1 ]; then
+  nvidia-smi --query-gpu=timestamp,utilization.gpu,memory.used --format=csv,noheader,nounits -l 1 > $OUT/gpu_util.csv &
+  SMI=$!
+  WORKERS=${WORKERS:-12} GEN_ARGS="--render-workers ${RENDER_WORKERS:-3} --no-progress" bash benchmarks/gpu/generate.sh 2>&1 | grep -v "^+"
+  kill $SMI
+  # A failed multi-process run leaves a partial corpus: the same command without render workers resumes it.
+  benchmarks/gpu/rf validate_dataset $HOME/c10 > /dev/null 2>&1 || { GEN_ARGS="--no-progress" bash benchmarks/gpu/generate.sh 2>&1 | grep -v "^+"; }
+  timeout ${PRE_SECONDS:-360} env PHASE=pre PRE_EPOCHS=${PRE_EPOCHS:-15} bash benchmarks/gpu/pretrain_vs_random.sh 2>&1 | grep -v "^+"
+  cp $HOME/runs/inpaint_tgul/log.jsonl $OUT/pretrain_log.jsonl 2>/dev/null
+else
+  PRE_EPOCHS=${PRE_EPOCHS:-15} bash benchmarks/gpu/pretrain_vs_random.sh 2>&1 | grep -v "^+" | grep -v "^{\|^ \|^}"
+fi
+echo "step ${STEP:-1} seconds: $(( $(date +%s) - START ))"
