@@ -447,7 +447,8 @@ def _fit(
             unit="batch",
             disable=not (progress and place.main),
         )
-        log = open(out / "log.jsonl", "a") if place.main else None  # noqa: SIM115
+        # Line-buffered: a killed run keeps every step it logged, and the log can be followed.
+        log = open(out / "log.jsonl", "a", buffering=1) if place.main else None  # noqa: SIM115
         try:
             for batch in bar:
                 x = normalizer(batch, dev)

@@ -37,6 +37,9 @@ from __future__ import annotations
 import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING  # no start-up banner or per-module load lines
+# Forward only: no adjoint kernels are generated, which roughly halves the compile time on a fresh
+# machine (the renderer never differentiates).
+wp.set_module_options({"enable_backward": False})
 
 SPEED_OF_LIGHT = wp.constant(299792458.0)
 TWO_PI = wp.constant(6.283185307179586)

@@ -246,3 +246,43 @@ def test_a_person_behind_a_drywall_wall_is_detected():
     noise_map = bf.view(bf.range_spectrum(noise.astype(np.complex64)), "horizontal")
     floor = noise_map[:, bf.tables["horizontal"].fov].mean()
     assert 10 * np.log10(diff[i, j] / floor) > 10
+
+
+def test_doubling_the_rays_changes_the_heatmap_by_less_than_half_a_db():
+    """A person-sized skin capsule, a wooden box turned 30 deg, a metal sphere and a concrete wall
+    in a +-6 deg ray window, K = 2: 128 x 128 rays (374k rays/sr, the density of 1.4M rays over
+    rfpose's full field of view) against twice as many with another jitter. The rms change over
+    the pixels within 20 dB of either view's peak stays below 0.5 dB. (A furnished room at the
+    full field of view needs more: RESULTS.md, "Ray convergence".)"""
+    radar = _narrow_radar()
+    parts = [
+        (trimesh.creation.box(extents=[4.0, 0.2, 3.0]), [0.0, 6.0, 0.0], 0.0, "concrete"),
+        (trimesh.creation.box(extents=[0.5, 0.4, 0.5]), [-0.35, 4.0, -0.1], 30.0, "wood"),
+        (trimesh.creation.icosphere(subdivisions=4, radius=0.12), [0.3, 4.5, 0.2], 0.0, "metal"),
+    ]
+    verts, faces, ids, offset = [], [], [], 0
+    for mesh, at, turn_deg, name in parts:
+        turn = trimesh.transformations.rotation_matrix(np.radians(turn_deg), [0, 0, 1])[:3, :3]
+        verts.append(mesh.vertices @ turn.T + at)
+        faces.append(mesh.faces + offset)
+        ids.append(np.full(len(mesh.faces), TABLE.index(name)))
+        offset += len(mesh.vertices)
+    room = TriangleMesh(
+        np.concatenate(verts), np.concatenate(faces), np.concatenate(ids).astype(np.int32)
+    )
+    person = trimesh.creation.capsule(height=1.3, radius=0.2, count=[24, 24])
+    body = BodySequence(
+        (person.vertices + [0.1, 3.0, -0.2])[None].astype(np.float32),
+        person.faces.astype(np.int32),
+        np.full(len(person.faces), TABLE.index("skin"), np.int32),
+    )
+
+    def render(side):
+        config = RenderConfig(side, side, add_noise=False, bounces=2)
+        maps = Renderer(radar, room, POSE, config, TABLE, "cpu", seed=side).render(body, seed=1)
+        return [10 * np.log10(m[0] + 1e-30) for m in (maps.horizontal, maps.vertical)]
+
+    for a, b in zip(render(128), render(181), strict=True):  # 181^2 / 128^2 = 2.0
+        keep = (a > a.max() - 20) | (b > b.max() - 20)
+        assert keep.sum() > 20
+        assert np.sqrt(np.mean((a - b)[keep] ** 2)) < 0.5
