@@ -11,6 +11,11 @@ ROOT_JOINTS = (8, 11)
 """Root = midpoint of r_hip and l_hip."""
 
 
+def _root_relative(keypoints_m: np.ndarray) -> np.ndarray:
+    """Keypoints [N, K, 3] with their root (mean of ``ROOT_JOINTS``) subtracted."""
+    return keypoints_m - keypoints_m[:, list(ROOT_JOINTS)].mean(1, keepdims=True)
+
+
 def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
     """Root-relative error [mm] of always answering the mean root-relative pose of ``train_m``
     [N, 14, 3] [m] on ``test_m`` [M, 14, 3] [m]: the floor a pose model must beat to have learned
@@ -24,10 +29,8 @@ def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
         raise ValueError(f"need [N, K, 3] and [M, K, 3] (got {train_m.shape}, {test_m.shape})")
     if not len(train_m) or not len(test_m):
         raise ValueError("mean pose baseline needs keypoints in both sets")
-    roots = list(ROOT_JOINTS)
-    mean = (train_m - train_m[:, roots].mean(1, keepdims=True)).mean(0)
-    rel = test_m - test_m[:, roots].mean(1, keepdims=True)
-    return float(np.linalg.norm(rel - mean, axis=-1).mean() * 1000.0)
+    mean = _root_relative(train_m).mean(0)
+    return float(np.linalg.norm(_root_relative(test_m) - mean, axis=-1).mean() * 1000.0)
 
 
 @dataclass(frozen=True)
@@ -56,9 +59,7 @@ def pose_error(pred_m: np.ndarray, true_m: np.ndarray, valid: np.ndarray) -> Pos
         raise ValueError("no valid (frame, person) to score")
     p, t = pred_m[valid].astype(np.float64), true_m[valid].astype(np.float64)
     err = np.linalg.norm(p - t, axis=-1) * 1000.0
-    pr = p - p[:, list(ROOT_JOINTS)].mean(1, keepdims=True)
-    tr = t - t[:, list(ROOT_JOINTS)].mean(1, keepdims=True)
-    err_rel = np.linalg.norm(pr - tr, axis=-1) * 1000.0
+    err_rel = np.linalg.norm(_root_relative(p) - _root_relative(t), axis=-1) * 1000.0
     return PoseError(
         mean_mm=float(err.mean()),
         root_relative_mm=float(err_rel.mean()),
