@@ -9,7 +9,9 @@ FFT and beamforming) and of ``Renderer.if_samples`` (trace and synthesis only), 
 measured in the same run on the same device: a bare kernel that casts the same primary rays at the
 same room and body meshes with ``mesh_query_ray`` (closest hit, nothing else). Then time per frame
 against rays per frame and against body triangles (the body mesh subdivided), and, where CUDA is
-present, CPU/CUDA agreement of the heatmaps. The GPU machine has warp but not dm-control, so the
+present, CPU/CUDA agreement of the heatmaps. ``--rooms N`` also times N sequences in N rooms (turned
+and shifted copies of the scene) rendered through shared launches (``Renderer.render_jobs``)
+against the same sequences rendered one after another. The GPU machine has warp but not dm-control, so the
 scene is simulated here and carried there as arrays.
 """
 
@@ -30,6 +32,7 @@ from rfworld.rf_render import (
     RadarPose,
     RenderConfig,
     Renderer,
+    RenderJob,
     TriangleMesh,
     radar_preset,
 )
@@ -230,6 +233,53 @@ def determinism(scene, preset, rays) -> list[dict]:
     return out
 
 
+def _room_copies(scene, count: int):
+    """``count`` copies of the scene's room and radar, copy k turned by k x 40 deg about z and
+    shifted 20 k m along x, and the person carried along: (meshes, poses, bodies)."""
+    meshes, poses, bodies = [], [], []
+    for k in range(count):
+        yaw = np.radians(40.0 * k)
+        turn = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+        shift = np.array([20.0 * k, 0.0, 0.0])
+        meshes.append(
+            TriangleMesh(
+                scene["room_vertices"] @ turn.T + shift,
+                scene["room_faces"],
+                scene["room_materials"],
+            )
+        )
+        poses.append(
+            RadarPose(scene["radar_position"] @ turn.T + shift, turn @ scene["radar_rotation"])
+        )
+        bodies.append(_bodies(scene, vertices=scene["body_vertices"] @ turn.T + shift))
+    return meshes, poses, bodies
+
+
+def measure_rooms(scene, preset, device, rays, frames, launch, rooms) -> dict:
+    """Frame pairs/s of ``rooms`` sequences of ``frames`` frames, one per room, rendered through
+    shared launches and one after another (each alone), on one renderer holding every room."""
+    meshes, poses, bodies = _room_copies(scene, rooms)
+    cfg = RenderConfig(rays[0], rays[1], frames_per_launch=launch)
+    renderer = Renderer(radar_preset(preset), meshes, poses, cfg, device=device, seed=0)
+    jobs = [
+        RenderJob(_bodies(dict(scene, body_vertices=b.vertices), frames), room=k)
+        for k, b in enumerate(bodies)
+    ]
+    renderer.render_jobs(jobs[:1])  # compilation and allocation
+    t_shared = _timed(lambda: renderer.render_jobs(jobs), device)
+    t_alone = _timed(lambda: [renderer.render_jobs([j]) for j in jobs], device)
+    return {
+        "preset": preset,
+        "device": device,
+        "rays_per_frame": cfg.num_rays,
+        "rooms": rooms,
+        "frames_per_room": frames,
+        "frames_per_launch": launch,
+        "frame_pairs_per_s_shared_launches": rooms * frames / t_shared,
+        "frame_pairs_per_s_one_room_at_a_time": rooms * frames / t_alone,
+    }
+
+
 def _subdivided(scene, times: int):
     import trimesh
 
@@ -264,6 +314,15 @@ def run(args) -> dict:
             m = measure(scene, preset, args.device, rays, args.frames, args.launch)
             print(json.dumps(m))
             result["presets"].append(m)
+    if args.rooms > 1:
+        result["rooms"] = []
+        for preset in args.presets:
+            for rays in budgets:
+                m = measure_rooms(
+                    scene, preset, args.device, rays, args.room_frames, args.launch, args.rooms
+                )
+                print(json.dumps(m))
+                result["rooms"].append(m)
     if args.curves:
         for rays in ((128, 96), (256, 192), (512, 384), (1024, 768), (1448, 1086)):
             if rays[0] * rays[1] > args.max_rays:
@@ -277,7 +336,7 @@ def run(args) -> dict:
             m = measure(sub, "rfpose", args.device, (512, 384), args.frames, args.launch)
             print(json.dumps(m))
             result["triangles_curve"].append(m)
-    if args.device != "cpu":
+    if args.device != "cpu" and not args.no_checks:
         for preset in args.presets:
             k = kernel_breakdown(scene, preset, args.device, budgets[-1], args.frames, args.launch)
             print(json.dumps(k))
@@ -309,7 +368,18 @@ def main() -> None:
     r.add_argument("--launch", type=int, default=16, help="frames per launch")
     r.add_argument("--curves", action="store_true", help="time vs rays and vs triangles")
     r.add_argument("--max-rays", type=int, default=1_600_000)
+    r.add_argument(
+        "--rooms", type=int, default=1, help="also time this many rooms through shared launches"
+    )
+    r.add_argument(
+        "--room-frames", type=int, default=8, help="frames per room's sequence with --rooms"
+    )
     r.add_argument("--out", default=None, help="JSON file to write")
+    r.add_argument(
+        "--no-checks",
+        action="store_true",
+        help="timings only: no kernel breakdown, CPU agreement or determinism runs",
+    )
     a = p.parse_args()
     if a.cmd == "save":
         save(a.out, a.frames)

@@ -1,16 +1,22 @@
-# Issue-6 acceptance in two calls on one warm machine. STEP=1: the 10 x 30 corpus with RENDER_WORKERS
-# render processes (GPU utilisation sampled each second into $OUT/gpu_util.csv), then inpaint_tgul
-# pretraining for up to PRE_SECONDS. STEP=2: pretraining finished (resumed), then pose with fixed
-# features from random init and from the checkpoint for each spec of SPECS (FRACTION:EPOCHS:SEEDS).
+# Issue-6 acceptance in two calls on one warm machine. STEP=1: the 10 x 30 corpus (CORPUS_ARGS, e.g.
+# "--radar rfpose --duration 20") with RENDER_WORKERS render processes (GPU utilisation sampled each
+# second into $OUT/gpu_util.csv; WARM=1 first compiles the kernels on a tiny corpus of the same radar,
+# so the sampled run starts warm), then inpaint_tgul pretraining for up to PRE_SECONDS. STEP=2:
+# pretraining finished (resumed), then pose with fixed features from random init and from the
+# checkpoint for each spec of SPECS (FRACTION:EPOCHS:SEEDS), with TASK_ARGS (e.g. "--boxes truth").
 export PYTHONPATH=$PWD:$HOME/site WARP_CACHE_PATH=$HOME/warpcache
 START=$(date +%s)
 if [ "${STEP:-1}" = 1 ]; then
+  if [ "${WARM:-0}" = 1 ]; then
+    benchmarks/gpu/rf generate_dataset --rooms 1 --subjects 2 --duration 2 --out $HOME/tiny --device cuda $CORPUS_ARGS --no-progress > /dev/null 2>&1
+    echo "tiny corpus (cold kernel cache) seconds: $(( $(date +%s) - START ))"
+  fi
   nvidia-smi --query-gpu=timestamp,utilization.gpu,memory.used --format=csv,noheader,nounits -l 1 > $OUT/gpu_util.csv &
   SMI=$!
-  WORKERS=${WORKERS:-12} GEN_ARGS="--render-workers ${RENDER_WORKERS:-3} --no-progress" bash benchmarks/gpu/generate.sh 2>&1 | grep -v "^+"
+  WORKERS=${WORKERS:-12} GEN_ARGS="$CORPUS_ARGS --render-workers ${RENDER_WORKERS:-3} --no-progress" bash benchmarks/gpu/generate.sh 2>&1 | grep -v "^+"
   kill $SMI
   # A failed multi-process run leaves a partial corpus: the same command without render workers resumes it.
-  benchmarks/gpu/rf validate_dataset $HOME/c10 > /dev/null 2>&1 || { GEN_ARGS="--no-progress" bash benchmarks/gpu/generate.sh 2>&1 | grep -v "^+"; }
+  benchmarks/gpu/rf validate_dataset $HOME/c10 > /dev/null 2>&1 || { GEN_ARGS="$CORPUS_ARGS --no-progress" bash benchmarks/gpu/generate.sh 2>&1 | grep -v "^+"; }
   timeout ${PRE_SECONDS:-360} env PHASE=pre PRE_EPOCHS=${PRE_EPOCHS:-15} bash benchmarks/gpu/pretrain_vs_random.sh 2>&1 | grep -v "^+"
   cp $HOME/runs/inpaint_tgul/log.jsonl $OUT/pretrain_log.jsonl 2>/dev/null
 else

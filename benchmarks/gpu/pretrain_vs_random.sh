@@ -1,5 +1,6 @@
 # Pretrain inpaint_tgul on the corpus, then each task (fixed features) from random init and from it,
-# at each labelled fraction and seed of SPECS ("FRACTION:EPOCHS:SEED,SEED ...", default "1:10:0").
+# at each labelled fraction and seed of SPECS ("FRACTION:EPOCHS:SEED,SEED ...", default "1:10:0"),
+# with TASK_ARGS added to the task runs (e.g. "--boxes truth").
 set -x
 D=${DATA:-$HOME/c10}; R=${RUNS:-$HOME/runs}; DEV=${DEVICE:-cuda}
 COMMON="--data $D --device $DEV --batch-size ${BATCH:-32} --width ${WIDTH:-16} --clip-len ${CLIP:-100} --stride ${STRIDE:-50} --num-workers ${NW:-8} --no-progress"
@@ -22,7 +23,7 @@ for init in random $R/inpaint_tgul/last.pt; do
   name=${task}_fixed_${kind}_f${frac}_s${seed}
   [ -f $R/$name/eval.json ] && continue
   rm -rf $R/$name
-  benchmarks/gpu/rf train --task $task --setting fixed $I --labeled-fraction $frac --seed $seed --out $R/$name --epochs $epochs $COMMON 2>&1 | tail -1
+  benchmarks/gpu/rf train --task $task --setting fixed $I --labeled-fraction $frac --seed $seed --out $R/$name --epochs $epochs $COMMON $TASK_ARGS 2>&1 | tail -1
   benchmarks/gpu/rf evaluate --task $task --checkpoint $R/$name/last.pt --data $D --split test --device $DEV --out $R/$name/eval.json > /dev/null 2>&1
   mkdir -p $OUT/$name && cp $R/$name/eval.json $R/$name/metrics.json $OUT/$name/ && python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
   echo "$name seconds: $(( $(date +%s) - START ))"

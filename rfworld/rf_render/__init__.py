@@ -3,7 +3,13 @@
 from rfworld.rf_render.grid import Axis, HeatmapGrids, ViewGrid, make_grids
 from rfworld.rf_render.materials import DEFAULT_MATERIALS, Material, MaterialTable
 from rfworld.rf_render.radar import PRESETS, RadarConfig, radar_preset, validate_radar
-from rfworld.rf_render.renderer import Heatmaps, RenderConfig, Renderer, ray_directions
+from rfworld.rf_render.renderer import (
+    Heatmaps,
+    RenderConfig,
+    Renderer,
+    RenderJob,
+    ray_directions,
+)
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 
 __all__ = [
@@ -18,6 +24,7 @@ __all__ = [
     "RadarConfig",
     "RadarPose",
     "RenderConfig",
+    "RenderJob",
     "Renderer",
     "TriangleMesh",
     "ViewGrid",

@@ -4,12 +4,19 @@ Typical use::
 
     renderer = Renderer(radar_preset("lowres"), room_mesh, radar_pose, device="cpu")
     maps = renderer.render(bodies, seed=3)   # Heatmaps with [T, depth, azimuth] and [T, depth, elevation]
+
+Several rooms (each with its radar pose) can share one renderer, and sequences in different rooms
+then share launches::
+
+    renderer = Renderer(radar, [room_a, room_b], [pose_a, pose_b], device="cuda")
+    maps_a, maps_b = renderer.render_jobs([RenderJob(bodies_a, room=0), RenderJob(bodies_b, room=1)])
 """
 
 from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,6 +170,34 @@ class Heatmaps:
     polar_grids: tuple[PolarGrid, PolarGrid] | None = None
 
 
+@dataclass(frozen=True)
+class RenderJob:
+    """One sequence for :meth:`Renderer.render_jobs`.
+
+    Attributes:
+      bodies: the people, world frame of the room, material ids from the renderer's table; None
+        for an empty room.
+      room: index of the room among the renderer's rooms.
+      num_frames: frame count when ``bodies`` is None.
+      seed: seed of the receiver noise and of the diffuse phases.
+    """
+
+    bodies: BodySequence | None
+    room: int = 0
+    num_frames: int | None = None
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class _Segment:
+    """Rows [lo, hi) of a launch hold rows [first_row, first_row + hi - lo) of job ``job``."""
+
+    job: int
+    lo: int
+    hi: int
+    first_row: int
+
+
 def ray_directions(
     radar: RadarConfig, config: RenderConfig, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -212,31 +247,35 @@ def check_device(device: str):
 
 
 class Renderer:
-    """Renders heatmap pairs of bodies moving in one static room.
+    """Renders heatmap pairs of bodies moving in static rooms.
 
-    One launch traces ``frames_per_launch`` frames (times their chirps), each row with its own
-    refitted body mesh, and synthesises all their IF samples; the host sees one copy in and one
-    copy out per launch, never one per frame.
+    One launch traces ``frames_per_launch`` frames (times their chirps), each row with its own room
+    and refitted body mesh, and synthesises all their IF samples; the host sees one copy in and one
+    copy out per launch, never one per frame. With several rooms, :meth:`render_jobs` packs the
+    frames of sequences in different rooms into the same launches; every sequence's heatmaps are
+    the same as when it is rendered alone.
 
     Args:
       radar: the radar configuration.
-      room: static room mesh (world frame) with material ids from ``materials``.
-      pose: the radar's pose in the world.
+      room: static room mesh (world frame) with material ids from ``materials``, or a sequence of
+        them (each in its own world frame).
+      pose: the radar's pose in the world, or one per room.
       config: ray budget and options.
       materials: material table the mesh ids refer to.
       device: Warp device, ``"cpu"`` or ``"cuda"`` / ``"cuda:N"``.
       seed: seed of the ray jitter (fixed for the renderer's life, so static clutter is static).
 
     Raises:
-      InputError: the room reaches beyond the radar's maximum range, an unknown device, Doppler
-        output from a one-chirp radar, or phase noise with binned synthesis.
+      InputError: a room reaches beyond the radar's maximum range, rooms and poses of different
+        counts, an unknown device, Doppler output from a one-chirp radar, or phase noise with binned
+        synthesis.
     """
 
     def __init__(
         self,
         radar: RadarConfig,
-        room: TriangleMesh,
-        pose: RadarPose,
+        room: TriangleMesh | Sequence[TriangleMesh],
+        pose: RadarPose | Sequence[RadarPose],
         config: RenderConfig | None = None,
         materials: MaterialTable | None = None,
         device: str = "cpu",
@@ -245,16 +284,24 @@ class Renderer:
         self.radar = radar
         self.config = cfg = config or RenderConfig()
         self.materials = materials or MaterialTable()
-        self.pose = pose
-        self.device = check_device(device)
-        farthest = float(np.linalg.norm(pose.to_radar(room.vertices), axis=1).max())
-        if farthest > radar.max_range_m:
+        rooms = [room] if isinstance(room, TriangleMesh) else list(room)
+        poses = [pose] if isinstance(pose, RadarPose) else list(pose)
+        if not rooms or len(rooms) != len(poses):
             raise InputError(
-                f"radar {radar.name}: maximum range {radar.max_range_m:.2f} m is shorter than the "
-                f"room, which reaches {farthest:.2f} m from the radar"
+                f"renderer: {len(rooms)} rooms and {len(poses)} radar poses; give one pose per room"
             )
-        if room.material_ids.max(initial=0) >= len(self.materials.materials):
-            raise InputError("room material ids exceed the material table")
+        self.pose = poses[0]
+        self.poses = tuple(poses)
+        self.device = check_device(device)
+        for k, (mesh, p) in enumerate(zip(rooms, poses, strict=True)):
+            farthest = float(np.linalg.norm(p.to_radar(mesh.vertices), axis=1).max())
+            if farthest > radar.max_range_m:
+                raise InputError(
+                    f"radar {radar.name}: maximum range {radar.max_range_m:.2f} m is shorter than "
+                    f"room {k}, which reaches {farthest:.2f} m from the radar"
+                )
+            if mesh.material_ids.max(initial=0) >= len(self.materials.materials):
+                raise InputError(f"room {k}: material ids exceed the material table")
         if cfg.doppler and radar.chirps_per_frame < 2:
             raise InputError(
                 f"Doppler output needs chirps_per_frame >= 2 (radar {radar.name} has "
@@ -273,25 +320,47 @@ class Renderer:
                 },
                 module=tracer,
             )
-        self._room = wp.Mesh(
-            points=wp.array(room.vertices.astype(np.float32), dtype=wp.vec3, device=dev),
-            indices=wp.array(room.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev),
+        self._rooms = [
+            wp.Mesh(
+                points=wp.array(m.vertices.astype(np.float32), dtype=wp.vec3, device=dev),
+                indices=wp.array(m.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev),
+            )
+            for m in rooms
+        ]
+        areas = []
+        for mesh in self._rooms:
+            area = wp.zeros((1, mesh.indices.shape[0] // 3), dtype=float, device=dev)
+            wp.launch(
+                face_areas,
+                dim=area.shape,
+                inputs=[mesh.points.reshape((1, -1)), mesh.indices],
+                outputs=[area],
+                device=dev,
+            )
+            areas.append(area.numpy()[0])
+        counts = [len(m.faces) for m in rooms]
+        self._room_face_offset = wp.array(np.cumsum([0] + counts[:-1]), dtype=wp.int32, device=dev)
+        self._room_material = wp.array(
+            np.concatenate([m.material_ids for m in rooms]).astype(np.int32), device=dev
         )
-        self._room_material = wp.array(room.material_ids.astype(np.int32), device=dev)
-        self._room_area = wp.zeros((1, len(room.faces)), dtype=float, device=dev)
-        wp.launch(
-            face_areas,
-            dim=(1, len(room.faces)),
-            inputs=[self._room.points.reshape((1, -1)), self._room.indices],
-            outputs=[self._room_area],
-            device=dev,
-        )
+        self._room_area = wp.array(np.concatenate(areas), dtype=float, device=dev)
         dirs, omega = ray_directions(radar, cfg, seed)
         self._dirs = wp.array(
-            (dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev
+            np.stack([(dirs @ p.rotation.T).astype(np.float32) for p in poses]),
+            dtype=wp.vec3,
+            device=dev,
         )
         self._omega = wp.array(omega.astype(np.float32), device=dev)
-        self._boresight = wp.vec3(*np.asarray(pose.rotation, np.float64)[:, 1].astype(np.float32))
+        rotations = np.stack([np.asarray(p.rotation, np.float64) for p in poses])
+        self._boresights = wp.array(
+            rotations[:, :, 1].astype(np.float32), dtype=wp.vec3, device=dev
+        )
+        self._radar_rotations = wp.array(rotations.astype(np.float32), dtype=wp.mat33, device=dev)
+        self._radar_positions = wp.array(
+            np.stack([np.asarray(p.position, np.float64) for p in poses]).astype(np.float32),
+            dtype=wp.vec3,
+            device=dev,
+        )
         band = self.materials.at(radar.center_frequency_hz)
         mats = Materials()
         mats.reflection = wp.array([m.reflection_amplitude for m in band], dtype=float, device=dev)
@@ -303,10 +372,18 @@ class Renderer:
         )
         mats.diffuse = wp.array([m.diffuse_fraction for m in band], dtype=float, device=dev)
         self._materials = mats
+        # The tracer starts rays at each room's transmitter (world frame) and records vertices in
+        # the radar frame, where the IF kernels measure every channel's delays.
         tx, rx = _channels_m(radar)
-        self._origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
-        self._tx = wp.array(pose.to_world(tx).astype(np.float32), dtype=wp.vec3, device=dev)
-        self._rx = wp.array(pose.to_world(rx).astype(np.float32), dtype=wp.vec3, device=dev)
+        origin = np.asarray(radar.tx_position_m, np.float64)
+        self._origins = wp.array(
+            np.stack([p.to_world(origin) for p in poses]).astype(np.float32),
+            dtype=wp.vec3,
+            device=dev,
+        )
+        self._origin = wp.vec3(*origin.astype(np.float32))
+        self._tx = wp.array(tx.astype(np.float32), dtype=wp.vec3, device=dev)
+        self._rx = wp.array(rx.astype(np.float32), dtype=wp.vec3, device=dev)
         self._num_channels = len(rx)
         self._chirps = radar.chirps_per_frame
         self._rows = cfg.frames_per_launch * self._chirps
@@ -360,10 +437,11 @@ class Renderer:
         table = np.concatenate([np.zeros(incr.shape[:2] + (1,)), np.cumsum(incr, axis=2)], axis=2)
         return wp.array(table.astype(np.float32), device=self.device), float(step)
 
-    def _synthesize(self, first_row: int, count: int, rng: np.random.Generator, noise_seed: int):
+    def _synthesize(self, count: int, segments: list[_Segment], streams: list[tuple]):
         """Leaves the IF [count, channels, samples] of the first ``count`` traced rows, with
-        thermal noise when the config adds it, in ``self._iq`` on the device; ``first_row`` is the
-        sequence row of the launch's first row (it indexes the noise)."""
+        thermal noise when the config adds it, in ``self._iq`` on the device. Each segment's noise
+        is indexed by its rows in its own sequence and seeded by that job's ``streams`` entry
+        (generator, diffuse salt, noise seed)."""
         radar = self.radar
         paths = [self._hit_point, self._hit_length, self._hit_amp, self.config.bounces]
         geometry = [
@@ -389,7 +467,13 @@ class Renderer:
             fft_rows(bins.reshape((bins.shape[0] * bins.shape[1], bins.shape[2])), inverse=True)
             source = bins
         else:
-            noise, tau_step = self._phase_noise(rng, count)
+            tables = [self._phase_noise(streams[g.job][0], g.hi - g.lo) for g in segments]
+            tau_step = tables[0][1]
+            noise = tables[0][0]
+            if tau_step > 0.0 and len(tables) > 1:
+                noise = wp.array(
+                    np.concatenate([t.numpy() for t, _ in tables]), dtype=float, device=self.device
+                )
             tail = [*geometry, 1.0 / radar.sample_rate_hz, noise, tau_step]
             self._iq.zero_()
             if self.device.is_cpu:
@@ -400,16 +484,21 @@ class Renderer:
                 kernel, dim=dim, inputs=[*paths, *tail], outputs=[self._iq], device=self.device
             )
         sigma = np.sqrt(radar.noise_power_w / 2) if self.config.add_noise else 0.0
-        wp.launch(
-            take_samples,
-            dim=(count, self._num_channels, radar.num_samples),
-            inputs=[source, first_row, float(sigma), noise_seed],
-            outputs=[self._iq],
-            device=self.device,
-        )
+        for g in segments:
+            wp.launch(
+                take_samples,
+                dim=(g.hi - g.lo, self._num_channels, radar.num_samples),
+                inputs=[source[g.lo : g.hi], g.first_row, float(sigma), streams[g.job][2]],
+                outputs=[self._iq[g.lo : g.hi]],
+                device=self.device,
+            )
 
     def render(
-        self, bodies: BodySequence | None, num_frames: int | None = None, seed: int = 0
+        self,
+        bodies: BodySequence | None,
+        num_frames: int | None = None,
+        seed: int = 0,
+        room: int = 0,
     ) -> Heatmaps:
         """Renders every frame of ``bodies`` (or ``num_frames`` empty-room frames when None).
 
@@ -417,12 +506,22 @@ class Renderer:
           bodies: the people, world frame, material ids from the renderer's table.
           num_frames: frame count when ``bodies`` is None.
           seed: seed of the receiver noise and of the diffuse phases.
+          room: which of the renderer's rooms.
         """
-        out = {key: [] for key in ("cartesian", "doppler", "polar")}
+        return self.render_jobs([RenderJob(bodies, room, num_frames, seed)])[0]
+
+    def render_jobs(self, jobs: Sequence[RenderJob]) -> list[Heatmaps]:
+        """Renders several sequences (in any of the renderer's rooms) through shared launches;
+        each result equals what :meth:`render` gives for that job alone.
+
+        Raises:
+          InputError: an empty job list, a room index out of range, or a job with neither bodies
+            nor a positive frame count.
+        """
+        out = [{key: [] for key in ("cartesian", "doppler", "polar")} for _ in jobs]
         chirps = self._chirps
         taper = window(self.config.doppler_window, chirps)[None, :, None, None]
-        for count in self._launches(bodies, num_frames, seed):
-            frames = count // chirps
+        for count, segments in self._launches(jobs):
             spectra = self.imager.spectra(self._iq, count)
             for kind in ("cartesian", "polar") if self.config.polar else ("cartesian",):
                 maps = {}
@@ -432,42 +531,52 @@ class Renderer:
                     power = self._powers[kind, v]
                     wp.launch(
                         chirp_mean_power,
-                        dim=(frames, tables.num_pixels),
+                        dim=(count // chirps, tables.num_pixels),
                         inputs=[field, chirps],
                         outputs=[power],
                         device=self.device,
                     )
                     # A copy: on the CPU, .numpy() is a view the next launch overwrites.
-                    maps[v] = power.numpy()[:frames].reshape(frames, *tables.shape).copy()
+                    maps[v] = power.numpy()[: count // chirps].reshape(-1, *tables.shape).copy()
                     if kind == "cartesian" and self.config.doppler:
-                        f = _complex(field.numpy()[:count]).reshape(frames, chirps, *tables.shape)
+                        f = _complex(field.numpy()[:count]).reshape(-1, chirps, *tables.shape)
                         spectrum = np.fft.fftshift(np.fft.fft(f * taper, axis=1), axes=1)
                         maps["doppler", v] = _power(spectrum / taper.sum())
-                out[kind].append({v: maps[v] for v in VIEWS})
-                if ("doppler", "horizontal") in maps:
-                    out["doppler"].append({v: maps["doppler", v] for v in VIEWS})
+                for g in segments:
+                    frames = slice(g.lo // chirps, g.hi // chirps)
+                    out[g.job][kind].append({v: maps[v][frames] for v in VIEWS})
+                    if ("doppler", "horizontal") in maps:
+                        out[g.job]["doppler"].append({v: maps["doppler", v][frames] for v in VIEWS})
 
-        def joined(key, view):
-            return np.concatenate([b[view] for b in out[key]]) if out[key] else None
+        def joined(job, key, view):
+            parts = out[job][key]
+            return np.concatenate([b[view] for b in parts]) if parts else None
 
-        return Heatmaps(
-            horizontal=joined("cartesian", "horizontal"),
-            vertical=joined("cartesian", "vertical"),
-            fov_horizontal=self.beamformer.tables["horizontal"].fov.copy(),
-            fov_vertical=self.beamformer.tables["vertical"].fov.copy(),
-            doppler_horizontal=joined("doppler", "horizontal"),
-            doppler_vertical=joined("doppler", "vertical"),
-            polar_horizontal=joined("polar", "horizontal"),
-            polar_vertical=joined("polar", "vertical"),
-            polar_grids=self.polar_grids,
-        )
+        return [
+            Heatmaps(
+                horizontal=joined(k, "cartesian", "horizontal"),
+                vertical=joined(k, "cartesian", "vertical"),
+                fov_horizontal=self.beamformer.tables["horizontal"].fov.copy(),
+                fov_vertical=self.beamformer.tables["vertical"].fov.copy(),
+                doppler_horizontal=joined(k, "doppler", "horizontal"),
+                doppler_vertical=joined(k, "doppler", "vertical"),
+                polar_horizontal=joined(k, "polar", "horizontal"),
+                polar_vertical=joined(k, "polar", "vertical"),
+                polar_grids=self.polar_grids,
+            )
+            for k in range(len(jobs))
+        ]
 
     def if_samples(
-        self, bodies: BodySequence | None, num_frames: int | None = None, seed: int = 0
+        self,
+        bodies: BodySequence | None,
+        num_frames: int | None = None,
+        seed: int = 0,
+        room: int = 0,
     ) -> np.ndarray:
         """[frames, chirps, channels, samples] complex64 IF samples [sqrt(W)] (the horizontal
         view's channels, then the vertical view's), with noise when the config adds it."""
-        return np.concatenate(list(self.if_batches(bodies, num_frames, seed)))
+        return np.concatenate(list(self.if_batches(bodies, num_frames, seed, room)))
 
     def _row_vertices(self, bodies: BodySequence, first_row: int, count: int) -> np.ndarray:
         """[rows, vertices, 3] float32 body vertices [m] at each row's chirp start: frame f's
@@ -483,83 +592,142 @@ class Renderer:
         t = (chirp * self.radar.chirp_period_s * self.radar.frame_rate_hz)[:, None, None]
         return (v[frame] + per_frame * t).astype(np.float32)
 
-    def if_batches(self, bodies: BodySequence | None, num_frames: int | None, seed: int):
+    def if_batches(
+        self, bodies: BodySequence | None, num_frames: int | None, seed: int, room: int = 0
+    ):
         """Yields [frames_per_launch (or fewer), chirps, channels, samples] complex64 IF samples."""
-        for count in self._launches(bodies, num_frames, seed):
+        for count, _ in self._launches([RenderJob(bodies, room, num_frames, seed)]):
             iq = _complex(self._iq.numpy()[:count])
             yield iq.reshape(count // self._chirps, self._chirps, *iq.shape[1:])
 
-    def _launches(self, bodies: BodySequence | None, num_frames: int | None, seed: int):
-        """Traces and synthesises launch after launch, yielding the row count of each while its
-        IF (with noise) lies in ``self._iq`` on the device."""
-        if bodies is None:
-            if not num_frames or num_frames < 1:
-                raise InputError("render needs bodies or a positive num_frames")
-            total = int(num_frames)
-        else:
-            total = bodies.num_frames
+    def _job_rows(self, jobs: Sequence[RenderJob]) -> list[int]:
+        """Rows (frames x chirps) of each job, after checking the jobs."""
+        if not jobs:
+            raise InputError("render needs at least one job")
+        rows = []
+        for job in jobs:
+            if not 0 <= job.room < len(self._rooms):
+                raise InputError(
+                    f"render: room {job.room} out of range; the renderer has rooms 0 to "
+                    f"{len(self._rooms) - 1}"
+                )
+            if job.bodies is None:
+                if not job.num_frames or job.num_frames < 1:
+                    raise InputError("render needs bodies or a positive num_frames")
+                rows.append(int(job.num_frames) * self._chirps)
+            else:
+                rows.append(job.bodies.num_frames * self._chirps)
+        return rows
+
+    def _launches(self, jobs: Sequence[RenderJob]):
+        """Traces and synthesises launch after launch, the jobs' rows packed in order, yielding
+        the row count of each and its segments while its IF (with noise) lies in ``self._iq``."""
+        job_rows = self._job_rows(jobs)
         dev = self.device
         b = self._rows
-        row_bodies = np.zeros(b, np.uint64)
-        meshes = []
-        body_material = wp.zeros(1, dtype=wp.int32, device=dev)
-        body_reflectivity = wp.ones(1, dtype=float, device=dev)
-        body_area = wp.zeros((b, 1), dtype=float, device=dev)
-        has_body = bodies is not None and len(bodies.faces) > 0
-        if has_body:
-            num_faces = len(bodies.faces)
-            body_points = wp.zeros((b, bodies.vertices.shape[1]), dtype=wp.vec3, device=dev)
-            body_points.assign(self._row_vertices(bodies, 0, 1).repeat(b, axis=0))
-            indices = wp.array(
-                bodies.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev
+        # Per job: its random streams (diffuse salt and noise seed are drawn as when it renders
+        # alone) and, if it has bodies, a points array [rows, vertices] with a mesh per launch row
+        # it occupies (ids fixed while the points are rewritten and refitted).
+        streams, bodies = [], []
+        face_offset, materials, reflectivity = [], [np.zeros(1, np.int32)], [np.ones(1, np.float32)]
+        total_faces = 0
+        for job in jobs:
+            rng = np.random.default_rng([int(job.seed), 131])
+            streams.append((rng, int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 2**31 - 1))))
+            body = job.bodies
+            if body is None or len(body.faces) == 0:
+                bodies.append(None)
+                face_offset.append(0)
+                continue
+            points = wp.zeros((b, body.vertices.shape[1]), dtype=wp.vec3, device=dev)
+            points.assign(self._row_vertices(body, 0, 1).repeat(b, axis=0))
+            indices = wp.array(body.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
+            bodies.append({"points": points, "indices": indices, "meshes": {}})
+            face_offset.append(total_faces)
+            total_faces += len(body.faces)
+            materials.append(body.material_ids.astype(np.int32))
+            refl = body.reflectivity
+            reflectivity.append(
+                np.ones(len(body.faces), np.float32)
+                if refl is None
+                else np.asarray(refl, np.float32)
             )
-            # One mesh per row over that row's slice of ``body_points``: ids stay fixed while
-            # the points are rewritten and refitted.
-            meshes = [wp.Mesh(points=body_points[k], indices=indices) for k in range(b)]
-            row_bodies[:] = [m.id for m in meshes]
-            body_material = wp.array(bodies.material_ids.astype(np.int32), device=dev)
-            refl = bodies.reflectivity
-            if refl is None:
-                refl = np.ones(num_faces, np.float32)
-            body_reflectivity = wp.array(np.asarray(refl, np.float32), device=dev)
-            body_area = wp.zeros((b, num_faces), dtype=float, device=dev)
-        rng = np.random.default_rng([int(seed), 131])
-        salt = int(rng.integers(0, 2**31 - 1))
-        noise_seed = int(rng.integers(0, 2**31 - 1))
+        # Index 0 of the concatenated tables is a placeholder, so offsets start at 1.
+        face_offset = [o + 1 for o in face_offset]
+        max_faces = max([len(j.bodies.faces) for j, d in zip(jobs, bodies, strict=True) if d] + [1])
         scene = Scene()
-        scene.room = self._room.id
+        scene.rooms = wp.array([m.id for m in self._rooms], dtype=wp.uint64, device=dev)
+        scene.room_face_offset = self._room_face_offset
         scene.room_material = self._room_material
-        scene.room_area = self._room_area.reshape((-1,))
-        scene.bodies = wp.array(row_bodies, dtype=wp.uint64, device=dev)
-        scene.body_material = body_material
-        scene.body_reflectivity = body_reflectivity
-        scene.body_area = body_area
+        scene.room_area = self._room_area
+        scene.body_material = wp.array(np.concatenate(materials), dtype=wp.int32, device=dev)
+        scene.body_reflectivity = wp.array(np.concatenate(reflectivity), dtype=float, device=dev)
+        scene.body_area = wp.zeros((b, max_faces), dtype=float, device=dev)
+        row_room = wp.zeros(b, dtype=wp.int32, device=dev)
+        row_bodies = wp.zeros(b, dtype=wp.uint64, device=dev)
+        row_face_offset = wp.zeros(b, dtype=wp.int32, device=dev)
+        row_salt = wp.zeros(b, dtype=wp.int32, device=dev)
+        scene.row_room, scene.bodies = row_room, row_bodies
+        scene.body_face_offset = row_face_offset
         cfg = self.config
-        chirps = self._chirps
-        for start in range(0, total * chirps, b):
-            count = min(b, total * chirps - start)
-            if has_body:
-                rows = self._row_vertices(bodies, start, count)
-                if count < b:
-                    rows = np.concatenate([rows, rows[-1:].repeat(b - count, axis=0)])
-                body_points.assign(rows)
-                for mesh in meshes[:count]:
-                    mesh.refit()
+        # Rows of all jobs back to back, cut into launches of b rows (b is whole frames).
+        cursor = [0] * len(jobs)
+        pending = list(range(len(jobs)))
+        while pending:
+            segments, count = [], 0
+            while pending and count < b:
+                k = pending[0]
+                take = min(b - count, job_rows[k] - cursor[k])
+                segments.append(_Segment(k, count, count + take, cursor[k]))
+                cursor[k] += take
+                count += take
+                if cursor[k] == job_rows[k]:
+                    pending.pop(0)
+            room_ids = np.zeros(b, np.int32)
+            mesh_ids = np.zeros(b, np.uint64)
+            offsets = np.zeros(b, np.int32)
+            salts = np.zeros(b, np.int32)
+            for g in segments:
+                job = jobs[g.job]
+                room_ids[g.lo : g.hi] = job.room
+                salts[g.lo : g.hi] = streams[g.job][1]
+                d = bodies[g.job]
+                if d is None:
+                    continue
+                offsets[g.lo : g.hi] = face_offset[g.job]
+                # A slot's mesh is built over the job's first frame (the points it starts with),
+                # then refitted: the same tree wherever and whenever the job's rows land.
+                meshes = d["meshes"]
+                for slot in range(g.lo, g.hi):
+                    if slot not in meshes:
+                        meshes[slot] = wp.Mesh(points=d["points"][slot], indices=d["indices"])
+                    mesh_ids[slot] = meshes[slot].id
+                d["points"][g.lo : g.hi].assign(
+                    self._row_vertices(job.bodies, g.first_row, g.hi - g.lo)
+                )
+                for slot in range(g.lo, g.hi):
+                    meshes[slot].refit()
                 wp.launch(
                     face_areas,
-                    dim=(count, num_faces),
-                    inputs=[body_points, indices],
-                    outputs=[body_area],
+                    dim=(g.hi - g.lo, len(job.bodies.faces)),
+                    inputs=[d["points"][g.lo : g.hi], d["indices"]],
+                    outputs=[scene.body_area[g.lo : g.hi]],
                     device=dev,
                 )
+            row_room.assign(room_ids)
+            row_bodies.assign(mesh_ids)
+            row_face_offset.assign(offsets)
+            row_salt.assign(salts)
             wp.launch(
                 trace_paths,
                 dim=(count, cfg.num_rays),
                 inputs=[
                     scene,
                     self._materials,
-                    self._origin,
-                    self._boresight,
+                    self._origins,
+                    self._boresights,
+                    self._radar_positions,
+                    self._radar_rotations,
                     float(10 ** (self.radar.antenna_gain_dbi / 10)),
                     float(self.radar.pattern_exponent),
                     self._dirs,
@@ -569,13 +737,13 @@ class Renderer:
                     2 * np.pi / self.radar.wavelength_m,
                     self.radar.max_range_m * 2,
                     cfg.bounces,
-                    salt,
+                    row_salt,
                 ],
                 outputs=[self._hit_point, self._hit_length, self._hit_amp],
                 device=dev,
             )
-            self._synthesize(start, count, rng, noise_seed)
-            yield count
+            self._synthesize(count, segments, streams)
+            yield count, segments
 
 
 def if_from_paths(

@@ -4,10 +4,11 @@ Paths. Each primary ray of solid angle dOmega [sr] is followed through up to K s
 At a vertex the ray either reflects specularly (amplitude |Gamma| sqrt(1 - d)) or is transmitted into
 the solid it hit: across the entry face (sqrt(1 - |Gamma|^2)), through the material
 (exp(-alpha L) over the length L to the exit face) and across the exit face, then on in the same
-direction. Every vertex is connected back to the receiver by a visibility ray, which is attenuated
-the same way by every solid it crosses (metal and bodies stop it). One thread follows one sequence of
-choices (bit j of ``code``: reflect 0 or transmit 1 at vertex j); a vertex is recorded by the thread
-whose later bits are all 0, so every distinct path prefix is counted once.
+direction. Every later vertex is connected back to the receiver by a visibility ray, attenuated the
+same way by every solid it crosses (metal and bodies stop it); the first vertex needs none, since by
+reciprocity its way back is the way its ray came, with the same loss. One thread follows one
+sequence of choices (bit j of ``code``: reflect 0 or transmit 1 at vertex j); a vertex is recorded
+by the thread whose later bits are all 0, so every distinct path prefix is counted once.
 
 Scattering toward the receiver at a vertex, distance s along the path from the transmitter (the
 ray's unfolded length) and r_o to the receiver, incidence cosine cos(theta_i), scattering cosine
@@ -73,14 +74,20 @@ class Materials:
 
 @wp.struct
 class Scene:
-    """The static room and, per row of a launch (a frame or a chirp), the bodies' mesh."""
+    """The static rooms and, per row of a launch (a frame or a chirp), its room and bodies' mesh.
 
-    room: wp.uint64
-    room_material: wp.array(dtype=wp.int32)
-    room_area: wp.array(dtype=float)
+    Face tables of all rooms (and of all body meshes) are concatenated; a row's faces start at its
+    offset."""
+
+    rooms: wp.array(dtype=wp.uint64)  # [rooms] mesh ids
+    room_face_offset: wp.array(dtype=wp.int32)  # [rooms]
+    room_material: wp.array(dtype=wp.int32)  # [faces of all rooms]
+    room_area: wp.array(dtype=float)  # [faces of all rooms] [m^2]
+    row_room: wp.array(dtype=wp.int32)  # [rows]
     bodies: wp.array(dtype=wp.uint64)  # [rows] body mesh ids (NO_MESH: no body)
-    body_material: wp.array(dtype=wp.int32)
-    body_reflectivity: wp.array(dtype=float)
+    body_face_offset: wp.array(dtype=wp.int32)  # [rows]
+    body_material: wp.array(dtype=wp.int32)  # [faces of all body meshes]
+    body_reflectivity: wp.array(dtype=float)  # [faces of all body meshes]
     body_area: wp.array2d(dtype=float)  # [rows, faces] [m^2]
 
 
@@ -105,7 +112,8 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
     h.found = 0
     h.t = max_t
     h.factor = 1.0
-    q = wp.mesh_query_ray(scene.room, start, d, max_t)
+    room = scene.row_room[row]
+    q = wp.mesh_query_ray(scene.rooms[room], start, d, max_t)
     if q.result:
         h.found = 1
         h.t = q.t
@@ -113,8 +121,8 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
         h.u = q.u
         h.v = q.v
         h.normal = wp.normalize(q.normal)
-        h.material = scene.room_material[q.face]
-        h.area = scene.room_area[q.face]
+        h.material = scene.room_material[scene.room_face_offset[room] + q.face]
+        h.area = scene.room_area[scene.room_face_offset[room] + q.face]
     body = scene.bodies[row]
     if body != NO_MESH:
         qb = wp.mesh_query_ray(body, start, d, h.t)
@@ -125,8 +133,8 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
             h.u = qb.u
             h.v = qb.v
             h.normal = wp.normalize(qb.normal)
-            h.material = scene.body_material[qb.face]
-            h.factor = scene.body_reflectivity[qb.face]
+            h.material = scene.body_material[scene.body_face_offset[row] + qb.face]
+            h.factor = scene.body_reflectivity[scene.body_face_offset[row] + qb.face]
             h.area = scene.body_area[row, qb.face]
     return h
 
@@ -233,46 +241,63 @@ def next_vertex(
 def trace_paths(
     scene: Scene,
     mats: Materials,
-    origin: wp.vec3,
-    boresight: wp.vec3,
+    origins: wp.array(dtype=wp.vec3),
+    boresights: wp.array(dtype=wp.vec3),
+    radar_positions: wp.array(dtype=wp.vec3),
+    radar_rotations: wp.array(dtype=wp.mat33),
     gain0: float,
     exponent: float,
-    directions: wp.array(dtype=wp.vec3),
+    directions: wp.array2d(dtype=wp.vec3),
     ray_solid_angle: wp.array(dtype=float),
     specular_scale: float,
     diffuse_scale: float,
     wavenumber: float,
     max_distance: float,
     bounces: int,
-    salt: int,
+    row_salt: wp.array(dtype=wp.int32),
     vertex_point: wp.array2d(dtype=wp.vec3),
     vertex_length: wp.array2d(dtype=float),
     vertex_amplitude: wp.array2d(dtype=wp.vec2),
 ):
     """Thread (row, ray r): follows every choice sequence ``code`` of the ray in turn (they share
     the first vertex, found once) and writes up to ``bounces`` vertices at slots
-    ((r * 2^(bounces-1) + code) * bounces + j) of ``row``: the vertex point, the path length
-    [m] from the transmitter to it, and its complex amplitude toward the receiver (0: none).
+    ((r * 2^(bounces-1) + code) * bounces + j) of ``row``: the vertex point in the radar frame, the
+    path length [m] from the transmitter to it, and its complex amplitude toward the receiver (0:
+    none).
 
-    ``specular_scale`` = sqrt(Pt) / (4 pi); ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3);
-    ``wavenumber`` k = 2 pi / lambda [rad/m]; the receiver (for visibility) is at ``origin``;
+    Per room (``scene.row_room[row]``), world frame: ``origins`` the transmitter, which is also the
+    receiver for visibility; ``boresights``; ``directions`` [rooms, rays] the primary rays; the
+    radar's position and rotation (radar-frame axes as columns), to record vertices in its frame.
+    ``row_salt`` seeds each row's diffuse phases. ``specular_scale`` = sqrt(Pt) / (4 pi);
+    ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2 pi / lambda [rad/m];
     ``max_distance`` [m] is the longest round-trip path the IF band holds (2 x maximum range).
     """
     frame, r = wp.tid()
+    room = scene.row_room[frame]
+    origin = origins[room]
+    boresight = boresights[room]
+    radar_position = radar_positions[room]
+    to_radar = wp.transpose(radar_rotations[room])
+    salt = row_salt[frame]
     codes = 1 << (bounces - 1)
     for slot in range(r * codes * bounces, (r + 1) * codes * bounces):
         vertex_amplitude[frame, slot] = wp.vec2(0.0, 0.0)
-        vertex_point[frame, slot] = origin
+        vertex_point[frame, slot] = wp.vec3(0.0, 0.0, 0.0)
         vertex_length[frame, slot] = 0.0
-    d0 = directions[r]
+    d0 = directions[room, r]
     omega = ray_solid_angle[r]
     g_tx = amplitude_gain(d0, boresight, gain0, exponent)
     max_steps = bounces + 4
     first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
     if first.found == 0:
         return
+    first_point = to_radar * (first.point - radar_position)
     for code in range(codes):
         base = (r * codes + code) * bounces
+        # Every sequence's first slot holds the shared first vertex (recorded, with its amplitude,
+        # only by code 0): the IF kernels re-measure each path's first leg from each transmitter.
+        vertex_point[frame, base] = first_point
+        vertex_length[frame, base] = first.travelled
         cur = first
         d = d0
         j = int(0)
@@ -293,7 +318,12 @@ def trace_paths(
                 cos_o = wp.dot(d_o, n)
                 # Paths longer than max_distance beat above the IF band (the anti-alias filter).
                 if cos_o > 0.0 and travelled + r_o <= max_distance:
-                    vis = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
+                    # The first vertex sees the receiver back along the way its ray came (the
+                    # receiver sits at the origin): by reciprocity that way's loss equals the
+                    # chain so far, so only later vertices cast a visibility ray.
+                    vis = chain
+                    if j > 0:
+                        vis = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
                     if vis > 0.0:
                         g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
                         q = d - d_o
@@ -311,7 +341,7 @@ def trace_paths(
                         diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
                         phase = _diffuse_phase(h.face, h.u, h.v, salt)
                         a = chain * vis
-                        vertex_point[frame, base + j] = p
+                        vertex_point[frame, base + j] = to_radar * (p - radar_position)
                         vertex_length[frame, base + j] = travelled
                         vertex_amplitude[frame, base + j] = wp.vec2(
                             a * (spec + diff * wp.cos(phase)), a * diff * wp.sin(phase)
@@ -326,6 +356,8 @@ def trace_paths(
             else:
                 # Into the solid, to its exit face, and out.
                 chain *= mats.transmission[m]
+                if chain < 1.0e-6:
+                    break  # metal and other opaque faces: no query for nothing
                 inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
                 if inner.found == 0:
                     break

@@ -143,3 +143,72 @@ def test_if_kernels_agree_with_float64_theory_for_mimo_channels():
     assert np.linalg.norm(a - b) / np.linalg.norm(a) < 1e-4
     # Binned: the beat phase within a bin is taken at mid-chirp, at most pi / 64 rad off.
     assert err(binned) < 0.025
+
+
+def _two_rooms():
+    """Two rooms, each in its own world frame (the second a copy of the first, turned and shifted:
+    x -> turn x + shift), and a person walking in each."""
+    room, mesh, pose, table = _scene()
+    yaw = np.pi / 5
+    turn = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    shift = np.array([10.0, -4.0, 0.0])
+    mesh2 = TriangleMesh(mesh.vertices @ turn.T + shift, mesh.faces, mesh.material_ids)
+    pose2 = RadarPose(pose.position @ turn.T + shift, turn @ pose.rotation)
+    body = Humanoid(1.75)
+    skin = np.full(len(body.faces), table.index("skin"), np.int32)
+    walks = []
+    for start, world in (((1.6, 3.5), (np.eye(3), 0.0)), ((3.0, 2.5), (turn, shift))):
+        frames = [
+            body.pose(np.array(start) + [0.05 * k, 0.02 * k], 1.5, {}).vertices for k in range(5)
+        ]
+        walks.append(BodySequence(np.stack(frames) @ world[0].T + world[1], body.faces, skin))
+    return (mesh, mesh2), (pose, pose2), walks, table, (turn, shift)
+
+
+@pytest.mark.parametrize("synthesis", ["binned", "exact"])
+def test_rooms_batched_in_one_launch_render_as_they_do_alone(synthesis):
+    """Jobs in two rooms packed into shared launches (3 frames each, so launches mix rooms and
+    split sequences) give bitwise the heatmaps of each job rendered alone; exact synthesis runs
+    with phase noise, whose per-row tables are drawn from each job's own generator."""
+    import dataclasses
+
+    from rfworld.rf_render.renderer import RenderJob
+
+    meshes, poses, walks, table, (turn, shift) = _two_rooms()
+    radar = radar_preset("lowres")
+    if synthesis == "exact":
+        radar = dataclasses.replace(radar, phase_noise_linewidth_hz=2e5)
+    cfg = RenderConfig(24, 16, frames_per_launch=3, synthesis=synthesis)
+    jobs = [
+        RenderJob(walks[1], room=1, seed=5),
+        RenderJob(None, room=0, num_frames=2, seed=1),
+        RenderJob(walks[0], room=0, seed=9),
+    ]
+    together = Renderer(radar, meshes, poses, cfg, table, "cpu", seed=2).render_jobs(jobs)
+    for job, got in zip(jobs, together, strict=True):
+        alone = Renderer(radar, meshes[job.room], poses[job.room], cfg, table, "cpu", seed=2)
+        want = alone.render(job.bodies, job.num_frames, job.seed)
+        np.testing.assert_array_equal(got.horizontal, want.horizontal)
+        np.testing.assert_array_equal(got.vertical, want.vertical)
+    # The first room's person, carried with it into the turned and shifted copy, renders the same
+    # (to float32 rounding of the world coordinates): rooms differ only in their own frames.
+    moved = dataclasses.replace(walks[0], vertices=walks[0].vertices @ turn.T + shift)
+    a = together[2]
+    b = Renderer(radar, meshes[1], poses[1], cfg, table, "cpu", seed=2).render(moved, seed=9)
+    assert np.abs(a.horizontal - b.horizontal).max() <= 1e-3 * a.horizontal.max()
+
+
+def test_renderer_rejects_mismatched_rooms_and_unknown_room_index():
+    from rfworld.errors import InputError
+    from rfworld.rf_render.renderer import RenderJob
+
+    meshes, poses, _, table, _ = _two_rooms()
+    radar = radar_preset("lowres")
+    cfg = RenderConfig(8, 8)
+    with pytest.raises(InputError, match="2 rooms and 1 radar poses"):
+        Renderer(radar, meshes, poses[:1], cfg, table, "cpu")
+    renderer = Renderer(radar, meshes, poses, cfg, table, "cpu")
+    with pytest.raises(InputError, match="room 2 out of range; the renderer has rooms 0 to 1"):
+        renderer.render_jobs([RenderJob(None, room=2, num_frames=1)])
+    with pytest.raises(InputError, match="at least one job"):
+        renderer.render_jobs([])
