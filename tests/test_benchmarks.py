@@ -27,12 +27,18 @@ def test_render_benchmark_runs_and_reports(tmp_path):
         launch=2,
         curves=False,
         max_rays=0,
+        rooms=2,
+        room_frames=2,
+        no_checks=False,
         out=str(tmp_path / "render.json"),
     )
     result = render.run(args)
     (m,) = result["presets"]
     assert m["frames"] == 4 and m["rays_per_frame"] == 128
     assert m["frame_pairs_per_s"] > 0 and m["floor_ms_per_frame"] > 0
+    (shared,) = result["rooms"]
+    assert shared["rooms"] == 2 and shared["frames_per_room"] == 2
+    assert shared["frame_pairs_per_s_shared_launches"] > 0
     assert json.loads((tmp_path / "render.json").read_text())["presets"][0]["frames"] == 4
 
 
