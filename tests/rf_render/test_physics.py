@@ -115,8 +115,8 @@ def test_angular_resolution_is_wavelength_over_aperture(view, factor, resolved):
     assert _resolved(profile) == resolved
 
 
-def _narrow_radar(half_width_deg=6.0):
-    r = radar_preset("rfpose")
+def _narrow_radar(half_width_deg=6.0, preset="rfpose"):
+    r = radar_preset(preset)
     fov = float(np.radians(half_width_deg))
     return r.replace(fov_azimuth_rad=fov, fov_elevation_rad=fov)
 
@@ -168,11 +168,13 @@ def test_flat_plate_rcs():
     assert abs(db) <= 2.0, db
 
 
-def test_a_wall_lowers_a_target_by_twice_its_slab_loss():
+@pytest.mark.parametrize("preset, thickness", [("rfpose", 0.12), ("ti77", 0.02)])
+def test_a_wall_lowers_a_target_by_twice_its_slab_loss(preset, thickness):
     """A drywall slab between the radar and a metal plate lowers the plate's return by the
-    material's two-way loss (two faces and the absorption between), within 1 dB."""
-    radar = _narrow_radar()
-    r, thickness = 5.0, 0.12
+    material's two-way loss (two faces and the absorption between), within 1 dB (12.5 dB at
+    rfpose's band for 12 cm; 21.2 dB at 77 GHz for 2 cm), also through ti77's MIMO arrays."""
+    radar = _narrow_radar(preset=preset)
+    r = 5.0
     plate = trimesh.creation.box(extents=[0.3, 0.005, 0.3])
     wall = trimesh.creation.box(extents=[3.0, thickness, 3.0])
     plate_v = plate.vertices + [0.0, r, 0.0]
