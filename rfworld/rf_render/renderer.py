@@ -628,22 +628,22 @@ class Renderer:
         # Per job: its random streams (diffuse salt and noise seed are drawn as when it renders
         # alone) and, if it has bodies, a points array [rows, vertices] with a mesh per launch row
         # it occupies (ids fixed while the points are rewritten and refitted).
-        streams, bodies = [], []
-        face_offset, materials, reflectivity = [], [np.zeros(1, np.int32)], [np.ones(1, np.float32)]
-        total_faces = 0
+        streams, bodies, face_offset = [], [], []
+        # Entry 0 of the concatenated body face tables is a placeholder (no job has bodies).
+        materials, reflectivity = [np.zeros(1, np.int32)], [np.ones(1, np.float32)]
+        total_faces = 1
         for job in jobs:
             rng = np.random.default_rng([int(job.seed), 131])
             streams.append((rng, int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 2**31 - 1))))
             body = job.bodies
+            face_offset.append(total_faces)
             if body is None or len(body.faces) == 0:
                 bodies.append(None)
-                face_offset.append(0)
                 continue
             points = wp.zeros((b, body.vertices.shape[1]), dtype=wp.vec3, device=dev)
             points.assign(self._row_vertices(body, 0, 1).repeat(b, axis=0))
             indices = wp.array(body.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
             bodies.append({"points": points, "indices": indices, "meshes": {}})
-            face_offset.append(total_faces)
             total_faces += len(body.faces)
             materials.append(body.material_ids.astype(np.int32))
             refl = body.reflectivity
@@ -652,8 +652,6 @@ class Renderer:
                 if refl is None
                 else np.asarray(refl, np.float32)
             )
-        # Index 0 of the concatenated tables is a placeholder, so offsets start at 1.
-        face_offset = [o + 1 for o in face_offset]
         max_faces = max([len(j.bodies.faces) for j, d in zip(jobs, bodies, strict=True) if d] + [1])
         scene = Scene()
         scene.rooms = wp.array([m.id for m in self._rooms], dtype=wp.uint64, device=dev)
@@ -670,19 +668,8 @@ class Renderer:
         scene.row_room, scene.bodies = row_room, row_bodies
         scene.body_face_offset = row_face_offset
         cfg = self.config
-        # Rows of all jobs back to back, cut into launches of b rows (b is whole frames).
-        cursor = [0] * len(jobs)
-        pending = list(range(len(jobs)))
-        while pending:
-            segments, count = [], 0
-            while pending and count < b:
-                k = pending[0]
-                take = min(b - count, job_rows[k] - cursor[k])
-                segments.append(_Segment(k, count, count + take, cursor[k]))
-                cursor[k] += take
-                count += take
-                if cursor[k] == job_rows[k]:
-                    pending.pop(0)
+        for segments in _pack_rows(job_rows, b):
+            count = segments[-1].hi
             room_ids = np.zeros(b, np.int32)
             mesh_ids = np.zeros(b, np.uint64)
             offsets = np.zeros(b, np.int32)
@@ -744,6 +731,24 @@ class Renderer:
             )
             self._synthesize(count, segments, streams)
             yield count, segments
+
+
+def _pack_rows(job_rows: list[int], rows_per_launch: int):
+    """Yields, launch by launch, the segments that pack the jobs' rows back to back into launches
+    of ``rows_per_launch`` rows (the last may be shorter)."""
+    segments, count = [], 0
+    for job, rows in enumerate(job_rows):
+        done = 0
+        while done < rows:
+            take = min(rows_per_launch - count, rows - done)
+            segments.append(_Segment(job, count, count + take, done))
+            done += take
+            count += take
+            if count == rows_per_launch:
+                yield segments
+                segments, count = [], 0
+    if segments:
+        yield segments
 
 
 def if_from_paths(
