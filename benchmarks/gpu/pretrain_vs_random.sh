@@ -25,7 +25,7 @@ for init in random $R/inpaint_tgul/last.pt; do
   rm -rf $R/$name
   benchmarks/gpu/rf train --task $task --setting fixed $I --labeled-fraction $frac --seed $seed --out $R/$name --epochs $epochs $COMMON $TASK_ARGS 2>&1 | tail -1
   benchmarks/gpu/rf evaluate --task $task --checkpoint $R/$name/last.pt --data $D --split test --device $DEV --out $R/$name/eval.json > /dev/null 2>&1
-  mkdir -p $OUT/$name && cp $R/$name/eval.json $R/$name/metrics.json $OUT/$name/ && python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
+  cp $R/$name/eval.json $OUT/${name}_eval.json && python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
   echo "$name seconds: $(( $(date +%s) - START ))"
 done
 done
