@@ -68,3 +68,12 @@ def test_train_benchmark_runs_and_reports():
     assert all(
         m["model_only_clips_per_s"] > 0 and m["train_clips_per_s"] > 0 for m in result["methods"]
     )
+
+
+def test_pose_sensitivity_benchmark_runs_and_reports():
+    result = _load("pose_sensitivity").main(["--presets", "lowres", "--rays", "32x24"])
+    (r,) = result["results"]
+    for view in ("horizontal", "vertical"):
+        assert set(r[view]) == {"shift_5cm", "heading_90deg", "heading_180deg", "right_arm_out"}
+        # Every variant moves the body, so every one changes the map.
+        assert all(v > 0 for v in r[view].values())
