@@ -212,3 +212,21 @@ def test_renderer_rejects_mismatched_rooms_and_unknown_room_index():
         renderer.render_jobs([RenderJob(None, room=2, num_frames=1)])
     with pytest.raises(InputError, match="at least one job"):
         renderer.render_jobs([])
+
+
+@pytest.mark.parametrize(
+    "job_rows, per_launch", [([5, 2, 5], 3), ([4], 4), ([1, 1, 1], 2), ([7, 3], 16)]
+)
+def test_row_packing_covers_every_row_once_in_order(job_rows, per_launch):
+    from rfworld.rf_render.renderer import _pack_rows
+
+    launches = list(_pack_rows(job_rows, per_launch))
+    seen = []
+    for segments in launches:
+        assert segments[0].lo == 0 and segments[-1].hi <= per_launch
+        for a, b in zip(segments, segments[1:], strict=False):
+            assert a.hi == b.lo  # back to back within the launch
+        seen += [(g.job, g.first_row + i) for g in segments for i in range(g.hi - g.lo)]
+    assert seen == [(k, r) for k, n in enumerate(job_rows) for r in range(n)]
+    # Every launch but the last is full.
+    assert all(s[-1].hi == per_launch for s in launches[:-1])
