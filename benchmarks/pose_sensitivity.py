@@ -19,15 +19,8 @@ import platform
 import numpy as np
 
 from rfworld.datasets.atomic import atomic_write_json
-from rfworld.rf_render import (
-    BodySequence,
-    MaterialTable,
-    RadarPose,
-    RenderConfig,
-    Renderer,
-    TriangleMesh,
-    radar_preset,
-)
+from rfworld.pipeline import room_geometry
+from rfworld.rf_render import BodySequence, MaterialTable, RenderConfig, Renderer, radar_preset
 from rfworld.sim import Humanoid, shoebox_room
 
 ARMS_DOWN = {"lhumerusrz": 1.35, "rhumerusrz": -1.35}
@@ -47,11 +40,8 @@ def _variants(body: Humanoid, xy: np.ndarray) -> dict[str, np.ndarray]:
 
 def measure(preset: str, rays: tuple[int, int]) -> dict:
     """{view: {variant: rms dB change}} for one preset."""
-    room = shoebox_room("sensitivity", (5.0, 6.0, 2.7), radar_height_m=1.2)
     table = MaterialTable()
-    ids = np.array([table.index(n) for n in room.mesh.material_names], np.int32)
-    mesh = TriangleMesh(room.mesh.vertices, room.mesh.faces, ids[room.mesh.material_index])
-    pose = RadarPose(room.radar.position, room.radar.rotation)
+    mesh, pose = room_geometry(shoebox_room("sensitivity", radar_height_m=1.2), table)
     config = RenderConfig(*rays, add_noise=False)
     renderer = Renderer(radar_preset(preset), mesh, pose, config, table, "cpu", seed=1)
     body = Humanoid(1.75)

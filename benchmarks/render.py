@@ -44,19 +44,20 @@ def save(out: str, frames: int) -> None:
 
 
 def _simulate(frames: int) -> dict:
+    from rfworld.pipeline import room_geometry
     from rfworld.sim import draw_identity, shoebox_room, simulate_walk_episode
 
     room = shoebox_room("bench", (5.0, 6.0, 2.7))
     table = MaterialTable()
-    ids = np.array([table.index(n) for n in room.mesh.material_names], np.int32)
+    mesh, pose = room_geometry(room, table)
     ep = simulate_walk_episode(room, draw_identity(0, 0), frames / 30.0, 30.0, seed=0)
     person = ep.people[0]
     return dict(
-        room_vertices=room.mesh.vertices,
-        room_faces=room.mesh.faces,
-        room_materials=ids[room.mesh.material_index],
-        radar_position=room.radar.position,
-        radar_rotation=room.radar.rotation,
+        room_vertices=mesh.vertices,
+        room_faces=mesh.faces,
+        room_materials=mesh.material_ids,
+        radar_position=pose.position,
+        radar_rotation=pose.rotation,
         body_vertices=person.vertices,
         body_faces=person.faces,
         body_materials=np.full(len(person.faces), table.index("skin"), np.int32),

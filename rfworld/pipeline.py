@@ -327,18 +327,24 @@ def default_workers() -> int:
     return max(1, (os.cpu_count() or 1) - 1)
 
 
-def room_renderer(cfg: CorpusConfig, room: Room, device: str) -> Renderer:
-    """The renderer of one corpus room (its ray jitter seeded by the room's name)."""
-    materials = MaterialTable()
+def room_geometry(room: Room, materials: MaterialTable) -> tuple[TriangleMesh, RadarPose]:
+    """A simulated room as the renderer takes it: its mesh with ``materials``' ids, and its radar."""
     mesh = TriangleMesh(
         room.mesh.vertices,
         room.mesh.faces,
         _material_ids(materials, room.mesh.material_names, room.mesh.material_index),
     )
+    return mesh, RadarPose(room.radar.position, room.radar.rotation)
+
+
+def room_renderer(cfg: CorpusConfig, room: Room, device: str) -> Renderer:
+    """The renderer of one corpus room (its ray jitter seeded by the room's name)."""
+    materials = MaterialTable()
+    mesh, pose = room_geometry(room, materials)
     return Renderer(
         radar_preset(cfg.radar),
         mesh,
-        RadarPose(room.radar.position, room.radar.rotation),
+        pose,
         cfg.render_config(),
         materials,
         device=device,
