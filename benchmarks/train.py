@@ -168,10 +168,10 @@ def run(args) -> dict:
             "train_steady_clips_per_s": steady,
             "steady_loader_share": steady / alone if steady else None,
         }
-        print(json.dumps(row))
+        print(json.dumps(row), flush=True)
         result["methods"].append(row)
-    if args.out:
-        atomic_write_json(args.out, result)
+        if args.out:  # after every method: a run cut short keeps what it measured
+            atomic_write_json(args.out, result)
     return result
 
 
