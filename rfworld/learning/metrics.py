@@ -35,12 +35,14 @@ def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class PoseError:
-    """Mean L2 keypoint errors [mm] over valid (frame, person) pairs and the 14 keypoints."""
+    """Mean L2 keypoint errors [mm] over valid (frame, person) pairs and the 14 keypoints, and of
+    the root alone (``root_mm``: where the body is, whatever its shape)."""
 
     mean_mm: float
     root_relative_mm: float
     per_joint_mm: tuple[float, ...]
     count: int
+    root_mm: float
 
 
 def pose_error(pred_m: np.ndarray, true_m: np.ndarray, valid: np.ndarray) -> PoseError:
@@ -60,11 +62,14 @@ def pose_error(pred_m: np.ndarray, true_m: np.ndarray, valid: np.ndarray) -> Pos
     p, t = pred_m[valid].astype(np.float64), true_m[valid].astype(np.float64)
     err = np.linalg.norm(p - t, axis=-1) * 1000.0
     err_rel = np.linalg.norm(_root_relative(p) - _root_relative(t), axis=-1) * 1000.0
+    root = list(ROOT_JOINTS)
+    err_root = np.linalg.norm(p[:, root].mean(1) - t[:, root].mean(1), axis=-1) * 1000.0
     return PoseError(
         mean_mm=float(err.mean()),
         root_relative_mm=float(err_rel.mean()),
         per_joint_mm=tuple(float(v) for v in err.mean(0)),
         count=int(valid.sum()),
+        root_mm=float(err_root.mean()),
     )
 
 

@@ -20,6 +20,7 @@ from rfworld.errors import InputError
 COLUMNS = (
     ("pose", "mean_error_mm", "pose error [mm]", False),
     ("pose", "root_relative_error_mm", "pose root-relative [mm]", False),
+    ("pose", "root_error_mm", "pose root [mm]", False),
     ("action", "map_at_0.1", "action mAP@0.1", True),
     ("action", "map_at_0.5", "action mAP@0.5", True),
     ("reid", "map", "re-ID mAP", True),

@@ -695,6 +695,7 @@ def evaluate_pose(
         "checkpoint_sha256": _file_sha256(Path(checkpoint)),
         "mean_error_mm": err.mean_mm,
         "root_relative_error_mm": err.root_relative_mm,
+        "root_error_mm": err.root_mm,
         "mean_pose_root_relative_error_mm": floor,
         "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
         "frames_scored": err.count,

@@ -34,6 +34,7 @@ def test_pose_error_by_hand():
     err = pose_error(pred, true, np.array([True, True]))
     assert err.mean_mm == pytest.approx((30 * 14 + 140) / 28)
     assert err.root_relative_mm == pytest.approx(140 / 28)  # a shift leaves root-relative at 0
+    assert err.root_mm == pytest.approx(30 / 2)  # the head moves no hip: only frame 0's shift
     only_first = pose_error(pred, true, np.array([True, False]))
     assert only_first.mean_mm == pytest.approx(30.0)
 
