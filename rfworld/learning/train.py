@@ -613,10 +613,14 @@ def train_pose(
     from rfworld.learning.tasks import load_init, prepare_encoder
 
     init_state, cfg = load_init(init, cfg)
+    extra: dict = {}
 
     def build(grids, samples):
         model = PoseModel(cfg.model_config(), grids)
-        model.head.init_mean_offset(mean_keypoint_offset(samples, grids))
+        offset = mean_keypoint_offset(samples, grids)
+        model.head.init_mean_offset(offset)
+        # Kept in the checkpoint: evaluation scores this starting point as a baseline.
+        extra["start_offset_m"] = offset.tolist()
         return prepare_encoder(model, init_state, setting)
 
     def step_loss(model, x, batch, dev, gen):
@@ -625,7 +629,7 @@ def train_pose(
         pred = model(x, all_boxes(batch, dev))
         return {"loss": _keypoint_loss(pred, batch, dev)}
 
-    extra = {
+    extra |= {
         "task": "pose",
         "setting": setting,
         "init": str(init) if init else "random",
@@ -674,11 +678,16 @@ def evaluate_pose(
     model.load_state_dict(state["model"])
     model.eval()
     normalizer = Normalizer(**state["normalizer"])
-    preds, trues, valid, has_box = [], [], [], []
+    start = state.get("start_offset_m")
+    preds, starts, trues, valid, has_box = [], [], [], [], []
     with torch.no_grad():
         for batch in DataLoader(ds, batch_size=batch_size):
-            pred = model(normalizer(batch, dev), all_boxes(batch, dev))
+            boxes = all_boxes(batch, dev)
+            pred = model(normalizer(batch, dev), boxes)
             preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
+            if start is not None:  # the head's starting point: the mean offsets at each box
+                anchor = box_anchor_m(boxes, grids)[..., None, :].cpu()
+                starts.append((anchor + torch.tensor(start)).numpy().reshape(-1, 14, 3))
             trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
             valid.append(batch["present"].numpy().reshape(-1))
             has_box.append(boxed(batch).numpy().reshape(-1))
@@ -688,6 +697,13 @@ def evaluate_pose(
     err: PoseError = pose_error(np.concatenate(preds), trues, present)
     trained_on = read_split(data_dir, cfg.split)
     floor = mean_pose_error_mm(person_keypoints(data_dir, trained_on, TASK_PEOPLE), trues[present])
+    baseline = {}
+    if starts:
+        base: PoseError = pose_error(np.concatenate(starts), trues, present)
+        baseline = {
+            "box_mean_pose_error_mm": base.mean_mm,
+            "box_mean_pose_root_error_mm": base.root_mm,
+        }
     return {
         "task": "pose",
         "split": split,
@@ -697,6 +713,7 @@ def evaluate_pose(
         "root_relative_error_mm": err.root_relative_mm,
         "root_error_mm": err.root_mm,
         "mean_pose_root_relative_error_mm": floor,
+        **baseline,
         "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
         "frames_scored": err.count,
         "person_frames_without_box": int((present & ~has_box).sum()),

@@ -119,3 +119,28 @@ def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
     # (500 - 450) / 500 = +10 %, (210 - 150) / 210 = +28.6 %
     assert "| inpaint_tgul | 1 | 450.0 | 150.0 |" in text and "+10.0 % | +28.6 %" in text
     assert "root-relative: 180.0 mm" in text
+
+
+def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny_corpus, tmp_path):
+    """The checkpoint keeps the mean keypoint offsets the head started from; with its last layer's
+    weights zeroed and its bias set back to them, the model answers that mean pose at every box, and
+    its evaluation equals the box_mean_pose baseline that evaluate reports beside it."""
+    import torch
+
+    run = tmp_path / "pose"
+    assert (
+        train_main(["--task", "pose", "--data", str(tiny_corpus), "--out", str(run), *COMMON]) == 0
+    )
+    state = torch.load(run / "last.pt", weights_only=True)
+    start = torch.tensor(state["start_offset_m"])
+    assert start.shape == (14, 3)
+    last = [k for k in state["model"] if k.startswith("head.mlp.")][-2:]  # weight, bias
+    state["model"][last[0]].zero_()
+    state["model"][last[1]].copy_(start.reshape(-1))
+    torch.save(state, run / "constant.pt")
+    out = tmp_path / "eval.json"
+    assert evaluate_main(["--task", "pose", "--checkpoint", str(run / "constant.pt"),
+                          "--data", str(tiny_corpus), "--out", str(out)]) == 0  # fmt: skip
+    m = json.loads(out.read_text())["metrics"]
+    assert m["mean_error_mm"] == pytest.approx(m["box_mean_pose_error_mm"], rel=1e-5)
+    assert m["root_error_mm"] == pytest.approx(m["box_mean_pose_root_error_mm"], rel=1e-5)
