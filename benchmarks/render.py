@@ -11,8 +11,8 @@ same room and body meshes with ``mesh_query_ray`` (closest hit, nothing else). T
 against rays per frame and against body triangles (the body mesh subdivided), and, where CUDA is
 present, CPU/CUDA agreement of the heatmaps. ``--rooms N`` also times N sequences in N rooms (turned
 and shifted copies of the scene) rendered through shared launches (``Renderer.render_jobs``)
-against the same sequences rendered one after another. The GPU machine has warp but not dm-control, so the
-scene is simulated here and carried there as arrays.
+against the same sequences rendered one after another. The GPU machine has warp but not
+dm-control, so the scene is simulated here and carried there as arrays.
 """
 
 from __future__ import annotations
@@ -234,9 +234,10 @@ def determinism(scene, preset, rays) -> list[dict]:
     return out
 
 
-def _room_copies(scene, count: int):
+def _room_copies(scene, count: int, frames: int):
     """``count`` copies of the scene's room and radar, copy k turned by k x 40 deg about z and
-    shifted 20 k m along x, and the person carried along: (meshes, poses, bodies)."""
+    shifted 20 k m along x, and the person carried along for ``frames`` frames: (meshes, poses,
+    bodies)."""
     meshes, poses, bodies = [], [], []
     for k in range(count):
         yaw = np.radians(40.0 * k)
@@ -252,20 +253,17 @@ def _room_copies(scene, count: int):
         poses.append(
             RadarPose(scene["radar_position"] @ turn.T + shift, turn @ scene["radar_rotation"])
         )
-        bodies.append(_bodies(scene, vertices=scene["body_vertices"] @ turn.T + shift))
+        bodies.append(_bodies(scene, frames, vertices=scene["body_vertices"] @ turn.T + shift))
     return meshes, poses, bodies
 
 
 def measure_rooms(scene, preset, device, rays, frames, launch, rooms) -> dict:
     """Frame pairs/s of ``rooms`` sequences of ``frames`` frames, one per room, rendered through
     shared launches and one after another (each alone), on one renderer holding every room."""
-    meshes, poses, bodies = _room_copies(scene, rooms)
+    meshes, poses, bodies = _room_copies(scene, rooms, frames)
     cfg = RenderConfig(rays[0], rays[1], frames_per_launch=launch)
     renderer = Renderer(radar_preset(preset), meshes, poses, cfg, device=device, seed=0)
-    jobs = [
-        RenderJob(_bodies(dict(scene, body_vertices=b.vertices), frames), room=k)
-        for k, b in enumerate(bodies)
-    ]
+    jobs = [RenderJob(b, room=k) for k, b in enumerate(bodies)]
     renderer.render_jobs(jobs[:1])  # compilation and allocation
     t_shared = _timed(lambda: renderer.render_jobs(jobs), device)
     t_alone = _timed(lambda: [renderer.render_jobs([j]) for j in jobs], device)

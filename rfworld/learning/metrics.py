@@ -11,9 +11,14 @@ ROOT_JOINTS = (8, 11)
 """Root = midpoint of r_hip and l_hip."""
 
 
+def _root(keypoints_m: np.ndarray) -> np.ndarray:
+    """Root [N, 3] (mean of ``ROOT_JOINTS``) of keypoints [N, K, 3]."""
+    return keypoints_m[:, list(ROOT_JOINTS)].mean(1)
+
+
 def _root_relative(keypoints_m: np.ndarray) -> np.ndarray:
-    """Keypoints [N, K, 3] with their root (mean of ``ROOT_JOINTS``) subtracted."""
-    return keypoints_m - keypoints_m[:, list(ROOT_JOINTS)].mean(1, keepdims=True)
+    """Keypoints [N, K, 3] with their root subtracted."""
+    return keypoints_m - _root(keypoints_m)[:, None]
 
 
 def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
@@ -62,8 +67,7 @@ def pose_error(pred_m: np.ndarray, true_m: np.ndarray, valid: np.ndarray) -> Pos
     p, t = pred_m[valid].astype(np.float64), true_m[valid].astype(np.float64)
     err = np.linalg.norm(p - t, axis=-1) * 1000.0
     err_rel = np.linalg.norm(_root_relative(p) - _root_relative(t), axis=-1) * 1000.0
-    root = list(ROOT_JOINTS)
-    err_root = np.linalg.norm(p[:, root].mean(1) - t[:, root].mean(1), axis=-1) * 1000.0
+    err_root = np.linalg.norm(_root(p) - _root(t), axis=-1) * 1000.0
     return PoseError(
         mean_mm=float(err.mean()),
         root_relative_mm=float(err_rel.mean()),
