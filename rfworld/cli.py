@@ -224,6 +224,11 @@ _TRAIN_FIELDS = {
     "seed": (_int_at_least(0), "training seed"),
     "num_workers": (_int_at_least(0), "DataLoader worker processes [count]"),
     "boxes": (str, "ROI source: tracker (unsupervised, cached next to the corpus) or truth"),
+    "box_gate_m": (
+        _nonneg_float,
+        "pose training: leave out person-frames whose box centre is farther than this from the "
+        "pelvis [m]; 0 = keep all",
+    ),
     "temperature": (_positive_float, "contrastive InfoNCE temperature"),
     "queue_size": (_int_at_least(1), "MoCo queue length [keys]"),
     "momentum": (_nonneg_float, "MoCo key EMA / BYOL starting tau"),

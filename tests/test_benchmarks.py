@@ -70,6 +70,15 @@ def test_train_benchmark_runs_and_reports():
     )
 
 
+def test_loader_epochs_benchmark_runs_and_reports(monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    argv = ["--workers", "1", "--batch-size", "2", "--sequences", "2", "--frames", "40",
+            "--clip-len", "20", "--epochs", "2", "--step-s", "0"]  # fmt: skip
+    result = _load("loader_epochs").main(argv)
+    assert result["clips"] == 4 and len(result["waits"]) == 2  # epoch 1's two batches
+    assert result["mean_wait_at_epoch_start_s"] >= 0 and result["mean_wait_within_epoch_s"] >= 0
+
+
 def test_pose_sensitivity_benchmark_runs_and_reports():
     result = _load("pose_sensitivity").main(["--presets", "lowres", "--rays", "32x24"])
     (r,) = result["results"]

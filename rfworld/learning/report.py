@@ -59,6 +59,7 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     # (setting, split) -> init -> (task, metric) -> values of every run (seeds average)
     runs: dict[tuple[str, str], dict[str, dict]] = {}
     floors: dict[tuple[str, str], list[float]] = {}
+    starts: dict[tuple[str, str], list[tuple[float, float]]] = {}  # the pose head's start
     for r in results:
         key = (r.get("setting") or "?", r.get("train_split") or "train")
         row = runs.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
@@ -68,6 +69,13 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
         if "mean_pose_root_relative_error_mm" in r["metrics"]:
             floors.setdefault(key, []).append(
                 float(r["metrics"]["mean_pose_root_relative_error_mm"])
+            )
+        if "box_mean_pose_error_mm" in r["metrics"]:
+            starts.setdefault(key, []).append(
+                (
+                    r["metrics"]["box_mean_pose_error_mm"],
+                    r["metrics"]["box_mean_pose_root_error_mm"],
+                )
             )
     tables = {
         key: {name: {k: float(np.mean(v)) for k, v in row.items()} for name, row in rows.items()}
@@ -116,6 +124,14 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
             lines += [
                 f"Mean training pose (no model), root-relative: {_fmt(floor)} mm; a root-relative "
                 "error at or above it means the body's shape was not learned.",
+                "",
+            ]
+        if (setting, split) in starts:
+            error, root = np.mean(starts[(setting, split)], axis=0)
+            lines += [
+                f"The pose head's starting point (the mean training pose at every box, no "
+                f"features): {_fmt(float(error))} mm, root {_fmt(float(root))} mm; a pose error at "
+                "or above it means the head did not learn where the body is in its box.",
                 "",
             ]
     lines += [

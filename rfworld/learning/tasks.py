@@ -35,6 +35,7 @@ from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
+from rfworld.learning.features import FeatureCache
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments, reid_scores
 from rfworld.learning.model import (
@@ -85,8 +86,8 @@ class ActionModel(nn.Module):
             nn.Conv1d(2 * c, num_classes, 1),
         )
 
-    def forward(self, x, boxes):
-        feats = self.encoder(x)
+    def forward(self, x, boxes, feats=None):
+        feats = self.encoder(x) if feats is None else feats
 
         def one(box):
             f = self.frames(feats, box)  # [B, T, 2C]
@@ -108,8 +109,8 @@ class ReidModel(nn.Module):
         self.embed = nn.Linear(2 * c, REID_DIM)
         self.classify = nn.Linear(REID_DIM, max(1, num_identities))
 
-    def forward(self, x, boxes):
-        feats = self.encoder(x)
+    def forward(self, x, boxes, feats=None):
+        feats = self.encoder(x) if feats is None else feats
 
         def one(box):
             f = self.frames(feats, box)  # [B, T, 2C]
@@ -172,6 +173,15 @@ def train_task(
     init_state, cfg = load_init(init, cfg)
     manifest = read_manifest(data_dir)
     within = None
+    cache = FeatureCache() if setting == "fixed" else None
+
+    def frozen(model, x, batch):
+        """A frozen encoder's features (batch norm on its stored statistics), once per clip."""
+        if cache is None:
+            return None
+        model.encoder.eval()
+        return cache(model.encoder, x, batch)
+
     if task == "action":
         classes = len(manifest["action_classes"])
 
@@ -179,9 +189,7 @@ def train_task(
             return prepare_encoder(ActionModel(cfg.model_config(), classes), init_state, setting)
 
         def step_loss(model, x, batch, dev, gen):
-            if setting == "fixed":
-                model.encoder.eval()
-            logits = model(x, all_boxes(batch, dev))  # [B, T, P, classes]
+            logits = model(x, all_boxes(batch, dev), frozen(model, x, batch))  # [B, T, P, classes]
             labels = torch.where(boxed(batch), batch["actions"], -1).to(dev)
             if not (labels >= 0).any():
                 return {"loss": logits.float().sum() * 0.0}
@@ -204,9 +212,7 @@ def train_task(
             )
 
         def step_loss(model, x, batch, dev, gen):
-            if setting == "fixed":
-                model.encoder.eval()
-            emb = model(x, all_boxes(batch, dev))  # [B, P, D]
+            emb = model(x, all_boxes(batch, dev), frozen(model, x, batch))  # [B, P, D]
             ids = batch["person_ids"]
             keep = boxed(batch).any(1) & torch.tensor(
                 [[int(p) in index for p in row] for row in ids.tolist()], dtype=torch.bool

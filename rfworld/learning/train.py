@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
 import math
 import time
@@ -27,6 +28,7 @@ from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest, rea
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from rfworld.learning.contrastive import ContrastiveConfig
+from rfworld.learning.features import FeatureCache
 from rfworld.learning.inputs import (
     TASK_PEOPLE,
     Normalizer,
@@ -50,6 +52,8 @@ from rfworld.learning.model import (
 from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
+# TrainConfig fields added after runs were made, with the value that reproduces those runs.
+_LEGACY_CONFIG = {"box_gate_m": 0.0}
 BOX_SOURCES = ("tracker", "truth")
 TASKS = ("pose", "action", "reid")
 
@@ -73,6 +77,9 @@ class TrainConfig:
       num_workers: DataLoader worker processes.
       boxes: ROI source, ``tracker`` (the unsupervised trajectory ROI, cached next to the corpus)
         or ``truth`` (the ground-truth boxes).
+      box_gate_m: pose training only: person-frames whose box centre lies farther than this [m]
+        from the person's pelvis are left out of the loss (a tracker box on someone else, or left
+        behind, shows the head nothing to place); 0 keeps them all. Evaluation scores every frame.
       temperature, queue_size, momentum, positive_window, cpc_horizon: contrastive settings
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
       split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
@@ -92,6 +99,7 @@ class TrainConfig:
     seed: int = 0
     num_workers: int = 0
     boxes: str = "tracker"
+    box_gate_m: float = 0.75
     temperature: float = 0.1
     queue_size: int = 1024
     momentum: float = 0.99
@@ -104,8 +112,8 @@ class TrainConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
-        if self.stride < 0 or self.num_workers < 0:
-            raise InputError("--stride and --num-workers must be >= 0")
+        if self.stride < 0 or self.num_workers < 0 or not self.box_gate_m >= 0:
+            raise InputError("--stride, --num-workers and --box-gate-m must be >= 0")
         if not (self.lr > 0 and self.weight_decay >= 0):
             raise InputError(
                 f"--lr must be > 0 and --weight-decay >= 0 (got {self.lr}, {self.weight_decay})"
@@ -168,9 +176,8 @@ def _device(name: str) -> torch.device:
 
 
 class EpochSampler(torch.utils.data.Sampler):
-    """A seeded permutation per epoch (``set_epoch``, as ``DistributedSampler``), so one loader
-    with persistent workers serves every epoch in an order that depends on the seed and epoch only
-    (a resumed run sees the same batches)."""
+    """A seeded permutation per epoch (``set_epoch``, as ``DistributedSampler``): every epoch's
+    order depends on the seed and epoch only, so a resumed run sees the same batches."""
 
     def __init__(self, size: int, seed: int):
         self.size, self.seed, self.epoch = size, seed, 0
@@ -186,18 +193,37 @@ class EpochSampler(torch.utils.data.Sampler):
         return self.size
 
 
-def _loader(ds: RadarClipDataset, cfg: TrainConfig, sampler, pin: bool) -> DataLoader:
-    """One loader for the whole run: workers persist across epochs (no restart per epoch), batches
-    are prefetched and, for a GPU, page-locked (``pin``) so copies run asynchronously."""
+class RunBatches(torch.utils.data.Sampler):
+    """The batches of epochs ``start`` to ``stop`` - 1 back to back, each epoch's order from
+    ``sampler.set_epoch`` (an :class:`EpochSampler` or ``DistributedSampler``) cut into batches of
+    ``batch_size`` (the last one short), so that one loader iterator serves the whole run and its
+    workers load the next epoch's first batches while the current epoch ends."""
+
+    def __init__(self, sampler, batch_size: int, start: int, stop: int):
+        self.sampler, self.batch_size, self.start, self.stop = sampler, batch_size, start, stop
+        self.per_epoch = math.ceil(len(sampler) / batch_size)
+
+    def __iter__(self):
+        for epoch in range(self.start, self.stop):
+            self.sampler.set_epoch(epoch)
+            order = list(self.sampler)
+            for i in range(0, len(order), self.batch_size):
+                yield order[i : i + self.batch_size]
+
+    def __len__(self) -> int:
+        return (self.stop - self.start) * self.per_epoch
+
+
+def _loader(ds: RadarClipDataset, cfg: TrainConfig, batches: RunBatches, pin: bool) -> DataLoader:
+    """One loader, iterated once, for the whole run (no stall at epoch starts: the workers keep
+    prefetching across them); batches are page-locked for a GPU (``pin``) so copies run
+    asynchronously."""
     workers = cfg.num_workers
     return DataLoader(
         ds,
-        batch_size=cfg.batch_size,
-        sampler=sampler,
+        batch_sampler=batches,
         num_workers=workers,
-        drop_last=False,
         pin_memory=pin,
-        persistent_workers=workers > 0,
         prefetch_factor=4 if workers > 0 else None,
     )
 
@@ -253,10 +279,13 @@ class PoseModel(nn.Module):
         self.encoder = RadarEncoder(cfg)
         self.head = PoseHead(cfg, self.encoder.out_channels)
 
-    def forward(self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor]) -> torch.Tensor:
+    def forward(
+        self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor], feats: dict | None = None
+    ) -> torch.Tensor:
         """x {view: [B, T, H, W]}, boxes {view: [B, T, 4]} -> [B, T, 14, 3] keypoints [m], or
-        boxes {view: [B, T, P, 4]} (P people, one encoder pass) -> [B, T, P, 14, 3]."""
-        feats = self.encoder(x)
+        boxes {view: [B, T, P, 4]} (P people, one encoder pass) -> [B, T, P, 14, 3]. ``feats``:
+        the encoder's output for x when already known (a frozen encoder's, cached)."""
+        feats = self.encoder(x) if feats is None else feats
 
         def one(box):
             b, t = box["horizontal"].shape[:2]
@@ -382,8 +411,12 @@ def _fit(
     np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
     state = load_checkpoint(Path(out_dir) / "last.pt") if resuming else None
     if state is not None:
-        old = {k: v for k, v in state["config"].items() if k != "epochs"}
-        new = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "epochs"}
+        # Settings added since a run was made read as what they did then; ones that do not
+        # change this kind of run are not compared.
+        ignored = {"epochs"} | ({"box_gate_m"} if kind != "pose" else set())
+        old = {**_LEGACY_CONFIG, **state["config"]}
+        old = {k: v for k, v in old.items() if k not in ignored}
+        new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}
         changed = sorted(k for k in new if old.get(k) != new[k])
         if changed or state.get("name") != name:
             what = ", ".join(f"--{k.replace('_', '-')}" for k in changed) or "the method or task"
@@ -431,8 +464,9 @@ def _fit(
         if place.world > 1
         else EpochSampler(len(ds), cfg.seed)
     )
-    loader = _loader(ds, cfg, sampler, pin=dev.type == "cuda")
-    per_epoch = math.ceil(len(sampler) / cfg.batch_size)
+    run_batches = RunBatches(sampler, cfg.batch_size, start_epoch, cfg.epochs)
+    batch_iter = iter(_loader(ds, cfg, run_batches, pin=dev.type == "cuda"))
+    per_epoch = run_batches.per_epoch
     total_steps = cfg.epochs * per_epoch
     t0 = time.perf_counter()
     clips_seen = 0
@@ -440,9 +474,9 @@ def _fit(
         model.train()
         sums: dict[str, float] = {}
         batches = 0
-        sampler.set_epoch(epoch)
         bar = tqdm(
-            loader,
+            itertools.islice(batch_iter, per_epoch),
+            total=per_epoch,
             desc=f"{name} epoch {epoch + 1}/{cfg.epochs}",
             unit="batch",
             disable=not (progress and place.main),
@@ -562,30 +596,43 @@ def pretrain(
     )
 
 
-def mean_keypoint_offset(clips: list[dict], grids: dict[str, GridSpec]) -> torch.Tensor:
-    """[14, 3] mean offset [m] of the keypoints from their box anchor over boxed person-frames."""
+def mean_keypoint_offset(
+    clips: list[dict], grids: dict[str, GridSpec], gate_m: float = 0.0
+) -> torch.Tensor:
+    """[14, 3] mean offset [m] of the keypoints from their box anchor over boxed person-frames
+    (with ``gate_m`` > 0, only those whose anchor lies within that of the root [m])."""
     offsets = []
     for c in clips:
         anchor = box_anchor_m({v: c[f"boxes_{v}"] for v in VIEWS}, grids)  # [T, P, 3]
         keep = boxed({k: c[k][None] for k in ("present", "boxes_horizontal", "boxes_vertical")})[0]
+        if gate_m > 0:
+            root = c["keypoints"][..., list(ROOT_JOINTS), :].mean(-2)
+            keep &= torch.linalg.norm(anchor - root, dim=-1) <= gate_m
         offsets.append((c["keypoints"] - anchor[..., None, :])[keep])
     offsets = torch.cat(offsets) if offsets else torch.zeros(0, 14, 3)
     return offsets.mean(0) if len(offsets) else torch.zeros(14, 3)
 
 
-def _keypoint_loss(pred: torch.Tensor, batch: dict, dev) -> torch.Tensor:
+def _keypoint_loss(
+    pred: torch.Tensor, batch: dict, dev, anchor_m: torch.Tensor | None = None, gate_m: float = 0.0
+) -> torch.Tensor:
     """Pose loss [m] over person-frames that are present and boxed; pred and the labels
     [B, T, P, 14, 3]: the root's distance plus the mean root-relative keypoint distance.
 
     Split so that the body's shape is learned even while its place is uncertain: with the plain
     mean keypoint distance a box that is off by more than the body's size pulls every keypoint the
-    same way, and the head learns little beyond the mean pose.
+    same way, and the head learns little beyond the mean pose. With ``gate_m`` > 0, person-frames
+    whose box anchor (``anchor_m`` [B, T, P, 3] [m]) is farther than that from the true root are
+    left out too.
     """
     true = batch["keypoints"].to(dev)
-    valid = boxed(batch).to(dev).float()
     roots = list(ROOT_JOINTS)
     pred_root = pred[..., roots, :].mean(-2, keepdim=True)
     true_root = true[..., roots, :].mean(-2, keepdim=True)
+    valid = boxed(batch).to(dev)
+    if gate_m > 0:
+        valid &= torch.linalg.norm(anchor_m.to(dev) - true_root[..., 0, :], dim=-1) <= gate_m
+    valid = valid.float()
     place = torch.linalg.norm(pred_root - true_root, dim=-1)[..., 0]
     shape = torch.linalg.norm((pred - pred_root) - (true - true_root), dim=-1).mean(-1)
     return ((place + shape) * valid).sum() / valid.sum().clamp_min(1.0)
@@ -617,17 +664,23 @@ def train_pose(
 
     def build(grids, samples):
         model = PoseModel(cfg.model_config(), grids)
-        offset = mean_keypoint_offset(samples, grids)
+        offset = mean_keypoint_offset(samples, grids, cfg.box_gate_m)
         model.head.init_mean_offset(offset)
         # Kept in the checkpoint: evaluation scores this starting point as a baseline.
         extra["start_offset_m"] = offset.tolist()
         return prepare_encoder(model, init_state, setting)
 
+    cache = FeatureCache() if setting == "fixed" else None
+
     def step_loss(model, x, batch, dev, gen):
-        if setting == "fixed":
+        feats = None
+        if cache is not None:
             model.encoder.eval()  # frozen features: batch norm statistics stay as pretrained
-        pred = model(x, all_boxes(batch, dev))
-        return {"loss": _keypoint_loss(pred, batch, dev)}
+            feats = cache(model.encoder, x, batch)
+        boxes = all_boxes(batch, dev)
+        pred = model(x, boxes, feats)
+        anchor = box_anchor_m(boxes, model.grids)
+        return {"loss": _keypoint_loss(pred, batch, dev, anchor, cfg.box_gate_m)}
 
     extra |= {
         "task": "pose",

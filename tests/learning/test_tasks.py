@@ -102,13 +102,16 @@ def test_action_and_reid_models_score_every_person_with_one_encoder_pass():
 
 
 def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
-    """Two random-init runs (seeds) average in one row; the gain is against that mean."""
+    """Two random-init runs (seeds) average in one row; the gain is against that mean; the
+    mean-pose floor and the pose head's starting point are stated under the table."""
     from rfworld.learning.report import build_report
 
     def write(name, init, error, rel):
         doc = {"kind": "evaluation", "task": "pose", "setting": "fixed", "train_split": "train",
                "init_method": init, "metrics": {"mean_error_mm": error, "root_relative_error_mm": rel,
-                                                "mean_pose_root_relative_error_mm": 180.0}}  # fmt: skip
+                                                "mean_pose_root_relative_error_mm": 180.0,
+                                                "box_mean_pose_error_mm": 420.0,
+                                                "box_mean_pose_root_error_mm": 390.0}}  # fmt: skip
         (tmp_path / f"{name}.json").write_text(json.dumps(doc))
 
     write("r0", "random", 400.0, 200.0)
@@ -119,6 +122,10 @@ def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
     # (500 - 450) / 500 = +10 %, (210 - 150) / 210 = +28.6 %
     assert "| inpaint_tgul | 1 | 450.0 | 150.0 |" in text and "+10.0 % | +28.6 %" in text
     assert "root-relative: 180.0 mm" in text
+    assert (
+        "starting point (the mean training pose at every box, no features): 420.0 mm, root 390.0"
+        in text
+    )
 
 
 def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny_corpus, tmp_path):

@@ -80,9 +80,54 @@ def test_resume_continues_exactly(tiny_corpus, tmp_path):
     assert [e["loss"] for e in resumed["epochs"]] == [e["loss"] for e in whole["epochs"]]
 
 
+def test_runs_made_before_the_box_gate_resume_as_they_were_made(tiny_corpus, tmp_path):
+    """A checkpoint without ``box_gate_m`` (older runs) reads as made with no gate: a pose run
+    resumes with ``box_gate_m=0`` and refuses the new default; pretraining ignores the gate."""
+    from rfworld.errors import InputError
+    from rfworld.learning.checkpoint import load_checkpoint, save_checkpoint
+    from rfworld.learning.train import train_pose
+
+    base = dict(batch_size=4, clip_len=20, stride=10, width=4)
+
+    def made_before_the_gate(run):
+        state = load_checkpoint(run / "last.pt")
+        del state["config"]["box_gate_m"]
+        save_checkpoint(run / "last.pt", state)
+
+    pose, pre = tmp_path / "pose", tmp_path / "pre"
+    train_pose(tiny_corpus, pose, TrainConfig(epochs=1, box_gate_m=0.0, **base), progress=False)
+    pretrain("inpaint_tgul", tiny_corpus, pre, TrainConfig(epochs=1, **base), progress=False)
+    made_before_the_gate(pose)
+    made_before_the_gate(pre)
+    with pytest.raises(InputError, match="--box-gate-m"):
+        train_pose(tiny_corpus, pose, TrainConfig(epochs=2, **base), resume=True, progress=False)
+    again = TrainConfig(epochs=2, box_gate_m=0.0, **base)
+    assert len(train_pose(tiny_corpus, pose, again, resume=True, progress=False)["epochs"]) == 2
+    resumed = pretrain("inpaint_tgul", tiny_corpus, pre, TrainConfig(epochs=2, **base), resume=True)
+    assert len(resumed["epochs"]) == 2
+    assert torch.load(pre / "last.pt", weights_only=True)["config"]["box_gate_m"] == 0.75
+
+
+def test_run_batches_are_each_epochs_batches_back_to_back():
+    """One loader iterator serves a whole run: epoch after epoch from the resumed one, the batches
+    torch's BatchSampler cuts from that epoch's order (the last one short), also under DDP."""
+    from torch.utils.data import BatchSampler, DistributedSampler
+
+    from rfworld.learning.train import EpochSampler, RunBatches
+
+    for sampler in (EpochSampler(10, seed=3), DistributedSampler(range(10), 2, 1, seed=3)):
+        expected = []
+        for epoch in (2, 3, 4):
+            sampler.set_epoch(epoch)
+            expected += list(BatchSampler(sampler, 4, drop_last=False))
+        run = RunBatches(sampler, 4, start=2, stop=5)
+        assert list(run) == expected
+        assert len(run) == len(expected) == 3 * run.per_epoch
+
+
 def test_pose_model_scores_every_person_with_one_encoder_pass():
     """Boxes [B, T, P, 4] give each person the prediction a one-person call with their box gives;
-    the loss skips person-frames that are absent or have no box."""
+    the loss skips person-frames that are absent, have no box, or (gated) a box far from them."""
     import torch
 
     from rfworld.datasets.schema import GridSpec
@@ -130,3 +175,14 @@ def test_pose_model_scores_every_person_with_one_encoder_pass():
     pred[..., 8, 1] = 0.2  # r_hip: root 0.1 m off in y, every other keypoint 0.1 m, r_hip 0.1 m
     expected = np.hypot(1.0, 0.1) + 0.1
     assert abs(float(_keypoint_loss(pred, batch, torch.device("cpu"))) - expected) < 1e-6
+    # With a gate, person-frames whose box anchor lies farther than it from the true root (here
+    # the origin) are left out: clip 0's person 0 has its box 2 m off and is predicted 5 m off.
+    anchor = torch.zeros(2, 5, 2, 3)
+    anchor[0, :, 0, 0] = 2.0
+    pred[0, :, 0, :, 0] = 5.0
+    far = np.hypot(5.0, 0.1) + 0.1
+    cpu = torch.device("cpu")
+    kept = (5 * far + 9 * expected) / 14  # 14 present, boxed person-frames
+    assert abs(float(_keypoint_loss(pred, batch, cpu, anchor, gate_m=0.0)) - kept) < 1e-5
+    assert abs(float(_keypoint_loss(pred, batch, cpu, anchor, gate_m=0.75)) - expected) < 1e-6
+    assert abs(float(_keypoint_loss(pred, batch, cpu, anchor, gate_m=2.5)) - kept) < 1e-5

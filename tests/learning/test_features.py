@@ -1,0 +1,76 @@
+"""A frozen encoder's features, cached per clip, are what the encoder gives for the clip, and
+training every task with fixed features follows the same loss curve as encoding every batch."""
+
+import json
+
+import pytest
+import torch
+
+import rfworld.learning.tasks as tasks_module
+import rfworld.learning.train as train_module
+from rfworld.cli import train_main
+from rfworld.learning.features import FeatureCache
+from rfworld.learning.model import ModelConfig, RadarEncoder
+
+
+def _batch(clips):
+    return {
+        "sequence": torch.tensor([s for s, _ in clips]),
+        "start": torch.tensor([t for _, t in clips]),
+    }
+
+
+def test_cached_features_are_the_encoders_for_each_clip():
+    torch.manual_seed(0)
+    encoder = RadarEncoder(ModelConfig(width=4, encoder_blocks=3)).eval()
+    clips = {(0, 0): 0, (0, 5): 1, (1, 0): 2}
+    x = {"horizontal": torch.randn(3, 6, 16, 16), "vertical": torch.randn(3, 6, 16, 8)}
+
+    def inputs(keys):
+        return {v: t[[clips[k] for k in keys]] for v, t in x.items()}
+
+    cache = FeatureCache()
+    for keys in ([(0, 0), (0, 5)], [(0, 5), (1, 0)]):  # each runs the encoder: a clip is new
+        cache(encoder, inputs(keys), _batch(keys))
+    assert (cache.misses, cache.hits, len(cache)) == (2, 0, 3)
+    keys = [(1, 0), (0, 0), (0, 5)]
+    got = cache(encoder, inputs(keys), _batch(keys))
+    assert cache.hits == 1
+    with torch.no_grad():
+        want = encoder(inputs(keys))
+    for v in want:
+        torch.testing.assert_close(got[v], want[v], rtol=1e-5, atol=1e-6)
+    # Nothing kept beyond its budget: every batch then runs the encoder.
+    none = FeatureCache(max_bytes=0)
+    for _ in range(2):
+        none(encoder, inputs(keys), _batch(keys))
+    assert (none.misses, none.hits, len(none), none.bytes) == (2, 0, 0, 0)
+    with pytest.raises(ValueError, match="max_bytes"):
+        FeatureCache(max_bytes=-1)
+
+
+@pytest.mark.parametrize("task", ["pose", "action"])
+def test_fixed_feature_training_is_the_same_with_the_cache(
+    task, tiny_corpus, tmp_path, monkeypatch
+):
+    made = []
+    module = train_module if task == "pose" else tasks_module
+
+    def run(name, max_bytes):
+        def cache():
+            made.append(FeatureCache(max_bytes))
+            return made[-1]
+
+        monkeypatch.setattr(module, "FeatureCache", cache)
+        args = ["--task", task, "--data", str(tiny_corpus), "--out", str(tmp_path / name),
+                "--epochs", "3", "--batch-size", "2", "--clip-len", "40", "--stride", "10",
+                "--width", "4", "--no-progress"]  # fmt: skip
+        assert train_main(args) == 0
+        lines = (tmp_path / name / "log.jsonl").read_text().splitlines()
+        return [json.loads(line)["loss"] for line in lines]
+
+    cached, uncached = run("cached", 1 << 30), run("uncached", 0)
+    assert made[0].hits > 0  # epochs 2 and 3 gathered from the cache
+    assert made[1].hits == 0 and len(made[1]) == 0
+    assert len(cached) == len(uncached) >= 3
+    assert cached == pytest.approx(uncached, rel=1e-4)
