@@ -55,3 +55,14 @@ class FeatureCache:
                 self._store[k] = one
                 self.bytes += size
         return feats
+
+
+def frozen_features(
+    cache: FeatureCache | None, model: nn.Module, x: dict[str, torch.Tensor], batch: dict
+) -> dict[str, torch.Tensor] | None:
+    """``model.encoder``'s features for the batch from ``cache``, the encoder in eval mode (batch
+    norm on its stored statistics); None without a cache (the model then encodes x itself)."""
+    if cache is None:
+        return None
+    model.encoder.eval()
+    return cache(model.encoder, x, batch)

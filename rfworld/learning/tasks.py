@@ -35,7 +35,7 @@ from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
-from rfworld.learning.features import FeatureCache
+from rfworld.learning.features import FeatureCache, frozen_features
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments, reid_scores
 from rfworld.learning.model import (
@@ -174,14 +174,6 @@ def train_task(
     manifest = read_manifest(data_dir)
     within = None
     cache = FeatureCache() if setting == "fixed" else None
-
-    def frozen(model, x, batch):
-        """A frozen encoder's features (batch norm on its stored statistics), once per clip."""
-        if cache is None:
-            return None
-        model.encoder.eval()
-        return cache(model.encoder, x, batch)
-
     if task == "action":
         classes = len(manifest["action_classes"])
 
@@ -189,7 +181,8 @@ def train_task(
             return prepare_encoder(ActionModel(cfg.model_config(), classes), init_state, setting)
 
         def step_loss(model, x, batch, dev, gen):
-            logits = model(x, all_boxes(batch, dev), frozen(model, x, batch))  # [B, T, P, classes]
+            feats = frozen_features(cache, model, x, batch)
+            logits = model(x, all_boxes(batch, dev), feats)  # [B, T, P, classes]
             labels = torch.where(boxed(batch), batch["actions"], -1).to(dev)
             if not (labels >= 0).any():
                 return {"loss": logits.float().sum() * 0.0}
@@ -212,7 +205,8 @@ def train_task(
             )
 
         def step_loss(model, x, batch, dev, gen):
-            emb = model(x, all_boxes(batch, dev), frozen(model, x, batch))  # [B, P, D]
+            feats = frozen_features(cache, model, x, batch)
+            emb = model(x, all_boxes(batch, dev), feats)  # [B, P, D]
             ids = batch["person_ids"]
             keep = boxed(batch).any(1) & torch.tensor(
                 [[int(p) in index for p in row] for row in ids.tolist()], dtype=torch.bool

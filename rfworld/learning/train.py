@@ -28,7 +28,7 @@ from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest, rea
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from rfworld.learning.contrastive import ContrastiveConfig
-from rfworld.learning.features import FeatureCache
+from rfworld.learning.features import FeatureCache, frozen_features
 from rfworld.learning.inputs import (
     TASK_PEOPLE,
     Normalizer,
@@ -673,13 +673,9 @@ def train_pose(
     cache = FeatureCache() if setting == "fixed" else None
 
     def step_loss(model, x, batch, dev, gen):
-        feats = None
-        if cache is not None:
-            model.encoder.eval()  # frozen features: batch norm statistics stay as pretrained
-            feats = cache(model.encoder, x, batch)
         boxes = all_boxes(batch, dev)
-        pred = model(x, boxes, feats)
-        anchor = box_anchor_m(boxes, model.grids)
+        pred = model(x, boxes, frozen_features(cache, model, x, batch))
+        anchor = box_anchor_m(boxes, model.grids) if cfg.box_gate_m > 0 else None
         return {"loss": _keypoint_loss(pred, batch, dev, anchor, cfg.box_gate_m)}
 
     extra |= {
