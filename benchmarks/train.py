@@ -147,6 +147,7 @@ def run(args) -> dict:
         "device": args.device,
         "card": torch.cuda.get_device_name() if args.device.startswith("cuda") else "cpu",
         "torch": torch.__version__,
+        "cudnn_benchmark": torch.backends.cudnn.benchmark,
         "methods": [],
     }
     for method in args.methods:
@@ -187,8 +188,15 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--steps", type=int, default=10)
     p.add_argument("--workers", type=int, default=8)
+    p.add_argument(
+        "--cudnn-benchmark",
+        action="store_true",
+        help="let cuDNN time its convolution algorithms for these shapes (training leaves it off)",
+    )
     p.add_argument("--out", default=None)
-    run(p.parse_args())
+    args = p.parse_args()
+    torch.backends.cudnn.benchmark = args.cudnn_benchmark
+    run(args)
 
 
 if __name__ == "__main__":
