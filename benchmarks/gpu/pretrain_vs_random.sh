@@ -1,6 +1,7 @@
 # Pretrain inpaint_tgul on the corpus, then each task (fixed features) from random init and from it,
 # at each labelled fraction and seed of SPECS ("FRACTION:EPOCHS:SEED,SEED ...", default "1:10:0"),
-# with TASK_ARGS added to the task runs (e.g. "--boxes truth").
+# with TASK_ARGS added to the task runs (e.g. "--boxes truth"); a run's best.pt (pose: the epoch best
+# on the val split) is evaluated where there is one, else its last.pt.
 set -x
 D=${DATA:-$HOME/c10}; R=${RUNS:-$HOME/runs}; DEV=${DEVICE:-cuda}
 COMMON="--data $D --device $DEV --batch-size ${BATCH:-32} --width ${WIDTH:-16} --clip-len ${CLIP:-100} --stride ${STRIDE:-50} --num-workers ${NW:-8} --no-progress"
@@ -24,7 +25,8 @@ for init in random $R/inpaint_tgul/last.pt; do
   [ -f $R/$name/eval.json ] && continue
   rm -rf $R/$name
   benchmarks/gpu/rf train --task $task --setting fixed $I --labeled-fraction $frac --seed $seed --out $R/$name --epochs $epochs $COMMON $TASK_ARGS 2>&1 | tail -1
-  benchmarks/gpu/rf evaluate --task $task --checkpoint $R/$name/last.pt --data $D --split test --device $DEV --out $R/$name/eval.json > /dev/null 2>&1
+  CK=$R/$name/best.pt; [ -f $CK ] || CK=$R/$name/last.pt
+  benchmarks/gpu/rf evaluate --task $task --checkpoint $CK --data $D --split test --device $DEV --out $R/$name/eval.json > /dev/null 2>&1
   cp $R/$name/eval.json $OUT/${name}_eval.json && python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
   echo "$name seconds: $(( $(date +%s) - START ))"
 done

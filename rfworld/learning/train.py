@@ -365,8 +365,13 @@ def _fit(
     within: list[str] | None = None,
     normalizer: dict | None = None,
     max_people: int = 1,
+    validate=None,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
+
+    ``validate(model, normalizer, device)``, when given, scores the model after each epoch
+    ({"val_error": lower is better, ...}, kept in the epoch's history); the checkpoint of the best
+    epoch so far is also written as ``RUN/best.pt``.
 
     ``normalizer`` is the input statistics to use instead of fitting them (a pretrained encoder's:
     frozen features are only meaningful on the inputs they were trained on).
@@ -512,27 +517,31 @@ def _fit(
                 log.close()
         history.append({"epoch": epoch + 1, **{k: v / batches for k, v in sums.items()}})
         if place.main:
-            save_checkpoint(
-                out / "last.pt",
-                {
-                    "kind": kind,
-                    "name": name,
-                    "config": dataclasses.asdict(cfg),
-                    "model_config": cfg.model_config().to_dict(),
-                    "model": model.state_dict(),
-                    "optimizer": opt.state_dict(),
-                    "scheduler": None,
-                    "epoch": epoch + 1,
-                    "step": step,
-                    "history": history,
-                    "rng": rng_state(),
-                    "mask_rng": gen.get_state(),
-                    "normalizer": normalizer.state(),
-                    "grids": manifest["grids"],
-                    "world_size": place.world,
-                    **extra_state,
-                },
-            )
+            if validate is not None:
+                history[-1].update(validate(model, normalizer, dev))
+            state = {
+                "kind": kind,
+                "name": name,
+                "config": dataclasses.asdict(cfg),
+                "model_config": cfg.model_config().to_dict(),
+                "model": model.state_dict(),
+                "optimizer": opt.state_dict(),
+                "scheduler": None,
+                "epoch": epoch + 1,
+                "step": step,
+                "history": history,
+                "rng": rng_state(),
+                "mask_rng": gen.get_state(),
+                "normalizer": normalizer.state(),
+                "grids": manifest["grids"],
+                "world_size": place.world,
+                **extra_state,
+            }
+            save_checkpoint(out / "last.pt", state)
+            if validate is not None and history[-1]["val_error"] <= min(
+                h["val_error"] for h in history
+            ):
+                save_checkpoint(out / "best.pt", state)
         if place.world > 1:
             torch_dist.barrier()
     elapsed = time.perf_counter() - t0
@@ -553,6 +562,8 @@ def _fit(
         "device": str(dev),
         "world_size": place.world,
     }
+    if validate is not None and history:
+        metrics["best_epoch"] = min(history, key=lambda h: h["val_error"])["epoch"]
     atomic_write_json(out / "metrics.json", metrics)
     return metrics
 
@@ -700,7 +711,42 @@ def train_pose(
         extra_state=extra,
         normalizer=init_state["normalizer"] if init_state is not None else None,
         max_people=TASK_PEOPLE,
+        validate=_pose_validation(data_dir, cfg, setting),
     )
+
+
+def _pose_batches(model, ds, normalizer, dev, batch_size: int = 8, cache=None):
+    """(batch, boxes, keypoints [B, T, P, 14, 3] [m]) for the clips of ``ds`` in order, the
+    model in eval mode and without gradients; ``cache`` a FeatureCache for a frozen encoder."""
+    model.eval()
+    # Its own generator: creating the loader's iterator leaves the global RNG (training's) alone.
+    loader = DataLoader(ds, batch_size=batch_size, generator=torch.Generator())
+    with torch.no_grad():
+        for batch in loader:
+            x = normalizer(batch, dev)
+            boxes = all_boxes(batch, dev)
+            yield batch, boxes, model(x, boxes, frozen_features(cache, model, x, batch))
+
+
+def _pose_validation(data_dir, cfg: TrainConfig, setting: str):
+    """``validate`` for :func:`_fit`: the mean keypoint error [mm] over the present person-frames
+    of the ``val`` split (``val_error``), scored as ``evaluate`` scores a split."""
+    cache = FeatureCache() if setting == "fixed" else None
+    ds = None
+
+    def validate(model, normalizer, dev) -> dict:
+        nonlocal ds
+        if ds is None:
+            ds = _dataset(data_dir, "val", cfg, cfg.clip_len, max_people=TASK_PEOPLE)
+        preds, trues, present = [], [], []
+        for batch, _, pred in _pose_batches(model, ds, normalizer, dev, cache=cache):
+            preds.append(pred.float().cpu().numpy().reshape(-1, 14, 3))
+            trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
+            present.append(batch["present"].numpy().reshape(-1))
+        err = pose_error(np.concatenate(preds), np.concatenate(trues), np.concatenate(present))
+        return {"val_error": err.mean_mm}
+
+    return validate
 
 
 def evaluate_pose(
@@ -729,17 +775,14 @@ def evaluate_pose(
     normalizer = Normalizer(**state["normalizer"])
     start = state.get("start_offset_m")
     preds, starts, trues, valid, has_box = [], [], [], [], []
-    with torch.no_grad():
-        for batch in DataLoader(ds, batch_size=batch_size):
-            boxes = all_boxes(batch, dev)
-            pred = model(normalizer(batch, dev), boxes)
-            preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
-            if start is not None:  # the head's starting point: the mean offsets at each box
-                anchor = box_anchor_m(boxes, grids)[..., None, :].cpu()
-                starts.append((anchor + torch.tensor(start)).numpy().reshape(-1, 14, 3))
-            trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
-            valid.append(batch["present"].numpy().reshape(-1))
-            has_box.append(boxed(batch).numpy().reshape(-1))
+    for batch, boxes, pred in _pose_batches(model, ds, normalizer, dev, batch_size):
+        preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
+        if start is not None:  # the head's starting point: the mean offsets at each box
+            anchor = box_anchor_m(boxes, grids)[..., None, :].cpu()
+            starts.append((anchor + torch.tensor(start)).numpy().reshape(-1, 14, 3))
+        trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
+        valid.append(batch["present"].numpy().reshape(-1))
+        has_box.append(boxed(batch).numpy().reshape(-1))
     # Every present person-frame is scored, also those without a box (a tracker miss).
     present, has_box = np.concatenate(valid), np.concatenate(has_box)
     trues = np.concatenate(trues)

@@ -53,10 +53,12 @@ def test_cached_features_are_the_encoders_for_each_clip():
 def test_fixed_feature_training_is_the_same_with_the_cache(
     task, tiny_corpus, tmp_path, monkeypatch
 ):
-    made = []
+    """(Pose also caches its validation split's features in a second cache.)"""
     module = train_module if task == "pose" else tasks_module
 
     def run(name, max_bytes):
+        made = []
+
         def cache():
             made.append(FeatureCache(max_bytes))
             return made[-1]
@@ -67,10 +69,11 @@ def test_fixed_feature_training_is_the_same_with_the_cache(
                 "--width", "4", "--no-progress"]  # fmt: skip
         assert train_main(args) == 0
         lines = (tmp_path / name / "log.jsonl").read_text().splitlines()
-        return [json.loads(line)["loss"] for line in lines]
+        return [json.loads(line)["loss"] for line in lines], made
 
-    cached, uncached = run("cached", 1 << 30), run("uncached", 0)
-    assert made[0].hits > 0  # epochs 2 and 3 gathered from the cache
-    assert made[1].hits == 0 and len(made[1]) == 0
+    (cached, kept), (uncached, none) = run("cached", 1 << 30), run("uncached", 0)
+    assert len(kept) == len(none) == (2 if task == "pose" else 1)
+    assert all(c.hits > 0 for c in kept)  # epochs 2 and 3 gathered from the caches
+    assert all(c.hits == 0 and len(c) == 0 for c in none)
     assert len(cached) == len(uncached) >= 3
     assert cached == pytest.approx(uncached, rel=1e-4)

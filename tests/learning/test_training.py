@@ -108,6 +108,26 @@ def test_runs_made_before_the_box_gate_resume_as_they_were_made(tiny_corpus, tmp
     assert torch.load(pre / "last.pt", weights_only=True)["config"]["box_gate_m"] == 0.75
 
 
+@pytest.mark.parametrize("setting", ["fixed", "finetune"])
+def test_pose_training_keeps_the_epoch_best_on_the_validation_split(setting, tiny_corpus, tmp_path):
+    """Each epoch's history holds its error on ``val``, which is what ``evaluate`` gives for that
+    epoch's checkpoint on ``val``; ``best.pt`` is the epoch with the least of it."""
+    from rfworld.learning.train import evaluate_pose, train_pose
+
+    cfg = TrainConfig(epochs=3, batch_size=4, clip_len=20, stride=10, width=4, lr=3e-3)
+    metrics = train_pose(tiny_corpus, tmp_path, cfg, setting=setting, progress=False)
+    errors = [h["val_error"] for h in metrics["epochs"]]
+    assert len(errors) == 3 and len(set(errors)) == 3
+    best = int(np.argmin(errors)) + 1
+    assert metrics["best_epoch"] == best
+    state = torch.load(tmp_path / "best.pt", weights_only=True)
+    assert state["epoch"] == best
+    scored = evaluate_pose(tmp_path / "best.pt", tiny_corpus, split="val")["mean_error_mm"]
+    assert scored == pytest.approx(errors[best - 1], rel=1e-5)
+    last = evaluate_pose(tmp_path / "last.pt", tiny_corpus, split="val")["mean_error_mm"]
+    assert last == pytest.approx(errors[-1], rel=1e-5)
+
+
 def test_run_batches_are_each_epochs_batches_back_to_back():
     """One loader iterator serves a whole run: epoch after epoch from the resumed one, the batches
     torch's BatchSampler cuts from that epoch's order (the last one short), also under DDP."""
