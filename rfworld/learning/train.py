@@ -607,6 +607,15 @@ def pretrain(
     )
 
 
+def _within_gate(anchor_m: torch.Tensor, keypoints: torch.Tensor, gate_m: float) -> torch.Tensor:
+    """[...] bool: the box anchor [..., 3] [m] lies within ``gate_m`` [m] of the root of the
+    keypoints [..., 14, 3] (every frame when ``gate_m`` is 0)."""
+    if gate_m <= 0:
+        return torch.ones(anchor_m.shape[:-1], dtype=torch.bool, device=anchor_m.device)
+    root = keypoints[..., list(ROOT_JOINTS), :].mean(-2)
+    return torch.linalg.norm(anchor_m - root, dim=-1) <= gate_m
+
+
 def mean_keypoint_offset(
     clips: list[dict], grids: dict[str, GridSpec], gate_m: float = 0.0
 ) -> torch.Tensor:
@@ -616,9 +625,7 @@ def mean_keypoint_offset(
     for c in clips:
         anchor = box_anchor_m({v: c[f"boxes_{v}"] for v in VIEWS}, grids)  # [T, P, 3]
         keep = boxed({k: c[k][None] for k in ("present", "boxes_horizontal", "boxes_vertical")})[0]
-        if gate_m > 0:
-            root = c["keypoints"][..., list(ROOT_JOINTS), :].mean(-2)
-            keep &= torch.linalg.norm(anchor - root, dim=-1) <= gate_m
+        keep &= _within_gate(anchor, c["keypoints"], gate_m)
         offsets.append((c["keypoints"] - anchor[..., None, :])[keep])
     offsets = torch.cat(offsets) if offsets else torch.zeros(0, 14, 3)
     return offsets.mean(0) if len(offsets) else torch.zeros(14, 3)
@@ -642,7 +649,7 @@ def _keypoint_loss(
     true_root = true[..., roots, :].mean(-2, keepdim=True)
     valid = boxed(batch).to(dev)
     if gate_m > 0:
-        valid &= torch.linalg.norm(anchor_m.to(dev) - true_root[..., 0, :], dim=-1) <= gate_m
+        valid &= _within_gate(anchor_m.to(dev), true, gate_m)
     valid = valid.float()
     place = torch.linalg.norm(pred_root - true_root, dim=-1)[..., 0]
     shape = torch.linalg.norm((pred - pred_root) - (true - true_root), dim=-1).mean(-1)
