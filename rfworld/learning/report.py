@@ -21,6 +21,7 @@ COLUMNS = (
     ("pose", "mean_error_mm", "pose error [mm]", False),
     ("pose", "root_relative_error_mm", "pose root-relative [mm]", False),
     ("pose", "root_error_mm", "pose root [mm]", False),
+    ("pose", "on_person_error_mm", "pose, box on person [mm]", False),
     ("action", "map_at_0.1", "action mAP@0.1", True),
     ("action", "map_at_0.5", "action mAP@0.5", True),
     ("reid", "map", "re-ID mAP", True),
@@ -59,7 +60,7 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     # (setting, split) -> init -> (task, metric) -> values of every run (seeds average)
     runs: dict[tuple[str, str], dict[str, dict]] = {}
     floors: dict[tuple[str, str], list[float]] = {}
-    starts: dict[tuple[str, str], list[tuple[float, float]]] = {}  # the pose head's start
+    starts: dict[tuple[str, str], list[tuple[float, float, float]]] = {}  # the pose head's start
     for r in results:
         key = (r.get("setting") or "?", r.get("train_split") or "train")
         row = runs.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
@@ -75,6 +76,7 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
                 (
                     r["metrics"]["box_mean_pose_error_mm"],
                     r["metrics"]["box_mean_pose_root_error_mm"],
+                    r["metrics"].get("on_person_box_mean_pose_error_mm", np.nan),
                 )
             )
     tables = {
@@ -127,11 +129,17 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
                 "",
             ]
         if (setting, split) in starts:
-            error, root = np.mean(starts[(setting, split)], axis=0)
+            error, root, near = np.mean(starts[(setting, split)], axis=0)
+            on_person = (
+                ""
+                if np.isnan(near)
+                else f", on the frames whose box is on the person {_fmt(float(near))} mm"
+            )
             lines += [
                 f"The pose head's starting point (the mean training pose at every box, no "
-                f"features): {_fmt(float(error))} mm, root {_fmt(float(root))} mm; a pose error at "
-                "or above it means the head did not learn where the body is in its box.",
+                f"features): {_fmt(float(error))} mm, root {_fmt(float(root))} mm{on_person}; a "
+                "pose error at or above it means the head did not learn where the body is in its "
+                "box.",
                 "",
             ]
     lines += [

@@ -607,6 +607,11 @@ def pretrain(
     )
 
 
+ON_PERSON_M = 0.75
+"""[m] a box anchor this close to the true root counts as on the person (evaluation's subset when
+the run trained without a gate)."""
+
+
 def _within_gate(anchor_m: torch.Tensor, keypoints: torch.Tensor, gate_m: float) -> torch.Tensor:
     """[...] bool: the box anchor [..., 3] [m] lies within ``gate_m`` [m] of the root of the
     keypoints [..., 14, 3] (every frame when ``gate_m`` is 0)."""
@@ -781,28 +786,46 @@ def evaluate_pose(
     model.eval()
     normalizer = Normalizer(**state["normalizer"])
     start = state.get("start_offset_m")
-    preds, starts, trues, valid, has_box = [], [], [], [], []
+    gate_m = cfg.box_gate_m if cfg.box_gate_m > 0 else ON_PERSON_M
+    preds, starts, trues, valid, has_box, on_person = [], [], [], [], [], []
     for batch, boxes, pred in _pose_batches(model, ds, normalizer, dev, batch_size):
         preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
+        anchor = box_anchor_m(boxes, grids).cpu()  # [B, T, P, 3]
         if start is not None:  # the head's starting point: the mean offsets at each box
-            anchor = box_anchor_m(boxes, grids)[..., None, :].cpu()
-            starts.append((anchor + torch.tensor(start)).numpy().reshape(-1, 14, 3))
+            starts.append((anchor[..., None, :] + torch.tensor(start)).numpy().reshape(-1, 14, 3))
         trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
         valid.append(batch["present"].numpy().reshape(-1))
         has_box.append(boxed(batch).numpy().reshape(-1))
+        near = _within_gate(anchor, batch["keypoints"], gate_m) & boxed(batch)
+        on_person.append(near.numpy().reshape(-1))
     # Every present person-frame is scored, also those without a box (a tracker miss).
     present, has_box = np.concatenate(valid), np.concatenate(has_box)
-    trues = np.concatenate(trues)
-    err: PoseError = pose_error(np.concatenate(preds), trues, present)
+    on_person = np.concatenate(on_person) & present
+    trues, preds = np.concatenate(trues), np.concatenate(preds)
+    err: PoseError = pose_error(preds, trues, present)
     trained_on = read_split(data_dir, cfg.split)
     floor = mean_pose_error_mm(person_keypoints(data_dir, trained_on, TASK_PEOPLE), trues[present])
     baseline = {}
     if starts:
-        base: PoseError = pose_error(np.concatenate(starts), trues, present)
+        starts = np.concatenate(starts)
+        base: PoseError = pose_error(starts, trues, present)
         baseline = {
             "box_mean_pose_error_mm": base.mean_mm,
             "box_mean_pose_root_error_mm": base.root_mm,
         }
+    # The person-frames whose box is on the person: where features can place the body at all.
+    subset = {"on_person_gate_m": gate_m, "on_person_frames": int(on_person.sum())}
+    if on_person.any():
+        near_err: PoseError = pose_error(preds, trues, on_person)
+        subset |= {
+            "on_person_error_mm": near_err.mean_mm,
+            "on_person_root_error_mm": near_err.root_mm,
+            "on_person_root_relative_error_mm": near_err.root_relative_mm,
+        }
+        if start is not None:
+            subset["on_person_box_mean_pose_error_mm"] = pose_error(
+                starts, trues, on_person
+            ).mean_mm
     return {
         "task": "pose",
         "split": split,
@@ -813,6 +836,7 @@ def evaluate_pose(
         "root_error_mm": err.root_mm,
         "mean_pose_root_relative_error_mm": floor,
         **baseline,
+        **subset,
         "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
         "frames_scored": err.count,
         "person_frames_without_box": int((present & ~has_box).sum()),

@@ -111,7 +111,9 @@ def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
                "init_method": init, "metrics": {"mean_error_mm": error, "root_relative_error_mm": rel,
                                                 "mean_pose_root_relative_error_mm": 180.0,
                                                 "box_mean_pose_error_mm": 420.0,
-                                                "box_mean_pose_root_error_mm": 390.0}}  # fmt: skip
+                                                "box_mean_pose_root_error_mm": 390.0,
+                                                "on_person_error_mm": error - 100.0,
+                                                "on_person_box_mean_pose_error_mm": 310.0}}  # fmt: skip
         (tmp_path / f"{name}.json").write_text(json.dumps(doc))
 
     write("r0", "random", 400.0, 200.0)
@@ -124,8 +126,9 @@ def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
     assert "root-relative: 180.0 mm" in text
     assert (
         "starting point (the mean training pose at every box, no features): 420.0 mm, root 390.0"
-        in text
+        " mm, on the frames whose box is on the person 310.0 mm" in text
     )
+    assert "| inpaint_tgul | 1 | 450.0 | 150.0 | - | 350.0 |" in text
 
 
 def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny_corpus, tmp_path):
@@ -151,3 +154,14 @@ def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny
     m = json.loads(out.read_text())["metrics"]
     assert m["mean_error_mm"] == pytest.approx(m["box_mean_pose_error_mm"], rel=1e-5)
     assert m["root_error_mm"] == pytest.approx(m["box_mean_pose_root_error_mm"], rel=1e-5)
+    # The same holds on the subset of person-frames whose box is on the person.
+    assert 0 < m["on_person_frames"] <= m["frames_scored"] - m["person_frames_without_box"]
+    assert m["on_person_error_mm"] == pytest.approx(m["on_person_box_mean_pose_error_mm"], rel=1e-5)
+    # A gate wider than the room takes in every boxed person-frame.
+    state["config"]["box_gate_m"] = 1000.0
+    torch.save(state, run / "wide.pt")
+    assert evaluate_main(["--task", "pose", "--checkpoint", str(run / "wide.pt"),
+                          "--data", str(tiny_corpus), "--out", str(out) + ".wide"]) == 0  # fmt: skip
+    wide = json.loads((tmp_path / "eval.json.wide").read_text())["metrics"]
+    assert wide["on_person_gate_m"] == 1000.0
+    assert wide["on_person_frames"] == m["frames_scored"] - m["person_frames_without_box"]
