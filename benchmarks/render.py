@@ -120,12 +120,59 @@ def _floor_seconds_per_frame(scene, radar, cfg: RenderConfig, device: str, rows:
     return best / rows
 
 
-def _renderer(scene, preset: str, device: str, rays: tuple[int, int], launch: int, **options):
+def _renderer(
+    scene, preset: str, device: str, rays: tuple[int, int], launch: int, seed: int = 0, **options
+):
     radar = radar_preset(preset)
     mesh = TriangleMesh(scene["room_vertices"], scene["room_faces"], scene["room_materials"])
     pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
     cfg = RenderConfig(rays[0], rays[1], frames_per_launch=launch, **options)
-    return Renderer(radar, mesh, pose, cfg, device=device, seed=0)
+    return Renderer(radar, mesh, pose, cfg, device=device, seed=seed)
+
+
+def rms_db_change(a_w: np.ndarray, b_w: np.ndarray, within_db: float = 20.0) -> float:
+    """[dB] rms of 10 log10(a / b) over the pixels within ``within_db`` of either map's peak, for
+    two power maps [W] of one view."""
+    a, b = (10 * np.log10(np.asarray(m, np.float64) + 1e-30) for m in (a_w, b_w))
+    keep = (a > a.max() - within_db) | (b > b.max() - within_db)
+    return float(np.sqrt(np.mean((a - b)[keep] ** 2)))
+
+
+def convergence(
+    scene, preset: str, device: str, budgets, bounces: int = 2, repeats: int = 1
+) -> list[dict]:
+    """The scene's first frame, noise off, at each ray budget, ``repeats`` times with fresh jitter
+    seeds; per consecutive pair of budgets, the rms dB change of each view per repeat and its mean
+    (the issue asks < 0.5 dB per doubling)."""
+    maps = {}
+    for r in range(repeats):
+        for k, rays in enumerate(budgets):
+            seed = 10 + k + 100 * r
+            ren = _renderer(
+                scene, preset, device, rays, 1, seed=seed, add_noise=False, bounces=bounces
+            )
+            out = ren.render(_bodies(scene, 1), seed=1)
+            maps[r, k] = (out.horizontal[0], out.vertical[0])
+    rows = []
+    for k in range(len(budgets) - 1):
+        (lo, hi) = budgets[k : k + 2]
+        per = {
+            view: [rms_db_change(maps[r, k][v], maps[r, k + 1][v]) for r in range(repeats)]
+            for v, view in enumerate(("horizontal", "vertical"))
+        }
+        rows.append(
+            {
+                "preset": preset,
+                "bounces": bounces,
+                "rays_low": lo[0] * lo[1],
+                "rays_high": hi[0] * hi[1],
+                "horizontal_rms_db": float(np.mean(per["horizontal"])),
+                "vertical_rms_db": float(np.mean(per["vertical"])),
+                "horizontal_rms_db_each": per["horizontal"],
+                "vertical_rms_db_each": per["vertical"],
+            }
+        )
+    return rows
 
 
 def _bodies(scene, frames: int | None = None, faces=None, vertices=None) -> BodySequence:
@@ -379,9 +426,25 @@ def main() -> None:
         action="store_true",
         help="timings only: no kernel breakdown, CPU agreement or determinism runs",
     )
+    c = sub.add_parser("converge", help="heatmap change [dB rms] as the rays per frame grow")
+    c.add_argument("--scene", default=None, help="saved scene (.npz); default: simulate one")
+    c.add_argument("--device", default="cpu")
+    c.add_argument("--preset", default="rfpose")
+    c.add_argument("--rays", nargs="+", default=["1024x768", "1448x1086"], help="budgets AZxEL")
+    c.add_argument("--bounces", type=int, default=2)
+    c.add_argument("--repeats", type=int, default=1, help="fresh jitter seeds per budget")
+    c.add_argument("--out", default=None, help="JSON file to write")
     a = p.parse_args()
     if a.cmd == "save":
         save(a.out, a.frames)
+    elif a.cmd == "converge":
+        scene = dict(np.load(a.scene)) if a.scene else _simulate(2)
+        budgets = [tuple(int(x) for x in b.split("x")) for b in a.rays]
+        rows = convergence(scene, a.preset, a.device, budgets, a.bounces, a.repeats)
+        for row in rows:
+            print(json.dumps(row))
+        if a.out:
+            atomic_write_json(a.out, {"card": check_device(a.device).name, "rows": rows})
     else:
         run(a)
 

@@ -14,6 +14,26 @@ def _load(name):
     return module
 
 
+def test_render_convergence_compares_consecutive_budgets(tmp_path):
+    """Two budgets give one row per view; a map against itself changes by 0 dB, against itself
+    times two by 10 log10 2."""
+    import numpy as np
+
+    render = _load("render")
+    scene = tmp_path / "scene.npz"
+    render.save(str(scene), frames=2)
+    (row,) = render.convergence(
+        dict(np.load(scene)), "lowres", "cpu", [(16, 8), (23, 11)], repeats=2
+    )
+    assert (row["rays_low"], row["rays_high"]) == (128, 253)
+    assert len(row["horizontal_rms_db_each"]) == 2
+    assert row["horizontal_rms_db"] == np.mean(row["horizontal_rms_db_each"]) > 0
+    assert row["vertical_rms_db"] > 0
+    m = np.random.default_rng(0).random((8, 6)) + 0.1
+    assert render.rms_db_change(m, m) == 0.0
+    assert abs(render.rms_db_change(2 * m, m) - 10 * np.log10(2)) < 1e-9
+
+
 def test_render_benchmark_runs_and_reports(tmp_path):
     render = _load("render")
     scene = tmp_path / "scene.npz"
