@@ -607,9 +607,9 @@ def pretrain(
     )
 
 
-ON_PERSON_M = 0.75
+ON_PERSON_M = TrainConfig.box_gate_m
 """[m] a box anchor this close to the true root counts as on the person (evaluation's subset when
-the run trained without a gate)."""
+the run trained without a gate): the default gate."""
 
 
 def _within_gate(anchor_m: torch.Tensor, keypoints: torch.Tensor, gate_m: float) -> torch.Tensor:
@@ -795,9 +795,11 @@ def evaluate_pose(
             starts.append((anchor[..., None, :] + torch.tensor(start)).numpy().reshape(-1, 14, 3))
         trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
         valid.append(batch["present"].numpy().reshape(-1))
-        has_box.append(boxed(batch).numpy().reshape(-1))
-        near = _within_gate(anchor, batch["keypoints"], gate_m) & boxed(batch)
-        on_person.append(near.numpy().reshape(-1))
+        box = boxed(batch)
+        has_box.append(box.numpy().reshape(-1))
+        on_person.append(
+            (_within_gate(anchor, batch["keypoints"], gate_m) & box).numpy().reshape(-1)
+        )
     # Every present person-frame is scored, also those without a box (a tracker miss).
     present, has_box = np.concatenate(valid), np.concatenate(has_box)
     on_person = np.concatenate(on_person) & present
@@ -806,7 +808,7 @@ def evaluate_pose(
     trained_on = read_split(data_dir, cfg.split)
     floor = mean_pose_error_mm(person_keypoints(data_dir, trained_on, TASK_PEOPLE), trues[present])
     baseline = {}
-    if starts:
+    if start is not None:
         starts = np.concatenate(starts)
         base: PoseError = pose_error(starts, trues, present)
         baseline = {
