@@ -339,6 +339,11 @@ def _subdivided(scene, times: int):
     return np.stack(frames), fk
 
 
+def _budgets(rays: list[str]) -> list[tuple[int, int]]:
+    """Ray budgets "AZxEL" -> (rays across azimuth, rays across elevation)."""
+    return [tuple(int(x) for x in b.split("x")) for b in rays]
+
+
 def run(args) -> dict:
     scene = dict(np.load(args.scene)) if args.scene else _simulate(args.frames)
     dev = check_device(args.device)
@@ -354,7 +359,7 @@ def run(args) -> dict:
         "kernels": [],
         "determinism": [],
     }
-    budgets = [tuple(int(x) for x in b.split("x")) for b in args.rays]
+    budgets = _budgets(args.rays)
     for preset in args.presets:
         for rays in budgets:
             m = measure(scene, preset, args.device, rays, args.frames, args.launch)
@@ -439,7 +444,7 @@ def main() -> None:
         save(a.out, a.frames)
     elif a.cmd == "converge":
         scene = dict(np.load(a.scene)) if a.scene else _simulate(2)
-        budgets = [tuple(int(x) for x in b.split("x")) for b in a.rays]
+        budgets = _budgets(a.rays)
         rows = convergence(scene, a.preset, a.device, budgets, a.bounces, a.repeats)
         for row in rows:
             print(json.dumps(row))
