@@ -104,7 +104,7 @@ def _floor_seconds_per_frame(scene, radar, cfg: RenderConfig, device: str, rows:
         for k in range(rows)
     ]
     ids = wp.array(np.array([m.id for m in meshes], np.uint64), dtype=wp.uint64, device=dev)
-    dirs, _ = ray_directions(radar, cfg, 0)
+    dirs = ray_directions(radar, cfg, 0)[0]
     d = wp.array((dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev)
     origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
     out = wp.zeros((rows, len(dirs)), dtype=float, device=dev)

@@ -200,22 +200,28 @@ class _Segment:
 
 def ray_directions(
     radar: RadarConfig, config: RenderConfig, seed: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Stratified, jittered primary rays over the field of view.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stratified, jittered primary rays over the field of view: one per cell of an azimuth x
+    elevation grid, at a uniform random place in it.
 
     Returns:
-      directions [num_rays, 3] unit vectors in the radar frame, and solid angle [num_rays] [sr] that
-      each carries (cos(el) d_az d_el at the jittered position: an unbiased estimate).
+      directions [num_rays, 3] unit vectors in the radar frame; the solid angle [num_rays] [sr] of
+      each ray's cell; and the way from each ray to its cell's centre [num_rays, 2] in cells
+      (azimuth, elevation; each in [-0.5, 0.5]), for the cell integral of ``tracer.cell_sample``.
     """
     rng = np.random.default_rng([int(seed), 4099])
     na, ne = config.rays_azimuth, config.rays_elevation
     a_max, e_max = radar.fov_azimuth_rad, radar.fov_elevation_rad
     da, de = 2 * a_max / na, 2 * e_max / ne
     ia, ie = np.meshgrid(np.arange(na), np.arange(ne), indexing="ij")
-    az = -a_max + (ia + rng.random(ia.shape)) * da
-    el = -e_max + (ie + rng.random(ie.shape)) * de
+    ja, je = rng.random(ia.shape), rng.random(ie.shape)
+    az = -a_max + (ia + ja) * da
+    el = -e_max + (ie + je) * de
     dirs = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
-    return dirs.reshape(-1, 3), (np.cos(el) * da * de).reshape(-1)
+    to_centre = np.stack([0.5 - ja, 0.5 - je], axis=-1)
+    low = -e_max + ie * de
+    omega = da * (np.sin(low + de) - np.sin(low))
+    return dirs.reshape(-1, 3), omega.reshape(-1), to_centre.reshape(-1, 2)
 
 
 def _init_warp() -> None:
@@ -344,13 +350,18 @@ class Renderer:
             np.concatenate([m.material_ids for m in rooms]).astype(np.int32), device=dev
         )
         self._room_area = wp.array(np.concatenate(areas), dtype=float, device=dev)
-        dirs, omega = ray_directions(radar, cfg, seed)
+        dirs, omega, to_centre = ray_directions(radar, cfg, seed)
         self._dirs = wp.array(
             np.stack([(dirs @ p.rotation.T).astype(np.float32) for p in poses]),
             dtype=wp.vec3,
             device=dev,
         )
         self._omega = wp.array(omega.astype(np.float32), device=dev)
+        self._to_centre = wp.array(to_centre.astype(np.float32), dtype=wp.vec2, device=dev)
+        self._cell_rad = (
+            2 * radar.fov_azimuth_rad / cfg.rays_azimuth,
+            2 * radar.fov_elevation_rad / cfg.rays_elevation,
+        )
         rotations = np.stack([np.asarray(p.rotation, np.float64) for p in poses])
         self._boresights = wp.array(
             rotations[:, :, 1].astype(np.float32), dtype=wp.vec3, device=dev
@@ -719,6 +730,11 @@ class Renderer:
                     float(self.radar.pattern_exponent),
                     self._dirs,
                     self._omega,
+                    self._to_centre,
+                    float(self._cell_rad[0]),
+                    float(self._cell_rad[1]),
+                    (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
+                    / self.radar.center_frequency_hz,
                     self._specular_scale,
                     self._diffuse_scale,
                     2 * np.pi / self.radar.wavelength_m,

@@ -16,15 +16,22 @@ cos(theta_o), with the chain factor A of the earlier reflections and transmissio
 
 - specular (physical optics): sqrt(Pt) G |Gamma| sqrt(1 - d) dOmega s / (4 pi r_o) F A
 - diffuse (Lambertian, random phase): sqrt(Pt lambda^2 / (4 pi)^3) G |Gamma| sqrt(d cos(theta_o)
-  dOmega) / r_o A, the phase fixed to a spot of the face, so the rays landing in one spot add
-  coherently (each carries dOmega / sqrt(dOmega_spot) instead of sqrt(dOmega))
+  dOmega) / r_o A, the phase fixed to a spot of the face (about lambda / 2 across, at most 16 per
+  face edge, at least the whole face), so the rays landing in one spot add coherently (each carries
+  dOmega / sqrt(dOmega_spot) instead of sqrt(dOmega))
 
 where G = sqrt(Gt(departure) Gr(arrival)) is the amplitude gain and d the material's diffuse
 fraction. The specular term is the physical-optics integral of cos(theta_i) dS over the lit surface,
-with the ray's footprint dS = s^2 dOmega / cos(theta_i). Each footprint is treated as a flat
-Gaussian-tapered facet whose own PO integral is done analytically: across it the phase varies at
-k |q_t| per metre, q_t the tangential part of (incident direction - scattered direction), which gives
-F = exp(-(k |q_t| l)^2 / (4 pi)) with the footprint length l = s sqrt(dOmega) / cos(theta_i).
+with the ray's footprint dS = s^2 dOmega / cos(theta_i), and F the integral's share of the ray's
+cell. The primary rays are jittered, one per cell of an azimuth x elevation grid; each cell's
+footprint on the face its ray hit is a parallelogram (the face flat, the path unfolded through
+earlier reflections), across which the phase varies at k q_t per metre, q_t the tangential part of
+(incident direction - scattered direction). The vertex is moved to the footprint's centre with
+F = sinc(phi_az / 2) sinc(phi_el / 2), phi_* the phase change across the cell (:func:`cell_sample`):
+the exact integral whatever the jitter, so only cells on an edge or a silhouette carry sampling
+noise. Where the phase turns by 2 pi per cell somewhere in the sweep, a lattice of centres would
+add up in grating lobes; there the vertex stays at the jittered hit with the Gaussian facet taper
+F = exp(-(k |q_t| l)^2 / (4 pi)), l = s sqrt(dOmega) / cos(theta_i), blended in from pi / 2.
 Monostatically (s = r_o, |q_t| = 2 sin(theta_i)) this is the backscatter of a facet; facets tile the
 surface, so the coherent sum over rays is the PO integral and converges as the ray count grows
 (a flat plate tends to sigma = 4 pi A^2 / lambda^2, a large sphere to pi a^2, and a small target's
@@ -174,13 +181,19 @@ def amplitude_gain(d: wp.vec3, boresight: wp.vec3, gain0: float, exponent: float
     return wp.sqrt(gain0 * wp.pow(c, exponent))
 
 
-SPOTS = wp.constant(16)  # diffuse spots per face edge (SPOTS^2 / 2 spots per face)
+SPOTS = wp.constant(16)  # most diffuse spots per face edge (SPOTS^2 / 2 spots per face)
 
 
 @wp.func
-def _diffuse_phase(face: int, u: float, v: float, salt: int) -> float:
-    """A random phase [rad] fixed to a spot on a face (1/SPOTS of the face across)."""
-    key = face * 289 + int(u * float(SPOTS)) * 17 + int(v * float(SPOTS))
+def spots_per_edge(area: float, spot_side: float) -> int:
+    """Diffuse spots along a face's edge: the face's size over ``spot_side`` [m], 1 to SPOTS."""
+    return wp.clamp(int(wp.sqrt(2.0 * area) / spot_side), 1, SPOTS)
+
+
+@wp.func
+def _diffuse_phase(face: int, u: float, v: float, spots: int, salt: int) -> float:
+    """A random phase [rad] fixed to a spot on a face (1/``spots`` of the face across)."""
+    key = face * 289 + int(u * float(spots)) * 17 + int(v * float(spots))
     state = wp.rand_init(salt, key)
     return TWO_PI * wp.randf(state)
 
@@ -237,6 +250,80 @@ def next_vertex(
     return out
 
 
+# Phase change per cell [rad] at the sweep's top frequency where a cell sample starts to blend
+# from its centre into its jittered point, and where it is the jittered point alone.
+RAMP_START = wp.constant(1.5707963)
+RAMP_END = wp.constant(6.2831853)
+
+
+@wp.func
+def _sinc(x: float) -> float:
+    """sin(x) / x, 1 at 0."""
+    if wp.abs(x) < 1.0e-4:
+        return 1.0
+    return wp.sin(x) / x
+
+
+@wp.struct
+class CellSample:
+    """A ray's specular sample of its cell: a real weight [1] and the shift [m] of its vertex."""
+
+    weight: float
+    shift: wp.vec3
+
+
+@wp.func
+def cell_sample(
+    kq: wp.vec3,
+    n: wp.vec3,
+    d: wp.vec3,
+    cos_i: float,
+    distance: float,
+    step_az: wp.vec3,
+    step_el: wp.vec3,
+    to_centre: wp.vec2,
+    band_top: float,
+    max_extent: float,
+    taper: float,
+) -> CellSample:
+    """The cell integral of a ray's specular term: its cell's footprint on the flat face it hit, as
+    one point at the footprint's centre with weight mean(exp(j k q . (x - centre))).
+
+    With the face's plane and the path length linear across the cell, the footprint is the
+    parallelogram spanned by the hit point's shifts for the cell's two direction steps (a shift
+    ``delta_d`` of the direction moves the hit point by distance (delta_d - d (n . delta_d) /
+    (n . d)) within the face); the phase changes by ``kq`` [rad/m] per metre along it, by phi_az
+    and phi_el across the cell, so the weight is sinc(phi_az / 2) sinc(phi_el / 2). The vertex
+    moves to the centre, ``to_centre`` [cells] away: a ray in a cell that lies on one face then
+    gives the cell's integral whatever its jitter (the jitter still decides which face a cell on an
+    edge or a silhouette is given to, by the share each covers). A lattice of points represents the
+    integral only while the phase changes by less than 2 pi per cell at every frequency of the
+    sweep (``band_top`` = top / centre frequency); from RAMP_START to RAMP_END the sample blends
+    into the jittered point with the Gaussian ``taper`` (a random place breaks up the lattice's
+    grating lobes). So it does where a footprint edge grows from half of ``max_extent`` [m] to all
+    of it (a grazing footprint, where the face's plane and the linear path no longer hold)."""
+    out = CellSample()
+    out.weight = taper
+    out.shift = wp.vec3(0.0, 0.0, 0.0)
+    shift_az = (step_az + d * (wp.dot(n, step_az) / cos_i)) * distance
+    shift_el = (step_el + d * (wp.dot(n, step_el) / cos_i)) * distance
+    phi_az = wp.dot(kq, shift_az)
+    phi_el = wp.dot(kq, shift_el)
+    top = wp.max(wp.abs(phi_az), wp.abs(phi_el)) * band_top
+    extent = wp.max(wp.length(shift_az), wp.length(shift_el)) / max_extent
+    if top >= RAMP_END or extent >= 1.0:
+        return out
+    c = float(1.0)
+    if top > RAMP_START:
+        c = 0.5 + 0.5 * wp.cos(3.14159265 * (top - RAMP_START) / (RAMP_END - RAMP_START))
+    if extent > 0.5:
+        c *= 0.5 + 0.5 * wp.cos(3.14159265 * (extent - 0.5) / 0.5)
+    w = _sinc(0.5 * phi_az) * _sinc(0.5 * phi_el)
+    out.weight = w * c + taper * (1.0 - c)
+    out.shift = (shift_az * to_centre[0] + shift_el * to_centre[1]) * c
+    return out
+
+
 @wp.kernel
 def trace_paths(
     scene: Scene,
@@ -249,6 +336,10 @@ def trace_paths(
     exponent: float,
     directions: wp.array2d(dtype=wp.vec3),
     ray_solid_angle: wp.array(dtype=float),
+    ray_to_centre: wp.array(dtype=wp.vec2),
+    cell_azimuth: float,
+    cell_elevation: float,
+    band_top: float,
     specular_scale: float,
     diffuse_scale: float,
     wavenumber: float,
@@ -287,6 +378,15 @@ def trace_paths(
     d0 = directions[room, r]
     omega = ray_solid_angle[r]
     g_tx = amplitude_gain(d0, boresight, gain0, exponent)
+    # The ray's cell edges as direction steps [1] in the world frame: d(d)/d(az) d_az and
+    # d(d)/d(el) d_el at the ray, from its radar-frame direction (x, y, z) = (cos el sin az,
+    # cos el cos az, sin el).
+    dr = to_radar * d0
+    cos_el = wp.max(wp.sqrt(dr[0] * dr[0] + dr[1] * dr[1]), 1.0e-6)
+    rotation = radar_rotations[room]
+    step_az = rotation * wp.vec3(dr[1], -dr[0], 0.0) * cell_azimuth
+    step_el = rotation * wp.vec3(-dr[2] * dr[0] / cos_el, -dr[2] * dr[1] / cos_el, cos_el)
+    step_el = step_el * cell_elevation
     max_steps = bounces + 4
     first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
     if first.found == 0:
@@ -300,6 +400,8 @@ def trace_paths(
         vertex_length[frame, base] = first.travelled
         cur = first
         d = d0
+        sa = step_az
+        se = step_el
         j = int(0)
         while cur.found == 1:
             h = cur.hit
@@ -327,24 +429,38 @@ def trace_paths(
                     if vis > 0.0:
                         g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
                         q = d - d_o
+                        spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
+                        spec = spec * travelled / r_o
                         qt = wp.length(q - n * wp.dot(q, n))
                         footprint = travelled * wp.sqrt(omega) / cos_i
                         x = wavenumber * qt * footprint
-                        taper = wp.exp(-x * x / (2.0 * TWO_PI))
-                        spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega * taper
-                        spec = spec * travelled / r_o
+                        cell = cell_sample(
+                            wavenumber * q,
+                            n,
+                            d,
+                            cos_i,
+                            travelled,
+                            sa,
+                            se,
+                            ray_to_centre[r],
+                            band_top,
+                            TWO_PI / wavenumber,
+                            wp.exp(-x * x / (2.0 * TWO_PI)),
+                        )
                         # Rays in one spot share its phase: each carries omega / sqrt(spot solid
                         # angle), so a spot's field converges to sqrt(its solid angle) as rays
                         # grow (sparse rays: sqrt(omega) each, an incoherent sum).
-                        spot = h.area * 2.0 / float(SPOTS * SPOTS) * cos_i / (travelled * travelled)
+                        spots = spots_per_edge(h.area, 3.14159265 / wavenumber)
+                        spot = h.area * 2.0 / float(spots * spots) * cos_i / (travelled * travelled)
                         share = omega / wp.sqrt(wp.max(spot, omega))
                         diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
-                        phase = _diffuse_phase(h.face, h.u, h.v, salt)
+                        phase = _diffuse_phase(h.face, h.u, h.v, spots, salt)
                         a = chain * vis
-                        vertex_point[frame, base + j] = to_radar * (p - radar_position)
-                        vertex_length[frame, base + j] = travelled
+                        vertex_point[frame, base + j] = to_radar * (p + cell.shift - radar_position)
+                        vertex_length[frame, base + j] = travelled + wp.dot(d, cell.shift)
                         vertex_amplitude[frame, base + j] = wp.vec2(
-                            a * (spec + diff * wp.cos(phase)), a * diff * wp.sin(phase)
+                            a * (spec * cell.weight + diff * wp.cos(phase)),
+                            a * diff * wp.sin(phase),
                         )
             if j == bounces - 1:
                 break
@@ -352,6 +468,8 @@ def trace_paths(
             if ((code >> j) & 1) == 0:
                 chain *= gamma * wp.sqrt(1.0 - frac)
                 d = d - n * (2.0 * wp.dot(d, n))
+                sa = sa - n * (2.0 * wp.dot(sa, n))
+                se = se - n * (2.0 * wp.dot(se, n))
                 pos = p + n * EPS
             else:
                 # Into the solid, to its exit face, and out.

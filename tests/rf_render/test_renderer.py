@@ -21,6 +21,9 @@ def _scene():
 
 @pytest.mark.parametrize("xy", [(1.6, 3.5), (3.4, 2.5), (2.2, 4.6)])
 def test_strongest_difference_is_at_the_person(xy):
+    """The brightest pixel of |with person - empty room| lies within 0.3 m of the torso's range and
+    within the body's angular extent in the view (feet to head in elevation), widened by half the
+    view's angular resolution."""
     room, mesh, pose, table = _scene()
     radar = radar_preset("lowres")
     renderer = Renderer(radar, mesh, pose, RenderConfig(add_noise=False), table, "cpu", seed=1)
@@ -31,9 +34,10 @@ def test_strongest_difference_is_at_the_person(xy):
     empty = renderer.render(None, num_frames=1)
     torso = pose.to_radar(posed.keypoints[[2, 5, 8, 11]].mean(0))
     true_range = float(np.linalg.norm(torso))
-    true_az = float(np.arctan2(torso[0], np.hypot(torso[1], torso[2])))
-    true_el = float(np.arctan2(torso[2], np.hypot(torso[0], torso[1])))
-    for view, true_angle in (("horizontal", true_az), ("vertical", true_el)):
+    skin_points = pose.to_radar(posed.vertices)
+    azimuths = np.arctan2(skin_points[:, 0], np.hypot(skin_points[:, 1], skin_points[:, 2]))
+    elevations = np.arctan2(skin_points[:, 2], np.hypot(skin_points[:, 0], skin_points[:, 1]))
+    for view, angles in (("horizontal", azimuths), ("vertical", elevations)):
         diff = np.abs(getattr(with_person, view)[0] - getattr(empty, view)[0])
         grid = getattr(radar.grids, view)
         i, j = np.unravel_index(np.argmax(diff), diff.shape)
@@ -42,7 +46,8 @@ def test_strongest_difference_is_at_the_person(xy):
         peak_range = float(np.hypot(depth, cross))
         peak_angle = float(np.arctan2(cross, depth))
         assert abs(peak_range - true_range) <= RANGE_TOLERANCE_M, view
-        assert abs(peak_angle - true_angle) <= radar.angular_resolution_rad(view), view
+        margin = radar.angular_resolution_rad(view) / 2
+        assert angles.min() - margin <= peak_angle <= angles.max() + margin, view
 
 
 def test_rendering_is_deterministic_and_static_scene_is_static():

@@ -1,0 +1,146 @@
+"""The tracer's cell integral against a brute-force integral over the ray's cell."""
+
+import numpy as np
+import warp as wp
+
+from rfworld.rf_render.renderer import check_device
+from rfworld.rf_render.tracer import cell_sample
+
+WAVELENGTH_M = 0.05
+K = 2 * np.pi / WAVELENGTH_M  # [rad/m]
+
+
+@wp.kernel
+def _samples(
+    kq: wp.array(dtype=wp.vec3),
+    n: wp.vec3,
+    d: wp.array(dtype=wp.vec3),
+    cos_i: wp.array(dtype=float),
+    distance: wp.array(dtype=float),
+    step_az: wp.array(dtype=wp.vec3),
+    step_el: wp.array(dtype=wp.vec3),
+    to_centre: wp.array(dtype=wp.vec2),
+    taper: float,
+    weight: wp.array(dtype=float),
+    shift: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    c = cell_sample(
+        kq[i],
+        n,
+        d[i],
+        cos_i[i],
+        distance[i],
+        step_az[i],
+        step_el[i],
+        to_centre[i],
+        1.0,
+        0.05,
+        taper,
+    )
+    weight[i] = c.weight
+    shift[i] = c.shift
+
+
+def _direction(az, el):
+    return np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
+
+
+def _plane_hit(d, n, offset):
+    """Distance [m] along unit directions ``d`` [..., 3] from the origin to the plane n.x = offset."""
+    return offset / (d @ n)
+
+
+def _run(n, offset, cell, centre, jitters, taper=0.0):
+    """The kernel's weight and shifted path length for each jitter of one cell (monostatic, the
+    radar at the origin looking along +y)."""
+    da, de = cell
+    az = centre[0] + (np.asarray(jitters)[:, 0] - 0.5) * da
+    el = centre[1] + (np.asarray(jitters)[:, 1] - 0.5) * de
+    d = _direction(az, el)
+    t = _plane_hit(d, n, offset)
+    cos_el = np.hypot(d[:, 0], d[:, 1])
+    step_az = np.stack([d[:, 1], -d[:, 0], 0 * d[:, 0]], -1) * da
+    step_el = np.stack([-d[:, 2] * d[:, 0] / cos_el, -d[:, 2] * d[:, 1] / cos_el, cos_el], -1) * de
+    to_centre = 0.5 - np.asarray(jitters)
+    dev = check_device("cpu")
+    f32 = {"dtype": wp.vec3, "device": dev}  # vec3 arrays
+    weight = wp.zeros(len(d), dtype=float, device=dev)
+    shift = wp.zeros(len(d), **f32)
+    wp.launch(
+        _samples,
+        dim=len(d),
+        inputs=[
+            wp.array((K * 2 * d).astype(np.float32), **f32),
+            wp.vec3(*n.astype(np.float32)),
+            wp.array(d.astype(np.float32), **f32),
+            wp.array((-(d @ n)).astype(np.float32), dtype=float, device=dev),
+            wp.array(t.astype(np.float32), dtype=float, device=dev),
+            wp.array(step_az.astype(np.float32), **f32),
+            wp.array(step_el.astype(np.float32), **f32),
+            wp.array(to_centre.astype(np.float32), dtype=wp.vec2, device=dev),
+            float(taper),
+        ],
+        outputs=[weight, shift],
+        device=dev,
+    )
+    s = shift.numpy().astype(np.float64)
+    p = d * t[:, None] + s
+    # The renderer's path: the vertex length t + d . shift, then back to the receiver.
+    length = t + np.sum(d * s, axis=1) + np.linalg.norm(p, axis=1)
+    return weight.numpy(), length, s
+
+
+def _brute_force(n, offset, cell, centre, m=200):
+    """Mean of exp(j k L) over the cell's solid angle, on an m x m grid of directions."""
+    da, de = cell
+    u = (np.arange(m) + 0.5) / m - 0.5
+    az, el = np.meshgrid(centre[0] + u * da, centre[1] + u * de, indexing="ij")
+    d = _direction(az, el)
+    length = 2 * _plane_hit(d, n, offset)
+    return np.sum(np.cos(el) * np.exp(1j * K * length)) / np.sum(np.cos(el))
+
+
+def test_a_cell_on_one_face_gives_the_cells_integral_whatever_the_jitter():
+    """A flat face 3 m from the radar at 0, 25 and 40 deg incidence, a 2 x 1.5 mrad cell: for 12
+    jitters the weight times the phase of the shifted vertex's path equals the brute-force mean of
+    exp(j k L) over the cell within 1 % (0.05-0.13 % on the dev VM), and the vertex stays on the
+    face; the jittered ray's own phase is off by more than 20 % at 40 deg (67 %)."""
+    rng = np.random.default_rng(3)
+    jitters = rng.random((12, 2))
+    cell = (2.0e-3, 1.5e-3)
+    for incidence_deg in (0.0, 25.0, 40.0):
+        a = np.radians(incidence_deg)
+        n = np.array([-np.sin(a), -np.cos(a), 0.0])  # faces the radar, turned about z
+        offset = -3.0 * np.cos(a)  # n . x = offset at the foot of the perpendicular
+        centre = (0.0, 0.05)
+        truth = _brute_force(n, offset, cell, centre)
+        weight, length, shift = _run(n, offset, cell, centre, jitters)
+        got = weight * np.exp(1j * K * length)
+        assert np.max(np.abs(got - truth)) < 0.01 * abs(truth), incidence_deg
+        assert np.max(np.abs(shift @ n)) < 1e-5  # along the face
+        raw = np.exp(
+            1j * K * 2 * _plane_hit(_direction(*_jittered(centre, cell, jitters)), n, offset)
+        )
+        if incidence_deg == 40.0:
+            assert np.max(np.abs(raw - truth)) > 0.2 * abs(truth)
+
+
+def _jittered(centre, cell, jitters):
+    """Azimuth and elevation [rad] of the rays at ``jitters`` [rays, 2] in the cell."""
+    return (
+        centre[0] + (jitters[:, 0] - 0.5) * cell[0],
+        centre[1] + (jitters[:, 1] - 0.5) * cell[1],
+    )
+
+
+def test_a_cell_of_many_phase_cycles_keeps_its_jittered_point_and_the_taper():
+    """At 80 deg incidence the phase turns by more than 2 pi across the cell: the sample is the
+    ray's own point with the Gaussian taper (no lattice to alias)."""
+    a = np.radians(80.0)
+    n = np.array([-np.sin(a), -np.cos(a), 0.0])
+    weight, _, shift = _run(
+        n, -3.0 * np.cos(a), (2e-2, 2e-2), (0.0, 0.0), [[0.3, 0.7]], taper=0.123
+    )
+    assert np.isclose(weight[0], 0.123, rtol=1e-6)
+    assert np.all(shift == 0.0)
