@@ -27,7 +27,9 @@ for init in random $R/inpaint_tgul/last.pt; do
   benchmarks/gpu/rf train --task $task --setting fixed $I --labeled-fraction $frac --seed $seed --out $R/$name --epochs $epochs $COMMON $TASK_ARGS 2>&1 | tail -1
   CK=$R/$name/best.pt; [ -f $CK ] || CK=$R/$name/last.pt
   benchmarks/gpu/rf evaluate --task $task --checkpoint $CK --data $D --split test --device $DEV --out $R/$name/eval.json > /dev/null 2>&1
-  cp $R/$name/eval.json $OUT/${name}_eval.json && python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
+  # One archive of every task run's evaluation, metrics and step log (a call returns few files).
+  (cd $R && tar -czf $OUT/task_runs.tgz $(ls -d */eval.json */metrics.json */log.jsonl 2>/dev/null | grep -v '^inpaint_tgul/'))
+  python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
   echo "$name seconds: $(( $(date +%s) - START ))"
 done
 done
