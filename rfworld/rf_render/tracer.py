@@ -50,6 +50,7 @@ wp.config.log_level = wp.LOG_WARNING  # no start-up banner or per-module load li
 wp.set_module_options({"enable_backward": False})
 
 SPEED_OF_LIGHT = wp.constant(299792458.0)
+PI = wp.constant(3.141592653589793)
 TWO_PI = wp.constant(6.283185307179586)
 NO_MESH = wp.constant(wp.uint64(0))
 EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
@@ -252,8 +253,8 @@ def next_vertex(
 
 # Phase change per cell [rad] at the sweep's top frequency where a cell sample starts to blend
 # from its centre into its jittered point, and where it is the jittered point alone.
-RAMP_START = wp.constant(1.5707963)
-RAMP_END = wp.constant(6.2831853)
+RAMP_START = wp.constant(0.5 * 3.141592653589793)
+RAMP_END = wp.constant(2.0 * 3.141592653589793)
 
 
 @wp.func
@@ -315,9 +316,9 @@ def cell_sample(
         return out
     c = float(1.0)
     if top > RAMP_START:
-        c = 0.5 + 0.5 * wp.cos(3.14159265 * (top - RAMP_START) / (RAMP_END - RAMP_START))
+        c = 0.5 + 0.5 * wp.cos(PI * (top - RAMP_START) / (RAMP_END - RAMP_START))
     if extent > 0.5:
-        c *= 0.5 + 0.5 * wp.cos(3.14159265 * (extent - 0.5) / 0.5)
+        c *= 0.5 + 0.5 * wp.cos(PI * (extent - 0.5) / 0.5)
     w = _sinc(0.5 * phi_az) * _sinc(0.5 * phi_el)
     out.weight = w * c + taper * (1.0 - c)
     out.shift = (shift_az * to_centre[0] + shift_el * to_centre[1]) * c
@@ -450,7 +451,7 @@ def trace_paths(
                         # Rays in one spot share its phase: each carries omega / sqrt(spot solid
                         # angle), so a spot's field converges to sqrt(its solid angle) as rays
                         # grow (sparse rays: sqrt(omega) each, an incoherent sum).
-                        spots = spots_per_edge(h.area, 3.14159265 / wavenumber)
+                        spots = spots_per_edge(h.area, PI / wavenumber)  # lambda / 2
                         spot = h.area * 2.0 / float(spots * spots) * cos_i / (travelled * travelled)
                         share = omega / wp.sqrt(wp.max(spot, omega))
                         diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
