@@ -12,49 +12,88 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-DEFAULT_MAX_BYTES = 4 << 30  # 4 GiB of feature maps; clips beyond it are encoded every time
+DEFAULT_MAX_BYTES = (
+    4 << 30
+)  # 4 GiB of feature maps on the CPU; clips beyond it are encoded every time
+CUDA_MEMORY_SHARE = 5  # on CUDA a cache may take 1/5 of the card's memory (if more than 4 GiB)
+
+
+def default_max_bytes(device: torch.device) -> int:
+    """A cache's budget [B] on ``device``: 4 GiB, or a fifth of a CUDA card's memory if more
+    (at width 16 an rfpose clip's features take 11 MB in bf16 and 22 MB in float32)."""
+    if device.type == "cuda":
+        total = torch.cuda.get_device_properties(device).total_memory
+        return max(DEFAULT_MAX_BYTES, total // CUDA_MEMORY_SHARE)
+    return DEFAULT_MAX_BYTES
 
 
 class FeatureCache:
     """Per-clip encoder outputs {view: [C, T, h, w]} on the device they were computed on.
 
     Attributes:
-      max_bytes: the most feature bytes kept [B]; later clips are encoded every time.
-      hits, misses: batches served from the cache, and batches that ran the encoder.
+      max_bytes: the most feature bytes kept [B] (None: :func:`default_max_bytes` of the device
+        of the first features); later clips are encoded every time.
+      hits, misses: batches served from the cache alone, and batches that ran the encoder (on
+        their clips not in the cache only).
+      clips_encoded: clips the encoder ran on.
     """
 
-    def __init__(self, max_bytes: int = DEFAULT_MAX_BYTES):
-        if max_bytes < 0:
+    def __init__(self, max_bytes: int | None = None):
+        if max_bytes is not None and max_bytes < 0:
             raise ValueError(f"max_bytes must be >= 0 (got {max_bytes})")
-        self.max_bytes = int(max_bytes)
+        self.max_bytes = None if max_bytes is None else int(max_bytes)
         self.bytes = 0
-        self.hits = self.misses = 0
+        self.hits = self.misses = self.clips_encoded = 0
         self._store: dict[tuple[int, int], dict[str, torch.Tensor]] = {}
 
     def __len__(self) -> int:
         return len(self._store)
 
+    def stats(self) -> dict:
+        """The counters and sizes, for a run's metrics."""
+        return {
+            "clips": len(self),
+            "bytes": self.bytes,
+            "max_bytes": self.max_bytes,
+            "hits": self.hits,
+            "misses": self.misses,
+            "clips_encoded": self.clips_encoded,
+        }
+
     def __call__(
         self, encoder: nn.Module, x: dict[str, torch.Tensor], batch: dict
     ) -> dict[str, torch.Tensor]:
-        """The encoder's output for the batch's clips, {view: [B, C, T, h, w]}: gathered from
-        the cache when every clip is in it, else the encoder runs (without gradients; it is
-        frozen) and its outputs are kept while they fit."""
+        """The encoder's output for the batch's clips, {view: [B, C, T, h, w]}: clips in the cache
+        are gathered from it, the encoder runs (without gradients; it is frozen) on the others
+        only, and their outputs are kept while they fit."""
         keys = list(zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True))
-        if all(k in self._store for k in keys):
+        missing = [i for i, k in enumerate(keys) if k not in self._store]
+        if not missing:
             self.hits += 1
             views = self._store[keys[0]].keys()
             return {v: torch.stack([self._store[k][v] for k in keys]) for v in views}
         self.misses += 1
+        self.clips_encoded += len(missing)
         with torch.no_grad():
-            feats = encoder(x)
-        for i, k in enumerate(keys):
-            one = {v: f[i].detach().clone() for v, f in feats.items()}
+            if len(missing) == len(keys):
+                new = encoder(x)
+            else:
+                rows = torch.tensor(missing, device=next(iter(x.values())).device)
+                new = encoder({v: t.index_select(0, rows) for v, t in x.items()})
+        if self.max_bytes is None:
+            self.max_bytes = default_max_bytes(next(iter(new.values())).device)
+        fresh = {}
+        for j, i in enumerate(missing):
+            one = {v: f[j].detach() for v, f in new.items()}
+            fresh[keys[i]] = one
             size = sum(t.numel() * t.element_size() for t in one.values())
-            if k not in self._store and self.bytes + size <= self.max_bytes:
-                self._store[k] = one
+            if keys[i] not in self._store and self.bytes + size <= self.max_bytes:
+                self._store[keys[i]] = {v: t.clone() for v, t in one.items()}
                 self.bytes += size
-        return feats
+        if len(missing) == len(keys):
+            return new
+        rows = [fresh[k] if k in fresh else self._store[k] for k in keys]
+        return {v: torch.stack([r[v] for r in rows]).to(new[v].dtype) for v in new}
 
 
 def frozen_features(

@@ -233,6 +233,7 @@ def train_task(
         within=within,
         normalizer=init_state["normalizer"] if init_state is not None else None,
         max_people=TASK_PEOPLE,
+        run_stats=lambda: {"feature_cache": cache.stats() if cache is not None else None},
     )  # fmt: skip
 
 

@@ -366,12 +366,17 @@ def _fit(
     normalizer: dict | None = None,
     max_people: int = 1,
     validate=None,
+    run_stats=None,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
 
     ``validate(model, normalizer, device)``, when given, scores the model after each epoch
     ({"val_error": lower is better, ...}, kept in the epoch's history); the checkpoint of the best
     epoch so far is also written as ``RUN/best.pt``.
+
+    ``run_stats()``, when given, returns a dict added to the metrics under ``"run_stats"`` (e.g. a
+    feature cache's counters). The metrics also hold each epoch's training and validation seconds
+    in this process (``epoch_seconds``).
 
     ``normalizer`` is the input statistics to use instead of fitting them (a pretrained encoder's:
     frozen features are only meaningful on the inputs they were trained on).
@@ -475,8 +480,10 @@ def _fit(
     total_steps = cfg.epochs * per_epoch
     t0 = time.perf_counter()
     clips_seen = 0
+    epoch_seconds: list[dict] = []
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
+        epoch_t0 = time.perf_counter()
         sums: dict[str, float] = {}
         batches = 0
         bar = tqdm(
@@ -516,9 +523,12 @@ def _fit(
             if log is not None:
                 log.close()
         history.append({"epoch": epoch + 1, **{k: v / batches for k, v in sums.items()}})
+        epoch_seconds.append({"epoch": epoch + 1, "train_s": time.perf_counter() - epoch_t0})
         if place.main:
             if validate is not None:
+                val_t0 = time.perf_counter()
                 history[-1].update(validate(model, normalizer, dev))
+                epoch_seconds[-1]["val_s"] = time.perf_counter() - val_t0
             state = {
                 "kind": kind,
                 "name": name,
@@ -561,7 +571,10 @@ def _fit(
         "clips_per_s": clips_seen / elapsed if clips_seen else None,
         "device": str(dev),
         "world_size": place.world,
+        "epoch_seconds": epoch_seconds,
     }
+    if run_stats is not None:
+        metrics["run_stats"] = run_stats()
     if validate is not None and history:
         metrics["best_epoch"] = min(history, key=lambda h: h["val_error"])["epoch"]
     atomic_write_json(out / "metrics.json", metrics)
@@ -694,6 +707,7 @@ def train_pose(
         return prepare_encoder(model, init_state, setting)
 
     cache = FeatureCache() if setting == "fixed" else None
+    val_cache = FeatureCache() if setting == "fixed" else None
 
     def step_loss(model, x, batch, dev, gen):
         boxes = all_boxes(batch, dev)
@@ -723,7 +737,11 @@ def train_pose(
         extra_state=extra,
         normalizer=init_state["normalizer"] if init_state is not None else None,
         max_people=TASK_PEOPLE,
-        validate=_pose_validation(data_dir, cfg, setting),
+        validate=_pose_validation(data_dir, cfg, val_cache),
+        run_stats=lambda: {
+            "feature_cache": cache.stats() if cache is not None else None,
+            "val_feature_cache": val_cache.stats() if val_cache is not None else None,
+        },
     )
 
 
@@ -740,10 +758,10 @@ def _pose_batches(model, ds, normalizer, dev, batch_size: int = 8, cache=None):
             yield batch, boxes, model(x, boxes, frozen_features(cache, model, x, batch))
 
 
-def _pose_validation(data_dir, cfg: TrainConfig, setting: str):
+def _pose_validation(data_dir, cfg: TrainConfig, cache: FeatureCache | None):
     """``validate`` for :func:`_fit`: the mean keypoint error [mm] over the present person-frames
-    of the ``val`` split (``val_error``), scored as ``evaluate`` scores a split."""
-    cache = FeatureCache() if setting == "fixed" else None
+    of the ``val`` split (``val_error``), scored as ``evaluate`` scores a split; ``cache`` holds
+    a frozen encoder's features of the split (None: the encoder runs each time)."""
     ds = None
 
     def validate(model, normalizer, dev) -> dict:

@@ -52,6 +52,10 @@ wp.set_module_options({"enable_backward": False})
 SPEED_OF_LIGHT = wp.constant(299792458.0)
 PI = wp.constant(3.141592653589793)
 TWO_PI = wp.constant(6.283185307179586)
+# The IF kernels measure delays and carrier phases in float64 from the float32 path records, so
+# both backends round the same way (thousands of carrier cycles kept to a micro-radian).
+SPEED_OF_LIGHT_F64 = wp.constant(wp.float64(299792458.0))
+TWO_PI_F64 = wp.constant(wp.float64(6.283185307179586))
 NO_MESH = wp.constant(wp.uint64(0))
 EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
 MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
@@ -493,6 +497,11 @@ def trace_paths(
 
 
 @wp.func
+def _f64(v: wp.vec3) -> wp.vec3d:
+    return wp.vec3d(wp.float64(v[0]), wp.float64(v[1]), wp.float64(v[2]))
+
+
+@wp.func
 def _channel_delay(
     hit_point: wp.array2d(dtype=wp.vec3),
     hit_length: wp.array2d(dtype=float),
@@ -502,15 +511,20 @@ def _channel_delay(
     origin: wp.vec3,
     tx: wp.vec3,
     rx: wp.vec3,
-) -> float:
-    """Exact delay [s] of the path recorded in ``slot`` from transmitter ``tx`` to receiver ``rx``.
+) -> wp.float64:
+    """Exact delay [s] (float64) of the path recorded in ``slot`` from transmitter ``tx`` to
+    receiver ``rx``.
 
     The path was traced from ``origin``; its first vertex (slot ``slot - slot % bounces``) is
     re-measured from ``tx``, and its last vertex connected to ``rx``."""
-    p = hit_point[row, slot]
-    first = hit_point[row, slot - slot % bounces]
-    length = hit_length[row, slot] - wp.length(first - origin) + wp.length(first - tx)
-    return (length + wp.length(p - rx)) / SPEED_OF_LIGHT
+    p = _f64(hit_point[row, slot])
+    first = _f64(hit_point[row, slot - slot % bounces])
+    length = (
+        wp.float64(hit_length[row, slot])
+        - wp.length(first - _f64(origin))
+        + wp.length(first - _f64(tx))
+    )
+    return (length + wp.length(p - _f64(rx))) / SPEED_OF_LIGHT_F64
 
 
 @wp.func
@@ -527,9 +541,9 @@ def _residual_phase_noise(
 
 
 @wp.func
-def _cycles_to_phase(cycles: float) -> float:
-    """Phase [rad] in [0, 2 pi) of a (large) number of cycles, keeping float32 precision."""
-    return TWO_PI * (cycles - wp.floor(cycles))
+def _cycles_to_phase(cycles: wp.float64) -> float:
+    """Phase [rad] in [0, 2 pi) of a (large) number of cycles."""
+    return wp.float32(TWO_PI_F64 * (cycles - wp.floor(cycles)))
 
 
 @wp.func
@@ -551,9 +565,9 @@ def synthesize_if(
     origin: wp.vec3,
     tx: wp.array(dtype=wp.vec3),
     rx: wp.array(dtype=wp.vec3),
-    start_frequency: float,
-    slope: float,
-    sample_period: float,
+    start_frequency: wp.float64,
+    slope: wp.float64,
+    sample_period: wp.float64,
     phase_noise: wp.array3d(dtype=float),
     tau_step: float,
     out: wp.array3d(dtype=wp.vec2),
@@ -565,7 +579,7 @@ def synthesize_if(
     <= 0: no phase noise (``phase_noise`` unused).
     """
     f, a, n = wp.tid()
-    t = float(n) * sample_period
+    t = wp.float64(n) * sample_period
     tx_a = tx[a]
     rx_a = rx[a]
     acc = wp.vec2(0.0, 0.0)
@@ -574,9 +588,10 @@ def synthesize_if(
         if c[0] == 0.0 and c[1] == 0.0:
             continue
         tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx_a, rx_a)
-        phase = _cycles_to_phase(start_frequency * tau + slope * tau * (t - 0.5 * tau))
+        half = wp.float64(0.5)
+        phase = _cycles_to_phase(start_frequency * tau + slope * tau * (t - half * tau))
         if tau_step > 0.0:
-            phase += _residual_phase_noise(phase_noise, f, n, tau, tau_step)
+            phase += _residual_phase_noise(phase_noise, f, n, wp.float32(tau), tau_step)
         acc += _cmul(c, _phasor(phase))
     out[f, a, n] = acc
 
@@ -590,9 +605,9 @@ def synthesize_if_by_antenna(
     origin: wp.vec3,
     tx: wp.array(dtype=wp.vec3),
     rx: wp.array(dtype=wp.vec3),
-    start_frequency: float,
-    slope: float,
-    sample_period: float,
+    start_frequency: wp.float64,
+    slope: wp.float64,
+    sample_period: wp.float64,
     phase_noise: wp.array3d(dtype=float),
     tau_step: float,
     out: wp.array3d(dtype=wp.vec2),
@@ -611,11 +626,12 @@ def synthesize_if_by_antenna(
         if c[0] == 0.0 and c[1] == 0.0:
             continue
         tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx_a, rx_a)
-        v = _cmul(c, _phasor(_cycles_to_phase(start_frequency * tau - 0.5 * slope * tau * tau)))
+        half = wp.float64(0.5)
+        v = _cmul(c, _phasor(_cycles_to_phase(start_frequency * tau - half * slope * tau * tau)))
         rot = _phasor(_cycles_to_phase(slope * tau * sample_period))
         for n in range(num_samples):
             if tau_step > 0.0:
-                noise = _phasor(_residual_phase_noise(phase_noise, f, n, tau, tau_step))
+                noise = _phasor(_residual_phase_noise(phase_noise, f, n, wp.float32(tau), tau_step))
                 out[f, a, n] = out[f, a, n] + _cmul(v, noise)
             else:
                 out[f, a, n] = out[f, a, n] + v
@@ -631,10 +647,10 @@ def bin_delays(
     origin: wp.vec3,
     tx: wp.array(dtype=wp.vec3),
     rx: wp.array(dtype=wp.vec3),
-    start_frequency: float,
-    slope: float,
-    t_mid: float,
-    bin_delay: float,
+    start_frequency: wp.float64,
+    slope: wp.float64,
+    t_mid: wp.float64,
+    bin_delay: wp.float64,
     bins: wp.array3d(dtype=wp.vec2),
 ):
     """Delay histogram [row, channel, bin] of the recorded vertices, for binned IF synthesis.
@@ -653,8 +669,9 @@ def bin_delays(
     num_bins = bins.shape[2]
     for a in range(bins.shape[1]):
         tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx[a], rx[a])
-        k = int(tau / bin_delay + 0.5)
+        k = int(tau / bin_delay + wp.float64(0.5))
         if k < num_bins:
-            delta = tau - float(k) * bin_delay
-            cycles = start_frequency * tau - 0.5 * slope * tau * tau + slope * delta * t_mid
+            delta = tau - wp.float64(k) * bin_delay
+            cycles = start_frequency * tau - wp.float64(0.5) * slope * tau * tau
+            cycles += slope * delta * t_mid
             wp.atomic_add(bins, f, a, k, _cmul(c, _phasor(_cycles_to_phase(cycles))))

@@ -40,6 +40,17 @@ def test_cached_features_are_the_encoders_for_each_clip():
         want = encoder(inputs(keys))
     for v in want:
         torch.testing.assert_close(got[v], want[v], rtol=1e-5, atol=1e-6)
+    # A batch with clips both new and kept encodes only the new ones and matches the encoder.
+    clips[(2, 0)] = 3
+    x = {v: torch.cat([t, torch.randn(1, *t.shape[1:])]) for v, t in x.items()}
+    keys = [(0, 5), (2, 0), (1, 0)]
+    got = cache(encoder, inputs(keys), _batch(keys))
+    assert (cache.misses, cache.clips_encoded, len(cache)) == (3, 4, 4)
+    with torch.no_grad():
+        want = encoder(inputs(keys))
+    for v in want:
+        torch.testing.assert_close(got[v], want[v], rtol=1e-5, atol=1e-6)
+    assert cache.stats()["clips"] == 4 and cache.stats()["bytes"] == cache.bytes > 0
     # Nothing kept beyond its budget: every batch then runs the encoder.
     none = FeatureCache(max_bytes=0)
     for _ in range(2):
