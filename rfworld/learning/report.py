@@ -4,11 +4,15 @@ Every ``*.json`` under the directory whose ``kind`` is ``evaluation`` (written b
 --out``) is one cell source. One table per setting (fixed feature, fine-tune) and training split
 (labelled fraction): rows are the pretraining methods the tasks started from (``random`` for
 random init), columns the tasks' metrics, and a second column group gives the relative improvement
-over random init (pose error: lower is better). One bar chart per task compares the methods.
+over random init (pose error: lower is better). Where runs of an init and of random init share
+seeds (``config.seed`` of the evaluated checkpoint), a paired table gives, per metric, how many
+seeds the init is ahead in, the mean paired difference and an exact sign-flip test's p-value. One bar
+chart per task compares the methods.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -43,6 +47,27 @@ def collect(runs_dir: str | Path) -> list[dict]:
     return out
 
 
+def paired_comparison(ours: dict[int, float], base: dict[int, float], higher: bool) -> dict | None:
+    """``ours`` against ``base`` over the seeds both have (value per seed): n, ahead (seeds where
+    ours is better), mean_diff (ours - base, mean over seeds), sem (its standard error; None for
+    one seed) and p_value (two-sided exact sign-flip test of the paired differences: the share of
+    the 2^n sign patterns whose mean is at least as far from 0; n <= 16). None without a shared
+    seed."""
+    seeds = sorted(set(ours) & set(base))
+    if not seeds:
+        return None
+    if len(seeds) > 16:
+        raise ValueError(f"paired_comparison: at most 16 seeds (got {len(seeds)})")
+    d = np.array([ours[k] - base[k] for k in seeds], np.float64)
+    n = len(d)
+    ahead = int(np.sum(d > 0) if higher else np.sum(d < 0))
+    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))
+    flipped = np.abs(signs @ d) / n
+    p_value = float(np.mean(flipped >= abs(d.mean()) - 1e-12))
+    sem = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else None
+    return {"n": n, "ahead": ahead, "mean_diff": float(d.mean()), "sem": sem, "p_value": p_value}
+
+
 def _fmt(v) -> str:
     return "-" if v is None else f"{v:.1f}" if abs(v) >= 10 else f"{v:.3f}"
 
@@ -59,14 +84,21 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     path = Path(out) if out else Path(runs_dir) / "report.md"
     # (setting, split) -> init -> (task, metric) -> values of every run (seeds average)
     runs: dict[tuple[str, str], dict[str, dict]] = {}
+    # (setting, split) -> init -> (task, metric) -> seed -> values
+    by_seed: dict[tuple[str, str], dict[str, dict]] = {}
     floors: dict[tuple[str, str], list[float]] = {}
     starts: dict[tuple[str, str], list[tuple[float, float, float]]] = {}  # the pose head's start
     for r in results:
         key = (r.get("setting") or "?", r.get("train_split") or "train")
         row = runs.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
+        seeded = by_seed.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
+        seed = (r.get("config") or {}).get("seed")
         for task, metric, _, _ in COLUMNS:
             if r["task"] == task and metric in r["metrics"]:
                 row.setdefault((task, metric), []).append(float(r["metrics"][metric]))
+                if seed is not None:
+                    per = seeded.setdefault((task, metric), {})
+                    per.setdefault(int(seed), []).append(float(r["metrics"][metric]))
         if "mean_pose_root_relative_error_mm" in r["metrics"]:
             floors.setdefault(key, []).append(
                 float(r["metrics"]["mean_pose_root_relative_error_mm"])
@@ -121,6 +153,7 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
             n = counts[(setting, split)].get(name, 0)
             lines.append(f"| {name} | {n} | " + " | ".join(cells) + " | " + " | ".join(rel) + " |")
         lines.append("")
+        lines += _paired_lines(by_seed.get((setting, split), {}))
         if (setting, split) in floors:
             floor = float(np.mean(floors[(setting, split)]))
             lines += [
@@ -154,6 +187,39 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
             lines.append(f"![{task}]({png.name})")
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path
+
+
+def _paired_lines(rows: dict[str, dict]) -> list[str]:
+    """The paired-by-seed table of one (setting, split): every init against random init."""
+    base = rows.get("random", {})
+    out = []
+    for name in sorted(k for k in rows if k != "random"):
+        for (task, metric), per in sorted(rows[name].items()):
+            if (task, metric) not in base:
+                continue
+            higher = next(c[3] for c in COLUMNS if c[:2] == (task, metric))
+            heading = next(c[2] for c in COLUMNS if c[:2] == (task, metric))
+            mean = {k: float(np.mean(v)) for k, v in per.items()}
+            ref = {k: float(np.mean(v)) for k, v in base[(task, metric)].items()}
+            if len(set(mean) & set(ref)) > 16:
+                continue
+            c = paired_comparison(mean, ref, higher)
+            if c is None:
+                continue
+            if not out:
+                out = [
+                    "Paired by seed against random init (difference = init - random; exact "
+                    "two-sided sign-flip test):",
+                    "",
+                    "| init | metric | seeds | ahead in | mean difference | standard error | p |",
+                    "|---|---|---|---|---|---|---|",
+                ]
+            sem = "-" if c["sem"] is None else f"{c['sem']:.2f}"
+            out.append(
+                f"| {name} | {heading} | {c['n']} | {c['ahead']} | {c['mean_diff']:+.2f} | "
+                f"{sem} | {c['p_value']:.3f} |"
+            )
+    return out + [""] if out else []
 
 
 def _plot(tables, task: str, png: Path) -> bool:

@@ -131,6 +131,37 @@ def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
     assert "| inpaint_tgul | 1 | 450.0 | 150.0 | - | 350.0 |" in text
 
 
+def test_paired_comparison_by_hand():
+    """Differences -3, -1, -2 (lower is better): ahead in all three; of the 8 sign patterns only
+    the observed one and its mirror reach |mean| 2, so p = 2 / 8."""
+    from rfworld.learning.report import paired_comparison
+
+    c = paired_comparison({0: 7.0, 1: 9.0, 2: 8.0, 5: 1.0}, {0: 10.0, 1: 10.0, 2: 10.0}, False)
+    assert (c["n"], c["ahead"], c["mean_diff"], c["p_value"]) == (3, 3, -2.0, 0.25)
+    assert c["sem"] == pytest.approx(1 / 3**0.5)
+    # Higher is better: the same differences are behind in every seed; one seed has no sem.
+    assert paired_comparison({0: 7.0, 1: 9.0}, {0: 10.0, 1: 10.0}, True)["ahead"] == 0
+    one = paired_comparison({0: 7.0}, {0: 10.0}, False)
+    assert (one["sem"], one["p_value"]) == (None, 1.0)
+    assert paired_comparison({0: 1.0}, {1: 1.0}, False) is None
+
+
+def test_report_pairs_runs_by_seed(tmp_path):
+    from rfworld.learning.report import build_report
+
+    for init, errors in (
+        ("random", (500.0, 520.0, 540.0)),
+        ("inpaint_tgul", (497.0, 519.0, 538.0)),
+    ):
+        for seed, error in enumerate(errors):
+            doc = {"kind": "evaluation", "task": "pose", "setting": "fixed", "train_split": "train",
+                   "init_method": init, "config": {"seed": seed},
+                   "metrics": {"mean_error_mm": error}}  # fmt: skip
+            (tmp_path / f"{init}_{seed}.json").write_text(json.dumps(doc))
+    text = build_report(tmp_path).read_text()
+    assert "| inpaint_tgul | pose error [mm] | 3 | 3 | -2.00 | 0.58 | 0.250 |" in text
+
+
 def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny_corpus, tmp_path):
     """The checkpoint keeps the mean keypoint offsets the head started from; with its last layer's
     weights zeroed and its bias set back to them, the model answers that mean pose at every box, and
