@@ -80,6 +80,11 @@ def test_fixed_feature_training_is_the_same_with_the_cache(
                 "--width", "4", "--no-progress"]  # fmt: skip
         assert train_main(args) == 0
         lines = (tmp_path / name / "log.jsonl").read_text().splitlines()
+        metrics = json.loads((tmp_path / name / "metrics.json").read_text())
+        # The metrics report the train cache's counters and each epoch's seconds.
+        assert metrics["run_stats"]["feature_cache"] == made[0].stats()
+        assert [e["epoch"] for e in metrics["epoch_seconds"]] == [1, 2, 3]
+        assert all(e["train_s"] > 0 for e in metrics["epoch_seconds"])
         return [json.loads(line)["loss"] for line in lines], made
 
     (cached, kept), (uncached, none) = run("cached", 1 << 30), run("uncached", 0)
