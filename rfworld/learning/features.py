@@ -12,9 +12,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-DEFAULT_MAX_BYTES = (
-    4 << 30
-)  # 4 GiB of feature maps on the CPU; clips beyond it are encoded every time
+# 4 GiB of feature maps on the CPU; clips beyond a cache's budget are encoded every time.
+DEFAULT_MAX_BYTES = 4 << 30
 CUDA_MEMORY_SHARE = 5  # on CUDA a cache may take 1/5 of the card's memory (if more than 4 GiB)
 
 
