@@ -56,6 +56,7 @@ TWO_PI = wp.constant(6.283185307179586)
 # both backends round the same way (thousands of carrier cycles kept to a micro-radian).
 SPEED_OF_LIGHT_F64 = wp.constant(wp.float64(299792458.0))
 TWO_PI_F64 = wp.constant(wp.float64(6.283185307179586))
+HALF_F64 = wp.constant(wp.float64(0.5))
 NO_MESH = wp.constant(wp.uint64(0))
 EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
 MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
@@ -501,6 +502,42 @@ def _f64(v: wp.vec3) -> wp.vec3d:
     return wp.vec3d(wp.float64(v[0]), wp.float64(v[1]), wp.float64(v[2]))
 
 
+@wp.struct
+class PathStart:
+    """A recorded path's channel-independent part (float64): its last and first vertices [m] and
+    its length [m] without the first leg from the tracing origin."""
+
+    last: wp.vec3d
+    first: wp.vec3d
+    inner_length: wp.float64
+
+
+@wp.func
+def _path_start(
+    hit_point: wp.array2d(dtype=wp.vec3),
+    hit_length: wp.array2d(dtype=float),
+    row: int,
+    slot: int,
+    bounces: int,
+    origin: wp.vec3,
+) -> PathStart:
+    """The path recorded in ``slot``, traced from ``origin``; its first vertex is at slot
+    ``slot - slot % bounces``."""
+    out = PathStart()
+    out.last = _f64(hit_point[row, slot])
+    out.first = _f64(hit_point[row, slot - slot % bounces])
+    out.inner_length = wp.float64(hit_length[row, slot]) - wp.length(out.first - _f64(origin))
+    return out
+
+
+@wp.func
+def _delay(path: PathStart, tx: wp.vec3, rx: wp.vec3) -> wp.float64:
+    """Exact delay [s] (float64) of ``path`` from transmitter ``tx`` to receiver ``rx``: its first
+    vertex re-measured from ``tx``, its last connected to ``rx``."""
+    length = path.inner_length + wp.length(path.first - _f64(tx))
+    return (length + wp.length(path.last - _f64(rx))) / SPEED_OF_LIGHT_F64
+
+
 @wp.func
 def _channel_delay(
     hit_point: wp.array2d(dtype=wp.vec3),
@@ -512,19 +549,8 @@ def _channel_delay(
     tx: wp.vec3,
     rx: wp.vec3,
 ) -> wp.float64:
-    """Exact delay [s] (float64) of the path recorded in ``slot`` from transmitter ``tx`` to
-    receiver ``rx``.
-
-    The path was traced from ``origin``; its first vertex (slot ``slot - slot % bounces``) is
-    re-measured from ``tx``, and its last vertex connected to ``rx``."""
-    p = _f64(hit_point[row, slot])
-    first = _f64(hit_point[row, slot - slot % bounces])
-    length = (
-        wp.float64(hit_length[row, slot])
-        - wp.length(first - _f64(origin))
-        + wp.length(first - _f64(tx))
-    )
-    return (length + wp.length(p - _f64(rx))) / SPEED_OF_LIGHT_F64
+    """Exact delay [s] (float64) of the path recorded in ``slot`` from ``tx`` to ``rx``."""
+    return _delay(_path_start(hit_point, hit_length, row, slot, bounces, origin), tx, rx)
 
 
 @wp.func
@@ -588,8 +614,7 @@ def synthesize_if(
         if c[0] == 0.0 and c[1] == 0.0:
             continue
         tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx_a, rx_a)
-        half = wp.float64(0.5)
-        phase = _cycles_to_phase(start_frequency * tau + slope * tau * (t - half * tau))
+        phase = _cycles_to_phase(start_frequency * tau + slope * tau * (t - HALF_F64 * tau))
         if tau_step > 0.0:
             phase += _residual_phase_noise(phase_noise, f, n, wp.float32(tau), tau_step)
         acc += _cmul(c, _phasor(phase))
@@ -626,8 +651,9 @@ def synthesize_if_by_antenna(
         if c[0] == 0.0 and c[1] == 0.0:
             continue
         tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx_a, rx_a)
-        half = wp.float64(0.5)
-        v = _cmul(c, _phasor(_cycles_to_phase(start_frequency * tau - half * slope * tau * tau)))
+        v = _cmul(
+            c, _phasor(_cycles_to_phase(start_frequency * tau - HALF_F64 * slope * tau * tau))
+        )
         rot = _phasor(_cycles_to_phase(slope * tau * sample_period))
         for n in range(num_samples):
             if tau_step > 0.0:
@@ -667,11 +693,12 @@ def bin_delays(
     if c[0] == 0.0 and c[1] == 0.0:
         return
     num_bins = bins.shape[2]
+    path = _path_start(hit_point, hit_length, f, r, bounces, origin)  # once for every channel
     for a in range(bins.shape[1]):
-        tau = _channel_delay(hit_point, hit_length, f, r, bounces, origin, tx[a], rx[a])
-        k = int(tau / bin_delay + wp.float64(0.5))
+        tau = _delay(path, tx[a], rx[a])
+        k = int(tau / bin_delay + HALF_F64)
         if k < num_bins:
             delta = tau - wp.float64(k) * bin_delay
-            cycles = start_frequency * tau - wp.float64(0.5) * slope * tau * tau
+            cycles = start_frequency * tau - HALF_F64 * slope * tau * tau
             cycles += slope * delta * t_mid
             wp.atomic_add(bins, f, a, k, _cmul(c, _phasor(_cycles_to_phase(cycles))))
