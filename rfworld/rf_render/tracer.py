@@ -16,9 +16,11 @@ cos(theta_o), with the chain factor A of the earlier reflections and transmissio
 
 - specular (physical optics): sqrt(Pt) G |Gamma| sqrt(1 - d) dOmega s / (4 pi r_o) F A
 - diffuse (Lambertian, random phase): sqrt(Pt lambda^2 / (4 pi)^3) G |Gamma| sqrt(d cos(theta_o)
-  dOmega) / r_o A, the phase fixed to a spot of the face (about lambda / 2 across, at most 16 per
-  face edge, at least the whole face), so the rays landing in one spot add coherently (each carries
-  dOmega / sqrt(dOmega_spot) instead of sqrt(dOmega))
+  dOmega) / r_o A, times a random unit-power field fixed to the face whose correlation area is a
+  spot (about lambda / 2 across, at most 16 per face edge, at least the whole face), so the rays
+  landing in one spot add coherently (each carries dOmega / sqrt(dOmega_spot) instead of
+  sqrt(dOmega)); the field is continuous across the face (:func:`diffuse_phasor`), so a hit moved
+  by a rounding error, as the CPU and CUDA backends round, changes the return by as little
 
 where G = sqrt(Gt(departure) Gr(arrival)) is the amplitude gain and d the material's diffuse
 fraction. The specular term is the physical-optics integral of cos(theta_i) dS over the lit surface,
@@ -196,12 +198,46 @@ def spots_per_edge(area: float, spot_side: float) -> int:
     return wp.clamp(int(wp.sqrt(2.0 * area) / spot_side), 1, SPOTS)
 
 
+# The diffuse field's lattice is this much finer than its spots: bilinear interpolation between
+# independent unit phasors, normalised to unit power, has a correlation area (the integral of its
+# correlation function) of 4 asinh(1)^4 = 2.414 lattice cells, so with the lattice 2 asinh(1)^2 =
+# 1.554 times finer than the spots the field keeps one spot's correlation area.
+LATTICE_PER_SPOT = wp.constant(1.553638799791392)
+
+
 @wp.func
-def _diffuse_phase(face: int, u: float, v: float, spots: int, salt: int) -> float:
-    """A random phase [rad] fixed to a spot on a face (1/``spots`` of the face across)."""
-    key = face * 289 + int(u * float(spots)) * 17 + int(v * float(spots))
-    state = wp.rand_init(salt, key)
-    return TWO_PI * wp.randf(state)
+def _lattice_phasor(face: int, i: int, j: int, salt: int) -> wp.vec2:
+    """The random unit phasor at corner (``i``, ``j``) of a face's diffuse lattice."""
+    state = wp.rand_init(salt, face * 1024 + i * 32 + j)
+    phase = TWO_PI * wp.randf(state)
+    return wp.vec2(wp.cos(phase), wp.sin(phase))
+
+
+@wp.func
+def diffuse_phasor(face: int, u: float, v: float, spots: int, salt: int) -> wp.vec2:
+    """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of a face with
+    ``spots`` spots per edge: one random phase for the whole face when ``spots`` is 1, otherwise
+    the bilinear interpolation of random phasors on a lattice LATTICE_PER_SPOT times finer,
+    divided by the root of the weights' squares. The field is continuous across the face (a hit
+    moved by a rounding error changes it by as little), with unit mean power and one spot's
+    correlation area."""
+    if spots == 1:
+        return _lattice_phasor(face, 0, 0, salt)
+    n = float(spots) * LATTICE_PER_SPOT
+    fu = wp.clamp(u, 0.0, 1.0) * n
+    fv = wp.clamp(v, 0.0, 1.0) * n
+    i = int(wp.floor(fu))
+    j = int(wp.floor(fv))
+    tu = fu - float(i)
+    tv = fv - float(j)
+    wu0 = 1.0 - tu
+    wv0 = 1.0 - tv
+    z = _lattice_phasor(face, i, j, salt) * (wu0 * wv0)
+    z += _lattice_phasor(face, i + 1, j, salt) * (tu * wv0)
+    z += _lattice_phasor(face, i, j + 1, salt) * (wu0 * tv)
+    z += _lattice_phasor(face, i + 1, j + 1, salt) * (tu * tv)
+    squares = (wu0 * wu0 + tu * tu) * (wv0 * wv0 + tv * tv)
+    return z / wp.sqrt(squares)
 
 
 @wp.struct
@@ -460,13 +496,13 @@ def trace_paths(
                         spot = h.area * 2.0 / float(spots * spots) * cos_i / (travelled * travelled)
                         share = omega / wp.sqrt(wp.max(spot, omega))
                         diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
-                        phase = _diffuse_phase(h.face, h.u, h.v, spots, salt)
+                        field = diffuse_phasor(h.face, h.u, h.v, spots, salt)
                         a = chain * vis
                         vertex_point[frame, base + j] = to_radar * (p + cell.shift - radar_position)
                         vertex_length[frame, base + j] = travelled + wp.dot(d, cell.shift)
                         vertex_amplitude[frame, base + j] = wp.vec2(
-                            a * (spec * cell.weight + diff * wp.cos(phase)),
-                            a * diff * wp.sin(phase),
+                            a * (spec * cell.weight + diff * field[0]),
+                            a * diff * field[1],
                         )
             if j == bounces - 1:
                 break

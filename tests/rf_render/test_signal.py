@@ -143,19 +143,24 @@ def test_batching_does_not_change_the_heatmaps():
 
 def test_binned_synthesis_matches_exact_synthesis():
     """Binned IF synthesis (phase error at most pi / 64 rad at the chirp's ends) changes a rendered
-    heatmap by under 0.1 dB rms within 10 dB of its peak, and by under 3 % in energy overall."""
+    heatmap by under 0.1 dB rms within 10 dB of its peak, and by under 3 % in energy overall,
+    pooled over four scenes' random draws (one draw's few strong pixels can sit by a null)."""
     radar = radar_preset("lowres")
     body = _moving_sphere([0.3, 2.5, 0.2], [0.0, 0.0, 0.0], 1, radar.frame_rate_hz)
-    maps = []
-    for synthesis in ("exact", "binned"):
-        cfg = RenderConfig(48, 32, add_noise=False, synthesis=synthesis)
-        maps.append(Renderer(radar, _far_floor(), POSE, cfg, TABLE, "cpu", seed=2).render(body))
-    for view in ("horizontal", "vertical"):
-        e, b = getattr(maps[0], view), getattr(maps[1], view)
-        strong = e > e.max() * 0.1
-        diff_db = 10 * np.log10(b[strong] / e[strong])
-        assert np.sqrt(np.mean(diff_db**2)) < 0.1
-        assert np.linalg.norm(b - e) / np.linalg.norm(e) < 0.03
+    diff_db = {"horizontal": [], "vertical": []}
+    for seed in range(4):
+        maps = []
+        for synthesis in ("exact", "binned"):
+            cfg = RenderConfig(48, 32, add_noise=False, synthesis=synthesis)
+            renderer = Renderer(radar, _far_floor(), POSE, cfg, TABLE, "cpu", seed=seed)
+            maps.append(renderer.render(body))
+        for view, diffs in diff_db.items():
+            e, b = getattr(maps[0], view), getattr(maps[1], view)
+            strong = e > e.max() * 0.1
+            diffs.append(10 * np.log10(b[strong] / e[strong]))
+            assert np.linalg.norm(b - e) / np.linalg.norm(e) < 0.03
+    for diffs in diff_db.values():
+        assert np.sqrt(np.mean(np.concatenate(diffs) ** 2)) < 0.1
 
 
 def test_fixed_seed_gives_identical_heatmaps_on_cpu_also_in_deterministic_mode():
