@@ -4,7 +4,9 @@
     python benchmarks/render.py run --scene scene.npz --device cuda --out render.json
     python benchmarks/render.py run --device cpu --out render.json     # simulates the scene itself
 
-For each preset and ray budget: frame pairs/s of ``Renderer.render`` (trace, IF synthesis, range
+A ray budget is AZxEL primary rays over the field of view, or AZxEL+BAZxBEL with BAZ x BEL more
+over the bodies' angular box (``RenderConfig.body_rays_*``). For each preset and ray budget: frame
+pairs/s of ``Renderer.render`` (trace, IF synthesis, range
 FFT and beamforming) and of ``Renderer.if_samples`` (trace and synthesis only), rays/s, and the floor
 measured in the same run on the same device: a bare kernel that casts the same primary rays at the
 same room and body meshes with ``mesh_query_ray`` (closest hit, nothing else). Then time per frame
@@ -86,8 +88,11 @@ def _bare_queries(
     hit_t[row, r] = t
 
 
-def _floor_seconds_per_frame(scene, radar, cfg: RenderConfig, device: str, rows: int) -> float:
-    """Seconds per frame of the bare query kernel over ``rows`` frames of refitted bodies."""
+def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) -> float:
+    """Seconds per frame of the bare query kernel over ``rows`` frames of refitted bodies, for the
+    renderer's primary rays (those over the bodies' box at the cell centres of the first frame's
+    box)."""
+    radar, cfg = renderer.radar, renderer.config
     dev = check_device(device)
     pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
     room = wp.Mesh(
@@ -105,6 +110,14 @@ def _floor_seconds_per_frame(scene, radar, cfg: RenderConfig, device: str, rows:
     ]
     ids = wp.array(np.array([m.id for m in meshes], np.uint64), dtype=wp.uint64, device=dev)
     dirs = ray_directions(radar, cfg, 0)[0]
+    if cfg.num_rays > cfg.num_grid_rays:
+        box = renderer._body_boxes(scene["body_vertices"][:1], 0)[0]
+        na, ne = cfg.body_rays_azimuth, cfg.body_rays_elevation
+        az = box[0] + (np.arange(na) + 0.5) * (box[2] - box[0]) / na
+        el = box[1] + (np.arange(ne) + 0.5) * (box[3] - box[1]) / ne
+        az, el = (x.ravel() for x in np.meshgrid(az, el, indexing="ij"))
+        body = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
+        dirs = np.concatenate([dirs, body])
     d = wp.array((dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev)
     origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
     out = wp.zeros((rows, len(dirs)), dtype=float, device=dev)
@@ -126,8 +139,16 @@ def _renderer(
     radar = radar_preset(preset)
     mesh = TriangleMesh(scene["room_vertices"], scene["room_faces"], scene["room_materials"])
     pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
-    cfg = RenderConfig(rays[0], rays[1], frames_per_launch=launch, **options)
+    cfg = _config(rays, frames_per_launch=launch, **options)
     return Renderer(radar, mesh, pose, cfg, device=device, seed=seed)
+
+
+def _config(rays: tuple[int, ...], **options) -> RenderConfig:
+    """The render config of a ray budget (AZ, EL) or (AZ, EL, BAZ, BEL)."""
+    body = tuple(rays[2:4]) or (0, 0)
+    return RenderConfig(
+        rays[0], rays[1], body_rays_azimuth=body[0], body_rays_elevation=body[1], **options
+    )
 
 
 def rms_db_change(a_w: np.ndarray, b_w: np.ndarray, within_db: float = 20.0) -> float:
@@ -166,6 +187,8 @@ def convergence(
                 "bounces": bounces,
                 "rays_low": lo[0] * lo[1],
                 "rays_high": hi[0] * hi[1],
+                "body_rays_low": int(np.prod(lo[2:4])) if len(lo) > 2 else 0,
+                "body_rays_high": int(np.prod(hi[2:4])) if len(hi) > 2 else 0,
                 "horizontal_rms_db": float(np.mean(per["horizontal"])),
                 "vertical_rms_db": float(np.mean(per["vertical"])),
                 "horizontal_rms_db_each": per["horizontal"],
@@ -201,7 +224,7 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
     t_if = _timed(lambda: renderer.if_samples(bodies), device)
     t_all = _timed(lambda: renderer.render(bodies), device)
     n = renderer.config.num_rays
-    floor = _floor_seconds_per_frame(scene, renderer.radar, renderer.config, device, launch)
+    floor = _floor_seconds_per_frame(scene, renderer, device, launch)
     per_frame = t_all / frames
     return {
         "preset": preset,
@@ -255,7 +278,15 @@ def agreement(scene, preset, rays) -> list[dict]:
             maps[device] = r.render(bodies, seed=1)
         for view in ("horizontal", "vertical"):
             rel = _relative(getattr(maps["cuda"], view), getattr(maps["cpu"], view))
-            out.append({"preset": preset, "view": view, "synthesis": synthesis, "relative_l2": rel})
+            out.append(
+                {
+                    "preset": preset,
+                    "rays": "x".join(map(str, rays)),
+                    "view": view,
+                    "synthesis": synthesis,
+                    "relative_l2": rel,
+                }
+            )
     return out
 
 
@@ -308,7 +339,7 @@ def measure_rooms(scene, preset, device, rays, frames, launch, rooms) -> dict:
     """Frame pairs/s of ``rooms`` sequences of ``frames`` frames, one per room, rendered through
     shared launches and one after another (each alone), on one renderer holding every room."""
     meshes, poses, bodies = _room_copies(scene, rooms, frames)
-    cfg = RenderConfig(rays[0], rays[1], frames_per_launch=launch)
+    cfg = _config(rays, frames_per_launch=launch)
     renderer = Renderer(radar_preset(preset), meshes, poses, cfg, device=device, seed=0)
     jobs = [RenderJob(b, room=k) for k, b in enumerate(bodies)]
     renderer.render_jobs(jobs[:1])  # compilation and allocation
@@ -339,9 +370,17 @@ def _subdivided(scene, times: int):
     return np.stack(frames), fk
 
 
-def _budgets(rays: list[str]) -> list[tuple[int, int]]:
-    """Ray budgets "AZxEL" -> (rays across azimuth, rays across elevation)."""
-    return [tuple(int(x) for x in b.split("x")) for b in rays]
+def _budgets(rays: list[str]) -> list[tuple[int, int, int, int]]:
+    """Ray budgets "AZxEL" or "AZxEL+BAZxBEL" -> (rays across azimuth, across elevation, over the
+    bodies' box across azimuth, across elevation; 0, 0 without)."""
+    out = []
+    for b in rays:
+        grid, _, body = b.partition("+")
+        out.append(
+            tuple(int(x) for x in grid.split("x"))
+            + tuple(int(x) for x in (body or "0x0").split("x"))
+        )
+    return out
 
 
 def run(args) -> dict:
@@ -375,7 +414,13 @@ def run(args) -> dict:
                 print(json.dumps(m))
                 result["rooms"].append(m)
     if args.curves:
-        for rays in ((128, 96), (256, 192), (512, 384), (1024, 768), (1448, 1086)):
+        for rays in (
+            (128, 96, 0, 0),
+            (256, 192, 0, 0),
+            (512, 384, 0, 0),
+            (1024, 768, 0, 0),
+            (1448, 1086, 0, 0),
+        ):
             if rays[0] * rays[1] > args.max_rays:
                 continue
             m = measure(scene, "rfpose", args.device, rays, args.frames, args.launch)
@@ -384,7 +429,7 @@ def run(args) -> dict:
         for times in (0, 1, 2):
             v, f = _subdivided(scene, times)
             sub = dict(scene, body_vertices=v, body_faces=f)
-            m = measure(sub, "rfpose", args.device, (512, 384), args.frames, args.launch)
+            m = measure(sub, "rfpose", args.device, (512, 384, 0, 0), args.frames, args.launch)
             print(json.dumps(m))
             result["triangles_curve"].append(m)
     if args.device != "cpu" and not args.no_checks:
@@ -392,8 +437,10 @@ def run(args) -> dict:
             k = kernel_breakdown(scene, preset, args.device, budgets[-1], args.frames, args.launch)
             print(json.dumps(k))
             result["kernels"].append(k)
-        result["agreement"] = agreement(scene, "lowres", (96, 64)) + agreement(
-            scene, "rfpose", (256, 192)
+        result["agreement"] = (
+            agreement(scene, "lowres", (96, 64))
+            + agreement(scene, "rfpose", (256, 192))
+            + agreement(scene, "rfpose", (256, 192, 128, 128))
         )
         print(json.dumps(result["agreement"]))
         # Last: deterministic mode stays on for the tracer module once set.

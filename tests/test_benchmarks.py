@@ -23,9 +23,10 @@ def test_render_convergence_compares_consecutive_budgets(tmp_path):
     scene = tmp_path / "scene.npz"
     render.save(str(scene), frames=2)
     (row,) = render.convergence(
-        dict(np.load(scene)), "lowres", "cpu", [(16, 8), (23, 11)], repeats=2
+        dict(np.load(scene)), "lowres", "cpu", [(16, 8), (23, 11, 8, 4)], repeats=2
     )
     assert (row["rays_low"], row["rays_high"]) == (128, 253)
+    assert (row["body_rays_low"], row["body_rays_high"]) == (0, 32)
     assert len(row["horizontal_rms_db_each"]) == 2
     assert row["horizontal_rms_db"] == np.mean(row["horizontal_rms_db_each"]) > 0
     assert row["vertical_rms_db"] > 0
@@ -42,7 +43,7 @@ def test_render_benchmark_runs_and_reports(tmp_path):
         scene=str(scene),
         device="cpu",
         presets=["lowres"],
-        rays=["16x8"],
+        rays=["16x8", "16x8+8x8"],
         frames=4,
         launch=2,
         curves=False,
@@ -53,10 +54,11 @@ def test_render_benchmark_runs_and_reports(tmp_path):
         out=str(tmp_path / "render.json"),
     )
     result = render.run(args)
-    (m,) = result["presets"]
+    m, boxed = result["presets"]
     assert m["frames"] == 4 and m["rays_per_frame"] == 128
+    assert boxed["rays_per_frame"] == 128 + 64 and boxed["floor_ms_per_frame"] > 0
     assert m["frame_pairs_per_s"] > 0 and m["floor_ms_per_frame"] > 0
-    (shared,) = result["rooms"]
+    shared = result["rooms"][0]
     assert shared["rooms"] == 2 and shared["frames_per_room"] == 2
     assert shared["frame_pairs_per_s_shared_launches"] > 0
     assert json.loads((tmp_path / "render.json").read_text())["presets"][0]["frames"] == 4

@@ -60,6 +60,11 @@ PHASE_NOISE_STEPS = 16
 """Delays at which the residual phase noise is tabulated, over the IF band's longest delay."""
 
 
+BODY_BOX_MARGIN_RAD = 0.01
+"""[rad] widening of the bodies' angular box on each side: a triangle's edges bow outward of its
+corners' azimuth and elevation by less than this for the bodies' few-centimetre triangles."""
+
+
 @dataclass(frozen=True)
 class RenderConfig:
     """Ray budget and options.
@@ -67,6 +72,11 @@ class RenderConfig:
     Attributes:
       rays_azimuth: primary rays across the azimuth field of view.
       rays_elevation: primary rays across the elevation field of view.
+      body_rays_azimuth, body_rays_elevation: more primary rays, a grid of this many over the
+        bodies' angular extent in each frame (0: none): paths that start on a body are counted
+        from these rays, all others from the field of view's. The bodies' returns, which vary
+        over the smallest scales, converge as these grow, at a fraction of the cost of as many
+        rays over the whole field of view.
       add_noise: add thermal receiver noise (from the radar's noise figure).
       frames_per_launch: frames traced in one launch (each with all its chirps).
       bounces: scattering vertices per path, K (1: direct returns only; each vertex reflects or
@@ -86,6 +96,8 @@ class RenderConfig:
 
     rays_azimuth: int = 96
     rays_elevation: int = 64
+    body_rays_azimuth: int = 0
+    body_rays_elevation: int = 0
     add_noise: bool = True
     frames_per_launch: int = 16
     bounces: int = 2
@@ -101,6 +113,12 @@ class RenderConfig:
         for name in ("rays_azimuth", "rays_elevation", "frames_per_launch"):
             if getattr(self, name) < 1:
                 raise InputError(f"{name} must be >= 1 (got {getattr(self, name)})")
+        body = (self.body_rays_azimuth, self.body_rays_elevation)
+        if min(body) < 0 or (0 in body and max(body) > 0):
+            raise InputError(
+                f"body_rays_azimuth and body_rays_elevation must both be 0 or both >= 1 (got "
+                f"{body[0]} and {body[1]})"
+            )
         if not 1 <= self.bounces <= 4:
             raise InputError(f"bounces must be 1 to 4 (got {self.bounces})")
         if self.synthesis not in SYNTHESES:
@@ -114,8 +132,14 @@ class RenderConfig:
                 )
 
     @property
-    def num_rays(self) -> int:
+    def num_grid_rays(self) -> int:
+        """Primary rays over the field of view."""
         return self.rays_azimuth * self.rays_elevation
+
+    @property
+    def num_rays(self) -> int:
+        """Primary rays per frame: the field of view's and the bodies' box's."""
+        return self.num_grid_rays + self.body_rays_azimuth * self.body_rays_elevation
 
     @property
     def slots_per_ray(self) -> int:
@@ -126,6 +150,8 @@ class RenderConfig:
         return {
             "rays_azimuth": self.rays_azimuth,
             "rays_elevation": self.rays_elevation,
+            "body_rays_azimuth": self.body_rays_azimuth,
+            "body_rays_elevation": self.body_rays_elevation,
             "add_noise": self.add_noise,
             "bounces": self.bounces,
             "range_window": self.range_window,
@@ -362,6 +388,9 @@ class Renderer:
             2 * radar.fov_azimuth_rad / cfg.rays_azimuth,
             2 * radar.fov_elevation_rad / cfg.rays_elevation,
         )
+        body_rays = cfg.num_rays - cfg.num_grid_rays
+        jitter = np.random.default_rng([int(seed), 8191]).random((max(body_rays, 1), 2))
+        self._body_jitter = wp.array(jitter.astype(np.float32), dtype=wp.vec2, device=dev)
         rotations = np.stack([np.asarray(p.rotation, np.float64) for p in poses])
         self._boresights = wp.array(
             rotations[:, :, 1].astype(np.float32), dtype=wp.vec3, device=dev
@@ -611,6 +640,30 @@ class Renderer:
             iq = _complex(self._iq.numpy()[:count])
             yield iq.reshape(count // self._chirps, self._chirps, *iq.shape[1:])
 
+    def _body_boxes(self, vertices: np.ndarray, room: int) -> np.ndarray:
+        """[rows, 4] float32 (azimuth from, elevation from, azimuth to, elevation to) [rad]: the
+        angular extent, seen from the room's transmitter in the radar frame, of each row's body
+        vertices [rows, vertices, 3] [m] (world frame), widened by BODY_BOX_MARGIN_RAD and clipped
+        to the field of view; all zeros for a row with its bodies wholly outside it."""
+        pose = self.poses[room]
+        origin = pose.to_world(np.asarray(self.radar.tx_position_m, np.float64))
+        local = (vertices.astype(np.float64) - origin) @ np.asarray(pose.rotation, np.float64)
+        az = np.arctan2(local[..., 0], local[..., 1])
+        el = np.arctan2(local[..., 2], np.hypot(local[..., 0], local[..., 1]))
+        a_max, e_max = self.radar.fov_azimuth_rad, self.radar.fov_elevation_rad
+        m = BODY_BOX_MARGIN_RAD
+        box = np.stack(
+            [
+                np.maximum(az.min(axis=1) - m, -a_max),
+                np.maximum(el.min(axis=1) - m, -e_max),
+                np.minimum(az.max(axis=1) + m, a_max),
+                np.minimum(el.max(axis=1) + m, e_max),
+            ],
+            axis=1,
+        )
+        box[(box[:, 2] <= box[:, 0]) | (box[:, 3] <= box[:, 1])] = 0.0
+        return box.astype(np.float32)
+
     def _job_rows(self, jobs: Sequence[RenderJob]) -> list[int]:
         """Rows (frames x chirps) of each job, after checking the jobs."""
         if not jobs:
@@ -676,6 +729,7 @@ class Renderer:
         row_bodies = wp.zeros(b, dtype=wp.uint64, device=dev)
         row_face_offset = wp.zeros(b, dtype=wp.int32, device=dev)
         row_salt = wp.zeros(b, dtype=wp.int32, device=dev)
+        row_box = wp.zeros(b, dtype=wp.vec4, device=dev)
         scene.row_room, scene.bodies = row_room, row_bodies
         scene.body_face_offset = row_face_offset
         cfg = self.config
@@ -685,6 +739,7 @@ class Renderer:
             mesh_ids = np.zeros(b, np.uint64)
             offsets = np.zeros(b, np.int32)
             salts = np.zeros(b, np.int32)
+            boxes = np.zeros((b, 4), np.float32)
             for g in segments:
                 job = jobs[g.job]
                 room_ids[g.lo : g.hi] = job.room
@@ -700,9 +755,10 @@ class Renderer:
                     if slot not in meshes:
                         meshes[slot] = wp.Mesh(points=d["points"][slot], indices=d["indices"])
                     mesh_ids[slot] = meshes[slot].id
-                d["points"][g.lo : g.hi].assign(
-                    self._row_vertices(job.bodies, g.first_row, g.hi - g.lo)
-                )
+                vertices = self._row_vertices(job.bodies, g.first_row, g.hi - g.lo)
+                d["points"][g.lo : g.hi].assign(vertices)
+                if cfg.num_rays > cfg.num_grid_rays:
+                    boxes[g.lo : g.hi] = self._body_boxes(vertices, job.room)
                 for slot in range(g.lo, g.hi):
                     meshes[slot].refit()
                 wp.launch(
@@ -716,6 +772,7 @@ class Renderer:
             row_bodies.assign(mesh_ids)
             row_face_offset.assign(offsets)
             row_salt.assign(salts)
+            row_box.assign(boxes)
             wp.launch(
                 trace_paths,
                 dim=(count, cfg.num_rays),
@@ -733,6 +790,11 @@ class Renderer:
                     self._to_centre,
                     float(self._cell_rad[0]),
                     float(self._cell_rad[1]),
+                    cfg.num_grid_rays,
+                    row_box,
+                    cfg.body_rays_azimuth,
+                    cfg.body_rays_elevation,
+                    self._body_jitter,
                     (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
                     / self.radar.center_frequency_hz,
                     self._specular_scale,

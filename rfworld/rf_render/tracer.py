@@ -62,6 +62,7 @@ HALF_F64 = wp.constant(wp.float64(0.5))
 NO_MESH = wp.constant(wp.uint64(0))
 EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
 MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
+BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 
 
 @wp.struct
@@ -144,7 +145,7 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
         if qb.result:
             h.found = 1
             h.t = qb.t
-            h.face = qb.face + 1000003
+            h.face = qb.face + BODY_FACE
             h.u = qb.u
             h.v = qb.v
             h.normal = wp.normalize(qb.normal)
@@ -381,6 +382,11 @@ def trace_paths(
     ray_to_centre: wp.array(dtype=wp.vec2),
     cell_azimuth: float,
     cell_elevation: float,
+    grid_rays: int,
+    body_box: wp.array(dtype=wp.vec4),
+    body_rays_azimuth: int,
+    body_rays_elevation: int,
+    body_jitter: wp.array(dtype=wp.vec2),
     band_top: float,
     specular_scale: float,
     diffuse_scale: float,
@@ -401,7 +407,16 @@ def trace_paths(
     Per room (``scene.row_room[row]``), world frame: ``origins`` the transmitter, which is also the
     receiver for visibility; ``boresights``; ``directions`` [rooms, rays] the primary rays; the
     radar's position and rotation (radar-frame axes as columns), to record vertices in its frame.
-    ``row_salt`` seeds each row's diffuse phases. ``specular_scale`` = sqrt(Pt) / (4 pi);
+    ``row_salt`` seeds each row's diffuse phases. Rays ``r`` < ``grid_rays`` are the field of
+    view's (one per cell of an azimuth x elevation grid of cells ``cell_azimuth`` x
+    ``cell_elevation`` [rad]); the others, ``body_rays_azimuth`` x ``body_rays_elevation`` of
+    them, cover row ``row``'s ``body_box`` (azimuth and elevation [rad] from, then to, in the
+    radar frame, as seen from the transmitter) with their own finer grid, jittered by
+    ``body_jitter`` [cells]. A path whose first vertex lies on a body is counted from the box's
+    rays where its ray lies in the box, and from the field of view's elsewhere (the box spans the
+    bodies, so that is nowhere when it has a cell to spare around them); every other path from the
+    field of view's rays: an unbiased estimate that puts the dense rays where the returns vary
+    fastest. ``specular_scale`` = sqrt(Pt) / (4 pi);
     ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2 pi / lambda [rad/m];
     ``max_distance`` [m] is the longest round-trip path the IF band holds (2 x maximum range).
     """
@@ -417,21 +432,55 @@ def trace_paths(
         vertex_amplitude[frame, slot] = wp.vec2(0.0, 0.0)
         vertex_point[frame, slot] = wp.vec3(0.0, 0.0, 0.0)
         vertex_length[frame, slot] = 0.0
-    d0 = directions[room, r]
-    omega = ray_solid_angle[r]
+    rotation = radar_rotations[room]
+    box = body_box[frame]
+    in_box = int(0)
+    d0 = wp.vec3()
+    omega = float(0.0)
+    to_centre = wp.vec2()
+    da = cell_azimuth
+    de = cell_elevation
+    if r < grid_rays:
+        d0 = directions[room, r]
+        omega = ray_solid_angle[r]
+        to_centre = ray_to_centre[r]
+        dg = to_radar * d0
+        az = wp.atan2(dg[0], dg[1])
+        el = wp.asin(wp.clamp(dg[2], -1.0, 1.0))
+        if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
+            in_box = 1
+    else:
+        k = r - grid_rays
+        ia = k // body_rays_elevation
+        ie = k - ia * body_rays_elevation
+        da = (box[2] - box[0]) / float(body_rays_azimuth)
+        de = (box[3] - box[1]) / float(body_rays_elevation)
+        if da <= 0.0 or de <= 0.0:
+            return  # no body in the field of view
+        jitter = body_jitter[k]
+        az = box[0] + (float(ia) + jitter[0]) * da
+        low = box[1] + float(ie) * de
+        el = low + jitter[1] * de
+        d0 = rotation * wp.vec3(wp.cos(el) * wp.sin(az), wp.cos(el) * wp.cos(az), wp.sin(el))
+        omega = da * (wp.sin(low + de) - wp.sin(low))
+        to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
+        in_box = 2
     g_tx = amplitude_gain(d0, boresight, gain0, exponent)
     # The ray's cell edges as direction steps [1] in the world frame: d(d)/d(az) d_az and
     # d(d)/d(el) d_el at the ray, from its radar-frame direction (x, y, z) = (cos el sin az,
     # cos el cos az, sin el).
     dr = to_radar * d0
     cos_el = wp.max(wp.sqrt(dr[0] * dr[0] + dr[1] * dr[1]), 1.0e-6)
-    rotation = radar_rotations[room]
-    step_az = rotation * wp.vec3(dr[1], -dr[0], 0.0) * cell_azimuth
+    step_az = rotation * wp.vec3(dr[1], -dr[0], 0.0) * da
     step_el = rotation * wp.vec3(-dr[2] * dr[0] / cos_el, -dr[2] * dr[1] / cos_el, cos_el)
-    step_el = step_el * cell_elevation
+    step_el = step_el * de
     max_steps = bounces + 4
     first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
     if first.found == 0:
+        return
+    on_body = first.hit.face >= BODY_FACE
+    # The box's paths from the box's rays only, the others from the field of view's rays only.
+    if (in_box == 1 and on_body) or (in_box == 2 and not on_body):
         return
     first_point = to_radar * (first.point - radar_position)
     for code in range(codes):
@@ -484,7 +533,7 @@ def trace_paths(
                             travelled,
                             sa,
                             se,
-                            ray_to_centre[r],
+                            to_centre,
                             band_top,
                             TWO_PI / wavenumber,
                             wp.exp(-x * x / (2.0 * TWO_PI)),

@@ -156,6 +156,45 @@ def test_sphere_rcs_and_the_r4_law():
     assert np.ptp(db) <= 1.0, db  # +-0.5 dB around the R^-4 line
 
 
+def _body_sphere_power(radar, a, r, rays, body_rays):
+    """Received power [W] at a metal sphere's near point, the sphere a body (free space)."""
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=a)
+    metal = TABLE.index("metal")
+    body = BodySequence(
+        (sphere.vertices + [0.0, r, 0.0])[None].astype(np.float32),
+        sphere.faces.astype(np.int32),
+        np.full(len(sphere.faces), metal, np.int32),
+    )
+    behind = _metal(
+        np.array([[0.0, -1.0, 0.0], [0.1, -1.0, 0.0], [0.0, -1.0, 0.1]]), np.array([[0, 1, 2]])
+    )
+    config = RenderConfig(
+        rays,
+        rays,
+        add_noise=False,
+        bounces=1,
+        body_rays_azimuth=body_rays,
+        body_rays_elevation=body_rays,
+    )
+    renderer = Renderer(radar, behind, POSE, config, TABLE, "cpu", seed=2)
+    iq = renderer.if_samples(body, seed=1)[:, 0]
+    bf = renderer.beamformer
+    return _image(bf, bf.range_spectrum(iq), "horizontal", [[0.0, r - a, 0.0]])[0]
+
+
+def test_body_rays_give_a_body_its_rcs_from_a_coarse_field_of_view_grid():
+    """The sphere of the RCS test as a body at 4 m under a 16 x 16 grid over the field of view (14
+    rays on the sphere, 20 dB low): with 96 x 96 more rays over the bodies' box it returns pi a^2
+    within 1 dB, the paths on the body counted once (twice would be 6 dB high)."""
+    radar = _narrow_radar()
+    a, r = 0.1, 4.0
+    expected = _expected_power(radar, np.pi * a**2, r - a)
+    coarse = 10 * np.log10(_body_sphere_power(radar, a, r, 16, 0) / expected)
+    boxed = 10 * np.log10(_body_sphere_power(radar, a, r, 16, 96) / expected)
+    assert abs(boxed) <= 1.0, (boxed, coarse)
+    assert abs(boxed) < abs(coarse), (boxed, coarse)
+
+
 def test_flat_plate_rcs():
     """A 0.2 m square metal plate facing the radar at 5 m: sigma = 4 pi A^2 / lambda^2 within 2 dB."""
     radar = _narrow_radar()

@@ -235,3 +235,35 @@ def test_row_packing_covers_every_row_once_in_order(job_rows, per_launch):
     assert seen == [(k, r) for k, n in enumerate(job_rows) for r in range(n)]
     # Every launch but the last is full.
     assert all(s[-1].hi == per_launch for s in launches[:-1])
+
+
+def test_body_rays_leave_an_empty_room_alone_and_find_the_person():
+    """Rays over the bodies' box add nothing where there is no body (the same heatmaps, bit for
+    bit); with a person the brightest difference from the empty room stays at the person; both
+    counts or neither."""
+    from rfworld.errors import InputError
+
+    room, mesh, pose, table = _scene()
+    radar = radar_preset("lowres")
+    plain = RenderConfig(32, 24, add_noise=False)
+    boxed = RenderConfig(32, 24, add_noise=False, body_rays_azimuth=48, body_rays_elevation=64)
+    empty = [
+        Renderer(radar, mesh, pose, c, table, "cpu", seed=3).render(None, num_frames=1)
+        for c in (plain, boxed)
+    ]
+    np.testing.assert_array_equal(empty[0].horizontal, empty[1].horizontal)
+    np.testing.assert_array_equal(empty[0].vertical, empty[1].vertical)
+    body = Humanoid(1.75)
+    posed = body.pose(np.array((2.2, 4.0)), np.pi / 2, {})
+    skin = np.full(len(body.faces), table.index("skin"), np.int32)
+    person = BodySequence(posed.vertices[None], body.faces, skin)
+    with_person = Renderer(radar, mesh, pose, boxed, table, "cpu", seed=3).render(person)
+    true_range = float(np.linalg.norm(pose.to_radar(posed.keypoints[[2, 5, 8, 11]].mean(0))))
+    for view in ("horizontal", "vertical"):
+        diff = np.abs(getattr(with_person, view)[0] - getattr(empty[1], view)[0])
+        grid = getattr(radar.grids, view)
+        i, j = np.unravel_index(np.argmax(diff), diff.shape)
+        peak_range = float(np.hypot(grid.depth.centers_m()[i], grid.cross.centers_m()[j]))
+        assert abs(peak_range - true_range) <= RANGE_TOLERANCE_M, view
+    with pytest.raises(InputError, match="both be 0 or both >= 1"):
+        RenderConfig(body_rays_azimuth=16)
