@@ -48,6 +48,11 @@ class FeatureCache:
     def __len__(self) -> int:
         return len(self._store)
 
+    def holds(self, batch: dict) -> bool:
+        """Whether every clip of ``batch`` (its ``sequence`` and ``start``) is kept."""
+        keys = zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True)
+        return all(k in self._store for k in keys)
+
     def stats(self) -> dict:
         """The counters and sizes, for a run's metrics."""
         return {

@@ -745,15 +745,17 @@ def train_pose(
     )
 
 
-def _pose_batches(model, ds, normalizer, dev, batch_size: int = 8, cache=None):
+def _pose_batches(model, ds, normalizer, dev, batch_size: int = 8, cache=None, labels=None):
     """(batch, boxes, keypoints [B, T, P, 14, 3] [m]) for the clips of ``ds`` in order, the
-    model in eval mode and without gradients; ``cache`` a FeatureCache for a frozen encoder."""
+    model in eval mode and without gradients; ``cache`` a FeatureCache for a frozen encoder.
+    ``labels``: the batches without their heatmaps, to use instead of reading ``ds`` when
+    ``cache`` holds every clip's features."""
     model.eval()
     # Its own generator: creating the loader's iterator leaves the global RNG (training's) alone.
     loader = DataLoader(ds, batch_size=batch_size, generator=torch.Generator())
     with torch.no_grad():
-        for batch in loader:
-            x = normalizer(batch, dev)
+        for batch in labels if labels is not None else loader:
+            x = {} if labels is not None else normalizer(batch, dev)
             boxes = all_boxes(batch, dev)
             yield batch, boxes, model(x, boxes, frozen_features(cache, model, x, batch))
 
@@ -761,18 +763,24 @@ def _pose_batches(model, ds, normalizer, dev, batch_size: int = 8, cache=None):
 def _pose_validation(data_dir, cfg: TrainConfig, cache: FeatureCache | None):
     """``validate`` for :func:`_fit`: the mean keypoint error [mm] over the present person-frames
     of the ``val`` split (``val_error``), scored as ``evaluate`` scores a split; ``cache`` holds
-    a frozen encoder's features of the split (None: the encoder runs each time)."""
+    a frozen encoder's features of the split (None: the encoder runs each time). Once the cache
+    holds every clip, later validations read no heatmaps: the first one's batches are kept
+    without them."""
     ds = None
+    labels = None
 
     def validate(model, normalizer, dev) -> dict:
-        nonlocal ds
+        nonlocal ds, labels
         if ds is None:
             ds = _dataset(data_dir, "val", cfg, cfg.clip_len, max_people=TASK_PEOPLE)
-        preds, trues, present = [], [], []
-        for batch, _, pred in _pose_batches(model, ds, normalizer, dev, cache=cache):
+        preds, trues, present, seen = [], [], [], []
+        for batch, _, pred in _pose_batches(model, ds, normalizer, dev, cache=cache, labels=labels):
             preds.append(pred.float().cpu().numpy().reshape(-1, 14, 3))
             trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
             present.append(batch["present"].numpy().reshape(-1))
+            seen.append({k: v for k, v in batch.items() if k not in VIEWS})
+        if labels is None and cache is not None and all(cache.holds(b) for b in seen):
+            labels = seen
         err = pose_error(np.concatenate(preds), np.concatenate(trues), np.concatenate(present))
         return {"val_error": err.mean_mm}
 

@@ -9,6 +9,7 @@ import torch
 import rfworld.learning.tasks as tasks_module
 import rfworld.learning.train as train_module
 from rfworld.cli import train_main
+from rfworld.datasets.reader import RadarClipDataset
 from rfworld.learning.features import FeatureCache
 from rfworld.learning.model import ModelConfig, RadarEncoder
 
@@ -64,11 +65,21 @@ def test_cached_features_are_the_encoders_for_each_clip():
 def test_fixed_feature_training_is_the_same_with_the_cache(
     task, tiny_corpus, tmp_path, monkeypatch
 ):
-    """(Pose also caches its validation split's features in a second cache.)"""
+    """(Pose also caches its validation split's features in a second cache, and once it holds
+    every clip its validations read no heatmaps: the same errors from fewer reads.)"""
     module = train_module if task == "pose" else tasks_module
+    reads = []
+    getitem = RadarClipDataset.__getitem__
+
+    def counted(self, k):
+        reads[-1] += 1
+        return getitem(self, k)
+
+    monkeypatch.setattr(RadarClipDataset, "__getitem__", counted)
 
     def run(name, max_bytes):
         made = []
+        reads.append(0)
 
         def cache():
             made.append(FeatureCache(max_bytes))
@@ -85,9 +96,16 @@ def test_fixed_feature_training_is_the_same_with_the_cache(
         assert metrics["run_stats"]["feature_cache"] == made[0].stats()
         assert [e["epoch"] for e in metrics["epoch_seconds"]] == [1, 2, 3]
         assert all(e["train_s"] > 0 for e in metrics["epoch_seconds"])
-        return [json.loads(line)["loss"] for line in lines], made
+        vals = [e.get("val_error") for e in metrics["epochs"]]
+        return [json.loads(line)["loss"] for line in lines], made, vals
 
-    (cached, kept), (uncached, none) = run("cached", 1 << 30), run("uncached", 0)
+    (cached, kept, val_kept), (uncached, none, val_none) = (
+        run("cached", 1 << 30),
+        run("uncached", 0),
+    )
+    if task == "pose":  # the same validation errors, and validations 2 and 3 read nothing
+        assert len(val_kept) == 3 and val_kept == pytest.approx(val_none, rel=1e-4)
+        assert reads[1] - reads[0] == 2 * len(RadarClipDataset(tiny_corpus, "val", 40, 10))
     assert len(kept) == len(none) == (2 if task == "pose" else 1)
     assert all(c.hits > 0 for c in kept)  # epochs 2 and 3 gathered from the caches
     assert all(c.hits == 0 and len(c) == 0 for c in none)
