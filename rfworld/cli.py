@@ -141,6 +141,18 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         default=0,
         help="primary rays across elevation [count]; 0 = the preset's default",
     )
+    p.add_argument(
+        "--body-rays-azimuth",
+        type=_int_at_least(0),
+        default=0,
+        help="more primary rays over the people in each frame, across azimuth [count]; 0 = none",
+    )
+    p.add_argument(
+        "--body-rays-elevation",
+        type=_int_at_least(0),
+        default=0,
+        help="more primary rays over the people in each frame, across elevation [count]; 0 = none",
+    )
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="corpus seed")
     _device_flag(p)
     p.add_argument(
@@ -187,6 +199,8 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             through_wall=a.through_wall,
             rays_azimuth=a.rays_azimuth,
             rays_elevation=a.rays_elevation,
+            body_rays_azimuth=a.body_rays_azimuth,
+            body_rays_elevation=a.body_rays_elevation,
             seed=a.seed,
         )
         from rfworld.pipeline import default_workers

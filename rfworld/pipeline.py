@@ -73,6 +73,9 @@ class CorpusConfig:
       radar: radar preset name.
       rays_azimuth: primary rays across azimuth (0: the preset's default).
       rays_elevation: primary rays across elevation (0: the preset's default).
+      body_rays_azimuth, body_rays_elevation: more primary rays over the people's angular box in
+        each frame, across azimuth and elevation (0, 0: none), for people's returns converged at
+        a fraction of the cost of as many more rays over the field of view.
       seed: corpus seed; every sequence's seed derives from it and the sequence id.
       max_people: most people in one sequence (1 to 3).
     """
@@ -84,6 +87,8 @@ class CorpusConfig:
     radar: str = "lowres"
     rays_azimuth: int = 0
     rays_elevation: int = 0
+    body_rays_azimuth: int = 0
+    body_rays_elevation: int = 0
     seed: int = 0
     max_people: int = 3
     minutes_per_subject: float = 0.0
@@ -121,6 +126,12 @@ class CorpusConfig:
             v = getattr(self, name)
             if v != 0 and not 8 <= v <= 8192:
                 raise InputError(f"--{name.replace('_', '-')}: must be 0 or in [8, 8192] (got {v})")
+        body = (self.body_rays_azimuth, self.body_rays_elevation)
+        if body != (0, 0) and not all(8 <= v <= 4096 for v in body):
+            raise InputError(
+                f"--body-rays-azimuth, --body-rays-elevation: must both be 0 or both in [8, 4096] "
+                f"(got {body[0]} and {body[1]})"
+            )
         radar_preset(self.radar)
         return self
 
@@ -129,6 +140,8 @@ class CorpusConfig:
         return RenderConfig(
             rays_azimuth=self.rays_azimuth or default[0],
             rays_elevation=self.rays_elevation or default[1],
+            body_rays_azimuth=self.body_rays_azimuth,
+            body_rays_elevation=self.body_rays_elevation,
         )
 
 

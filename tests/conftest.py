@@ -7,9 +7,16 @@ import pytest
 from rfworld.pipeline import CorpusConfig, generate_corpus
 
 TINY = CorpusConfig(
-    rooms=2, subjects=3, duration_s=1.5, rays_azimuth=48, rays_elevation=32, max_people=1
+    rooms=2,
+    subjects=3,
+    duration_s=1.5,
+    rays_azimuth=48,
+    rays_elevation=32,
+    body_rays_azimuth=16,
+    body_rays_elevation=16,
+    max_people=1,
 )
-"""A corpus small enough for every test: 3 sequences of 45 frames."""
+"""A corpus small enough for every test: 3 sequences of 45 frames (with rays over the people)."""
 
 
 @pytest.fixture(scope="session")

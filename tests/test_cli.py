@@ -33,6 +33,7 @@ BAD = [
     ("generate_dataset", ["--out", "{tmp}/foreign"], "not an rfworld corpus"),
     ("generate_dataset", ["--duration", "0", "--out", "{tmp}/c"], "--duration"),
     ("generate_dataset", ["--device", "gpu7", "--out", "{tmp}/c"], "--device"),
+    ("generate_dataset", ["--body-rays-azimuth", "64", "--out", "{tmp}/c"], "--body-rays"),
     ("train", ["--method", "nope", "--data", "{corpus}", "--out", "{tmp}/r"], "--method"),
     (
         "train",

@@ -35,6 +35,7 @@ def test_manifest_matches_schema_v1(tiny_corpus):
     assert m["keypoint_names"] == list(KEYPOINT_NAMES)
     assert "start_frequency_hz" in m["radar"] and "bandwidth_hz" in m["radar"]
     assert set(m["grids"]) == {"horizontal", "vertical"}
+    assert (m["render"]["body_rays_azimuth"], m["render"]["body_rays_elevation"]) == (16, 16)
     assert len(m["sequences"]) == 6  # 3 subjects x 2 sessions, each in both rooms
     for e in m["sequences"]:
         assert {"file", "sha256", "frames", "fps", "room", "subjects"} <= set(e)
