@@ -26,6 +26,7 @@ from rfworld.datasets.splits import make_splits
 from rfworld.datasets.writer import CorpusWriter
 from rfworld.learning.contrastive import ContrastiveConfig
 from rfworld.learning.methods import METHODS, MaskConfig
+from rfworld.learning.model import ViewEncoder
 from rfworld.learning.train import TrainConfig, pretrain
 
 
@@ -92,10 +93,35 @@ def synthetic_corpus(out: Path, sequences: int, frames: int, shape_h=(96, 96), s
     return out
 
 
-def model_only(method: str, cfg: TrainConfig, shapes, device: str, steps: int) -> float:
-    """Clips/s of forward + backward + Adam on random tensors already on the device."""
+def _channels_last(model: torch.nn.Module) -> torch.nn.Module:
+    """The model with its 3D-conv weights and every view encoder's activations in channels-last
+    (NDHWC) layout: the stem's output is converted, the later layers keep the layout."""
+    for m in model.modules():
+        if isinstance(m, torch.nn.Conv3d):
+            m.to(memory_format=torch.channels_last_3d)
+        if isinstance(m, ViewEncoder):
+            m.stem.register_forward_hook(
+                lambda _m, _i, out: out.contiguous(memory_format=torch.channels_last_3d)
+            )
+    return model
+
+
+def model_only(
+    method: str,
+    cfg: TrainConfig,
+    shapes,
+    device: str,
+    steps: int,
+    channels_last: bool = False,
+    profile: int = 0,
+) -> tuple[float, list[dict]]:
+    """Clips/s of forward + backward + Adam on random tensors already on the device (the 3D
+    convolutions in channels-last layout with ``channels_last``), and, with ``profile`` > 0, the
+    ``profile`` kernels of most device time over the timed steps (name, ms per step, share)."""
     dev = torch.device(device)
     model = METHODS[method](cfg.model_config(), MaskConfig(), ContrastiveConfig()).to(dev)
+    if channels_last:
+        model = _channels_last(model)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-3)
     b, t = cfg.batch_size, cfg.clip_len
     x = {v: torch.randn(b, t, *shapes[v], device=dev) for v in shapes}
@@ -124,7 +150,34 @@ def model_only(method: str, cfg: TrainConfig, shapes, device: str, steps: int) -
         one()
     if dev.type == "cuda":
         torch.cuda.synchronize()
-    return steps * b / (time.perf_counter() - t0)
+    rate = steps * b / (time.perf_counter() - t0)
+    return rate, _top_kernels(one, steps, profile, dev) if profile > 0 else []
+
+
+def _top_kernels(step, steps: int, top: int, dev: torch.device) -> list[dict]:
+    """The ``top`` operators (CUDA: kernels) of most self time over ``steps`` calls of ``step``."""
+    from torch.profiler import ProfilerActivity, profile
+
+    cuda = dev.type == "cuda"
+    activities = [ProfilerActivity.CUDA] if cuda else [ProfilerActivity.CPU]
+    with profile(activities=activities) as prof:
+        for _ in range(steps):
+            step()
+        if cuda:
+            torch.cuda.synchronize()
+    key = "self_device_time_total" if cuda else "self_cpu_time_total"
+    events = [e for e in prof.key_averages() if getattr(e, key, 0) > 0]
+    total = sum(getattr(e, key) for e in events) or 1.0
+    events.sort(key=lambda e: -getattr(e, key))
+    return [
+        {
+            "name": e.key[:120],
+            "ms_per_step": getattr(e, key) / 1e3 / steps,
+            "share": getattr(e, key) / total,
+            "calls_per_step": e.count / steps,
+        }
+        for e in events[:top]
+    ]
 
 
 def _steady_clips_per_s(log: Path, batch_size: int) -> float | None:
@@ -140,7 +193,8 @@ def _steady_clips_per_s(log: Path, batch_size: int) -> float | None:
 
 def run(args) -> dict:
     work = Path(tempfile.mkdtemp(prefix="rfworld-trainbench-"))
-    corpus = synthetic_corpus(work / "corpus", args.sequences, args.frames)
+    only = getattr(args, "model_only", False)
+    corpus = None if only else synthetic_corpus(work / "corpus", args.sequences, args.frames)
     shapes = {"horizontal": (96, 96), "vertical": (96, 48)}
     result = {
         "machine": platform.node(),
@@ -148,6 +202,7 @@ def run(args) -> dict:
         "card": torch.cuda.get_device_name() if args.device.startswith("cuda") else "cpu",
         "torch": torch.__version__,
         "cudnn_benchmark": torch.backends.cudnn.benchmark,
+        "channels_last": getattr(args, "channels_last", False),
         "methods": [],
     }
     for method in args.methods:
@@ -155,7 +210,22 @@ def run(args) -> dict:
             epochs=args.epochs, batch_size=args.batch_size, clip_len=args.clip_len,
             width=args.width, num_workers=args.workers, boxes="truth", cpc_horizon=45,
         )  # fmt: skip
-        alone = model_only(method, cfg, shapes, args.device, args.steps)
+        alone, kernels = model_only(
+            method,
+            cfg,
+            shapes,
+            args.device,
+            args.steps,
+            getattr(args, "channels_last", False),
+            getattr(args, "profile", 0),
+        )
+        if only:
+            row = {"method": method, "model_only_clips_per_s": alone, "top_kernels": kernels}
+            print(json.dumps(row), flush=True)
+            result["methods"].append(row)
+            if args.out:
+                atomic_write_json(args.out, result)
+            continue
         metrics = pretrain(method, corpus, work / method, cfg, device=args.device, progress=False)
         steady = _steady_clips_per_s(work / method / "log.jsonl", cfg.batch_size)
         row = {
@@ -168,6 +238,7 @@ def run(args) -> dict:
             "loader_share": metrics["clips_per_s"] / alone,
             "train_steady_clips_per_s": steady,
             "steady_loader_share": steady / alone if steady else None,
+            "top_kernels": kernels,
         }
         print(json.dumps(row), flush=True)
         result["methods"].append(row)
@@ -192,6 +263,17 @@ def main() -> None:
         "--cudnn-benchmark",
         action="store_true",
         help="let cuDNN time its convolution algorithms for these shapes (training leaves it off)",
+    )
+    p.add_argument(
+        "--channels-last",
+        action="store_true",
+        help="model-only steps with the 3D convolutions in channels-last (NDHWC) layout",
+    )
+    p.add_argument(
+        "--profile", type=int, default=0, help="list this many kernels of most time (model only)"
+    )
+    p.add_argument(
+        "--model-only", action="store_true", help="time the model alone, not the train loop"
     )
     p.add_argument("--out", default=None)
     args = p.parse_args()
