@@ -16,11 +16,14 @@ cos(theta_o), with the chain factor A of the earlier reflections and transmissio
 
 - specular (physical optics): sqrt(Pt) G |Gamma| sqrt(1 - d) dOmega s / (4 pi r_o) F A
 - diffuse (Lambertian, random phase): sqrt(Pt lambda^2 / (4 pi)^3) G |Gamma| sqrt(d cos(theta_o)
-  dOmega) / r_o A, times a random unit-power field fixed to the face whose correlation area is a
-  spot (about lambda / 2 across, at most 16 per face edge, at least the whole face), so the rays
-  landing in one spot add coherently (each carries dOmega / sqrt(dOmega_spot) instead of
-  sqrt(dOmega)); the field is continuous across the face (:func:`diffuse_phasor`), so a hit moved
-  by a rounding error, as the CPU and CUDA backends round, changes the return by as little
+  dOmega) / r_o A, times a random unit-power field fixed to the surface with a correlation area
+  dOmega_spot, so the rays landing in one spot add coherently (each carries dOmega /
+  sqrt(dOmega_spot) instead of sqrt(dOmega)) and a face's diffuse power is its Lambertian share:
+  on a face of more than one spot (about lambda / 2 across, at most 16 per face edge) a lattice
+  field within the face (:func:`diffuse_phasor`); on smaller faces, such as a body's, a field
+  interpolated from random phasors at the mesh's vertices, shared with the neighbouring faces
+  (:func:`vertex_phasor`, correlation area 4.18 faces). Both are continuous, so a hit moved by a
+  rounding error, as the CPU and CUDA backends round, changes the return by as little
 
 where G = sqrt(Gt(departure) Gr(arrival)) is the amplitude gain and d the material's diffuse
 fraction. The specular term is the physical-optics integral of cos(theta_i) dS over the lit surface,
@@ -217,13 +220,10 @@ def _lattice_phasor(face: int, i: int, j: int, salt: int) -> wp.vec2:
 @wp.func
 def diffuse_phasor(face: int, u: float, v: float, spots: int, salt: int) -> wp.vec2:
     """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of a face with
-    ``spots`` spots per edge: one random phase for the whole face when ``spots`` is 1, otherwise
-    the bilinear interpolation of random phasors on a lattice LATTICE_PER_SPOT times finer,
-    divided by the root of the weights' squares. The field is continuous across the face (a hit
-    moved by a rounding error changes it by as little), with unit mean power and one spot's
-    correlation area."""
-    if spots == 1:
-        return _lattice_phasor(face, 0, 0, salt)
+    ``spots`` >= 2 spots per edge: the bilinear interpolation of random phasors on a lattice
+    LATTICE_PER_SPOT times finer, divided by the root of the weights' squares. The field is
+    continuous across the face (a hit moved by a rounding error changes it by as little), with
+    unit mean power and one spot's correlation area."""
     n = float(spots) * LATTICE_PER_SPOT
     fu = wp.clamp(u, 0.0, 1.0) * n
     fv = wp.clamp(v, 0.0, 1.0) * n
@@ -239,6 +239,35 @@ def diffuse_phasor(face: int, u: float, v: float, spots: int, salt: int) -> wp.v
     z += _lattice_phasor(face, i + 1, j + 1, salt) * (tu * tv)
     squares = (wu0 * wu0 + tu * tu) * (wv0 * wv0 + tv * tv)
     return z / wp.sqrt(squares)
+
+
+# Faces of one spot or less carry a field interpolated between random phasors at their vertices
+# (shared with the neighbouring faces, so continuous across edges). With the weights normalised
+# as above its correlation area is 2 E[1 / sqrt(sum of squared barycentrics)]^2 = 4.18 faces on a
+# mesh of equal faces (a closed or planar mesh has half as many vertices as faces).
+VERTEX_FIELD_FACES = wp.constant(4.180237)
+BODY_VERTEX_KEY = wp.constant(1 << 28)  # body vertex i's phasor key: BODY_VERTEX_KEY + i
+
+
+@wp.func
+def vertex_phasor(mesh: wp.uint64, face: int, u: float, v: float, key: int, salt: int) -> wp.vec2:
+    """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of ``face`` of
+    ``mesh``: its vertices' random phasors (keyed ``key`` + vertex index) weighted by (u, v,
+    1 - u - v), divided by the root of the weights' squares."""
+    w0 = wp.max(u, 0.0)
+    w1 = wp.max(v, 0.0)
+    w2 = wp.max(1.0 - u - v, 0.0)
+    z = wp.vec2(0.0, 0.0)
+    for i in range(3):
+        state = wp.rand_init(salt + 7919, key + wp.mesh_get_index(mesh, 3 * face + i))
+        phase = TWO_PI * wp.randf(state)
+        w = w0
+        if i == 1:
+            w = w1
+        elif i == 2:
+            w = w2
+        z += wp.vec2(wp.cos(phase), wp.sin(phase)) * w
+    return z / wp.sqrt(wp.max(w0 * w0 + w1 * w1 + w2 * w2, 1.0e-12))
 
 
 @wp.struct
@@ -542,10 +571,24 @@ def trace_paths(
                         # angle), so a spot's field converges to sqrt(its solid angle) as rays
                         # grow (sparse rays: sqrt(omega) each, an incoherent sum).
                         spots = spots_per_edge(h.area, PI / wavenumber)  # lambda / 2
-                        spot = h.area * 2.0 / float(spots * spots) * cos_i / (travelled * travelled)
+                        spot = h.area * 2.0 / float(spots * spots)
+                        field = wp.vec2()
+                        if spots == 1:
+                            spot = h.area * VERTEX_FIELD_FACES
+                            if h.face >= BODY_FACE:
+                                mesh = scene.bodies[frame]
+                                face = h.face - BODY_FACE
+                                key = BODY_VERTEX_KEY
+                            else:
+                                mesh = scene.rooms[room]
+                                face = h.face
+                                key = 0
+                            field = vertex_phasor(mesh, face, h.u, h.v, key, salt)
+                        else:
+                            field = diffuse_phasor(h.face, h.u, h.v, spots, salt)
+                        spot = spot * cos_i / (travelled * travelled)
                         share = omega / wp.sqrt(wp.max(spot, omega))
                         diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
-                        field = diffuse_phasor(h.face, h.u, h.v, spots, salt)
                         a = chain * vis
                         vertex_point[frame, base + j] = to_radar * (p + cell.shift - radar_position)
                         vertex_length[frame, base + j] = travelled + wp.dot(d, cell.shift)
