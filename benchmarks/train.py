@@ -26,7 +26,7 @@ from rfworld.datasets.splits import make_splits
 from rfworld.datasets.writer import CorpusWriter
 from rfworld.learning.contrastive import ContrastiveConfig
 from rfworld.learning.methods import METHODS, MaskConfig
-from rfworld.learning.model import ViewEncoder
+from rfworld.learning.model import to_channels_last
 from rfworld.learning.train import TrainConfig, pretrain
 
 
@@ -93,19 +93,6 @@ def synthetic_corpus(out: Path, sequences: int, frames: int, shape_h=(96, 96), s
     return out
 
 
-def _channels_last(model: torch.nn.Module) -> torch.nn.Module:
-    """The model with its 3D-conv weights and every view encoder's activations in channels-last
-    (NDHWC) layout: the stem's output is converted, the later layers keep the layout."""
-    for m in model.modules():
-        if isinstance(m, torch.nn.Conv3d):
-            m.to(memory_format=torch.channels_last_3d)
-        if isinstance(m, ViewEncoder):
-            m.stem.register_forward_hook(
-                lambda _m, _i, out: out.contiguous(memory_format=torch.channels_last_3d)
-            )
-    return model
-
-
 def model_only(
     method: str,
     cfg: TrainConfig,
@@ -121,7 +108,7 @@ def model_only(
     dev = torch.device(device)
     model = METHODS[method](cfg.model_config(), MaskConfig(), ContrastiveConfig()).to(dev)
     if channels_last:
-        model = _channels_last(model)
+        model = to_channels_last(model)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-3)
     b, t = cfg.batch_size, cfg.clip_len
     x = {v: torch.randn(b, t, *shapes[v], device=dev) for v in shapes}

@@ -1,6 +1,7 @@
 # Pretrain inpaint_tgul on the corpus, then each task (fixed features) from random init and from it,
 # at each labelled fraction and seed of SPECS ("FRACTION:EPOCHS:SEED,SEED ...", default "1:10:0"),
-# with TASK_ARGS added to the task runs (e.g. "--boxes truth"); a run's best.pt (pose: the epoch best
+# with TASK_ARGS added to the task runs (e.g. "--boxes truth") and PRE_ARGS to pretraining (e.g.
+# "--memory-format channels_last"); a run's best.pt (pose: the epoch best
 # on the val split) is evaluated where there is one, else its last.pt.
 set -x
 D=${DATA:-$HOME/c10}; R=${RUNS:-$HOME/runs}; DEV=${DEVICE:-cuda}
@@ -10,7 +11,7 @@ if [ "${PHASE:-all}" != pose ]; then
 benchmarks/gpu/rf track $D --split test --out $OUT/track_test.json --no-progress 2>&1 | tail -3
 echo "track seconds: $(( $(date +%s) - START ))"
 RESUME=""; [ -f $R/inpaint_tgul/last.pt ] && RESUME="--resume"
-benchmarks/gpu/rf train --method inpaint_tgul --out $R/inpaint_tgul --epochs ${PRE_EPOCHS:-10} $RESUME $COMMON 2>&1 | tail -3
+benchmarks/gpu/rf train --method inpaint_tgul --out $R/inpaint_tgul --epochs ${PRE_EPOCHS:-10} $RESUME $COMMON $PRE_ARGS 2>&1 | tail -3
 echo "pretrain seconds: $(( $(date +%s) - START ))"
 cp $R/inpaint_tgul/log.jsonl $R/inpaint_tgul/metrics.json $OUT/ 2>/dev/null
 fi

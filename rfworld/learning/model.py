@@ -120,6 +120,20 @@ class ViewEncoder(nn.Module):
         return self.blocks(self.stem(x[:, None]))
 
 
+def to_channels_last(model: nn.Module) -> nn.Module:
+    """``model`` (in place) with its 3D-convolution weights and every view encoder's activations
+    in channels-last (NDHWC) layout: the stem's output is converted, the later layers keep it.
+    The same arithmetic in another memory order (for faster convolution kernels on GPUs)."""
+    for m in model.modules():
+        if isinstance(m, nn.Conv3d):
+            m.to(memory_format=torch.channels_last_3d)
+        if isinstance(m, ViewEncoder):
+            m.stem.register_forward_hook(
+                lambda _m, _i, out: out.contiguous(memory_format=torch.channels_last_3d)
+            )
+    return model
+
+
 class RadarEncoder(nn.Module):
     """Both views' encoders; returns {view: [B, C, T, h, w]}."""
 

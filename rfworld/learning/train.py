@@ -48,6 +48,7 @@ from rfworld.learning.model import (
     RadarEncoder,
     crop_rois,
     per_person,
+    to_channels_last,
 )
 from rfworld.learning.tracker import ensure_tracks
 
@@ -55,6 +56,7 @@ SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
 _LEGACY_CONFIG = {"box_gate_m": 0.0}
 BOX_SOURCES = ("tracker", "truth")
+MEMORY_FORMATS = ("default", "channels_last")
 TASKS = ("pose", "action", "reid")
 
 
@@ -84,6 +86,9 @@ class TrainConfig:
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
       split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
         pretraining on a subset; the re-ID task keeps only its ``reid_train`` identities).
+      memory_format: ``default`` or ``channels_last`` (the 3D convolutions in NDHWC layout:
+        the same arithmetic, other GPU kernels; a speed setting, so a run may resume with the
+        other).
     """
 
     epochs: int = 50
@@ -106,6 +111,7 @@ class TrainConfig:
     positive_window: int = 10
     cpc_horizon: int = 45
     split: str = "train"
+    memory_format: str = "default"
 
     def validated(self) -> TrainConfig:
         for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):
@@ -126,6 +132,11 @@ class TrainConfig:
         if self.boxes not in BOX_SOURCES:
             raise InputError(
                 f"--boxes: unknown {self.boxes!r}; choose one of: {', '.join(BOX_SOURCES)}"
+            )
+        if self.memory_format not in MEMORY_FORMATS:
+            raise InputError(
+                f"--memory-format: unknown {self.memory_format!r}; choose one of: "
+                f"{', '.join(MEMORY_FORMATS)}"
             )
         if self.mask_strategy not in MASKING_STRATEGIES:
             raise InputError(
@@ -423,7 +434,7 @@ def _fit(
     if state is not None:
         # Settings added since a run was made read as what they did then; ones that do not
         # change this kind of run are not compared.
-        ignored = {"epochs"} | ({"box_gate_m"} if kind != "pose" else set())
+        ignored = {"epochs", "memory_format"} | ({"box_gate_m"} if kind != "pose" else set())
         old = {**_LEGACY_CONFIG, **state["config"]}
         old = {k: v for k, v in old.items() if k not in ignored}
         new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}
@@ -439,6 +450,8 @@ def _fit(
     else:
         normalizer = Normalizer.fit(samples)
     model = build(grids, samples).to(dev)
+    if cfg.memory_format == "channels_last":
+        to_channels_last(model)
     params = [p for p in trainable(model) if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     history: list[dict] = []

@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -78,6 +80,32 @@ def test_resume_continues_exactly(tiny_corpus, tmp_path):
         progress=False,
     )
     assert [e["loss"] for e in resumed["epochs"]] == [e["loss"] for e in whole["epochs"]]
+
+
+def test_channels_last_training_follows_the_default_loss_curve(tiny_corpus, tmp_path):
+    """The same run in channels-last layout gives the same first loss, within rounding (the
+    layout's kernels sum in another order), and then a loss curve within 1 % (Adam's normalised
+    steps carry the rounding differences of small gradients forward)."""
+    base = dict(epochs=2, batch_size=4, clip_len=20, stride=10, width=4, mask_segments=2)
+    runs = {
+        fmt: pretrain(
+            "inpaint_tgul",
+            tiny_corpus,
+            tmp_path / fmt,
+            TrainConfig(memory_format=fmt, **base),
+            progress=False,
+        )
+        for fmt in ("default", "channels_last")
+    }
+    want, got = ([e["loss"] for e in runs[f]["epochs"]] for f in ("default", "channels_last"))
+    assert got == pytest.approx(want, rel=1e-2)
+    first = [
+        json.loads((tmp_path / f / "log.jsonl").read_text().splitlines()[0])["loss"]
+        for f in ("default", "channels_last")
+    ]
+    assert first[1] == pytest.approx(first[0], rel=1e-5)
+    state = torch.load(tmp_path / "channels_last" / "last.pt", weights_only=True)
+    assert state["config"]["memory_format"] == "channels_last"
 
 
 def test_runs_made_before_the_box_gate_resume_as_they_were_made(tiny_corpus, tmp_path):
