@@ -111,13 +111,13 @@ def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) 
     ids = wp.array(np.array([m.id for m in meshes], np.uint64), dtype=wp.uint64, device=dev)
     dirs = ray_directions(radar, cfg, 0)[0]
     if cfg.num_rays > cfg.num_grid_rays:
-        box = renderer._body_boxes(scene["body_vertices"][:1], 0)[0]
-        na, ne = cfg.body_rays_azimuth, cfg.body_rays_elevation
-        az = box[0] + (np.arange(na) + 0.5) * (box[2] - box[0]) / na
-        el = box[1] + (np.arange(ne) + 0.5) * (box[3] - box[1]) / ne
-        az, el = (x.ravel() for x in np.meshgrid(az, el, indexing="ij"))
-        body = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
-        dirs = np.concatenate([dirs, body])
+        boxes, grids = renderer._body_boxes(scene["body_vertices"][:1], 0)
+        for box, (na, ne, _) in zip(boxes[0], grids[0], strict=True):
+            az = box[0] + (np.arange(na) + 0.5) * (box[2] - box[0]) / max(na, 1)
+            el = box[1] + (np.arange(ne) + 0.5) * (box[3] - box[1]) / max(ne, 1)
+            az, el = (x.ravel() for x in np.meshgrid(az, el, indexing="ij"))
+            body = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], -1)
+            dirs = np.concatenate([dirs, body])
     d = wp.array((dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev)
     origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
     out = wp.zeros((rows, len(dirs)), dtype=float, device=dev)

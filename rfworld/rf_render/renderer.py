@@ -37,6 +37,7 @@ from rfworld.rf_render.materials import MaterialTable
 from rfworld.rf_render.radar import RadarConfig
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
+    MAX_BODY_BOXES,
     Materials,
     Scene,
     bin_delays,
@@ -64,6 +65,10 @@ BODY_BOX_MARGIN_RAD = 0.01
 """[rad] widening of the bodies' angular box on each side: a triangle's edges bow outward of its
 corners' azimuth and elevation by less than this for the bodies' few-centimetre triangles."""
 
+BODY_BOX_GAP_RAD = 0.05
+"""[rad] a gap in azimuth between body vertices at least this wide splits the bodies' box in two
+(more than twice the margin, so boxes never overlap; a body's own triangles span far less)."""
+
 
 @dataclass(frozen=True)
 class RenderConfig:
@@ -72,11 +77,13 @@ class RenderConfig:
     Attributes:
       rays_azimuth: primary rays across the azimuth field of view.
       rays_elevation: primary rays across the elevation field of view.
-      body_rays_azimuth, body_rays_elevation: more primary rays, a grid of this many over the
-        bodies' angular extent in each frame (0: none): paths that start on a body are counted
-        from these rays, all others from the field of view's. The bodies' returns, which vary
-        over the smallest scales, converge as these grow, at a fraction of the cost of as many
-        rays over the whole field of view.
+      body_rays_azimuth, body_rays_elevation: more primary rays, body_rays_azimuth x
+        body_rays_elevation of them over the bodies in each frame (0: none): over the angular
+        boxes of the groups of bodies apart in azimuth (up to ``tracer.MAX_BODY_BOXES``; one box
+        for one person), spread at one density, each box's grid shaped like the box. Paths that
+        start on a body are counted from these rays, all others from the field of view's. The
+        bodies' returns, which vary over the smallest scales, converge as these grow, at a
+        fraction of the cost of as many rays over the whole field of view.
       add_noise: add thermal receiver noise (from the radar's noise figure).
       frames_per_launch: frames traced in one launch (each with all its chirps).
       bounces: scattering vertices per path, K (1: direct returns only; each vertex reflects or
@@ -640,29 +647,59 @@ class Renderer:
             iq = _complex(self._iq.numpy()[:count])
             yield iq.reshape(count // self._chirps, self._chirps, *iq.shape[1:])
 
-    def _body_boxes(self, vertices: np.ndarray, room: int) -> np.ndarray:
-        """[rows, 4] float32 (azimuth from, elevation from, azimuth to, elevation to) [rad]: the
-        angular extent, seen from the room's transmitter in the radar frame, of each row's body
-        vertices [rows, vertices, 3] [m] (world frame), widened by BODY_BOX_MARGIN_RAD and clipped
-        to the field of view; all zeros for a row with its bodies wholly outside it."""
+    def _body_boxes(self, vertices: np.ndarray, room: int) -> tuple[np.ndarray, np.ndarray]:
+        """The boxes of bodies of each row and their ray grids, from the rows' body vertices
+        [rows, vertices, 3] [m] (world frame).
+
+        Returns:
+          boxes [rows, MAX_BODY_BOXES, 4] float32 (azimuth from, elevation from, azimuth to,
+          elevation to) [rad], seen from the room's transmitter in the radar frame: the extent of
+          each group of vertices apart from the others by BODY_BOX_GAP_RAD or more in azimuth
+          (the widest gaps where there are more groups than boxes), widened by
+          BODY_BOX_MARGIN_RAD and clipped to the field of view; zeros for no box. And grids
+          [rows, MAX_BODY_BOXES, 3] int32 (rays across azimuth, across elevation, first ray):
+          the config's body rays shared in proportion to the boxes' solid angles, each grid's
+          cells about square.
+        """
         pose = self.poses[room]
         origin = pose.to_world(np.asarray(self.radar.tx_position_m, np.float64))
         local = (vertices.astype(np.float64) - origin) @ np.asarray(pose.rotation, np.float64)
-        az = np.arctan2(local[..., 0], local[..., 1])
-        el = np.arctan2(local[..., 2], np.hypot(local[..., 0], local[..., 1]))
+        azimuth = np.arctan2(local[..., 0], local[..., 1])
+        elevation = np.arctan2(local[..., 2], np.hypot(local[..., 0], local[..., 1]))
         a_max, e_max = self.radar.fov_azimuth_rad, self.radar.fov_elevation_rad
-        m = BODY_BOX_MARGIN_RAD
-        box = np.stack(
-            [
-                np.maximum(az.min(axis=1) - m, -a_max),
-                np.maximum(el.min(axis=1) - m, -e_max),
-                np.minimum(az.max(axis=1) + m, a_max),
-                np.minimum(el.max(axis=1) + m, e_max),
-            ],
-            axis=1,
-        )
-        box[(box[:, 2] <= box[:, 0]) | (box[:, 3] <= box[:, 1])] = 0.0
-        return box.astype(np.float32)
+        cfg, m = self.config, BODY_BOX_MARGIN_RAD
+        total = cfg.num_rays - cfg.num_grid_rays
+        rows = len(vertices)
+        boxes = np.zeros((rows, MAX_BODY_BOXES, 4), np.float64)
+        grids = np.zeros((rows, MAX_BODY_BOXES, 3), np.int32)
+        for row in range(rows):
+            order = np.argsort(azimuth[row])
+            az, el = azimuth[row][order], elevation[row][order]
+            gaps = np.diff(az)
+            cuts = np.flatnonzero(gaps >= BODY_BOX_GAP_RAD)
+            cuts = np.sort(cuts[np.argsort(-gaps[cuts])][: MAX_BODY_BOXES - 1])
+            found = []
+            for part_az, part_el in zip(
+                np.split(az, cuts + 1), np.split(el, cuts + 1), strict=True
+            ):
+                lo_a, hi_a = max(part_az[0] - m, -a_max), min(part_az[-1] + m, a_max)
+                lo_e, hi_e = max(part_el.min() - m, -e_max), min(part_el.max() + m, e_max)
+                if hi_a > lo_a and hi_e > lo_e:
+                    found.append((lo_a, lo_e, hi_a, hi_e))
+            if not found:
+                continue
+            box = np.array(found)
+            solid = (box[:, 2] - box[:, 0]) * (np.sin(box[:, 3]) - np.sin(box[:, 1]))
+            first = 0
+            for k, (b, omega) in enumerate(zip(box, solid, strict=True)):
+                share = int(total * omega / solid.sum())
+                across = (b[2] - b[0]) * np.cos(0.5 * (b[1] + b[3]))
+                n_az = int(np.clip(round(np.sqrt(share * across / (b[3] - b[1]))), 1, share or 1))
+                n_el = share // n_az
+                boxes[row, k] = b
+                grids[row, k] = (n_az, n_el, first)
+                first += n_az * n_el
+        return boxes.astype(np.float32), grids
 
     def _job_rows(self, jobs: Sequence[RenderJob]) -> list[int]:
         """Rows (frames x chirps) of each job, after checking the jobs."""
@@ -729,7 +766,8 @@ class Renderer:
         row_bodies = wp.zeros(b, dtype=wp.uint64, device=dev)
         row_face_offset = wp.zeros(b, dtype=wp.int32, device=dev)
         row_salt = wp.zeros(b, dtype=wp.int32, device=dev)
-        row_box = wp.zeros(b, dtype=wp.vec4, device=dev)
+        row_box = wp.zeros((b, MAX_BODY_BOXES), dtype=wp.vec4, device=dev)
+        row_grid = wp.zeros((b, MAX_BODY_BOXES), dtype=wp.vec3i, device=dev)
         scene.row_room, scene.bodies = row_room, row_bodies
         scene.body_face_offset = row_face_offset
         cfg = self.config
@@ -739,7 +777,8 @@ class Renderer:
             mesh_ids = np.zeros(b, np.uint64)
             offsets = np.zeros(b, np.int32)
             salts = np.zeros(b, np.int32)
-            boxes = np.zeros((b, 4), np.float32)
+            boxes = np.zeros((b, MAX_BODY_BOXES, 4), np.float32)
+            grids = np.zeros((b, MAX_BODY_BOXES, 3), np.int32)
             for g in segments:
                 job = jobs[g.job]
                 room_ids[g.lo : g.hi] = job.room
@@ -758,7 +797,7 @@ class Renderer:
                 vertices = self._row_vertices(job.bodies, g.first_row, g.hi - g.lo)
                 d["points"][g.lo : g.hi].assign(vertices)
                 if cfg.num_rays > cfg.num_grid_rays:
-                    boxes[g.lo : g.hi] = self._body_boxes(vertices, job.room)
+                    boxes[g.lo : g.hi], grids[g.lo : g.hi] = self._body_boxes(vertices, job.room)
                 for slot in range(g.lo, g.hi):
                     meshes[slot].refit()
                 wp.launch(
@@ -773,6 +812,7 @@ class Renderer:
             row_face_offset.assign(offsets)
             row_salt.assign(salts)
             row_box.assign(boxes)
+            row_grid.assign(grids)
             wp.launch(
                 trace_paths,
                 dim=(count, cfg.num_rays),
@@ -792,8 +832,7 @@ class Renderer:
                     float(self._cell_rad[1]),
                     cfg.num_grid_rays,
                     row_box,
-                    cfg.body_rays_azimuth,
-                    cfg.body_rays_elevation,
+                    row_grid,
                     self._body_jitter,
                     (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
                     / self.radar.center_frequency_hz,

@@ -66,6 +66,7 @@ NO_MESH = wp.constant(wp.uint64(0))
 EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
 MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
+MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
 
 
 @wp.struct
@@ -412,9 +413,8 @@ def trace_paths(
     cell_azimuth: float,
     cell_elevation: float,
     grid_rays: int,
-    body_box: wp.array(dtype=wp.vec4),
-    body_rays_azimuth: int,
-    body_rays_elevation: int,
+    body_box: wp.array2d(dtype=wp.vec4),
+    body_grid: wp.array2d(dtype=wp.vec3i),
     body_jitter: wp.array(dtype=wp.vec2),
     band_top: float,
     specular_scale: float,
@@ -438,14 +438,14 @@ def trace_paths(
     radar's position and rotation (radar-frame axes as columns), to record vertices in its frame.
     ``row_salt`` seeds each row's diffuse phases. Rays ``r`` < ``grid_rays`` are the field of
     view's (one per cell of an azimuth x elevation grid of cells ``cell_azimuth`` x
-    ``cell_elevation`` [rad]); the others, ``body_rays_azimuth`` x ``body_rays_elevation`` of
-    them, cover row ``row``'s ``body_box`` (azimuth and elevation [rad] from, then to, in the
-    radar frame, as seen from the transmitter) with their own finer grid, jittered by
-    ``body_jitter`` [cells]. A path whose first vertex lies on a body is counted from the box's
-    rays where its ray lies in the box, and from the field of view's elsewhere (the box spans the
-    bodies, so that is nowhere when it has a cell to spare around them); every other path from the
-    field of view's rays: an unbiased estimate that puts the dense rays where the returns vary
-    fastest. ``specular_scale`` = sqrt(Pt) / (4 pi);
+    ``cell_elevation`` [rad]); the others cover row ``row``'s boxes of bodies, ``body_box[row,
+    b]`` (azimuth and elevation [rad] from, then to, in the radar frame, as seen from the
+    transmitter; all zeros: none), box b with its own finer grid of ``body_grid[row, b]`` = (rays
+    across azimuth, across elevation, the first of them as r - ``grid_rays``), jittered by
+    ``body_jitter`` [cells]. A path whose first vertex lies on a body is counted from the boxes'
+    rays where its ray lies in a box, and from the field of view's elsewhere (the boxes span the
+    bodies, so that is nowhere); every other path from the field of view's rays: an unbiased
+    estimate that puts the dense rays where the returns vary fastest. ``specular_scale`` = sqrt(Pt) / (4 pi);
     ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2 pi / lambda [rad/m];
     ``max_distance`` [m] is the longest round-trip path the IF band holds (2 x maximum range).
     """
@@ -462,7 +462,6 @@ def trace_paths(
         vertex_point[frame, slot] = wp.vec3(0.0, 0.0, 0.0)
         vertex_length[frame, slot] = 0.0
     rotation = radar_rotations[room]
-    box = body_box[frame]
     in_box = int(0)
     d0 = wp.vec3()
     omega = float(0.0)
@@ -476,16 +475,28 @@ def trace_paths(
         dg = to_radar * d0
         az = wp.atan2(dg[0], dg[1])
         el = wp.asin(wp.clamp(dg[2], -1.0, 1.0))
-        if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
-            in_box = 1
+        for b in range(MAX_BODY_BOXES):
+            box = body_box[frame, b]
+            if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
+                in_box = 1
     else:
         k = r - grid_rays
-        ia = k // body_rays_elevation
-        ie = k - ia * body_rays_elevation
-        da = (box[2] - box[0]) / float(body_rays_azimuth)
-        de = (box[3] - box[1]) / float(body_rays_elevation)
-        if da <= 0.0 or de <= 0.0:
-            return  # no body in the field of view
+        box = wp.vec4()
+        ia = int(0)
+        ie = int(0)
+        found = int(0)
+        for b in range(MAX_BODY_BOXES):
+            grid = body_grid[frame, b]
+            local = k - grid[2]
+            if found == 0 and local >= 0 and local < grid[0] * grid[1]:
+                found = 1
+                box = body_box[frame, b]
+                ia = local // grid[1]
+                ie = local - ia * grid[1]
+                da = (box[2] - box[0]) / float(grid[0])
+                de = (box[3] - box[1]) / float(grid[1])
+        if found == 0:
+            return  # a ray the row's boxes leave unused
         jitter = body_jitter[k]
         az = box[0] + (float(ia) + jitter[0]) * da
         low = box[1] + float(ie) * de

@@ -156,14 +156,17 @@ def test_sphere_rcs_and_the_r4_law():
     assert np.ptp(db) <= 1.0, db  # +-0.5 dB around the R^-4 line
 
 
-def _body_sphere_power(radar, a, r, rays, body_rays):
-    """Received power [W] at a metal sphere's near point, the sphere a body (free space)."""
+def _body_spheres_power(radar, a, centres, rays, body_rays):
+    """Received power [W] at each metal sphere's near point, the spheres one body (free space),
+    and the renderer."""
     sphere = trimesh.creation.icosphere(subdivisions=5, radius=a)
     metal = TABLE.index("metal")
+    vertices = np.concatenate([sphere.vertices + c for c in centres])
+    faces = np.concatenate([sphere.faces + k * len(sphere.vertices) for k in range(len(centres))])
     body = BodySequence(
-        (sphere.vertices + [0.0, r, 0.0])[None].astype(np.float32),
-        sphere.faces.astype(np.int32),
-        np.full(len(sphere.faces), metal, np.int32),
+        vertices[None].astype(np.float32),
+        faces.astype(np.int32),
+        np.full(len(faces), metal, np.int32),
     )
     behind = _metal(
         np.array([[0.0, -1.0, 0.0], [0.1, -1.0, 0.0], [0.0, -1.0, 0.1]]), np.array([[0, 1, 2]])
@@ -179,20 +182,35 @@ def _body_sphere_power(radar, a, r, rays, body_rays):
     renderer = Renderer(radar, behind, POSE, config, TABLE, "cpu", seed=2)
     iq = renderer.if_samples(body, seed=1)[:, 0]
     bf = renderer.beamformer
-    return _image(bf, bf.range_spectrum(iq), "horizontal", [[0.0, r - a, 0.0]])[0]
+    near = [np.asarray(c) * (1 - a / np.linalg.norm(c)) for c in centres]
+    return _image(bf, bf.range_spectrum(iq), "horizontal", near), renderer, body
 
 
 def test_body_rays_give_a_body_its_rcs_from_a_coarse_field_of_view_grid():
     """The sphere of the RCS test as a body at 4 m under a 16 x 16 grid over the field of view (14
     rays on the sphere, 20 dB low): with 96 x 96 more rays over the bodies' box it returns pi a^2
-    within 1 dB, the paths on the body counted once (twice would be 6 dB high)."""
+    within 1 dB, the paths on the body counted once (twice would be 6 dB high). Two spheres apart
+    in azimuth (at 3 and 5 m, so their images do not overlap) get a box each, the rays shared by
+    solid angle, and each returns pi a^2 within 1 dB."""
     radar = _narrow_radar()
     a, r = 0.1, 4.0
     expected = _expected_power(radar, np.pi * a**2, r - a)
-    coarse = 10 * np.log10(_body_sphere_power(radar, a, r, 16, 0) / expected)
-    boxed = 10 * np.log10(_body_sphere_power(radar, a, r, 16, 96) / expected)
+    coarse = 10 * np.log10(_body_spheres_power(radar, a, [[0.0, r, 0.0]], 16, 0)[0][0] / expected)
+    boxed = 10 * np.log10(_body_spheres_power(radar, a, [[0.0, r, 0.0]], 16, 96)[0][0] / expected)
     assert abs(boxed) <= 1.0, (boxed, coarse)
     assert abs(boxed) < abs(coarse), (boxed, coarse)
+    turn = np.radians(4.0)
+    centres = [
+        [-3.0 * np.sin(turn), 3.0 * np.cos(turn), 0.0],
+        [5.0 * np.sin(turn), 5.0 * np.cos(turn), 0.0],
+    ]
+    power, renderer, body = _body_spheres_power(radar, a, centres, 16, 96)
+    boxes, grids = renderer._body_boxes(body.vertices, 0)
+    assert (grids[0, :, 0] * grids[0, :, 1] > 0).sum() == 2
+    assert grids[0, :, 0] @ grids[0, :, 1] <= 96 * 96
+    ranges = [np.linalg.norm(c) - a for c in centres]
+    db = 10 * np.log10(power / [_expected_power(radar, np.pi * a**2, q) for q in ranges])
+    assert np.abs(db).max() <= 1.0, db
 
 
 def test_flat_plate_rcs():
