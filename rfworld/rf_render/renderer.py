@@ -231,6 +231,14 @@ class _Segment:
     first_row: int
 
 
+def ray_cell_rad(radar: RadarConfig, config: RenderConfig) -> tuple[float, float]:
+    """[rad] azimuth and elevation sides of a primary ray's cell over the field of view."""
+    return (
+        2 * radar.fov_azimuth_rad / config.rays_azimuth,
+        2 * radar.fov_elevation_rad / config.rays_elevation,
+    )
+
+
 def ray_directions(
     radar: RadarConfig, config: RenderConfig, seed: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -245,7 +253,7 @@ def ray_directions(
     rng = np.random.default_rng([int(seed), 4099])
     na, ne = config.rays_azimuth, config.rays_elevation
     a_max, e_max = radar.fov_azimuth_rad, radar.fov_elevation_rad
-    da, de = 2 * a_max / na, 2 * e_max / ne
+    da, de = ray_cell_rad(radar, config)
     ia, ie = np.meshgrid(np.arange(na), np.arange(ne), indexing="ij")
     ja, je = rng.random(ia.shape), rng.random(ie.shape)
     az = -a_max + (ia + ja) * da
@@ -391,10 +399,7 @@ class Renderer:
         )
         self._omega = wp.array(omega.astype(np.float32), device=dev)
         self._to_centre = wp.array(to_centre.astype(np.float32), dtype=wp.vec2, device=dev)
-        self._cell_rad = (
-            2 * radar.fov_azimuth_rad / cfg.rays_azimuth,
-            2 * radar.fov_elevation_rad / cfg.rays_elevation,
-        )
+        self._cell_rad = ray_cell_rad(radar, cfg)
         body_rays = cfg.num_rays - cfg.num_grid_rays
         jitter = np.random.default_rng([int(seed), 8191]).random((max(body_rays, 1), 2))
         self._body_jitter = wp.array(jitter.astype(np.float32), dtype=wp.vec2, device=dev)
