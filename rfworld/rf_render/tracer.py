@@ -445,9 +445,10 @@ def trace_paths(
     ``body_jitter`` [cells]. A path whose first vertex lies on a body is counted from the boxes'
     rays where its ray lies in a box, and from the field of view's elsewhere (the boxes span the
     bodies, so that is nowhere); every other path from the field of view's rays: an unbiased
-    estimate that puts the dense rays where the returns vary fastest. ``specular_scale`` = sqrt(Pt) / (4 pi);
-    ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2 pi / lambda [rad/m];
-    ``max_distance`` [m] is the longest round-trip path the IF band holds (2 x maximum range).
+    estimate that puts the dense rays where the returns vary fastest. ``specular_scale`` =
+    sqrt(Pt) / (4 pi); ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2
+    pi / lambda [rad/m]; ``max_distance`` [m] is the longest round-trip path the IF band holds (2
+    x maximum range).
     """
     frame, r = wp.tid()
     room = scene.row_room[frame]
