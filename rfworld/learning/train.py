@@ -56,7 +56,7 @@ SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
 _LEGACY_CONFIG = {"box_gate_m": 0.0}
 BOX_SOURCES = ("tracker", "truth")
-MEMORY_FORMATS = ("default", "channels_last")
+MEMORY_FORMATS = ("contiguous", "channels_last")
 TASKS = ("pose", "action", "reid")
 
 
@@ -86,9 +86,9 @@ class TrainConfig:
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
       split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
         pretraining on a subset; the re-ID task keeps only its ``reid_train`` identities).
-      memory_format: ``default`` or ``channels_last`` (the 3D convolutions in NDHWC layout:
-        the same arithmetic, other GPU kernels; a speed setting, so a run may resume with the
-        other).
+      memory_format: ``contiguous`` (PyTorch's usual layout) or ``channels_last`` (the 3D
+        convolutions in NDHWC layout: the same arithmetic, other GPU kernels; a speed setting,
+        so a run may resume with the other).
     """
 
     epochs: int = 50
@@ -111,7 +111,7 @@ class TrainConfig:
     positive_window: int = 10
     cpc_horizon: int = 45
     split: str = "train"
-    memory_format: str = "default"
+    memory_format: str = "contiguous"
 
     def validated(self) -> TrainConfig:
         for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):

@@ -95,13 +95,13 @@ def test_channels_last_training_follows_the_default_loss_curve(tiny_corpus, tmp_
             TrainConfig(memory_format=fmt, **base),
             progress=False,
         )
-        for fmt in ("default", "channels_last")
+        for fmt in ("contiguous", "channels_last")
     }
-    want, got = ([e["loss"] for e in runs[f]["epochs"]] for f in ("default", "channels_last"))
+    want, got = ([e["loss"] for e in runs[f]["epochs"]] for f in ("contiguous", "channels_last"))
     assert got == pytest.approx(want, rel=1e-2)
     first = [
         json.loads((tmp_path / f / "log.jsonl").read_text().splitlines()[0])["loss"]
-        for f in ("default", "channels_last")
+        for f in ("contiguous", "channels_last")
     ]
     assert first[1] == pytest.approx(first[0], rel=1e-5)
     state = torch.load(tmp_path / "channels_last" / "last.pt", weights_only=True)
