@@ -26,6 +26,11 @@ def default_max_bytes(device: torch.device) -> int:
     return DEFAULT_MAX_BYTES
 
 
+def _clip_keys(batch: dict) -> list[tuple[int, int]]:
+    """Each clip of ``batch`` as (sequence index, first frame), the cache's key."""
+    return list(zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True))
+
+
 class FeatureCache:
     """Per-clip encoder outputs {view: [C, T, h, w]} on the device they were computed on.
 
@@ -49,9 +54,8 @@ class FeatureCache:
         return len(self._store)
 
     def holds(self, batch: dict) -> bool:
-        """Whether every clip of ``batch`` (its ``sequence`` and ``start``) is kept."""
-        keys = zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True)
-        return all(k in self._store for k in keys)
+        """Whether every clip of ``batch`` is kept."""
+        return all(k in self._store for k in _clip_keys(batch))
 
     def stats(self) -> dict:
         """The counters and sizes, for a run's metrics."""
@@ -70,7 +74,7 @@ class FeatureCache:
         """The encoder's output for the batch's clips, {view: [B, C, T, h, w]}: clips in the cache
         are gathered from it, the encoder runs (without gradients; it is frozen) on the others
         only, and their outputs are kept while they fit."""
-        keys = list(zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True))
+        keys = _clip_keys(batch)
         missing = [i for i, k in enumerate(keys) if k not in self._store]
         if not missing:
             self.hits += 1

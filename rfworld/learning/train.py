@@ -791,7 +791,8 @@ def _pose_validation(data_dir, cfg: TrainConfig, cache: FeatureCache | None):
             preds.append(pred.float().cpu().numpy().reshape(-1, 14, 3))
             trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
             present.append(batch["present"].numpy().reshape(-1))
-            seen.append({k: v for k, v in batch.items() if k not in VIEWS})
+            if labels is None:
+                seen.append({k: v for k, v in batch.items() if k not in VIEWS})
         if labels is None and cache is not None and all(cache.holds(b) for b in seen):
             labels = seen
         err = pose_error(np.concatenate(preds), np.concatenate(trues), np.concatenate(present))
