@@ -414,13 +414,7 @@ def run(args) -> dict:
                 print(json.dumps(m))
                 result["rooms"].append(m)
     if args.curves:
-        for rays in (
-            (128, 96, 0, 0),
-            (256, 192, 0, 0),
-            (512, 384, 0, 0),
-            (1024, 768, 0, 0),
-            (1448, 1086, 0, 0),
-        ):
+        for rays in ((128, 96), (256, 192), (512, 384), (1024, 768), (1448, 1086)):
             if rays[0] * rays[1] > args.max_rays:
                 continue
             m = measure(scene, "rfpose", args.device, rays, args.frames, args.launch)
@@ -429,7 +423,7 @@ def run(args) -> dict:
         for times in (0, 1, 2):
             v, f = _subdivided(scene, times)
             sub = dict(scene, body_vertices=v, body_faces=f)
-            m = measure(sub, "rfpose", args.device, (512, 384, 0, 0), args.frames, args.launch)
+            m = measure(sub, "rfpose", args.device, (512, 384), args.frames, args.launch)
             print(json.dumps(m))
             result["triangles_curve"].append(m)
     if args.device != "cpu" and not args.no_checks:

@@ -463,7 +463,7 @@ def trace_paths(
         vertex_point[frame, slot] = wp.vec3(0.0, 0.0, 0.0)
         vertex_length[frame, slot] = 0.0
     rotation = radar_rotations[room]
-    in_box = int(0)
+    body_ray = int(0)
     d0 = wp.vec3()
     omega = float(0.0)
     to_centre = wp.vec2()
@@ -473,13 +473,6 @@ def trace_paths(
         d0 = directions[room, r]
         omega = ray_solid_angle[r]
         to_centre = ray_to_centre[r]
-        dg = to_radar * d0
-        az = wp.atan2(dg[0], dg[1])
-        el = wp.asin(wp.clamp(dg[2], -1.0, 1.0))
-        for b in range(MAX_BODY_BOXES):
-            box = body_box[frame, b]
-            if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
-                in_box = 1
     else:
         k = r - grid_rays
         box = wp.vec4()
@@ -505,7 +498,7 @@ def trace_paths(
         d0 = rotation * wp.vec3(wp.cos(el) * wp.sin(az), wp.cos(el) * wp.cos(az), wp.sin(el))
         omega = da * (wp.sin(low + de) - wp.sin(low))
         to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
-        in_box = 2
+        body_ray = 1
     g_tx = amplitude_gain(d0, boresight, gain0, exponent)
     # The ray's cell edges as direction steps [1] in the world frame: d(d)/d(az) d_az and
     # d(d)/d(el) d_el at the ray, from its radar-frame direction (x, y, z) = (cos el sin az,
@@ -520,9 +513,19 @@ def trace_paths(
     if first.found == 0:
         return
     on_body = first.hit.face >= BODY_FACE
-    # The box's paths from the box's rays only, the others from the field of view's rays only.
-    if (in_box == 1 and on_body) or (in_box == 2 and not on_body):
-        return
+    # The boxes' paths from the boxes' rays only, the others from the field of view's rays only
+    # (a grid ray is tested against the boxes only where it starts a path on a body).
+    if body_ray == 1:
+        if not on_body:
+            return
+    elif on_body:
+        dr0 = to_radar * d0
+        az = wp.atan2(dr0[0], dr0[1])
+        el = wp.asin(wp.clamp(dr0[2], -1.0, 1.0))
+        for b in range(MAX_BODY_BOXES):
+            box = body_box[frame, b]
+            if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
+                return
     first_point = to_radar * (first.point - radar_position)
     for code in range(codes):
         base = (r * codes + code) * bounces
