@@ -196,6 +196,9 @@ def run(args) -> dict:
         cfg = TrainConfig(
             epochs=args.epochs, batch_size=args.batch_size, clip_len=args.clip_len,
             width=args.width, num_workers=args.workers, boxes="truth", cpc_horizon=45,
+            # The train loop in the model-only layout and cuDNN setting.
+            memory_format="channels_last" if getattr(args, "channels_last", False) else "contiguous",
+            cudnn_algorithms="search" if torch.backends.cudnn.benchmark else "heuristic",
         )  # fmt: skip
         alone, kernels = model_only(
             method,
@@ -249,12 +252,12 @@ def main() -> None:
     p.add_argument(
         "--cudnn-benchmark",
         action="store_true",
-        help="let cuDNN time its convolution algorithms for these shapes (training leaves it off)",
+        help="let cuDNN time its convolution algorithms (the train loop too: --cudnn-algorithms search)",
     )
     p.add_argument(
         "--channels-last",
         action="store_true",
-        help="model-only steps with the 3D convolutions in channels-last (NDHWC) layout",
+        help="the 3D convolutions in channels-last (NDHWC) layout, model only and train loop",
     )
     p.add_argument(
         "--profile", type=int, default=0, help="list this many kernels of most time (model only)"

@@ -248,7 +248,11 @@ _TRAIN_FIELDS = {
     "momentum": (_nonneg_float, "MoCo key EMA / BYOL starting tau"),
     "positive_window": (_int_at_least(1), "frames between a contrastive positive pair [frames]"),
     "cpc_horizon": (_int_at_least(1), "frames CPC predicts ahead [frames] (45 = 1.5 s at 30/s)"),
-    "memory_format": (str, "contiguous or channels_last (3D convolutions in NDHWC; GPU speed)"),
+    "memory_format": (
+        str,
+        "auto (channels_last on CUDA), contiguous or channels_last (NDHWC; GPU speed)",
+    ),
+    "cudnn_algorithms": (str, "heuristic or search (cuDNN times each convolution once; GPU speed)"),
 }
 
 

@@ -4,7 +4,25 @@
 # so the sampled run starts warm), then inpaint_tgul pretraining for up to PRE_SECONDS. STEP=2:
 # pretraining finished (resumed), then pose with fixed features from random init and from the
 # checkpoint for each spec of SPECS (FRACTION:EPOCHS:SEEDS), with TASK_ARGS (e.g. "--boxes truth").
+# PRE_ARGS=auto: the layout and cuDNN setting that model_profile.sh (run before on this machine)
+# found fastest.
 export PYTHONPATH=$PWD:$HOME/site WARP_CACHE_PATH=$HOME/warpcache
+if [ "$PRE_ARGS" = auto ]; then
+  PRE_ARGS=$(python - <<'PY'
+import json, pathlib
+flags = {"default": "", "cudnn": "--cudnn-algorithms search",
+         "channels_last": "--memory-format channels_last",
+         "channels_last_cudnn": "--memory-format channels_last --cudnn-algorithms search"}
+rates = {}
+for f in pathlib.Path.home().joinpath("prof").glob("model_*.json"):
+    rows = json.loads(f.read_text())["methods"]
+    rates[f.stem[len("model_"):]] = rows[0]["model_only_clips_per_s"]
+print(flags[max(rates, key=rates.get)] if rates else "")
+PY
+)
+  echo "PRE_ARGS chosen: '$PRE_ARGS'"
+fi
+export PRE_ARGS
 START=$(date +%s)
 if [ "${STEP:-1}" = 1 ]; then
   if [ "${WARM:-0}" = 1 ]; then

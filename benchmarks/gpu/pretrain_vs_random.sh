@@ -2,7 +2,8 @@
 # at each labelled fraction and seed of SPECS ("FRACTION:EPOCHS:SEED,SEED ...", default "1:10:0"),
 # with TASK_ARGS added to the task runs (e.g. "--boxes truth") and PRE_ARGS to pretraining (e.g.
 # "--memory-format channels_last"); a run's best.pt (pose: the epoch best
-# on the val split) is evaluated where there is one, else its last.pt.
+# on the val split) is evaluated where there is one, else its last.pt. PAR task runs share the card
+# at a time (default 1).
 set -x
 D=${DATA:-$HOME/c10}; R=${RUNS:-$HOME/runs}; DEV=${DEVICE:-cuda}
 COMMON="--data $D --device $DEV --batch-size ${BATCH:-32} --width ${WIDTH:-16} --clip-len ${CLIP:-100} --stride ${STRIDE:-50} --num-workers ${NW:-8} --no-progress"
@@ -16,24 +17,32 @@ echo "pretrain seconds: $(( $(date +%s) - START ))"
 cp $R/inpaint_tgul/log.jsonl $R/inpaint_tgul/metrics.json $OUT/ 2>/dev/null
 fi
 [ "${PHASE:-all}" = pre ] && exit 0
-for task in ${TASKS:-pose}; do
-for spec in ${SPECS:-1:10:0}; do
-IFS=: read frac epochs seeds <<< "$spec"
-for seed in ${seeds//,/ }; do
-for init in random $R/inpaint_tgul/last.pt; do
+LOCK="flock $R/.tar.lock"; command -v flock > /dev/null || LOCK=""
+one_run() {  # TASK FRACTION EPOCHS SEED INIT: train, evaluate, archive, print the figures
+  local task=$1 frac=$2 epochs=$3 seed=$4 init=$5 kind I name CK
   [ $init = random ] && { kind=random; I=""; } || { kind=inpaint_tgul; I="--init $init"; }
   name=${task}_fixed_${kind}_f${frac}_s${seed}
-  [ -f $R/$name/eval.json ] && continue
+  [ -f $R/$name/eval.json ] && return
   rm -rf $R/$name
   benchmarks/gpu/rf train --task $task --setting fixed $I --labeled-fraction $frac --seed $seed --out $R/$name --epochs $epochs $COMMON $TASK_ARGS 2>&1 | tail -1
   CK=$R/$name/best.pt; [ -f $CK ] || CK=$R/$name/last.pt
   benchmarks/gpu/rf evaluate --task $task --checkpoint $CK --data $D --split test --device $DEV --out $R/$name/eval.json > /dev/null 2>&1
   # One archive of every task run's evaluation, metrics and step log (a call returns few files).
-  (cd $R && tar -czf $OUT/task_runs.tgz $(ls -d */eval.json */metrics.json */log.jsonl 2>/dev/null | grep -v '^inpaint_tgul/'))
+  (cd $R && $LOCK tar -czf $OUT/task_runs.tgz $(ls -d */eval.json */metrics.json */log.jsonl 2>/dev/null | grep -v '^inpaint_tgul/'))
   python -c "import json; d=json.load(open('$R/$name/eval.json')); print('$name', {k: v for k, v in d['metrics'].items() if not isinstance(v, (list, dict, str))})"
   echo "$name seconds: $(( $(date +%s) - START ))"
+}
+# PAR runs at a time on the one card (each its own process and feature cache; NW loader workers each).
+for task in ${TASKS:-pose}; do
+for spec in ${SPECS:-1:10:0}; do
+IFS=: read frac epochs seeds <<< "$spec"
+for seed in ${seeds//,/ }; do
+for init in random $R/inpaint_tgul/last.pt; do
+  while [ "$(jobs -rp | wc -l)" -ge "${PAR:-1}" ]; do wait -n; done
+  one_run $task $frac $epochs $seed $init &
 done
 done
 done
 done
+wait
 benchmarks/gpu/rf report $R 2>&1 | tail -1; cp $R/report*.md $R/report*.png $OUT/ 2>/dev/null; true

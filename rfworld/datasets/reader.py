@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import itertools
 import os
 from dataclasses import dataclass
@@ -86,6 +87,8 @@ class RadarClipDataset(Dataset):
     - ``person_ids`` [P] int64 (-1 for padding); ``actions`` [T, P] int64 class id per frame (-1: none)
     - ``sequence`` (int, index into ``self.sequence_ids``) and ``start`` (int, first frame)
 
+    (:meth:`without_heatmaps`: the same items without the two heatmaps.)
+
     HDF5 files are opened lazily per process, so DataLoader workers each hold their own handles.
     With ``boxes_dir`` (precomputed boxes, e.g. the unsupervised tracker's: ``<id>.npz`` holding
     ``boxes_horizontal`` and ``boxes_vertical`` [T, slots, 4]), the box items come from there instead
@@ -143,6 +146,14 @@ class RadarClipDataset(Dataset):
         self._boxes: dict[str, dict] = {}
         self._handles: dict[str, h5py.File] = {}
         self._pid = os.getpid()
+        self.heatmaps = True
+
+    def without_heatmaps(self) -> RadarClipDataset:
+        """The same clips whose items leave out the ``horizontal`` and ``vertical`` heatmaps
+        (labels, boxes and keys only: for a frozen encoder whose features are already cached)."""
+        light = copy.copy(self)
+        light._handles, light._boxes, light.heatmaps = {}, {}, False
+        return light
 
     def __len__(self) -> int:
         return len(self.clips)
@@ -204,9 +215,16 @@ class RadarClipDataset(Dataset):
                 lo, hi = max(a, c.start), min(b, c.start + T)
                 if lo < hi:
                     actions[lo - c.start : hi - c.start, person] = cls
+        views = (
+            {
+                "horizontal": torch.from_numpy(f["radar/horizontal"][s]),
+                "vertical": torch.from_numpy(f["radar/vertical"][s]),
+            }
+            if self.heatmaps
+            else {}
+        )
         return {
-            "horizontal": torch.from_numpy(f["radar/horizontal"][s]),
-            "vertical": torch.from_numpy(f["radar/vertical"][s]),
+            **views,
             "keypoints": torch.from_numpy(keypoints),
             "present": torch.from_numpy(present),
             "boxes_horizontal": torch.from_numpy(boxes_h),

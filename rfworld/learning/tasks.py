@@ -234,6 +234,7 @@ def train_task(
         normalizer=init_state["normalizer"] if init_state is not None else None,
         max_people=TASK_PEOPLE,
         run_stats=lambda: {"feature_cache": cache.stats() if cache is not None else None},
+        features_cached=None if cache is None else lambda n: len(cache) >= n,
     )  # fmt: skip
 
 

@@ -56,7 +56,8 @@ SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
 _LEGACY_CONFIG = {"box_gate_m": 0.0}
 BOX_SOURCES = ("tracker", "truth")
-MEMORY_FORMATS = ("contiguous", "channels_last")
+MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
+CUDNN_ALGORITHMS = ("heuristic", "search")
 TASKS = ("pose", "action", "reid")
 
 
@@ -86,9 +87,15 @@ class TrainConfig:
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
       split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
         pretraining on a subset; the re-ID task keeps only its ``reid_train`` identities).
-      memory_format: ``contiguous`` (PyTorch's usual layout) or ``channels_last`` (the 3D
-        convolutions in NDHWC layout: the same arithmetic, other GPU kernels; a speed setting,
-        so a run may resume with the other).
+      memory_format: ``contiguous`` (PyTorch's usual layout), ``channels_last`` (the 3D
+        convolutions in NDHWC layout: the same arithmetic, other GPU kernels) or ``auto``
+        (channels_last on CUDA, where it ran the encoder 3.1x faster on an H100, its batch norms
+        no longer the slowest kernels; contiguous on the CPU). A speed setting: a run may resume
+        with another.
+      cudnn_algorithms: ``heuristic`` (cuDNN picks each convolution's algorithm from its
+        heuristics) or ``search`` (``torch.backends.cudnn.benchmark``: each shape's algorithms are
+        timed once and the fastest kept; clips have one shape, so the search pays once). A speed
+        setting on CUDA, ignored on CPU; a run may resume with the other.
     """
 
     epochs: int = 50
@@ -111,7 +118,8 @@ class TrainConfig:
     positive_window: int = 10
     cpc_horizon: int = 45
     split: str = "train"
-    memory_format: str = "contiguous"
+    memory_format: str = "auto"
+    cudnn_algorithms: str = "heuristic"
 
     def validated(self) -> TrainConfig:
         for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):
@@ -137,6 +145,11 @@ class TrainConfig:
             raise InputError(
                 f"--memory-format: unknown {self.memory_format!r}; choose one of: "
                 f"{', '.join(MEMORY_FORMATS)}"
+            )
+        if self.cudnn_algorithms not in CUDNN_ALGORITHMS:
+            raise InputError(
+                f"--cudnn-algorithms: unknown {self.cudnn_algorithms!r}; choose one of: "
+                f"{', '.join(CUDNN_ALGORITHMS)}"
             )
         if self.mask_strategy not in MASKING_STRATEGIES:
             raise InputError(
@@ -176,6 +189,12 @@ def check_run_dir(out_dir: str | Path, resume: bool) -> bool:
             )
         return True
     return False
+
+
+def channels_last_on(memory_format: str, device: torch.device) -> bool:
+    """Whether ``memory_format`` (a TrainConfig value) puts the 3D convolutions in NDHWC on
+    ``device``: ``channels_last`` always, ``auto`` on CUDA only."""
+    return memory_format == "channels_last" or (memory_format == "auto" and device.type == "cuda")
 
 
 def _device(name: str) -> torch.device:
@@ -225,10 +244,16 @@ class RunBatches(torch.utils.data.Sampler):
         return (self.stop - self.start) * self.per_epoch
 
 
-def _loader(ds: RadarClipDataset, cfg: TrainConfig, batches: RunBatches, pin: bool) -> DataLoader:
+def _loader(
+    ds: RadarClipDataset,
+    cfg: TrainConfig,
+    batches: RunBatches,
+    pin: bool,
+    generator: torch.Generator | None = None,
+) -> DataLoader:
     """One loader, iterated once, for the whole run (no stall at epoch starts: the workers keep
     prefetching across them); batches are page-locked for a GPU (``pin``) so copies run
-    asynchronously."""
+    asynchronously. ``generator`` seeds the workers (None: the global RNG)."""
     workers = cfg.num_workers
     return DataLoader(
         ds,
@@ -236,6 +261,7 @@ def _loader(ds: RadarClipDataset, cfg: TrainConfig, batches: RunBatches, pin: bo
         num_workers=workers,
         pin_memory=pin,
         prefetch_factor=4 if workers > 0 else None,
+        generator=generator,
     )
 
 
@@ -378,12 +404,17 @@ def _fit(
     max_people: int = 1,
     validate=None,
     run_stats=None,
+    features_cached=None,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
 
     ``validate(model, normalizer, device)``, when given, scores the model after each epoch
     ({"val_error": lower is better, ...}, kept in the epoch's history); the checkpoint of the best
     epoch so far is also written as ``RUN/best.pt``.
+
+    ``features_cached(n_clips)``, when given, tells after an epoch whether a frozen encoder's
+    features of all ``n_clips`` training clips are cached: the later epochs then read the clips
+    without their heatmaps (the same batches in the same order; ``step_loss`` gets ``x = {}``).
 
     ``run_stats()``, when given, returns a dict added to the metrics under ``"run_stats"`` (e.g. a
     feature cache's counters). The metrics also hold each epoch's training and validation seconds
@@ -409,6 +440,8 @@ def _fit(
     place = _distributed(dev)
     if dev.type == "cuda" and place.world > 1:
         dev = torch.device("cuda", place.local_rank)
+    if dev.type == "cuda":
+        torch.backends.cudnn.benchmark = cfg.cudnn_algorithms == "search"
     resuming = (
         check_run_dir(out_dir, resume) if place.main else (Path(out_dir) / "last.pt").is_file()
     )
@@ -434,7 +467,9 @@ def _fit(
     if state is not None:
         # Settings added since a run was made read as what they did then; ones that do not
         # change this kind of run are not compared.
-        ignored = {"epochs", "memory_format"} | ({"box_gate_m"} if kind != "pose" else set())
+        ignored = {"epochs", "memory_format", "cudnn_algorithms"} | (
+            {"box_gate_m"} if kind != "pose" else set()
+        )
         old = {**_LEGACY_CONFIG, **state["config"]}
         old = {k: v for k, v in old.items() if k not in ignored}
         new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}
@@ -450,7 +485,7 @@ def _fit(
     else:
         normalizer = Normalizer.fit(samples)
     model = build(grids, samples).to(dev)
-    if cfg.memory_format == "channels_last":
+    if channels_last_on(cfg.memory_format, dev):
         to_channels_last(model)
     params = [p for p in trainable(model) if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -494,6 +529,7 @@ def _fit(
     t0 = time.perf_counter()
     clips_seen = 0
     epoch_seconds: list[dict] = []
+    heatmap_free = False  # the loader has switched to items without heatmaps
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         epoch_t0 = time.perf_counter()
@@ -510,7 +546,7 @@ def _fit(
         log = open(out / "log.jsonl", "a", buffering=1) if place.main else None  # noqa: SIM115
         try:
             for batch in bar:
-                x = normalizer(batch, dev)
+                x = {} if heatmap_free else normalizer(batch, dev)
                 with autocast():
                     losses = stepper(x, batch, dev, gen)
                 opt.zero_grad(set_to_none=True)
@@ -567,6 +603,11 @@ def _fit(
                 save_checkpoint(out / "best.pt", state)
         if place.world > 1:
             torch_dist.barrier()
+        if features_cached is not None and not heatmap_free and features_cached(len(ds)):
+            # Its own generator: a new iterator leaves the global RNG (training's) alone.
+            rest = RunBatches(sampler, cfg.batch_size, epoch + 1, cfg.epochs)
+            light = _loader(ds.without_heatmaps(), cfg, rest, dev.type == "cuda", torch.Generator())
+            batch_iter, heatmap_free = iter(light), True
     elapsed = time.perf_counter() - t0
     if board is not None:
         board.close()
@@ -755,6 +796,7 @@ def train_pose(
             "feature_cache": cache.stats() if cache is not None else None,
             "val_feature_cache": val_cache.stats() if val_cache is not None else None,
         },
+        features_cached=None if cache is None else lambda n: len(cache) >= n,
     )
 
 

@@ -65,14 +65,15 @@ def test_cached_features_are_the_encoders_for_each_clip():
 def test_fixed_feature_training_is_the_same_with_the_cache(
     task, tiny_corpus, tmp_path, monkeypatch
 ):
-    """(Pose also caches its validation split's features in a second cache, and once it holds
-    every clip its validations read no heatmaps: the same errors from fewer reads.)"""
+    """Once the cache holds every training clip, the later epochs read no heatmaps. (Pose also
+    caches its validation split's features in a second cache, and once it holds every clip its
+    validations read no heatmaps: the same errors from fewer reads.)"""
     module = train_module if task == "pose" else tasks_module
     reads = []
     getitem = RadarClipDataset.__getitem__
 
-    def counted(self, k):
-        reads[-1] += 1
+    def counted(self, k):  # heatmap reads
+        reads[-1] += self.heatmaps
         return getitem(self, k)
 
     monkeypatch.setattr(RadarClipDataset, "__getitem__", counted)
@@ -103,9 +104,12 @@ def test_fixed_feature_training_is_the_same_with_the_cache(
         run("cached", 1 << 30),
         run("uncached", 0),
     )
-    if task == "pose":  # the same validation errors, and validations 2 and 3 read nothing
+    # Epochs 2 and 3 read no training heatmaps, and for pose validations 2 and 3 none either.
+    saved = 2 * len(RadarClipDataset(tiny_corpus, "train", 40, 10))
+    if task == "pose":  # the same validation errors
         assert len(val_kept) == 3 and val_kept == pytest.approx(val_none, rel=1e-4)
-        assert reads[1] - reads[0] == 2 * len(RadarClipDataset(tiny_corpus, "val", 40, 10))
+        saved += 2 * len(RadarClipDataset(tiny_corpus, "val", 40, 10))
+    assert reads[1] - reads[0] == saved
     assert len(kept) == len(none) == (2 if task == "pose" else 1)
     assert all(c.hits > 0 for c in kept)  # epochs 2 and 3 gathered from the caches
     assert all(c.hits == 0 and len(c) == 0 for c in none)
