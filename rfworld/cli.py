@@ -243,6 +243,7 @@ _TRAIN_FIELDS = {
         "pose training: leave out person-frames whose box centre is farther than this from the "
         "pelvis [m]; 0 = keep all",
     ),
+    "pose_pool": (_int_at_least(1), "pose head: ROI bins per axis kept after pooling (1 to 6)"),
     "temperature": (_positive_float, "contrastive InfoNCE temperature"),
     "queue_size": (_int_at_least(1), "MoCo queue length [keys]"),
     "momentum": (_nonneg_float, "MoCo key EMA / BYOL starting tau"),

@@ -26,6 +26,8 @@ class ModelConfig:
       decoder_blocks: residual blocks in the decoder (the paper: 3).
       roi_size: ROI Align output bins per axis on the feature maps.
       target_size: ROI size [pixels] of the reconstructed input crop.
+      pose_pool: bins per axis the pose head keeps of each view's ROI features (average pooling
+        of the ``roi_size`` bins; ``roi_size`` keeps them all: where in its box the body is).
     """
 
     width: int = 16
@@ -33,6 +35,7 @@ class ModelConfig:
     decoder_blocks: int = 3
     roi_size: int = 6
     target_size: int = 12
+    pose_pool: int = 2
 
     @property
     def temporal_reach(self) -> int:
@@ -189,11 +192,11 @@ class PoseHead(nn.Module):
         super().__init__()
         self.num_keypoints = num_keypoints
         self.per_view = nn.ModuleDict({v: ResBlock2d(in_channels) for v in VIEWS})
-        feat = 2 * in_channels * 4
+        feat = 2 * in_channels * cfg.pose_pool**2
         self.mlp = nn.Sequential(
             nn.Linear(feat, 256), nn.ReLU(inplace=True), nn.Linear(256, num_keypoints * 3)
         )
-        self.pool = nn.AdaptiveAvgPool2d(2)
+        self.pool = nn.AdaptiveAvgPool2d(cfg.pose_pool)
 
     def init_mean_offset(self, offset_m: torch.Tensor) -> None:
         """Starts the head at the mean pose: output weights 0, bias = mean offset [14, 3] [m]."""

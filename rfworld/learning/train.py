@@ -54,7 +54,7 @@ from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
-_LEGACY_CONFIG = {"box_gate_m": 0.0}
+_LEGACY_CONFIG = {"box_gate_m": 0.0, "pose_pool": 2}
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
 CUDNN_ALGORITHMS = ("heuristic", "search")
@@ -83,6 +83,8 @@ class TrainConfig:
       box_gate_m: pose training only: person-frames whose box centre lies farther than this [m]
         from the person's pelvis are left out of the loss (a tracker box on someone else, or left
         behind, shows the head nothing to place); 0 keeps them all. Evaluation scores every frame.
+      pose_pool: the pose head's ROI bins per axis after pooling (``ModelConfig.pose_pool``; 1 to
+        the ROI's 6).
       temperature, queue_size, momentum, positive_window, cpc_horizon: contrastive settings
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
       split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
@@ -112,6 +114,7 @@ class TrainConfig:
     num_workers: int = 0
     boxes: str = "tracker"
     box_gate_m: float = 0.75
+    pose_pool: int = 2
     temperature: float = 0.1
     queue_size: int = 1024
     momentum: float = 0.99
@@ -126,6 +129,11 @@ class TrainConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
+        roi = ModelConfig().roi_size
+        if not isinstance(self.pose_pool, int) or not 1 <= self.pose_pool <= roi:
+            raise InputError(
+                f"--pose-pool: must be an integer from 1 to {roi} (got {self.pose_pool})"
+            )
         if self.stride < 0 or self.num_workers < 0 or not self.box_gate_m >= 0:
             raise InputError("--stride, --num-workers and --box-gate-m must be >= 0")
         if not (self.lr > 0 and self.weight_decay >= 0):
@@ -159,7 +167,7 @@ class TrainConfig:
         return self
 
     def model_config(self) -> ModelConfig:
-        return ModelConfig(width=self.width)
+        return ModelConfig(width=self.width, pose_pool=self.pose_pool)
 
     def contrastive_config(self) -> ContrastiveConfig:
         return ContrastiveConfig(

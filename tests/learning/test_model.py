@@ -53,3 +53,24 @@ def test_cudnn_algorithms_is_checked():
     assert TrainConfig(cudnn_algorithms="search").validated().cudnn_algorithms == "search"
     with pytest.raises(InputError, match="--cudnn-algorithms: unknown 'fast'; choose one of"):
         TrainConfig(cudnn_algorithms="fast").validated()
+
+
+def test_pose_head_keeps_the_bins_it_is_asked_for():
+    """pose_pool = roi_size keeps every ROI bin: the head then sees where in its box the body's
+    reflections lie; 2 (the earlier head) averages them into 2 x 2."""
+    from rfworld.errors import InputError
+    from rfworld.learning.model import PoseHead
+
+    rois = {v: torch.randn(5, 8, 6, 6) for v in ("horizontal", "vertical")}
+    for pool in (1, 2, 6):
+        head = PoseHead(ModelConfig(width=4, pose_pool=pool), 8)
+        assert head.mlp[0].in_features == 2 * 8 * pool * pool
+        assert head(rois).shape == (5, 14, 3)
+    # Pooling to 6 bins of 6 is the identity: moving one bin's features changes the output.
+    head = PoseHead(ModelConfig(width=4, pose_pool=6), 8).eval()
+    moved = {v: r.roll(1, dims=-1) for v, r in rois.items()}
+    assert not torch.allclose(head(rois), head(moved))
+    assert TrainConfig(pose_pool=6).model_config().pose_pool == 6
+    for bad in (0, 7):
+        with pytest.raises(InputError, match="--pose-pool: must be an integer from 1 to 6"):
+            TrainConfig(pose_pool=bad).validated()
