@@ -476,7 +476,7 @@ def _fit(
         # Settings added since a run was made read as what they did then; ones that do not
         # change this kind of run are not compared.
         ignored = {"epochs", "memory_format", "cudnn_algorithms"} | (
-            {"box_gate_m"} if kind != "pose" else set()
+            {"box_gate_m", "pose_pool"} if kind != "pose" else set()
         )
         old = {**_LEGACY_CONFIG, **state["config"]}
         old = {k: v for k, v in old.items() if k not in ignored}
