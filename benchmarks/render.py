@@ -39,6 +39,7 @@ from rfworld.rf_render import (
     radar_preset,
 )
 from rfworld.rf_render.renderer import check_device, ray_directions
+from rfworld.rf_render.tracer import build_mesh
 
 
 def save(out: str, frames: int) -> None:
@@ -95,16 +96,15 @@ def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) 
     radar, cfg = renderer.radar, renderer.config
     dev = check_device(device)
     pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
-    room = wp.Mesh(
-        points=wp.array(scene["room_vertices"].astype(np.float32), dtype=wp.vec3, device=dev),
-        indices=wp.array(scene["room_faces"].astype(np.int32).ravel(), dtype=wp.int32, device=dev),
+    room = build_mesh(
+        wp.array(scene["room_vertices"].astype(np.float32), dtype=wp.vec3, device=dev),
+        wp.array(scene["room_faces"].astype(np.int32).ravel(), dtype=wp.int32, device=dev),
     )
     verts = scene["body_vertices"]
     idx = wp.array(scene["body_faces"].astype(np.int32).ravel(), dtype=wp.int32, device=dev)
     meshes = [
-        wp.Mesh(
-            points=wp.array(verts[k % len(verts)].astype(np.float32), dtype=wp.vec3, device=dev),
-            indices=idx,
+        build_mesh(
+            wp.array(verts[k % len(verts)].astype(np.float32), dtype=wp.vec3, device=dev), idx
         )
         for k in range(rows)
     ]

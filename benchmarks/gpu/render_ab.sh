@@ -1,24 +1,31 @@
 # A/B of renderer variants on one card in one call: VARIANTS="name=dir ..." (dir holds an rfworld
-# package; "." is the working tree), each timed with the same scene, presets (PRESETS) and rays
-# (RAYS, AZxEL), with Warp's per-kernel breakdown; JSON per variant in $OUT. Needs warp in
-# $HOME/site (the wheels' third call).
+# package; "." is the working tree; "dir@CONSTRUCTOR[/LEAF]" builds every mesh's BVH so, e.g.
+# "lbvh=.@lbvh sah=.@sah sah2=.@sah/2"), each timed with the same scene, presets (PRESETS) and rays
+# (RAYS, AZxEL or AZxEL+BAZxBEL with body rays), with Warp's per-kernel breakdown; JSON per variant in $OUT. Needs warp in
+# $HOME/site (the wheels' third call). DEVICE (default cuda) and FRAMES (64) for a try elsewhere.
 export WARP_CACHE_PATH=$HOME/warpcache
 nvidia-smi --query-gpu=name --format=csv,noheader
 for v in ${VARIANTS:-new=.}; do
-  name=${v%%=*}; dir=${v#*=}
-  PYTHONPATH=$HOME/site python - "$name" "$dir" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
+  name=${v%%=*}; dir=${v#*=}; bvh=""
+  case $dir in *@*) bvh=${dir#*@}; dir=${dir%%@*};; esac
+  PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
 import json, os, sys
 sys.path[:0] = [os.path.abspath(sys.argv[2]), "benchmarks"]  # ahead of the working directory
 import numpy as np
 import render
+from rfworld.rf_render import tracer
 name = sys.argv[1]
+if sys.argv[3]:  # "CONSTRUCTOR" or "CONSTRUCTOR/LEAF": the BVH of every mesh, floor's included
+    ctor, _, leaf = sys.argv[3].partition("/")
+    tracer.BVH_CONSTRUCTOR, tracer.BVH_LEAF_SIZE = ctor, int(leaf) if leaf else None
 scene = dict(np.load(".benchdata/scene.npz"))
-rays = tuple(int(x) for x in os.environ.get("RAYS", "1024x1024").split("x"))
+rays = tuple(int(x) for x in os.environ.get("RAYS", "1024x1024").replace("+", "x").split("x"))
 launch = int(os.environ.get("LAUNCH", "16"))
+DEV, FRAMES = os.environ.get("DEVICE", "cuda"), int(os.environ.get("FRAMES", "64"))
 out = []
 for preset in os.environ.get("PRESETS", "rfpose lowres").split():
-    m = render.measure(scene, preset, "cuda", rays, 64, launch)
-    k = render.kernel_breakdown(scene, preset, "cuda", rays, 64, launch)
+    m = render.measure(scene, preset, DEV, rays, FRAMES, launch)
+    k = render.kernel_breakdown(scene, preset, DEV, rays, FRAMES, launch)
     top = {n: round(t, 4) for n, t in list(k["ms_per_frame"].items())[:4]}
     print(name, os.path.dirname(render.__file__), sys.modules["rfworld"].__file__)
     print(name, preset, m["rays_per_frame"], "frame pairs/s %.1f" % m["frame_pairs_per_s"],

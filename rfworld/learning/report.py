@@ -47,21 +47,30 @@ def collect(runs_dir: str | Path) -> list[dict]:
     return out
 
 
+EXACT_SEEDS = 16
+"""Seeds up to which the paired sign-flip test enumerates every sign pattern."""
+SAMPLED_PATTERNS = 1 << 16
+"""Sign patterns of the sampled test beyond ``EXACT_SEEDS`` seeds."""
+
+
 def paired_comparison(ours: dict[int, float], base: dict[int, float], higher: bool) -> dict | None:
     """``ours`` against ``base`` over the seeds both have (value per seed): n, ahead (seeds where
     ours is better), mean_diff (ours - base, mean over seeds), sem (its standard error; None for
-    one seed) and p_value (two-sided exact sign-flip test of the paired differences: the share of
-    the 2^n sign patterns whose mean is at least as far from 0; n <= 16). None without a shared
-    seed."""
+    one seed) and p_value (two-sided sign-flip test of the paired differences: the share of the
+    2^n sign patterns whose mean is at least as far from 0, exact up to ``EXACT_SEEDS`` seeds,
+    beyond that over ``SAMPLED_PATTERNS`` patterns drawn with a fixed seed, the observed one
+    counted in). None without a shared seed."""
     seeds = sorted(set(ours) & set(base))
     if not seeds:
         return None
-    if len(seeds) > 16:
-        raise ValueError(f"paired_comparison: at most 16 seeds (got {len(seeds)})")
     d = np.array([ours[k] - base[k] for k in seeds], np.float64)
     n = len(d)
     ahead = int(np.sum(d > 0) if higher else np.sum(d < 0))
-    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))
+    if n <= EXACT_SEEDS:
+        signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))
+    else:
+        drawn = np.random.default_rng(0).choice((1.0, -1.0), size=(SAMPLED_PATTERNS - 1, n))
+        signs = np.vstack([np.ones((1, n)), drawn])
     flipped = np.abs(signs @ d) / n
     p_value = float(np.mean(flipped >= abs(d.mean()) - 1e-12))
     sem = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else None
@@ -88,10 +97,11 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     by_seed: dict[tuple[str, str], dict[str, dict]] = {}
     floors: dict[tuple[str, str], list[float]] = {}
     starts: dict[tuple[str, str], list[tuple[float, float, float]]] = {}  # the pose head's start
-    for r in results:
+    labels = _init_labels(results)
+    for r, label in zip(results, labels, strict=True):
         key = (r.get("setting") or "?", r.get("train_split") or "train")
-        row = runs.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
-        seeded = by_seed.setdefault(key, {}).setdefault(r.get("init_method") or "random", {})
+        row = runs.setdefault(key, {}).setdefault(label, {})
+        seeded = by_seed.setdefault(key, {}).setdefault(label, {})
         seed = (r.get("config") or {}).get("seed")
         for task, metric, _, _ in COLUMNS:
             if r["task"] == task and metric in r["metrics"]:
@@ -189,6 +199,32 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     return path
 
 
+def _init_labels(results: list[dict]) -> list[str]:
+    """Each result's row: its init's pretraining method (``random`` for random init), or, where
+    runs start from more than one checkpoint of a method (e.g. pretraining seeds), the method and
+    the checkpoint's run directory, ``inpaint_tgul (inpaint_tgul_s1)`` (its whole path where two
+    share a name), so that each pretraining run is compared with random init on its own.
+    Checkpoints are told apart by path (the evaluation's ``init``; in evaluations before it, the
+    pose metrics' ``init``)."""
+    methods, inits = [], []
+    for r in results:
+        methods.append(r.get("init_method") or "random")
+        inits.append(Path(str(r.get("init") or (r.get("metrics") or {}).get("init"))))
+    sources: dict[str, set[Path]] = {}
+    for method, init in zip(methods, inits, strict=True):
+        sources.setdefault(method, set()).add(init)
+    labels = []
+    for method, init in zip(methods, inits, strict=True):
+        named = sources[method]
+        if method == "random" or len(named) == 1:
+            labels.append(method)
+        elif sum(p.parent.name == init.parent.name for p in named) > 1:
+            labels.append(f"{method} ({init.parent})")
+        else:
+            labels.append(f"{method} ({init.parent.name})")
+    return labels
+
+
 def _paired_lines(rows: dict[str, dict]) -> list[str]:
     """The paired-by-seed table of one (setting, split): every init against random init."""
     base = rows.get("random", {})
@@ -201,8 +237,6 @@ def _paired_lines(rows: dict[str, dict]) -> list[str]:
             heading = next(c[2] for c in COLUMNS if c[:2] == (task, metric))
             mean = {k: float(np.mean(v)) for k, v in per.items()}
             ref = {k: float(np.mean(v)) for k, v in base[(task, metric)].items()}
-            if len(set(mean) & set(ref)) > 16:
-                continue
             c = paired_comparison(mean, ref, higher)
             if c is None:
                 continue

@@ -234,7 +234,7 @@ def train_task(
         normalizer=init_state["normalizer"] if init_state is not None else None,
         max_people=TASK_PEOPLE,
         run_stats=lambda: {"feature_cache": cache.stats() if cache is not None else None},
-        features_cached=None if cache is None else lambda n: len(cache) >= n,
+        feature_cache=cache,
     )  # fmt: skip
 
 
@@ -388,6 +388,8 @@ def evaluate_task(task, checkpoint, data_dir, split="test", device="cpu") -> dic
         "init_method": state.get(
             "init_method", "random" if state.get("init") in (None, "random") else "unknown"
         ),
+        "init": state.get("init"),
+        "init_sha256": state.get("init_sha256"),
         "setting": state.get("setting"),
         "train_split": config.get("split", "train"),
     }

@@ -412,7 +412,7 @@ def _fit(
     max_people: int = 1,
     validate=None,
     run_stats=None,
-    features_cached=None,
+    feature_cache=None,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
 
@@ -420,8 +420,8 @@ def _fit(
     ({"val_error": lower is better, ...}, kept in the epoch's history); the checkpoint of the best
     epoch so far is also written as ``RUN/best.pt``.
 
-    ``features_cached(n_clips)``, when given, tells after an epoch whether a frozen encoder's
-    features of all ``n_clips`` training clips are cached: the later epochs then read the clips
+    ``feature_cache``, a frozen encoder's :class:`FeatureCache` that ``step_loss`` reads: once it
+    holds the features of every training clip after an epoch, the later epochs read the clips
     without their heatmaps (the same batches in the same order; ``step_loss`` gets ``x = {}``).
 
     ``run_stats()``, when given, returns a dict added to the metrics under ``"run_stats"`` (e.g. a
@@ -611,7 +611,7 @@ def _fit(
                 save_checkpoint(out / "best.pt", state)
         if place.world > 1:
             torch_dist.barrier()
-        if features_cached is not None and not heatmap_free and features_cached(len(ds)):
+        if feature_cache is not None and not heatmap_free and len(feature_cache) >= len(ds):
             # Its own generator: a new iterator leaves the global RNG (training's) alone.
             rest = RunBatches(sampler, cfg.batch_size, epoch + 1, cfg.epochs)
             light = _loader(ds.without_heatmaps(), cfg, rest, dev.type == "cuda", torch.Generator())
@@ -804,7 +804,7 @@ def train_pose(
             "feature_cache": cache.stats() if cache is not None else None,
             "val_feature_cache": val_cache.stats() if val_cache is not None else None,
         },
-        features_cached=None if cache is None else lambda n: len(cache) >= n,
+        feature_cache=cache,
     )
 
 

@@ -41,6 +41,7 @@ from rfworld.rf_render.tracer import (
     Materials,
     Scene,
     bin_delays,
+    build_mesh,
     face_areas,
     synthesize_if,
     synthesize_if_by_antenna,
@@ -368,9 +369,9 @@ class Renderer:
                 module=tracer,
             )
         self._rooms = [
-            wp.Mesh(
-                points=wp.array(m.vertices.astype(np.float32), dtype=wp.vec3, device=dev),
-                indices=wp.array(m.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev),
+            build_mesh(
+                wp.array(m.vertices.astype(np.float32), dtype=wp.vec3, device=dev),
+                wp.array(m.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev),
             )
             for m in rooms
         ]
@@ -797,7 +798,7 @@ class Renderer:
                 meshes = d["meshes"]
                 for slot in range(g.lo, g.hi):
                     if slot not in meshes:
-                        meshes[slot] = wp.Mesh(points=d["points"][slot], indices=d["indices"])
+                        meshes[slot] = build_mesh(d["points"][slot], d["indices"])
                     mesh_ids[slot] = meshes[slot].id
                 vertices = self._row_vertices(job.bodies, g.first_row, g.hi - g.lo)
                 d["points"][g.lo : g.hi].assign(vertices)

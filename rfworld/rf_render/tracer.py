@@ -68,6 +68,13 @@ MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
 
+# Every mesh's BVH (built once per mesh, refitted per frame): None is Warp's choice per device,
+# top-down surface-area-heuristic splits ("sah") on the CPU, a bottom-up LBVH ("lbvh") on CUDA,
+# which Warp documents as tracing slightly slower than "sah" (not yet timed here on a card:
+# ``benchmarks/gpu/render_ab.sh`` with VARIANTS="lbvh=.@lbvh sah=.@sah").
+BVH_CONSTRUCTOR = None
+BVH_LEAF_SIZE = None  # None: Warp's default for the constructor
+
 
 @wp.struct
 class Hit:
@@ -109,6 +116,17 @@ class Scene:
     body_material: wp.array(dtype=wp.int32)  # [faces of all body meshes]
     body_reflectivity: wp.array(dtype=float)  # [faces of all body meshes]
     body_area: wp.array2d(dtype=float)  # [rows, faces] [m^2]
+
+
+def build_mesh(points: wp.array, indices: wp.array) -> wp.Mesh:
+    """A Warp mesh over ``points`` [vertex] (vec3) and ``indices`` [3 * face] (int32) with the
+    renderer's BVH (:data:`BVH_CONSTRUCTOR`), on the arrays' device."""
+    return wp.Mesh(
+        points=points,
+        indices=indices,
+        bvh_constructor=BVH_CONSTRUCTOR,
+        bvh_leaf_size=BVH_LEAF_SIZE,
+    )
 
 
 @wp.kernel

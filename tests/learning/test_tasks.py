@@ -1,6 +1,7 @@
 """Every task in both settings, from random init and from a pretraining checkpoint, writes its
 evaluation JSON; report renders them."""
 
+import hashlib
 import json
 
 import pytest
@@ -44,6 +45,10 @@ def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tm
             doc = json.loads(out.read_text())
             assert doc["task"] == task and doc["setting"] == setting
             assert doc["init_method"] == ("inpaint_tgul" if init else "random")
+            # The checkpoint it started from, told apart by report where a method has several.
+            assert doc["init"] == (str(init) if init else "random")
+            sha = hashlib.sha256(init.read_bytes()).hexdigest() if init else None
+            assert doc["init_sha256"] == sha
             assert len(doc["checkpoint_sha256"]) == len(doc["config_sha256"]) == 64
     key = {"pose": "mean_error_mm", "action": "map_at_0.5", "reid": "map"}[task]
     assert key in doc["metrics"]
@@ -146,6 +151,27 @@ def test_paired_comparison_by_hand():
     assert paired_comparison({0: 1.0}, {1: 1.0}, False) is None
 
 
+def test_paired_comparison_samples_sign_patterns_beyond_16_seeds():
+    """20 seeds: the sampled test's p against the exact one, computed here by counting the sign
+    patterns of differences with few distinct values (binomial): every difference -1 gives
+    exact p = 2 / 2^20; nineteen at -1 and one at +1 give the share of patterns with |sum| >= 18."""
+    from math import comb
+
+    from rfworld.learning.report import SAMPLED_PATTERNS, paired_comparison
+
+    base = {k: 10.0 for k in range(20)}
+    c = paired_comparison({k: 9.0 for k in range(20)}, base, False)
+    assert (c["n"], c["ahead"], c["mean_diff"]) == (20, 20, -1.0)
+    assert 1 / SAMPLED_PATTERNS <= c["p_value"] <= 4 / SAMPLED_PATTERNS
+    ours = {k: 9.0 for k in range(19)} | {19: 11.0}
+    # sum = 19 - 2 m - (+-1) over m flipped of the 19 and the sign of the 20th: |sum| >= 18.
+    exact = (
+        sum(comb(19, m) for m in range(20) for s in (1, -1) if abs(19 - 2 * m - s) >= 18) / 2**20
+    )
+    c = paired_comparison(ours, base, False)
+    assert c["ahead"] == 19 and abs(c["p_value"] - exact) < 4 / SAMPLED_PATTERNS
+
+
 def test_report_pairs_runs_by_seed(tmp_path):
     from rfworld.learning.report import build_report
 
@@ -160,6 +186,42 @@ def test_report_pairs_runs_by_seed(tmp_path):
             (tmp_path / f"{init}_{seed}.json").write_text(json.dumps(doc))
     text = build_report(tmp_path).read_text()
     assert "| inpaint_tgul | pose error [mm] | 3 | 3 | -2.00 | 0.58 | 0.250 |" in text
+
+
+def test_report_keeps_pretraining_runs_of_one_method_apart(tmp_path):
+    """Heads from two inpaint_tgul checkpoints (two pretraining seeds) get a row and a paired
+    line each against the same random-init heads; one checkpoint keeps the method's plain name.
+    (Evaluations name the init at the top level; older pose ones only in their metrics.)"""
+    from rfworld.learning.report import build_report
+
+    runs = {
+        "random": (None, (500.0, 520.0)),
+        "a": ("runs/inpaint_tgul/last.pt", (490.0, 500.0)),
+        "b": ("runs/inpaint_tgul_s1/last.pt", (510.0, 530.0)),
+    }
+    for name, (init, errors) in runs.items():
+        for seed, error in enumerate(errors):
+            doc = {"kind": "evaluation", "task": "pose", "setting": "fixed", "train_split": "train",
+                   "init_method": "random" if init is None else "inpaint_tgul",
+                   "config": {"seed": seed}, "metrics": {"mean_error_mm": error, "init": init}}  # fmt: skip
+            if name == "b":
+                doc["init"] = init  # the newer layout
+            (tmp_path / f"{name}_{seed}.json").write_text(json.dumps(doc))
+    text = build_report(tmp_path).read_text()
+    assert "| inpaint_tgul (inpaint_tgul) | 2 | 495.0 |" in text
+    assert "| inpaint_tgul (inpaint_tgul_s1) | 2 | 520.0 |" in text
+    assert "| inpaint_tgul (inpaint_tgul) | pose error [mm] | 2 | 2 | -15.00 |" in text
+    assert "| inpaint_tgul (inpaint_tgul_s1) | pose error [mm] | 2 | 0 | +10.00 |" in text
+    # Another inpaint_tgul_s1 elsewhere: both named by their whole path.
+    doc = json.loads((tmp_path / "b_0.json").read_text())
+    doc["init"] = "other/inpaint_tgul_s1/last.pt"
+    (tmp_path / "c_0.json").write_text(json.dumps(doc))
+    text = build_report(tmp_path).read_text()
+    assert "| inpaint_tgul (runs/inpaint_tgul_s1) | 2 |" in text
+    assert "| inpaint_tgul (other/inpaint_tgul_s1) | 1 |" in text
+    for f in [*tmp_path.glob("b_*.json"), *tmp_path.glob("c_*.json")]:
+        f.unlink()
+    assert "| inpaint_tgul | 2 | 495.0 |" in build_report(tmp_path).read_text()
 
 
 def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny_corpus, tmp_path):
