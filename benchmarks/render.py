@@ -37,6 +37,7 @@ from rfworld.rf_render import (
     RenderJob,
     TriangleMesh,
     radar_preset,
+    tracer,
 )
 from rfworld.rf_render.renderer import check_device, ray_directions
 from rfworld.rf_render.tracer import build_mesh
@@ -267,26 +268,71 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-def agreement(scene, preset, rays) -> list[dict]:
-    """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays."""
+def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = True) -> list[dict]:
+    """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays; every mesh's BVH
+    built by ``bvh`` (None: Warp's default per device, SAH on the CPU and LBVH on CUDA; "sah":
+    the same tree on both), the tracer compiled with or without fused multiply-adds (False stays
+    on for the process)."""
     out = []
     bodies = _bodies(scene, 4)
-    for synthesis in ("exact", "binned"):
+    saved, tracer.BVH_CONSTRUCTOR = tracer.BVH_CONSTRUCTOR, bvh
+    try:
+        for synthesis in ("exact", "binned"):
+            maps = {}
+            for device in ("cpu", "cuda"):
+                r = _renderer(
+                    scene,
+                    preset,
+                    device,
+                    rays,
+                    4,
+                    add_noise=False,
+                    synthesis=synthesis,
+                    fused_math=fused_math,
+                )
+                maps[device] = r.render(bodies, seed=1)
+            for view in ("horizontal", "vertical"):
+                rel = _relative(getattr(maps["cuda"], view), getattr(maps["cpu"], view))
+                out.append(
+                    {
+                        "preset": preset,
+                        "rays": "x".join(map(str, rays)),
+                        "bvh": bvh or "default",
+                        "fused_math": fused_math,
+                        "view": view,
+                        "synthesis": synthesis,
+                        "relative_l2": rel,
+                    }
+                )
+    finally:
+        tracer.BVH_CONSTRUCTOR = saved
+    return out
+
+
+def bvh_sensitivity(scene, preset, rays, a: str = "sah", b: str = "median") -> list[dict]:
+    """CPU heatmaps with every mesh's BVH built by ``a`` and by ``b``: what the order of ties
+    between coincident faces (a wall's bottom on the floor slab) alone changes."""
+    out, saved = [], tracer.BVH_CONSTRUCTOR
+    bodies = _bodies(scene, 4)
+    try:
         maps = {}
-        for device in ("cpu", "cuda"):
-            r = _renderer(scene, preset, device, rays, 4, add_noise=False, synthesis=synthesis)
-            maps[device] = r.render(bodies, seed=1)
-        for view in ("horizontal", "vertical"):
-            rel = _relative(getattr(maps["cuda"], view), getattr(maps["cpu"], view))
-            out.append(
-                {
-                    "preset": preset,
-                    "rays": "x".join(map(str, rays)),
-                    "view": view,
-                    "synthesis": synthesis,
-                    "relative_l2": rel,
-                }
-            )
+        for ctor in (a, b):
+            tracer.BVH_CONSTRUCTOR = ctor
+            r = _renderer(scene, preset, "cpu", rays, 4, add_noise=False, synthesis="exact")
+            maps[ctor] = r.render(bodies, seed=1)
+    finally:
+        tracer.BVH_CONSTRUCTOR = saved
+    for view in ("horizontal", "vertical"):
+        rel = _relative(getattr(maps[b], view), getattr(maps[a], view))
+        out.append(
+            {
+                "preset": preset,
+                "rays": "x".join(map(str, rays)),
+                "bvh": f"{a} vs {b}",
+                "view": view,
+                "relative_l2": rel,
+            }
+        )
     return out
 
 
@@ -431,12 +477,18 @@ def run(args) -> dict:
             k = kernel_breakdown(scene, preset, args.device, budgets[-1], args.frames, args.launch)
             print(json.dumps(k))
             result["kernels"].append(k)
+        body_rays = (256, 192, 128, 128)
         result["agreement"] = (
             agreement(scene, "lowres", (96, 64))
             + agreement(scene, "rfpose", (256, 192))
-            + agreement(scene, "rfpose", (256, 192, 128, 128))
+            + agreement(scene, "rfpose", body_rays)
+            + agreement(scene, "rfpose", body_rays, bvh="sah")
+            # Last but one: unfused arithmetic stays on for the tracer module once set.
+            + agreement(scene, "rfpose", body_rays, bvh="sah", fused_math=False)
         )
         print(json.dumps(result["agreement"]))
+        result["bvh_sensitivity"] = bvh_sensitivity(scene, "rfpose", body_rays)
+        print(json.dumps(result["bvh_sensitivity"]))
         # Last: deterministic mode stays on for the tracer module once set.
         result["determinism"] = determinism(scene, "rfpose", (256, 192))
         print(json.dumps(result["determinism"]))

@@ -100,6 +100,11 @@ class RenderConfig:
         process from then on; slower). The CPU backend is single-threaded and always deterministic;
         without this option CUDA results vary in the last bits between runs (the sum order of the
         atomics), and ``synthesis="exact"`` is deterministic on both.
+      fused_math: let the compiler fuse multiplies and adds into FMA instructions (Warp's
+        ``fuse_fp``). The CUDA compiler does so and Warp's CPU backend does not, so CUDA heatmaps
+        then differ from CPU ones in the last bits of every float32 step; False compiles the tracer
+        without fusion (for every renderer of the process from then on), for CUDA results that
+        follow the CPU's arithmetic.
     """
 
     rays_azimuth: int = 96
@@ -116,6 +121,7 @@ class RenderConfig:
     doppler_window: str = "hann"
     polar: bool = False
     deterministic: bool = False
+    fused_math: bool = True
 
     def __post_init__(self):
         for name in ("rays_azimuth", "rays_elevation", "frames_per_launch"):
@@ -169,6 +175,7 @@ class RenderConfig:
             "doppler_window": self.doppler_window,
             "polar": self.polar,
             "deterministic": self.deterministic,
+            "fused_math": self.fused_math,
         }
 
 
@@ -358,9 +365,11 @@ class Renderer:
         if radar.phase_noise_linewidth_hz > 0 and cfg.synthesis != "exact":
             raise InputError("phase noise needs synthesis 'exact' (binned synthesis has none)")
         dev = self.device
-        if cfg.deterministic:
-            from rfworld.rf_render import tracer
+        from rfworld.rf_render import tracer
 
+        if not cfg.fused_math:
+            wp.set_module_options({"fuse_fp": False}, module=tracer)
+        if cfg.deterministic:
             wp.set_module_options(
                 {
                     "deterministic": wp.DeterministicMode.RUN_TO_RUN,
