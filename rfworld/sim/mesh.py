@@ -29,20 +29,32 @@ class Mesh:
         return int(self.faces.shape[0])
 
 
+CONTACT_GAP_M = 1.0e-3
+"""Air gap [m] between boxes that touch: :func:`box_mesh` makes each box this much shorter along
+each edge (half of it off each face). Touching boxes (a wall on the floor slab, a table top on
+its legs) would otherwise share coincident faces of opposite normals, and which of the two a ray
+meets first would be the ray tracer's BVH's choice (a CPU and a GPU build of it disagree), not
+the geometry's. The gap is ten times the tracer's restart offset and far below a wavelength."""
+
+
 def box_mesh(
     center: np.ndarray, size: np.ndarray, yaw: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """An axis-aligned (then yawed) box.
+    """An axis-aligned (then yawed) box, :data:`CONTACT_GAP_M` shorter than ``size`` along each
+    edge.
 
     Args:
       center: (3,) box centre [m].
-      size: (3,) full edge lengths [m].
+      size: (3,) full edge lengths [m], each over 2 x :data:`CONTACT_GAP_M`.
       yaw: rotation about +z [rad].
 
     Returns:
       vertices [8, 3] float64 [m] and faces [12, 3] int64.
     """
-    box = trimesh.creation.box(extents=np.asarray(size, dtype=float))
+    extents = np.asarray(size, dtype=float) - CONTACT_GAP_M
+    if extents.shape != (3,) or (extents < CONTACT_GAP_M).any():
+        raise ValueError(f"box size {size} m: need 3 edge lengths over {2 * CONTACT_GAP_M} m")
+    box = trimesh.creation.box(extents=extents)
     c, s = np.cos(yaw), np.sin(yaw)
     rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     vertices = box.vertices @ rot.T + np.asarray(center, dtype=float)

@@ -296,3 +296,30 @@ def test_unfused_math_compiles_the_tracer_without_fma_and_renders_the_same_scene
         a, b = getattr(fused, view), getattr(unfused, view)
         assert np.linalg.norm(a - b) <= 1e-5 * np.linalg.norm(a), view
     assert RenderConfig(fused_math=False).to_dict()["fused_math"] is False
+
+
+def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
+    """The same furnished room and person traced through SAH and median BVHs (a CPU and a CUDA
+    build pick different trees): identical heatmaps, so no return hangs on the order in which a
+    tree offers two faces at one distance (touching boxes leave an air gap instead)."""
+    from rfworld.rf_render import tracer
+
+    _, mesh, pose, table = _scene()
+    radar = radar_preset("rfpose")
+    body = Humanoid(1.75)
+    posed = body.pose(np.array((2.2, 3.4)), np.pi / 3, {})
+    skin = np.full(len(body.faces), table.index("skin"), np.int32)
+    bodies = BodySequence(posed.vertices[None], body.faces, skin)
+    cfg = RenderConfig(rays_azimuth=256, rays_elevation=192, add_noise=False, synthesis="exact")
+    maps = []
+    saved = tracer.BVH_CONSTRUCTOR
+    try:
+        for ctor in ("sah", "median"):
+            tracer.BVH_CONSTRUCTOR = ctor
+            maps.append(
+                Renderer(radar, mesh, pose, cfg, table, "cpu", seed=1).render(bodies, seed=1)
+            )
+    finally:
+        tracer.BVH_CONSTRUCTOR = saved
+    np.testing.assert_array_equal(maps[0].horizontal, maps[1].horizontal)
+    np.testing.assert_array_equal(maps[0].vertical, maps[1].vertical)
