@@ -415,6 +415,30 @@ def cell_sample(
     return out
 
 
+# The math libraries of Warp's CPU and CUDA backends round float32 sin, cos, atan2 and asin
+# differently in the last bit, and a ray direction one ulp off can land on another face (or the
+# other side of a box edge). Where a ray's geometry needs them, they go through float64, which
+# both round to the same float32 (the float64 results agree to far better than a float32 ulp).
+@wp.func
+def _sin(x: float) -> float:
+    return wp.float32(wp.sin(wp.float64(x)))
+
+
+@wp.func
+def _cos(x: float) -> float:
+    return wp.float32(wp.cos(wp.float64(x)))
+
+
+@wp.func
+def _atan2(y: float, x: float) -> float:
+    return wp.float32(wp.atan2(wp.float64(y), wp.float64(x)))
+
+
+@wp.func
+def _asin(x: float) -> float:
+    return wp.float32(wp.asin(wp.float64(x)))
+
+
 @wp.kernel
 def trace_paths(
     scene: Scene,
@@ -513,8 +537,8 @@ def trace_paths(
         az = box[0] + (float(ia) + jitter[0]) * da
         low = box[1] + float(ie) * de
         el = low + jitter[1] * de
-        d0 = rotation * wp.vec3(wp.cos(el) * wp.sin(az), wp.cos(el) * wp.cos(az), wp.sin(el))
-        omega = da * (wp.sin(low + de) - wp.sin(low))
+        d0 = rotation * wp.vec3(_cos(el) * _sin(az), _cos(el) * _cos(az), _sin(el))
+        omega = da * (_sin(low + de) - _sin(low))
         to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
         body_ray = 1
     g_tx = amplitude_gain(d0, boresight, gain0, exponent)
@@ -538,8 +562,8 @@ def trace_paths(
             return
     elif on_body:
         dr0 = to_radar * d0
-        az = wp.atan2(dr0[0], dr0[1])
-        el = wp.asin(wp.clamp(dr0[2], -1.0, 1.0))
+        az = _atan2(dr0[0], dr0[1])
+        el = _asin(wp.clamp(dr0[2], -1.0, 1.0))
         for b in range(MAX_BODY_BOXES):
             box = body_box[frame, b]
             if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
