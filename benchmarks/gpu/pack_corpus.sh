@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# pack_corpus.sh CORPUS [NAME]: a corpus of this machine for the GPU machine, without the wheels or
+# a regeneration there: CORPUS (its directory, named NAME there, default its basename) xz-packed in
+# two parts under the 64 MiB a device call carries, .devwheels/NAME_a and .devwheels/NAME_b (git-
+# ignored), with tqdm (train needs it; the GPU machine has torch, numpy and h5py but not tqdm) in
+# the second. Prints the two calls to make one right after another; the second unpacks the corpus
+# to $HOME/NAME and puts tqdm on PYTHONPATH, ready for e.g. pretrain_vs_random.sh with
+# DATA=$HOME/NAME. Corpora over 120 MB packed do not fit two calls: the script says so and stops.
+set -euo pipefail
+src=${1:?usage: pack_corpus.sh CORPUS [NAME]}
+name=${2:-$(basename "$src")}
+[ -f "$src/manifest.json" ] || { echo "pack_corpus.sh: $src is not a corpus (no manifest.json)" >&2; exit 2; }
+a=.devwheels/${name}_a; b=.devwheels/${name}_b
+rm -rf "$a" "$b"; mkdir -p "$a" "$b/site"
+tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
+tar -C "$(dirname "$src")" -cf - --transform "s,^$(basename "$src"),$name," "$(basename "$src")" | xz -T0 -3 > "$tmp/c.tar.xz"
+size=$(stat -c %s "$tmp/c.tar.xz")
+[ "$size" -le 120000000 ] || { echo "pack_corpus.sh: $src packs to $size bytes, over the 120 MB of two calls" >&2; exit 2; }
+split -b $(( (size + 1) / 2 )) -d "$tmp/c.tar.xz" "$tmp/part."
+mv "$tmp/part.00" "$a/"; mv "$tmp/part.01" "$b/"
+tqdm_dir=$(.venv/bin/python -c "import os, tqdm; print(os.path.dirname(tqdm.__file__))")
+cp -r "$tqdm_dir" "$b/site/"; find "$b/site" -name __pycache__ -prune -exec rm -rf {} +
+du -sh "$a" "$b"
+echo "call 1: carry [\"$a\"]: mkdir -p \$HOME/cw && cp $a/part.00 \$HOME/cw/"
+echo "call 2: carry [\"$b\"]: mkdir -p \$HOME/site && cp $b/part.01 \$HOME/cw/ && cp -r $b/site/tqdm \$HOME/site/ && cat \$HOME/cw/part.* | xz -dc | tar -x -C \$HOME && rm \$HOME/cw/part.* && export PYTHONPATH=\$PWD:\$HOME/site && ..."
