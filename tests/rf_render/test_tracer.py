@@ -4,7 +4,7 @@ import numpy as np
 import warp as wp
 
 from rfworld.rf_render.renderer import check_device
-from rfworld.rf_render.tracer import cell_sample
+from rfworld.rf_render.tracer import _asin, _atan2, _cos, _sin, cell_sample
 
 WAVELENGTH_M = 0.05
 K = 2 * np.pi / WAVELENGTH_M  # [rad/m]
@@ -144,3 +144,31 @@ def test_a_cell_of_many_phase_cycles_keeps_its_jittered_point_and_the_taper():
     )
     assert np.isclose(weight[0], 0.123, rtol=1e-6)
     assert np.all(shift == 0.0)
+
+
+@wp.kernel
+def _trig(x: wp.array(dtype=float), y: wp.array(dtype=float), out: wp.array2d(dtype=float)):
+    i = wp.tid()
+    out[i, 0] = _sin(x[i])
+    out[i, 1] = _cos(x[i])
+    out[i, 2] = _atan2(y[i], x[i])
+    out[i, 3] = _asin(wp.clamp(y[i], -1.0, 1.0))
+
+
+def test_ray_geometry_trig_is_the_float64_result_rounded_to_float32():
+    """The tracer's sin, cos, atan2 and asin for ray directions are numpy's float64 functions of
+    the float32 inputs, rounded once to float32, on every device present: what makes a CPU and a
+    CUDA render start their body rays in the same float32 directions."""
+    rng = np.random.default_rng(7)
+    x = rng.uniform(-np.pi, np.pi, 4096).astype(np.float32)
+    y = rng.uniform(-1.0, 1.0, 4096).astype(np.float32)
+    x64, y64 = x.astype(np.float64), y.astype(np.float64)
+    want = np.stack(
+        [np.sin(x64), np.cos(x64), np.arctan2(y64, x64), np.arcsin(y64)], axis=1
+    ).astype(np.float32)
+    for name in ["cpu"] + (["cuda"] if wp.is_cuda_available() else []):
+        dev = check_device(name)
+        out = wp.zeros((len(x), 4), dtype=float, device=dev)
+        args = [wp.array(x, dtype=float, device=dev), wp.array(y, dtype=float, device=dev)]
+        wp.launch(_trig, dim=len(x), inputs=args, outputs=[out], device=dev)
+        np.testing.assert_array_equal(out.numpy(), want, err_msg=name)
