@@ -20,6 +20,7 @@ dm-control, so the scene is simulated here and carried there as arrays.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import time
@@ -268,6 +269,16 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
+@contextlib.contextmanager
+def _bvh(constructor: str | None):
+    """Every mesh built inside it has its BVH built by ``constructor`` (None: Warp's default)."""
+    saved, tracer.BVH_CONSTRUCTOR = tracer.BVH_CONSTRUCTOR, constructor
+    try:
+        yield
+    finally:
+        tracer.BVH_CONSTRUCTOR = saved
+
+
 def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = True) -> list[dict]:
     """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays; every mesh's BVH
     built by ``bvh`` (None: Warp's default per device, SAH on the CPU and LBVH on CUDA; "sah":
@@ -275,8 +286,7 @@ def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = Tr
     on for the process)."""
     out = []
     bodies = _bodies(scene, 4)
-    saved, tracer.BVH_CONSTRUCTOR = tracer.BVH_CONSTRUCTOR, bvh
-    try:
+    with _bvh(bvh):
         for synthesis in ("exact", "binned"):
             maps = {}
             for device in ("cpu", "cuda"):
@@ -304,24 +314,18 @@ def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = Tr
                         "relative_l2": rel,
                     }
                 )
-    finally:
-        tracer.BVH_CONSTRUCTOR = saved
     return out
 
 
 def bvh_sensitivity(scene, preset, rays, a: str = "sah", b: str = "median") -> list[dict]:
-    """CPU heatmaps with every mesh's BVH built by ``a`` and by ``b``: what the order of ties
-    between coincident faces (a wall's bottom on the floor slab) alone changes."""
-    out, saved = [], tracer.BVH_CONSTRUCTOR
+    """CPU heatmaps with every mesh's BVH built by ``a`` and by ``b``: what the tree alone changes
+    (the order in which it offers faces at one distance; nothing while no faces coincide)."""
+    out, maps = [], {}
     bodies = _bodies(scene, 4)
-    try:
-        maps = {}
-        for ctor in (a, b):
-            tracer.BVH_CONSTRUCTOR = ctor
+    for ctor in (a, b):
+        with _bvh(ctor):  # the body meshes are built at render time
             r = _renderer(scene, preset, "cpu", rays, 4, add_noise=False, synthesis="exact")
             maps[ctor] = r.render(bodies, seed=1)
-    finally:
-        tracer.BVH_CONSTRUCTOR = saved
     for view in ("horizontal", "vertical"):
         rel = _relative(getattr(maps[b], view), getattr(maps[a], view))
         out.append(

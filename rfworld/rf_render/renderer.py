@@ -23,6 +23,7 @@ import numpy as np
 import warp as wp
 
 from rfworld.errors import InputError
+from rfworld.rf_render import tracer
 from rfworld.rf_render.grid import PolarGrid, polar_grid
 from rfworld.rf_render.heatmap import WINDOWS, Beamformer, window
 from rfworld.rf_render.imaging import (
@@ -365,8 +366,6 @@ class Renderer:
         if radar.phase_noise_linewidth_hz > 0 and cfg.synthesis != "exact":
             raise InputError("phase noise needs synthesis 'exact' (binned synthesis has none)")
         dev = self.device
-        from rfworld.rf_render import tracer
-
         if not cfg.fused_math:
             wp.set_module_options({"fuse_fp": False}, module=tracer)
         if cfg.deterministic:
