@@ -20,7 +20,6 @@ dm-control, so the scene is simulated here and carried there as arrays.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import platform
 import time
@@ -269,16 +268,6 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-@contextlib.contextmanager
-def _bvh(constructor: str | None):
-    """Every mesh built inside it has its BVH built by ``constructor`` (None: Warp's default)."""
-    saved, tracer.BVH_CONSTRUCTOR = tracer.BVH_CONSTRUCTOR, constructor
-    try:
-        yield
-    finally:
-        tracer.BVH_CONSTRUCTOR = saved
-
-
 def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = True) -> list[dict]:
     """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays; every mesh's BVH
     built by ``bvh`` (None: Warp's default per device, SAH on the CPU and LBVH on CUDA; "sah":
@@ -286,7 +275,7 @@ def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = Tr
     on for the process)."""
     out = []
     bodies = _bodies(scene, 4)
-    with _bvh(bvh):
+    with tracer.bvh_constructor(bvh):
         for synthesis in ("exact", "binned"):
             maps = {}
             for device in ("cpu", "cuda"):
@@ -323,7 +312,7 @@ def bvh_sensitivity(scene, preset, rays, a: str = "sah", b: str = "median") -> l
     out, maps = [], {}
     bodies = _bodies(scene, 4)
     for ctor in (a, b):
-        with _bvh(ctor):  # the body meshes are built at render time
+        with tracer.bvh_constructor(ctor):  # the body meshes are built at render time
             r = _renderer(scene, preset, "cpu", rays, 4, add_noise=False, synthesis="exact")
             maps[ctor] = r.render(bodies, seed=1)
     for view in ("horizontal", "vertical"):

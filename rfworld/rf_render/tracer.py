@@ -47,6 +47,8 @@ along the ray is an exit face. The IF kernels sum every recorded vertex's exact 
 
 from __future__ import annotations
 
+import contextlib
+
 import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING  # no start-up banner or per-module load lines
@@ -116,6 +118,19 @@ class Scene:
     body_material: wp.array(dtype=wp.int32)  # [faces of all body meshes]
     body_reflectivity: wp.array(dtype=float)  # [faces of all body meshes]
     body_area: wp.array2d(dtype=float)  # [rows, faces] [m^2]
+
+
+@contextlib.contextmanager
+def bvh_constructor(constructor: str | None):
+    """Every mesh :func:`build_mesh` builds inside it gets its BVH from ``constructor`` (one of
+    Warp's: "sah", "median", "lbvh", ...; None: Warp's default per device); the module's
+    :data:`BVH_CONSTRUCTOR` is restored after."""
+    global BVH_CONSTRUCTOR
+    saved, BVH_CONSTRUCTOR = BVH_CONSTRUCTOR, constructor
+    try:
+        yield
+    finally:
+        BVH_CONSTRUCTOR = saved
 
 
 def build_mesh(points: wp.array, indices: wp.array) -> wp.Mesh:

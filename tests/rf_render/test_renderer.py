@@ -312,14 +312,9 @@ def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
     bodies = BodySequence(posed.vertices[None], body.faces, skin)
     cfg = RenderConfig(rays_azimuth=256, rays_elevation=192, add_noise=False, synthesis="exact")
     maps = []
-    saved = tracer.BVH_CONSTRUCTOR
-    try:
-        for ctor in ("sah", "median"):
-            tracer.BVH_CONSTRUCTOR = ctor
-            maps.append(
-                Renderer(radar, mesh, pose, cfg, table, "cpu", seed=1).render(bodies, seed=1)
-            )
-    finally:
-        tracer.BVH_CONSTRUCTOR = saved
+    for ctor in ("sah", "median"):
+        with tracer.bvh_constructor(ctor):  # the room's mesh and, at render time, the body's
+            renderer = Renderer(radar, mesh, pose, cfg, table, "cpu", seed=1)
+            maps.append(renderer.render(bodies, seed=1))
     np.testing.assert_array_equal(maps[0].horizontal, maps[1].horizontal)
     np.testing.assert_array_equal(maps[0].vertical, maps[1].vertical)
