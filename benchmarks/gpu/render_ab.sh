@@ -1,16 +1,18 @@
 # A/B of renderer variants on one card in one call: VARIANTS="name=dir ..." (dir holds an rfworld
 # package; "." is the working tree; "dir@CONSTRUCTOR[/LEAF]" builds every mesh's BVH so, e.g.
 # "lbvh=.@lbvh sah=.@sah sah2=.@sah/2 cubql=.@cubql"; a "+unfused" tail compiles the tracer without
-# fused multiply-adds, RenderConfig(fused_math=False), e.g. "sahu=.@sah+unfused"), each timed with the same scene, presets (PRESETS) and rays
+# fused multiply-adds, RenderConfig(fused_math=False), e.g. "sahu=.@sah+unfused"; a "+bdN" tail launches
+# the tracer's kernels in blocks of N threads instead of Warp's 256, e.g. "bd128=.+bd128"), each timed with the same scene, presets (PRESETS) and rays
 # (RAYS, AZxEL or AZxEL+BAZxBEL with body rays), with Warp's per-kernel breakdown; JSON per variant in $OUT. Needs warp in
 # $HOME/site (the wheels' third call). DEVICE (default cuda) and FRAMES (64) for a try elsewhere.
 export WARP_CACHE_PATH=$HOME/warpcache
 nvidia-smi --query-gpu=name --format=csv,noheader
 for v in ${VARIANTS:-new=.}; do
-  name=${v%%=*}; dir=${v#*=}; bvh=""; fused=1
+  name=${v%%=*}; dir=${v#*=}; bvh=""; fused=1; block=0
+  case $dir in *+bd*) block=${dir##*+bd}; dir=${dir%+bd*};; esac
   case $dir in *+unfused) fused=0; dir=${dir%+unfused};; esac
   case $dir in *@*) bvh=${dir#*@}; dir=${dir%%@*};; esac
-  PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" "$fused" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
+  PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" "$fused" "$block" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
 import json, os, sys
 sys.path[:0] = [os.path.abspath(sys.argv[2]), "benchmarks"]  # ahead of the working directory
 import numpy as np
@@ -23,6 +25,9 @@ if sys.argv[3]:  # "CONSTRUCTOR" or "CONSTRUCTOR/LEAF": the BVH of every mesh, f
 if sys.argv[4] == "0":  # what RenderConfig(fused_math=False) sets
     import warp as wp
     wp.set_module_options({"fuse_fp": False}, module=tracer)
+if sys.argv[5] != "0":  # threads per block of the tracer's kernels
+    import warp as wp
+    wp.set_module_options({"block_dim": int(sys.argv[5])}, module=tracer)
 scene = dict(np.load(".benchdata/scene.npz"))
 rays = tuple(int(x) for x in os.environ.get("RAYS", "1024x1024").replace("+", "x").split("x"))
 launch = int(os.environ.get("LAUNCH", "16"))

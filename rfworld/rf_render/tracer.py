@@ -6,9 +6,11 @@ the solid it hit: across the entry face (sqrt(1 - |Gamma|^2)), through the mater
 (exp(-alpha L) over the length L to the exit face) and across the exit face, then on in the same
 direction. Every later vertex is connected back to the receiver by a visibility ray, attenuated the
 same way by every solid it crosses (metal and bodies stop it); the first vertex needs none, since by
-reciprocity its way back is the way its ray came, with the same loss. One thread follows one
-sequence of choices (bit j of ``code``: reflect 0 or transmit 1 at vertex j); a vertex is recorded
-by the thread whose later bits are all 0, so every distinct path prefix is counted once.
+reciprocity its way back is the way its ray came, with the same loss. A thread follows each
+sequence of choices of its ray in turn (bit j of ``code``: reflect 0 or transmit 1 at vertex j); a
+vertex is recorded by the sequence whose later bits are all 0, so every distinct path prefix is
+counted once. The thread runs as a state machine that makes at most one closest-hit query per step,
+whether it looks for the next vertex, casts a visibility ray or crosses a solid (see FIND ... DONE).
 
 Scattering toward the receiver at a vertex, distance s along the path from the transmitter (the
 ray's unfolded length) and r_o to the receiver, incidence cosine cos(theta_i), scattering cosine
@@ -193,34 +195,6 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
 
 
 @wp.func
-def visibility(
-    scene: Scene, row: int, mats: Materials, start: wp.vec3, d: wp.vec3, distance: float
-) -> float:
-    """Amplitude factor [1] of the way from ``start`` along ``d`` over ``distance`` [m]: the
-    product of every crossed face's transmission and of the absorption inside crossed solids."""
-    amp = float(1.0)
-    pos = start
-    left = distance
-    inside = float(0.0)  # distance travelled since the last entry face
-    for _ in range(MAX_CROSSINGS):
-        h = closest_hit(scene, row, pos, d, left)
-        if h.found == 0:
-            return amp
-        m = h.material
-        inside += h.t
-        if wp.dot(d, h.normal) < 0.0:
-            amp *= mats.transmission[m]
-            inside = 0.0
-        else:
-            amp *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * inside)
-        if amp < 1.0e-6:
-            return 0.0
-        pos = pos + d * (h.t + EPS)
-        left -= h.t + EPS
-    return 0.0
-
-
-@wp.func
 def amplitude_gain(d: wp.vec3, boresight: wp.vec3, gain0: float, exponent: float) -> float:
     """One-way amplitude gain sqrt(G0 cos^q) of an antenna toward ``d`` (0 behind it)."""
     c = wp.max(wp.dot(d, boresight), 0.0)
@@ -306,7 +280,8 @@ def vertex_phasor(mesh: wp.uint64, face: int, u: float, v: float, key: int, salt
 
 @wp.struct
 class Vertex:
-    """Where a path meets its next scattering surface (``found`` 0: it leaves the scene)."""
+    """Where a path meets a scattering surface (``found`` 0: it leaves the scene): the hit, its
+    point, the path's chain factor [1] and length [m] to it, and the queries it took."""
 
     found: int
     hit: Hit
@@ -316,44 +291,22 @@ class Vertex:
     steps: int
 
 
-@wp.func
-def next_vertex(
-    scene: Scene,
-    row: int,
-    mats: Materials,
-    pos: wp.vec3,
-    d: wp.vec3,
-    chain: float,
-    travelled: float,
-    max_distance: float,
-    steps: int,
-    max_steps: int,
-) -> Vertex:
-    """Follows the ray from ``pos`` along ``d`` to the next face it enters, passing through the
-    exit faces of a solid it starts in (a radar inside a wall) with that solid's loss; ``chain``
-    [1] and ``travelled`` [m] carry on from the path so far; at most ``max_steps`` queries in all."""
-    out = Vertex()
-    out.found = 0
-    while steps < max_steps:
-        steps += 1
-        h = closest_hit(scene, row, pos, d, max_distance - travelled)
-        if h.found == 0:
-            break
-        m = h.material
-        p = pos + d * h.t
-        travelled += h.t
-        if wp.dot(d, h.normal) > 0.0:
-            chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
-            pos = p + d * EPS
-            continue
-        out.found = 1
-        out.hit = h
-        out.point = p
-        out.chain = chain
-        out.travelled = travelled
-        break
-    out.steps = steps
-    return out
+# The states of a path in trace_paths. Those that query: FIND (on to the next face the path enters,
+# through exit faces), SEE (a visibility ray from a vertex back to the receiver, through every solid
+# it crosses), CROSS (through the solid the path entered, to its exit face). Those that don't:
+# VERTEX (the path met a face: record the vertex?), RECORD (its amplitude toward the receiver),
+# ONWARD (reflect or go into the solid), NEXT_CODE (the next choice sequence from the shared first
+# vertex), DONE. A thread makes at most one query per turn of its loop, whichever state it is in, so
+# the threads of a GPU warp traverse the BVH together and the kernel holds one copy of the
+# traversal instead of one per place a query is made.
+FIND = wp.constant(0)
+SEE = wp.constant(1)
+CROSS = wp.constant(2)
+VERTEX = wp.constant(3)
+RECORD = wp.constant(4)
+ONWARD = wp.constant(5)
+NEXT_CODE = wp.constant(6)
+DONE = wp.constant(7)
 
 
 # Phase change per cell [rad] at the sweep's top frequency where a cell sample starts to blend
@@ -566,135 +519,258 @@ def trace_paths(
     step_el = rotation * wp.vec3(-dr[2] * dr[0] / cos_el, -dr[2] * dr[1] / cos_el, cos_el)
     step_el = step_el * de
     max_steps = bounces + 4
-    first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
-    if first.found == 0:
-        return
-    on_body = first.hit.face >= BODY_FACE
-    # The boxes' paths from the boxes' rays only, the others from the field of view's rays only
-    # (a grid ray is tested against the boxes only where it starts a path on a body).
-    if body_ray == 1:
-        if not on_body:
-            return
-    elif on_body:
-        dr0 = to_radar * d0
-        az = _atan2(dr0[0], dr0[1])
-        el = _asin(wp.clamp(dr0[2], -1.0, 1.0))
-        for b in range(MAX_BODY_BOXES):
-            box = body_box[frame, b]
-            if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
-                return
-    first_point = to_radar * (first.point - radar_position)
-    for code in range(codes):
-        base = (r * codes + code) * bounces
-        # Every sequence's first slot holds the shared first vertex (recorded, with its amplitude,
-        # only by code 0): the IF kernels re-measure each path's first leg from each transmitter.
-        vertex_point[frame, base] = first_point
-        vertex_length[frame, base] = first.travelled
-        cur = first
-        d = d0
-        sa = step_az
-        se = step_el
-        j = int(0)
-        while cur.found == 1:
-            h = cur.hit
-            p = cur.point
-            chain = cur.chain
-            travelled = cur.travelled
-            m = h.material
-            n = h.normal
-            gamma = mats.reflection[m] * h.factor
-            frac = mats.diffuse[m]
-            cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
-            if (code >> j) == 0:
-                to_rx = origin - p
-                r_o = wp.length(to_rx)
-                d_o = to_rx / r_o
-                cos_o = wp.dot(d_o, n)
-                # Paths longer than max_distance beat above the IF band (the anti-alias filter).
-                if cos_o > 0.0 and travelled + r_o <= max_distance:
-                    # The first vertex sees the receiver back along the way its ray came (the
-                    # receiver sits at the origin): by reciprocity that way's loss equals the
-                    # chain so far, so only later vertices cast a visibility ray.
-                    vis = chain
-                    if j > 0:
-                        vis = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
-                    if vis > 0.0:
-                        g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
-                        q = d - d_o
-                        spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
-                        spec = spec * travelled / r_o
-                        qt = wp.length(q - n * wp.dot(q, n))
-                        footprint = travelled * wp.sqrt(omega) / cos_i
-                        x = wavenumber * qt * footprint
-                        cell = cell_sample(
-                            wavenumber * q,
-                            n,
-                            d,
-                            cos_i,
-                            travelled,
-                            sa,
-                            se,
-                            to_centre,
-                            band_top,
-                            TWO_PI / wavenumber,
-                            wp.exp(-x * x / (2.0 * TWO_PI)),
-                        )
-                        # Rays in one spot share its phase: each carries omega / sqrt(spot solid
-                        # angle), so a spot's field converges to sqrt(its solid angle) as rays
-                        # grow (sparse rays: sqrt(omega) each, an incoherent sum).
-                        spots = spots_per_edge(h.area, PI / wavenumber)  # lambda / 2
-                        spot = h.area * 2.0 / float(spots * spots)
-                        field = wp.vec2()
-                        if spots == 1:
-                            spot = h.area * VERTEX_FIELD_FACES
-                            if h.face >= BODY_FACE:
-                                mesh = scene.bodies[frame]
-                                face = h.face - BODY_FACE
-                                key = BODY_VERTEX_KEY
-                            else:
-                                mesh = scene.rooms[room]
-                                face = h.face
-                                key = 0
-                            field = vertex_phasor(mesh, face, h.u, h.v, key, salt)
-                        else:
-                            field = diffuse_phasor(h.face, h.u, h.v, spots, salt)
-                        spot = spot * cos_i / (travelled * travelled)
-                        share = omega / wp.sqrt(wp.max(spot, omega))
-                        diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
-                        a = chain * vis
-                        vertex_point[frame, base + j] = to_radar * (p + cell.shift - radar_position)
-                        vertex_length[frame, base + j] = travelled + wp.dot(d, cell.shift)
-                        vertex_amplitude[frame, base + j] = wp.vec2(
-                            a * (spec * cell.weight + diff * field[0]),
-                            a * diff * field[1],
-                        )
-            if j == bounces - 1:
-                break
-            pos = p
-            if ((code >> j) & 1) == 0:
-                chain *= gamma * wp.sqrt(1.0 - frac)
-                d = d - n * (2.0 * wp.dot(d, n))
-                sa = sa - n * (2.0 * wp.dot(sa, n))
-                se = se - n * (2.0 * wp.dot(se, n))
-                pos = p + n * EPS
+    # The path as a state machine (see the module's path states): each turn of the loop makes at
+    # most one closest-hit query, whatever the thread is looking for, then runs the steps that need
+    # none until the next query.
+    state = int(FIND)
+    code = int(0)
+    j = int(0)
+    pos = origin
+    d = d0
+    sa = step_az
+    se = step_el
+    chain = float(1.0)
+    travelled = float(0.0)
+    steps = int(0)
+    cur = Vertex()
+    first = Vertex()
+    first_point = wp.vec3(0.0, 0.0, 0.0)
+    vis = float(0.0)
+    see_pos = wp.vec3(0.0, 0.0, 0.0)
+    see_dir = wp.vec3(0.0, 0.0, 0.0)
+    see_left = float(0.0)
+    see_amp = float(1.0)
+    see_inside = float(0.0)  # distance the visibility ray travelled since its last entry face
+    crossings = int(0)
+    while state != DONE:
+        query = int(0)
+        q_start = pos
+        q_dir = d
+        q_max = max_distance - travelled
+        if state == FIND:
+            if steps < max_steps:
+                steps += 1
+                query = 1
+        elif state == SEE:
+            if crossings < MAX_CROSSINGS:
+                crossings += 1
+                q_start = see_pos
+                q_dir = see_dir
+                q_max = see_left
+                query = 1
+        elif state == CROSS:
+            q_start = cur.point + d * EPS
+            query = 1
+        h = Hit()
+        h.found = 0
+        if query == 1:
+            h = closest_hit(scene, frame, q_start, q_dir, q_max)
+
+        if state == FIND:
+            # On along d to the next face the path enters, through the exit faces of a solid it
+            # started in (a radar inside a wall) with that solid's loss.
+            if h.found == 0:
+                state = NEXT_CODE
+                if j == 0:
+                    state = DONE  # the ray leaves the scene
             else:
-                # Into the solid, to its exit face, and out.
-                chain *= mats.transmission[m]
-                if chain < 1.0e-6:
-                    break  # metal and other opaque faces: no query for nothing
-                inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
-                if inner.found == 0:
-                    break
-                me = inner.material
-                chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
-                travelled += inner.t + EPS
-                pos = p + d * (inner.t + 2.0 * EPS)
-            if chain < 1.0e-6:
-                break
-            j += 1
-            cur = next_vertex(
-                scene, frame, mats, pos, d, chain, travelled, max_distance, cur.steps, max_steps
-            )
+                p = pos + d * h.t
+                travelled += h.t
+                if wp.dot(d, h.normal) > 0.0:
+                    m = h.material
+                    chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+                    pos = p + d * EPS
+                else:
+                    cur.found = 1
+                    cur.hit = h
+                    cur.point = p
+                    cur.chain = chain
+                    cur.travelled = travelled
+                    cur.steps = steps
+                    state = VERTEX
+                    if j == 0:
+                        # The first vertex, shared by every choice sequence. The boxes' paths
+                        # come from the boxes' rays only, the others from the field of view's
+                        # rays only (a grid ray is tested against the boxes only where it starts
+                        # a path on a body).
+                        on_body = h.face >= BODY_FACE
+                        if body_ray == 1:
+                            if not on_body:
+                                state = DONE
+                        elif on_body:
+                            dr0 = to_radar * d0
+                            az = _atan2(dr0[0], dr0[1])
+                            el = _asin(wp.clamp(dr0[2], -1.0, 1.0))
+                            for b in range(MAX_BODY_BOXES):
+                                box = body_box[frame, b]
+                                if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
+                                    state = DONE
+                        if state == VERTEX:
+                            first = cur
+                            first_point = to_radar * (cur.point - radar_position)
+                            # Every sequence's first slot holds the shared first vertex (recorded,
+                            # with its amplitude, only by code 0): the IF kernels re-measure each
+                            # path's first leg from each transmitter.
+                            vertex_point[frame, r * codes * bounces] = first_point
+                            vertex_length[frame, r * codes * bounces] = first.travelled
+        elif state == SEE:
+            # The visibility ray from vertex j back to the receiver: the product of every crossed
+            # face's transmission and of the absorption inside crossed solids.
+            if query == 0:
+                vis = 0.0  # more than MAX_CROSSINGS surfaces
+                state = RECORD
+            elif h.found == 0:
+                vis = see_amp
+                state = RECORD
+            else:
+                m = h.material
+                see_inside += h.t
+                if wp.dot(see_dir, h.normal) < 0.0:
+                    see_amp *= mats.transmission[m]
+                    see_inside = 0.0
+                else:
+                    see_amp *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * see_inside)
+                if see_amp < 1.0e-6:
+                    vis = 0.0
+                    state = RECORD
+                else:
+                    see_pos = see_pos + see_dir * (h.t + EPS)
+                    see_left -= h.t + EPS
+        elif state == CROSS:
+            # Inside the solid the path entered at vertex j, to its exit face, and out.
+            if h.found == 0:
+                state = NEXT_CODE
+            else:
+                me = h.material
+                chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * h.t)
+                travelled += h.t + EPS
+                pos = cur.point + d * (h.t + 2.0 * EPS)
+                state = NEXT_CODE
+                if chain >= 1.0e-6:
+                    j += 1
+                    state = FIND
+
+        while state >= VERTEX and state < DONE:
+            hv = cur.hit
+            p = cur.point
+            m = hv.material
+            n = hv.normal
+            gamma = mats.reflection[m] * hv.factor
+            frac = mats.diffuse[m]
+            if state == VERTEX:
+                # Vertex j of sequence ``code``, recorded by the sequence whose later bits are 0.
+                chain = cur.chain
+                travelled = cur.travelled
+                state = ONWARD
+                if (code >> j) == 0:
+                    to_rx = origin - p
+                    r_o = wp.length(to_rx)
+                    cos_o = wp.dot(to_rx / r_o, n)
+                    # Paths longer than max_distance beat above the IF band (the anti-alias
+                    # filter).
+                    if cos_o > 0.0 and travelled + r_o <= max_distance:
+                        # The first vertex sees the receiver back along the way its ray came (the
+                        # receiver sits at the origin): by reciprocity that way's loss equals the
+                        # chain so far, so only later vertices cast a visibility ray.
+                        vis = chain
+                        state = RECORD
+                        if j > 0:
+                            see_pos = p + n * EPS
+                            see_dir = to_rx / r_o
+                            see_left = r_o - EPS
+                            see_amp = 1.0
+                            see_inside = 0.0
+                            crossings = 0
+                            state = SEE
+            elif state == RECORD:
+                state = ONWARD
+                if vis > 0.0:
+                    to_rx = origin - p
+                    r_o = wp.length(to_rx)
+                    d_o = to_rx / r_o
+                    cos_o = wp.dot(d_o, n)
+                    cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
+                    g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
+                    q = d - d_o
+                    spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
+                    spec = spec * travelled / r_o
+                    qt = wp.length(q - n * wp.dot(q, n))
+                    footprint = travelled * wp.sqrt(omega) / cos_i
+                    x = wavenumber * qt * footprint
+                    cell = cell_sample(
+                        wavenumber * q,
+                        n,
+                        d,
+                        cos_i,
+                        travelled,
+                        sa,
+                        se,
+                        to_centre,
+                        band_top,
+                        TWO_PI / wavenumber,
+                        wp.exp(-x * x / (2.0 * TWO_PI)),
+                    )
+                    # Rays in one spot share its phase: each carries omega / sqrt(spot solid
+                    # angle), so a spot's field converges to sqrt(its solid angle) as rays grow
+                    # (sparse rays: sqrt(omega) each, an incoherent sum).
+                    spots = spots_per_edge(hv.area, PI / wavenumber)  # lambda / 2
+                    spot = hv.area * 2.0 / float(spots * spots)
+                    field = wp.vec2()
+                    if spots == 1:
+                        spot = hv.area * VERTEX_FIELD_FACES
+                        if hv.face >= BODY_FACE:
+                            mesh = scene.bodies[frame]
+                            face = hv.face - BODY_FACE
+                            key = BODY_VERTEX_KEY
+                        else:
+                            mesh = scene.rooms[room]
+                            face = hv.face
+                            key = 0
+                        field = vertex_phasor(mesh, face, hv.u, hv.v, key, salt)
+                    else:
+                        field = diffuse_phasor(hv.face, hv.u, hv.v, spots, salt)
+                    spot = spot * cos_i / (travelled * travelled)
+                    share = omega / wp.sqrt(wp.max(spot, omega))
+                    diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
+                    a = chain * vis
+                    slot = (r * codes + code) * bounces + j
+                    vertex_point[frame, slot] = to_radar * (p + cell.shift - radar_position)
+                    vertex_length[frame, slot] = travelled + wp.dot(d, cell.shift)
+                    vertex_amplitude[frame, slot] = wp.vec2(
+                        a * (spec * cell.weight + diff * field[0]),
+                        a * diff * field[1],
+                    )
+            elif state == ONWARD:
+                # Reflect (bit j of code 0) or go into the solid (1) toward vertex j + 1.
+                state = NEXT_CODE
+                if j < bounces - 1:
+                    if ((code >> j) & 1) == 0:
+                        chain *= gamma * wp.sqrt(1.0 - frac)
+                        d = d - n * (2.0 * wp.dot(d, n))
+                        sa = sa - n * (2.0 * wp.dot(sa, n))
+                        se = se - n * (2.0 * wp.dot(se, n))
+                        pos = p + n * EPS
+                        if chain >= 1.0e-6:
+                            j += 1
+                            state = FIND
+                    else:
+                        chain *= mats.transmission[m]
+                        if chain >= 1.0e-6:  # metal and other opaque faces: no query for nothing
+                            state = CROSS
+            else:  # NEXT_CODE: the next choice sequence, from the shared first vertex
+                code += 1
+                state = DONE
+                if code < codes:
+                    cur = first
+                    d = d0
+                    sa = step_az
+                    se = step_el
+                    j = 0
+                    steps = first.steps
+                    base = (r * codes + code) * bounces
+                    vertex_point[frame, base] = first_point
+                    vertex_length[frame, base] = first.travelled
+                    state = VERTEX
 
 
 @wp.func

@@ -4,7 +4,12 @@ import numpy as np
 import warp as wp
 
 from rfworld.rf_render.renderer import check_device
-from rfworld.rf_render.tracer import VERTEX_FIELD_FACES, diffuse_phasor, vertex_phasor
+from rfworld.rf_render.tracer import (
+    VERTEX_FIELD_FACES,
+    build_mesh,
+    diffuse_phasor,
+    vertex_phasor,
+)
 
 SALT = 7
 
@@ -96,9 +101,9 @@ def _square_grid(cells: int, dev):
     i, j = (x.ravel() for x in np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij"))
     p00, p10, p01, p11 = i * n + j, (i + 1) * n + j, i * n + j + 1, (i + 1) * n + j + 1
     faces = np.stack([np.stack([p00, p10, p11], 1), np.stack([p00, p11, p01], 1)], 1)
-    return wp.Mesh(
-        points=wp.array(points, dtype=wp.vec3, device=dev),
-        indices=wp.array(faces.reshape(-1).astype(np.int32), dtype=wp.int32, device=dev),
+    return build_mesh(
+        wp.array(points, dtype=wp.vec3, device=dev),
+        wp.array(faces.reshape(-1).astype(np.int32), dtype=wp.int32, device=dev),
     )
 
 
