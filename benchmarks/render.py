@@ -20,6 +20,7 @@ dm-control, so the scene is simulated here and carried there as arrays.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import time
@@ -217,6 +218,14 @@ def _timed(fn, device) -> float:
     return time.perf_counter() - t0
 
 
+def _queries_per_row(renderer: Renderer) -> float:
+    """Closest-hit queries per row of the renderer's last launch (NaN for a package from before
+    the tracer counted them, as ``benchmarks/gpu/render_ab.sh`` may time)."""
+    if not hasattr(renderer, "last_launch_queries"):
+        return float("nan")
+    return float(renderer.last_launch_queries().mean())
+
+
 def measure(scene, preset, device, rays, frames, launch) -> dict:
     renderer = _renderer(scene, preset, device, rays, launch)
     warm = _bodies(scene, min(frames, launch))
@@ -225,6 +234,7 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
     t_if = _timed(lambda: renderer.if_samples(bodies), device)
     t_all = _timed(lambda: renderer.render(bodies), device)
     n = renderer.config.num_rays
+    hits = _queries_per_row(renderer)
     floor = _floor_seconds_per_frame(scene, renderer, device, launch)
     per_frame = t_all / frames
     return {
@@ -245,23 +255,62 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
         "floor_ms_per_frame": 1e3 * floor,
         "ratio_to_floor": per_frame / floor,
         "ratio_to_floor_trace_and_synthesis": t_if / frames / floor,
+        # The floor makes one closest-hit query per primary ray; the tracer this many.
+        "closest_hits_per_ray": hits / n,
     }
 
 
+@contextlib.contextmanager
+def _timed_cpu_launches(totals: dict[str, float]):
+    """Adds each kernel's wall time [ms] to ``totals`` while inside (CPU launches are
+    synchronous; Warp's activity timing covers CUDA only)."""
+    launch = wp.launch
+
+    def timed(kernel, *args, **kwargs):
+        t0 = time.perf_counter()
+        launch(kernel, *args, **kwargs)
+        totals[kernel.key] = totals.get(kernel.key, 0.0) + 1e3 * (time.perf_counter() - t0)
+
+    wp.launch = timed
+    try:
+        yield
+    finally:
+        wp.launch = launch
+
+
 def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
-    """[ms per frame] of each CUDA activity (kernels, copies) of ``render``, from Warp's timing."""
+    """[ms per frame] of each activity of ``render``: kernels and copies from Warp's timing on
+    CUDA, kernels by wall time on the CPU; and the tracer's time per closest-hit query against the
+    floor kernel's (one query per ray) as a ratio."""
     renderer = _renderer(scene, preset, device, rays, launch)
     renderer.render(_bodies(scene, launch))
     bodies = _bodies(scene, frames)
-    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
-    renderer.render(bodies)
-    results = wp.timing_end()
     totals: dict[str, float] = {}
-    for r in results:
-        name = r.name.split("_", 1)[0] if r.name.startswith("memcpy") else r.name
-        totals[name] = totals.get(name, 0.0) + r.elapsed / frames
-    top = dict(sorted(totals.items(), key=lambda kv: -kv[1]))
-    return {"preset": preset, "rays_per_frame": renderer.config.num_rays, "ms_per_frame": top}
+    if check_device(device).is_cpu:
+        with _timed_cpu_launches(totals):
+            renderer.render(bodies)
+    else:
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+        renderer.render(bodies)
+        for r in wp.timing_end():
+            name = r.name.split("_", 1)[0] if r.name.startswith("memcpy") else r.name
+            totals[name] = totals.get(name, 0.0) + r.elapsed
+    top = {k: v / frames for k, v in sorted(totals.items(), key=lambda kv: -kv[1])}
+    n = renderer.config.num_rays
+    hits = _queries_per_row(renderer)
+    floor_ms = 1e3 * _floor_seconds_per_frame(scene, renderer, device, launch)
+    trace_ms = top.get("trace_paths", float("nan"))
+    return {
+        "preset": preset,
+        "rays_per_frame": n,
+        "ms_per_frame": top,
+        "closest_hits_per_ray": hits / n,
+        "floor_ms_per_frame": floor_ms,
+        # trace_paths' time per query over the floor's (both query the room, then the bodies; a
+        # frame has one row per chirp, the floor's time is per row).
+        "trace_ratio_to_floor_per_query": (trace_ms / (hits * renderer.radar.chirps_per_frame))
+        / (floor_ms / n),
+    }
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
@@ -465,11 +514,12 @@ def run(args) -> dict:
             m = measure(sub, "rfpose", args.device, (512, 384), args.frames, args.launch)
             print(json.dumps(m))
             result["triangles_curve"].append(m)
-    if args.device != "cpu" and not args.no_checks:
+    if not args.no_checks:
         for preset in args.presets:
             k = kernel_breakdown(scene, preset, args.device, budgets[-1], args.frames, args.launch)
             print(json.dumps(k))
             result["kernels"].append(k)
+    if args.device != "cpu" and not args.no_checks:
         body_rays = (256, 192, 128, 128)
         result["agreement"] = (
             agreement(scene, "lowres", (96, 64))

@@ -39,7 +39,9 @@ for preset in os.environ.get("PRESETS", "rfpose lowres").split():
     top = {n: round(t, 4) for n, t in list(k["ms_per_frame"].items())[:4]}
     print(name, os.path.dirname(render.__file__), sys.modules["rfworld"].__file__)
     print(name, preset, m["rays_per_frame"], "frame pairs/s %.1f" % m["frame_pairs_per_s"],
-          "floor ms %.4f ratio %.1f" % (m["floor_ms_per_frame"], m["ratio_to_floor"]), top, flush=True)
+          "floor ms %.4f ratio %.1f" % (m["floor_ms_per_frame"], m["ratio_to_floor"]), top,
+          "queries/ray %.2f, trace per query %.2fx the floor's" % (k["closest_hits_per_ray"],
+          k["trace_ratio_to_floor_per_query"]), flush=True)
     out.append({"variant": name, "measure": m, "kernels": k})
 json.dump(out, open(os.path.join(os.environ["OUT"], f"render_{name}.json"), "w"), indent=1)
 PY

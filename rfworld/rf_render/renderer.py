@@ -453,6 +453,8 @@ class Renderer:
         self._hit_point = wp.zeros((b, n), dtype=wp.vec3, device=dev)
         self._hit_length = wp.zeros((b, n), dtype=float, device=dev)
         self._hit_amp = wp.zeros((b, n), dtype=wp.vec2, device=dev)
+        self._queries = wp.zeros((b, cfg.num_rays), dtype=wp.int32, device=dev)
+        self._traced_rows = 0
         self._iq = wp.zeros((b, self._num_channels, radar.num_samples), dtype=wp.vec2, device=dev)
         if cfg.synthesis == "binned":
             self._bins = wp.zeros(
@@ -627,6 +629,12 @@ class Renderer:
             )
             for k in range(len(jobs))
         ]
+
+    def last_launch_queries(self) -> np.ndarray:
+        """[rows] closest-hit queries the tracer made per row (a frame, or a chirp with several
+        per frame) of the last launch; each queries the room, then the row's bodies, as the bare
+        query kernel of ``benchmarks/render.py``'s floor does once per ray."""
+        return self._queries.numpy()[: self._traced_rows].sum(axis=1, dtype=np.int64)
 
     def if_samples(
         self,
@@ -857,9 +865,10 @@ class Renderer:
                     cfg.bounces,
                     row_salt,
                 ],
-                outputs=[self._hit_point, self._hit_length, self._hit_amp],
+                outputs=[self._hit_point, self._hit_length, self._hit_amp, self._queries],
                 device=dev,
             )
+            self._traced_rows = count
             self._synthesize(count, segments, streams)
             yield count, segments
 

@@ -436,6 +436,7 @@ def trace_paths(
     vertex_point: wp.array2d(dtype=wp.vec3),
     vertex_length: wp.array2d(dtype=float),
     vertex_amplitude: wp.array2d(dtype=wp.vec2),
+    queries: wp.array2d(dtype=wp.int32),
 ):
     """Thread (row, ray r): follows every choice sequence ``code`` of the ray in turn (they share
     the first vertex, found once) and writes up to ``bounces`` vertices at slots
@@ -458,7 +459,8 @@ def trace_paths(
     estimate that puts the dense rays where the returns vary fastest. ``specular_scale`` =
     sqrt(Pt) / (4 pi); ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2
     pi / lambda [rad/m]; ``max_distance`` [m] is the longest round-trip path the IF band holds (2
-    x maximum range).
+    x maximum range). ``queries`` [row, ray]: the closest-hit queries (each of the room, then of
+    the row's bodies) the ray's thread made, to compare with the one of a bare query kernel.
     """
     frame, r = wp.tid()
     room = scene.row_room[frame]
@@ -500,6 +502,7 @@ def trace_paths(
                 da = (box[2] - box[0]) / float(grid[0])
                 de = (box[3] - box[1]) / float(grid[1])
         if found == 0:
+            queries[frame, r] = 0
             return  # a ray the row's boxes leave unused
         jitter = body_jitter[k]
         az = box[0] + (float(ia) + jitter[0]) * da
@@ -542,6 +545,7 @@ def trace_paths(
     see_amp = float(1.0)
     see_inside = float(0.0)  # distance the visibility ray travelled since its last entry face
     crossings = int(0)
+    made = int(0)  # closest-hit queries
     while state != DONE:
         query = int(0)
         q_start = pos
@@ -565,6 +569,7 @@ def trace_paths(
         h.found = 0
         if query == 1:
             h = closest_hit(scene, frame, q_start, q_dir, q_max)
+            made += 1
 
         if state == FIND:
             # On along d to the next face the path enters, through the exit faces of a solid it
@@ -771,6 +776,7 @@ def trace_paths(
                     vertex_point[frame, base] = first_point
                     vertex_length[frame, base] = first.travelled
                     state = VERTEX
+    queries[frame, r] = made
 
 
 @wp.func
