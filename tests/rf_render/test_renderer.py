@@ -7,6 +7,7 @@ from rfworld.rf_render import MaterialTable, RadarPose, RenderConfig, Renderer, 
 from rfworld.rf_render.radar import radar_preset
 from rfworld.rf_render.scene import BodySequence
 from rfworld.sim import Humanoid, shoebox_room
+from rfworld.sim.mesh import box_mesh
 
 RANGE_TOLERANCE_M = 0.30
 
@@ -320,20 +321,6 @@ def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
     np.testing.assert_array_equal(maps[0].vertical, maps[1].vertical)
 
 
-def _inside_out_cube(half_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """A cube's vertices [8, 3] and faces [12, 3] with normals pointing into it: seen from its
-    centre, every face is the entry face of a solid outside."""
-    v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * half_m
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    faces = []
-    for a, b, c, d in quads:
-        for tri in ((a, b, c), (a, c, d)):
-            p = v[list(tri)]
-            inward = np.dot(np.cross(p[1] - p[0], p[2] - p[0]), -p.mean(0)) > 0
-            faces.append(tri if inward else tri[::-1])
-    return v, np.array(faces)
-
-
 @pytest.mark.parametrize(
     ("material", "bounces", "per_ray"),
     # One query finds the first face. With two vertices, the reflection finds the second, whose
@@ -346,7 +333,10 @@ def test_tracer_queries_per_ray_inside_a_closed_box(material, bounces, per_ray):
     floor's one per ray) are the ones its paths need, counted by hand in a closed box around the
     radar."""
     table = MaterialTable()
-    v, f = _inside_out_cube(1.0)
+    # A 2 m cube turned inside out (faces reversed, normals inward): seen from its centre, every
+    # face is the entry face of a solid outside.
+    v, f = box_mesh(np.zeros(3), np.full(3, 2.0))
+    f = f[:, ::-1]
     mesh = TriangleMesh(v, f, np.full(len(f), table.index(material), np.int32))
     pose = RadarPose(np.zeros(3), np.eye(3))
     cfg = RenderConfig(24, 16, add_noise=False, bounces=bounces, frames_per_launch=2)
