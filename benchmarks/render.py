@@ -9,7 +9,10 @@ over the bodies' angular box (``RenderConfig.body_rays_*``). For each preset and
 pairs/s of ``Renderer.render`` (trace, IF synthesis, range
 FFT and beamforming) and of ``Renderer.if_samples`` (trace and synthesis only), rays/s, and the floor
 measured in the same run on the same device: a bare kernel that casts the same primary rays at the
-same room and body meshes with ``mesh_query_ray`` (closest hit, nothing else). Then time per frame
+same room and body meshes with ``mesh_query_ray`` (closest hit, nothing else). The kernel
+breakdown also times the two-bounce floor: the same rays through the tracer's query pattern at K = 2
+(first hit, mirror ray, crossing, next hits, visibility rays) with no physics, which prices the
+incoherent secondary rays on their own. Then time per frame
 against rays per frame and against body triangles (the body mesh subdivided), and, where CUDA is
 present, CPU/CUDA agreement of the heatmaps. ``--rooms N`` also times N sequences in N rooms (turned
 and shifted copies of the scene) rendered through shared launches (``Renderer.render_jobs``)
@@ -91,10 +94,83 @@ def _bare_queries(
     hit_t[row, r] = t
 
 
-def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) -> float:
-    """Seconds per frame of the bare query kernel over ``rows`` frames of refitted bodies, for the
-    renderer's primary rays (those over the bodies' box at the cell centres of the first frame's
-    box)."""
+@wp.func
+def _bare_hit(room: wp.uint64, body: wp.uint64, start: wp.vec3, d: wp.vec3, max_t: float):
+    """(unit normal facing ``d``'s start, t [m]) of the nearest hit in the room or on the body;
+    t < 0 where nothing is hit."""
+    out = wp.vec4(0.0, 0.0, 0.0, -1.0)
+    t = max_t
+    q = wp.mesh_query_ray(room, start, d, t)
+    if q.result:
+        t = q.t
+        out = wp.vec4(q.normal[0], q.normal[1], q.normal[2], t)
+    qb = wp.mesh_query_ray(body, start, d, t)
+    if qb.result:
+        out = wp.vec4(qb.normal[0], qb.normal[1], qb.normal[2], qb.t)
+    n = wp.normalize(wp.vec3(out[0], out[1], out[2]))
+    if wp.dot(n, d) > 0.0:
+        n = -n
+    return wp.vec4(n[0], n[1], n[2], out[3])
+
+
+@wp.func
+def _bare_seen(room: wp.uint64, body: wp.uint64, p: wp.vec3, n: wp.vec3, origin: wp.vec3):
+    """1 where the origin is in sight of ``p`` (one visibility query), else 0."""
+    to = origin - p
+    r = wp.length(to)
+    h = _bare_hit(room, body, p + n * 1.0e-4, to / r, r)
+    return wp.where(h[3] < 0.0, 1.0, 0.0)
+
+
+@wp.kernel
+def _bare_paths(
+    room: wp.uint64,
+    bodies: wp.array(dtype=wp.uint64),
+    origin: wp.vec3,
+    directions: wp.array(dtype=wp.vec3),
+    max_t: float,
+    seen: wp.array2d(dtype=float),
+    queries: wp.array2d(dtype=int),
+):
+    """The two-bounce floor: the tracer's query pattern at K = 2 with nothing else. A primary
+    ray's first hit, then a mirror ray to the second hit and a visibility ray from it back to the
+    origin, and a ray straight through to the first solid's exit face, on to the next hit and back
+    to the origin: up to six closest-hit queries (the tracer skips the crossing at opaque faces)."""
+    row, r = wp.tid()
+    body = bodies[row]
+    d = directions[r]
+    made = wp.int32(1)
+    total = wp.float32(0.0)
+    h = _bare_hit(room, body, origin, d, max_t)
+    if h[3] >= 0.0:
+        n = wp.vec3(h[0], h[1], h[2])
+        p = origin + d * h[3]
+        m = d - n * (2.0 * wp.dot(d, n))  # reflect, then look back from the second hit
+        h2 = _bare_hit(room, body, p + n * 1.0e-4, m, max_t)
+        made += 1
+        if h2[3] >= 0.0:
+            n2 = wp.vec3(h2[0], h2[1], h2[2])
+            total += _bare_seen(room, body, p + n * 1.0e-4 + m * h2[3], n2, origin)
+            made += 1
+        x = _bare_hit(room, body, p + d * 1.0e-4, d, max_t)  # through the solid to its exit
+        made += 1
+        if x[3] >= 0.0:
+            s = p + d * (x[3] + 2.0e-4)
+            h3 = _bare_hit(room, body, s, d, max_t)
+            made += 1
+            if h3[3] >= 0.0:
+                n3 = wp.vec3(h3[0], h3[1], h3[2])
+                total += _bare_seen(room, body, s + d * h3[3], n3, origin)
+                made += 1
+    seen[row, r] = total
+    queries[row, r] = made
+
+
+def _floor(scene, renderer: Renderer, device: str, rows: int, paths: bool = False):
+    """(seconds per frame, closest-hit queries per primary ray) of a bare query kernel over
+    ``rows`` frames of refitted bodies, for the renderer's primary rays (those over the bodies'
+    box at the cell centres of the first frame's box): ``_bare_queries`` (one query per ray, the
+    floor), or with ``paths`` ``_bare_paths`` (the two-bounce floor)."""
     radar, cfg = renderer.radar, renderer.config
     dev = check_device(device)
     pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
@@ -124,15 +200,25 @@ def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) 
     origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
     out = wp.zeros((rows, len(dirs)), dtype=float, device=dev)
     args = [room.id, ids, origin, d, float(2 * radar.max_range_m)]
-    wp.launch(_bare_queries, dim=out.shape, inputs=args, outputs=[out], device=dev)
+    kernel, outputs = _bare_queries, [out]
+    if paths:
+        queries = wp.zeros((rows, len(dirs)), dtype=int, device=dev)
+        kernel, outputs = _bare_paths, [out, queries]
+    wp.launch(kernel, dim=out.shape, inputs=args, outputs=outputs, device=dev)
     wp.synchronize_device(dev)
     best = np.inf
     for _ in range(3):
         t0 = time.perf_counter()
-        wp.launch(_bare_queries, dim=out.shape, inputs=args, outputs=[out], device=dev)
+        wp.launch(kernel, dim=out.shape, inputs=args, outputs=outputs, device=dev)
         wp.synchronize_device(dev)
         best = min(best, time.perf_counter() - t0)
-    return best / rows
+    per_ray = float(queries.numpy().mean()) if paths else 1.0
+    return best / rows, per_ray
+
+
+def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) -> float:
+    """Seconds per frame of the floor (one closest-hit query per primary ray)."""
+    return _floor(scene, renderer, device, rows)[0]
 
 
 def _renderer(
@@ -299,7 +385,9 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     n = renderer.config.num_rays
     hits = _queries_per_row(renderer)
     floor_ms = 1e3 * _floor_seconds_per_frame(scene, renderer, device, launch)
+    paths_s, paths_per_ray = _floor(scene, renderer, device, launch, paths=True)
     trace_ms = top.get("trace_paths", float("nan"))
+    per_query = trace_ms / (hits * renderer.radar.chirps_per_frame)
     return {
         "preset": preset,
         "rays_per_frame": n,
@@ -308,8 +396,14 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
         "floor_ms_per_frame": floor_ms,
         # trace_paths' time per query over the floor's (both query the room, then the bodies; a
         # frame has one row per chirp, the floor's time is per row).
-        "trace_ratio_to_floor_per_query": (trace_ms / (hits * renderer.radar.chirps_per_frame))
-        / (floor_ms / n),
+        "trace_ratio_to_floor_per_query": per_query / (floor_ms / n),
+        # The two-bounce floor: the tracer's queries (first hit, mirror ray, crossing, next hits,
+        # visibility rays) with nothing else, so its time per query prices the incoherent
+        # secondary rays alone.
+        "two_bounce_floor_ms_per_frame": 1e3 * paths_s,
+        "two_bounce_floor_queries_per_ray": paths_per_ray,
+        "trace_ratio_to_two_bounce_floor_per_query": per_query
+        / (1e3 * paths_s / (paths_per_ray * n)),
     }
 
 

@@ -58,10 +58,42 @@ def test_render_benchmark_runs_and_reports(tmp_path):
     assert m["frames"] == 4 and m["rays_per_frame"] == 128
     assert boxed["rays_per_frame"] == 128 + 64 and boxed["floor_ms_per_frame"] > 0
     assert m["frame_pairs_per_s"] > 0 and m["floor_ms_per_frame"] > 0
+    (k,) = result["kernels"]
+    assert k["two_bounce_floor_queries_per_ray"] >= 1 and k["two_bounce_floor_ms_per_frame"] > 0
+    assert k["trace_ratio_to_two_bounce_floor_per_query"] > 0
     shared = result["rooms"][0]
     assert shared["rooms"] == 2 and shared["frames_per_room"] == 2
     assert shared["frame_pairs_per_s_shared_launches"] > 0
     assert json.loads((tmp_path / "render.json").read_text())["presets"][0]["frames"] == 4
+
+
+def test_two_bounce_floor_counts_the_queries_of_its_paths_inside_a_closed_box():
+    """The two-bounce floor's queries per ray, counted by hand: inside a 2 m cube turned inside out
+    around the radar, the first face, the mirror ray's second face, the visibility ray from there
+    back across the empty cube, and the crossing ray out through the first face (nothing behind
+    it): four; the floor makes one."""
+    import numpy as np
+
+    from rfworld.rf_render import MaterialTable
+    from rfworld.sim.mesh import box_mesh
+
+    render = _load("render")
+    v, f = box_mesh(np.zeros(3), np.full(3, 2.0))
+    body_v, body_f = box_mesh(np.array((0.0, -5.0, 0.0)), np.full(3, 0.1))  # behind the radar
+    scene = dict(
+        room_vertices=v,
+        room_faces=f[:, ::-1],
+        room_materials=np.full(len(f), MaterialTable().index("concrete"), np.int32),
+        radar_position=np.zeros(3),
+        radar_rotation=np.eye(3),
+        body_vertices=np.stack([body_v] * 2),
+        body_faces=body_f,
+        body_materials=np.zeros(len(body_f), np.int32),
+    )
+    renderer = render._renderer(scene, "lowres", "cpu", (24, 16), 2)
+    seconds, per_ray = render._floor(scene, renderer, "cpu", 2, paths=True)
+    assert per_ray == 4.0 and seconds > 0
+    assert render._floor(scene, renderer, "cpu", 2)[1] == 1.0
 
 
 def test_sim_benchmark_runs_and_reports():

@@ -40,8 +40,11 @@ for preset in os.environ.get("PRESETS", "rfpose lowres").split():
     print(name, os.path.dirname(render.__file__), sys.modules["rfworld"].__file__)
     print(name, preset, m["rays_per_frame"], "frame pairs/s %.1f" % m["frame_pairs_per_s"],
           "floor ms %.4f ratio %.1f" % (m["floor_ms_per_frame"], m["ratio_to_floor"]), top,
-          "queries/ray %.2f, trace per query %.2fx the floor's" % (k["closest_hits_per_ray"],
-          k["trace_ratio_to_floor_per_query"]), flush=True)
+          "queries/ray %.2f, trace per query %.2fx the floor's, %.2fx the two-bounce floor's"
+          " (%.2f queries/ray, %.3f ms)" % (k["closest_hits_per_ray"],
+          k["trace_ratio_to_floor_per_query"], k.get("trace_ratio_to_two_bounce_floor_per_query",
+          float("nan")), k.get("two_bounce_floor_queries_per_ray", float("nan")),
+          k.get("two_bounce_floor_ms_per_frame", float("nan"))), flush=True)
     out.append({"variant": name, "measure": m, "kernels": k})
 json.dump(out, open(os.path.join(os.environ["OUT"], f"render_{name}.json"), "w"), indent=1)
 PY
