@@ -96,6 +96,34 @@ def test_two_bounce_floor_counts_the_queries_of_its_paths_inside_a_closed_box():
     assert render._floor(scene, renderer, "cpu", 2)[1] == 1.0
 
 
+def test_kernel_resources_reads_registers_and_stack_from_warps_cubin(tmp_path):
+    """Without a GPU: the tracer compiled for sm_90 through Warp's NVRTC has the kernels of its
+    module, each at most 255 registers and a stack no smaller than its PTX's local depot (the BVH
+    traversal stack makes trace_paths' depot nonzero); ptxas's report is parsed as written."""
+    kr = _load("kernel_resources")
+    tracer = kr.measure("rfworld.rf_render.tracer")
+    assert {"trace_paths", "bin_delays", "face_areas"} <= set(tracer)
+    for r in tracer.values():
+        assert 0 < r["registers"] <= 255 and r["code_bytes"] > 0
+        assert r["stack_bytes"] >= r["local_depot_bytes"] >= 0
+        assert r["spilled_bytes"] == r["stack_bytes"] - r["local_depot_bytes"]
+    assert tracer["trace_paths"]["local_depot_bytes"] > 0
+    ptx = (
+        ".visible .entry k_0123abcd_cuda_kernel_forward(\n.param .u64 a\n)\n{\n"
+        "\t.local .align 16 .b8 \t__local_depot0[304];\n\tret;\n}\n"
+        ".visible .entry j_89abcdef_cuda_kernel_forward(\n)\n{\n\tret;\n}\n"
+    )
+    assert kr.ptx_local_depots(ptx) == {"k": 304, "j": 0}
+    fake = tmp_path / "ptxas"
+    fake.write_text(
+        '#!/bin/sh\necho "ptxas info    : Function properties for k_0123abcd_cuda_kernel_forward\n'
+        '    496 bytes stack frame, 276 bytes spill stores, 184 bytes spill loads" >&2\n'
+    )
+    fake.chmod(0o755)
+    spills = kr.ptxas_spills(str(fake), tmp_path / "x.ptx", 90)
+    assert spills == {"k": {"spill_store_bytes": 276, "spill_load_bytes": 184}}
+
+
 def test_sim_benchmark_runs_and_reports():
     result = _load("sim").run(seconds_per_episode=2.0, episodes=2)
     assert result["frames"] == 120 and result["frames_per_s_one_core"] > 0

@@ -1,0 +1,200 @@
+"""Registers and per-thread stack of the renderer's CUDA kernels, without a GPU.
+
+    python benchmarks/kernel_resources.py --out kernels.json
+    python benchmarks/kernel_resources.py --package .ab/old --ptxas /path/to/ptxas
+
+Warp compiles each kernel module ahead of time for an architecture (``--arch``, default 90: H100
+and H200) with the NVRTC inside its wheel, which needs no driver. From the cubin: registers per
+thread and the stack frame [bytes per thread] in local memory; from the PTX: the local depot
+[bytes], what the front end itself put in local memory (the BVH traversal stacks), so the frame
+over the depot is what the register allocator spilled. With ``--ptxas`` (a CUDA 13 ptxas, as the
+``nvidia-cuda-nvcc`` wheel ships; Warp 1.19's NVRTC writes PTX 9.4), also the spill stores and
+loads ptxas reports for the same PTX. A kernel at 255 registers runs at most 256 threads per SM of
+an H100, and its spills move through L1 and L2: static figures, to read beside the timings of
+``render.py`` and ``gpu/render_ab.sh`` on a card. ``--package DIR`` measures the rfworld package in
+DIR (another version, as ``gpu/render_ab.sh`` takes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import platform
+import re
+import struct
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+MODULES = ("rfworld.rf_render.tracer", "rfworld.rf_render.imaging")
+_EIATTR_FRAME_SIZE = 0x11
+_EIATTR_REGCOUNT = 0x2F
+_EIFMT_SVAL = 4
+
+
+def _kernel_name(symbol: str) -> str:
+    """``trace_paths_9804db26_cuda_kernel_forward`` -> ``trace_paths``."""
+    return re.sub(r"_[0-9a-f]{8}_cuda_kernel_(forward|backward)$", "", symbol)
+
+
+def cubin_resources(path: Path) -> dict[str, dict]:
+    """Per forward kernel of a cubin (ELF): registers, stack frame [bytes] and code [bytes], from
+    the EIATTR_REGCOUNT and EIATTR_FRAME_SIZE entries of its ``.nv.info`` section."""
+    b = path.read_bytes()
+    if b[:4] != b"\x7fELF" or b[4] != 2:
+        raise ValueError(f"{path} is not a 64-bit ELF cubin")
+    (shoff,) = struct.unpack_from("<Q", b, 0x28)
+    shentsize, shnum, shstrndx = struct.unpack_from("<HHH", b, 0x3A)
+    sections = []
+    for i in range(shnum):
+        name, kind, _, _, off, size, link, _, _, _ = struct.unpack_from(
+            "<IIQQQQIIQQ", b, shoff + i * shentsize
+        )
+        sections.append({"name": name, "type": kind, "off": off, "size": size, "link": link})
+
+    def text(off: int) -> str:
+        return b[off : b.index(0, off)].decode()
+
+    for s in sections:
+        s["name"] = text(sections[shstrndx]["off"] + s["name"])
+    symtab = next(s for s in sections if s["type"] == 2)  # SHT_SYMTAB
+    names = [
+        text(
+            sections[symtab["link"]]["off"] + struct.unpack_from("<I", b, symtab["off"] + 24 * i)[0]
+        )
+        for i in range(symtab["size"] // 24)
+    ]
+    attrs: dict[str, dict] = {}
+    for s in sections:
+        if s["name"] != ".nv.info":
+            continue
+        data, i = b[s["off"] : s["off"] + s["size"]], 0
+        while i + 4 <= len(data):
+            fmt, attr, value = struct.unpack_from("<BBH", data, i)
+            i += 4
+            if fmt != _EIFMT_SVAL:
+                continue
+            payload, i = data[i : i + value], i + value
+            if attr in (_EIATTR_REGCOUNT, _EIATTR_FRAME_SIZE) and len(payload) == 8:
+                symbol, v = struct.unpack("<II", payload)
+                key = "registers" if attr == _EIATTR_REGCOUNT else "stack_bytes"
+                attrs.setdefault(names[symbol], {})[key] = v
+    code = {
+        s["name"][len(".text.") :]: s["size"] for s in sections if s["name"].startswith(".text.")
+    }
+    return {
+        _kernel_name(sym): {**a, "code_bytes": code[sym]}
+        for sym, a in attrs.items()
+        if sym in code and sym.endswith("_forward")
+    }
+
+
+def ptx_local_depots(ptx: str) -> dict[str, int]:
+    """[bytes] of each forward entry's ``__local_depot`` in PTX text (0 where it has none)."""
+    out = {}
+    for m in re.finditer(r"\.entry (\w+_cuda_kernel_forward)\((.*?)\n\}", ptx, re.S):
+        depot = re.search(r"\.local \.align \d+ \.b8\s+__local_depot\d+\[(\d+)\]", m.group(2))
+        out[_kernel_name(m.group(1))] = int(depot.group(1)) if depot else 0
+    return out
+
+
+def ptxas_spills(ptxas: str, ptx_path: Path, arch: int) -> dict[str, dict]:
+    """Spill stores and loads [bytes] per forward kernel from ``ptxas -v``."""
+    run = subprocess.run(
+        [ptxas, "-v", f"-arch=sm_{arch}", str(ptx_path), "-o", str(ptx_path.with_suffix(".o"))],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    out, kernel = {}, None
+    for line in run.stderr.splitlines():
+        m = re.search(r"Function properties for (\w+)", line)
+        if m:
+            kernel = m.group(1)
+            continue
+        m = re.search(r"(\d+) bytes spill stores, (\d+) bytes spill loads", line)
+        if m and kernel and kernel.endswith("_cuda_kernel_forward"):
+            out[_kernel_name(kernel)] = {
+                "spill_store_bytes": int(m.group(1)),
+                "spill_load_bytes": int(m.group(2)),
+            }
+    return out
+
+
+def _compile(module, arch: int, out_dir: Path, use_ptx: bool) -> Path:
+    import warp as wp
+
+    (path,) = wp.compile_aot_module(module, arch=arch, module_dir=out_dir, use_ptx=use_ptx)
+    return Path(path)
+
+
+def measure(module_name: str, arch: int = 90, ptxas: str | None = None) -> dict[str, dict]:
+    """Per kernel of ``module_name``: registers, stack [bytes], local depot [bytes], spilled
+    [bytes] (stack over depot), code [bytes], and with ``ptxas`` its spill stores and loads."""
+    import warp as wp
+
+    wp.init()
+    module = importlib.import_module(module_name)
+    with tempfile.TemporaryDirectory() as tmp:
+        cubin = cubin_resources(_compile(module, arch, Path(tmp) / "cubin", use_ptx=False))
+        ptx_path = _compile(module, arch, Path(tmp) / "ptx", use_ptx=True)
+        ptx = ptx_path.read_bytes().rstrip(b"\0").decode()
+        depots = ptx_local_depots(ptx)
+        spills = {}
+        if ptxas:
+            clean = ptx_path.with_name("clean.ptx")
+            clean.write_text(ptx)
+            spills = ptxas_spills(ptxas, clean, arch)
+    return {
+        name: {
+            **r,
+            "local_depot_bytes": depots.get(name, 0),
+            "spilled_bytes": r["stack_bytes"] - depots.get(name, 0),
+            **spills.get(name, {}),
+        }
+        for name, r in sorted(cubin.items())
+    }
+
+
+def run(package: str | None, arch: int, ptxas: str | None) -> dict:
+    if package:
+        sys.path.insert(0, str(Path(package).resolve()))
+    import warp as wp
+
+    import rfworld
+
+    result = {
+        "machine": platform.node(),
+        "warp": wp.config.version,
+        "arch": arch,
+        "package": str(Path(rfworld.__file__).parent),
+        "modules": {m: measure(m, arch, ptxas) for m in MODULES},
+    }
+    for m, kernels in result["modules"].items():
+        for name, r in kernels.items():
+            print(m, name, json.dumps(r))
+    return result
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--arch", type=int, default=90, help="SM architecture (90: H100, H200)")
+    p.add_argument(
+        "--package", default=None, help="directory holding the rfworld package to measure"
+    )
+    p.add_argument("--ptxas", default=None, help="a CUDA 13 ptxas, for spill stores and loads")
+    p.add_argument("--out", default=None, help="JSON file to write")
+    a = p.parse_args()
+    if a.package and not (Path(a.package) / "rfworld").is_dir():
+        p.error(f"--package {a.package} holds no rfworld package")
+    result = run(a.package, a.arch, a.ptxas)
+    if a.out:
+        from rfworld.datasets.atomic import atomic_write_json
+
+        atomic_write_json(a.out, result)
+
+
+if __name__ == "__main__":
+    main()
