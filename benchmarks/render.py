@@ -166,11 +166,12 @@ def _bare_paths(
     queries[row, r] = made
 
 
-def _floor(scene, renderer: Renderer, device: str, rows: int, paths: bool = False):
-    """(seconds per frame, closest-hit queries per primary ray) of a bare query kernel over
-    ``rows`` frames of refitted bodies, for the renderer's primary rays (those over the bodies'
-    box at the cell centres of the first frame's box): ``_bare_queries`` (one query per ray, the
-    floor), or with ``paths`` ``_bare_paths`` (the two-bounce floor)."""
+def _floors(scene, renderer: Renderer, device: str, rows: int, kernels=("floor",)) -> dict:
+    """Per name in ``kernels``, (seconds per frame, closest-hit queries per primary ray) of a bare
+    query kernel over ``rows`` frames of refitted bodies, for the renderer's primary rays (those
+    over the bodies' box at the cell centres of the first frame's box), the meshes built once for
+    all: "floor" ``_bare_queries`` (one query per ray), "paths" ``_bare_paths`` (the two-bounce
+    floor)."""
     radar, cfg = renderer.radar, renderer.config
     dev = check_device(device)
     pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
@@ -198,27 +199,29 @@ def _floor(scene, renderer: Renderer, device: str, rows: int, paths: bool = Fals
             dirs = np.concatenate([dirs, body])
     d = wp.array((dirs @ pose.rotation.T).astype(np.float32), dtype=wp.vec3, device=dev)
     origin = wp.vec3(*pose.to_world(np.asarray(radar.tx_position_m)).astype(np.float32))
-    out = wp.zeros((rows, len(dirs)), dtype=float, device=dev)
     args = [room.id, ids, origin, d, float(2 * radar.max_range_m)]
-    kernel, outputs = _bare_queries, [out]
-    if paths:
+    out = {}
+    for name in kernels:
+        hits = wp.zeros((rows, len(dirs)), dtype=float, device=dev)
         queries = wp.zeros((rows, len(dirs)), dtype=int, device=dev)
-        kernel, outputs = _bare_paths, [out, queries]
-    wp.launch(kernel, dim=out.shape, inputs=args, outputs=outputs, device=dev)
-    wp.synchronize_device(dev)
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        wp.launch(kernel, dim=out.shape, inputs=args, outputs=outputs, device=dev)
+        kernel, outputs = (
+            (_bare_paths, [hits, queries]) if name == "paths" else (_bare_queries, [hits])
+        )
+        wp.launch(kernel, dim=hits.shape, inputs=args, outputs=outputs, device=dev)
         wp.synchronize_device(dev)
-        best = min(best, time.perf_counter() - t0)
-    per_ray = float(queries.numpy().mean()) if paths else 1.0
-    return best / rows, per_ray
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            wp.launch(kernel, dim=hits.shape, inputs=args, outputs=outputs, device=dev)
+            wp.synchronize_device(dev)
+            best = min(best, time.perf_counter() - t0)
+        out[name] = (best / rows, float(queries.numpy().mean()) if name == "paths" else 1.0)
+    return out
 
 
 def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) -> float:
     """Seconds per frame of the floor (one closest-hit query per primary ray)."""
-    return _floor(scene, renderer, device, rows)[0]
+    return _floors(scene, renderer, device, rows)["floor"][0]
 
 
 def _renderer(
@@ -384,8 +387,9 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     top = {k: v / frames for k, v in sorted(totals.items(), key=lambda kv: -kv[1])}
     n = renderer.config.num_rays
     hits = _queries_per_row(renderer)
-    floor_ms = 1e3 * _floor_seconds_per_frame(scene, renderer, device, launch)
-    paths_s, paths_per_ray = _floor(scene, renderer, device, launch, paths=True)
+    floors = _floors(scene, renderer, device, launch, ("floor", "paths"))
+    floor_ms = 1e3 * floors["floor"][0]
+    paths_s, paths_per_ray = floors["paths"]
     trace_ms = top.get("trace_paths", float("nan"))
     per_query = trace_ms / (hits * renderer.radar.chirps_per_frame)
     return {

@@ -91,9 +91,10 @@ def test_two_bounce_floor_counts_the_queries_of_its_paths_inside_a_closed_box():
         body_materials=np.zeros(len(body_f), np.int32),
     )
     renderer = render._renderer(scene, "lowres", "cpu", (24, 16), 2)
-    seconds, per_ray = render._floor(scene, renderer, "cpu", 2, paths=True)
+    floors = render._floors(scene, renderer, "cpu", 2, ("floor", "paths"))
+    seconds, per_ray = floors["paths"]
     assert per_ray == 4.0 and seconds > 0
-    assert render._floor(scene, renderer, "cpu", 2)[1] == 1.0
+    assert floors["floor"][1] == 1.0
 
 
 def test_kernel_resources_reads_registers_and_stack_from_warps_cubin(tmp_path):
