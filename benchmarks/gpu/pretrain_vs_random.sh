@@ -10,10 +10,10 @@ set -x
 D=${DATA:-$HOME/c10}; R=${RUNS:-$HOME/runs}; DEV=${DEVICE:-cuda}
 COMMON="--data $D --device $DEV --batch-size ${BATCH:-32} --width ${WIDTH:-16} --clip-len ${CLIP:-100} --stride ${STRIDE:-50} --num-workers ${NW:-8} --no-progress"
 START=$(date +%s)
+pre_dir() { [ $1 = 0 ] && echo $R/inpaint_tgul || echo $R/inpaint_tgul_s$1; }
 if [ "${PHASE:-all}" != pose ]; then
 benchmarks/gpu/rf track $D --split test --out $OUT/track_test.json --no-progress 2>&1 | tail -3
 echo "track seconds: $(( $(date +%s) - START ))"
-pre_dir() { [ $1 = 0 ] && echo $R/inpaint_tgul || echo $R/inpaint_tgul_s$1; }
 for s in ${PRE_SEEDS:-0}; do
   P=$(pre_dir $s); RESUME=""; [ -f $P/last.pt ] && RESUME="--resume"
   benchmarks/gpu/rf train --method inpaint_tgul --out $P --seed $s --epochs ${PRE_EPOCHS:-10} $RESUME $COMMON $PRE_ARGS 2>&1 | tail -3 &
