@@ -203,10 +203,10 @@ def _floors(scene, renderer: Renderer, device: str, rows: int, kernels=("floor",
     out = {}
     for name in kernels:
         hits = wp.zeros((rows, len(dirs)), dtype=float, device=dev)
-        queries = wp.zeros((rows, len(dirs)), dtype=int, device=dev)
-        kernel, outputs = (
-            (_bare_paths, [hits, queries]) if name == "paths" else (_bare_queries, [hits])
-        )
+        kernel, outputs = _bare_queries, [hits]
+        if name == "paths":
+            queries = wp.zeros((rows, len(dirs)), dtype=int, device=dev)
+            kernel, outputs = _bare_paths, [hits, queries]
         wp.launch(kernel, dim=hits.shape, inputs=args, outputs=outputs, device=dev)
         wp.synchronize_device(dev)
         best = np.inf

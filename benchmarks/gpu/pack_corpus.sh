@@ -23,10 +23,11 @@ tar -C "$(dirname "$src")" -cf - --transform "s,^$(basename "$src"),$name," "$(b
 size=$(stat -c %s "$tmp/c.tar.xz")
 [ "$size" -le 120000000 ] || { echo "pack_corpus.sh: $src packs to $size bytes, over the 120 MB of two calls" >&2; exit 2; }
 tqdm_dir=$(.venv/bin/python -c "import os, tqdm; print(os.path.dirname(tqdm.__file__))")
+with_tqdm() { cp -r "$tqdm_dir" "$1/"; find "$1" -name __pycache__ -prune -exec rm -rf {} +; }  # DIR: tqdm into it, no bytecode
 if [ "${FIRST_MB:-0}" = 0 ] && [ "$size" -le 58000000 ]; then  # one call: the part, tqdm and the tree
   rm -rf "$a" "$b"; mkdir -p "$a/site"
   mv "$tmp/c.tar.xz" "$a/part.00"
-  cp -r "$tqdm_dir" "$a/site/"; find "$a/site" -name __pycache__ -prune -exec rm -rf {} +
+  with_tqdm "$a/site"
   du -sh "$a"
   echo "one call: carry [\"$a\"]: mkdir -p \$HOME/site && cp -r $a/site/tqdm \$HOME/site/ && xz -dc $a/part.00 | tar -x -C \$HOME && export PYTHONPATH=\$PWD:\$HOME/site && ..."
   exit 0
@@ -37,7 +38,7 @@ first=$(( ${FIRST_MB:-0} * 1000000 )); [ "$first" -gt 0 ] || first=$(( (size + 1
 head -c "$first" "$tmp/c.tar.xz" > "$tmp/part.00"; tail -c +$(( first + 1 )) "$tmp/c.tar.xz" > "$tmp/part.01"
 rm -rf "$a" "$b"; mkdir -p "$a" "$b/site"  # only now that both parts are good
 mv "$tmp/part.00" "$a/"; mv "$tmp/part.01" "$b/"
-cp -r "$tqdm_dir" "$b/site/"; find "$b/site" -name __pycache__ -prune -exec rm -rf {} +
+with_tqdm "$b/site"
 du -sh "$a" "$b"
 echo "call 1: carry [\"$a\"]: mkdir -p \$HOME/cw && cp $a/part.00 \$HOME/cw/"
 echo "call 2: carry [\"$b\"]: mkdir -p \$HOME/site && cp $b/part.01 \$HOME/cw/ && cp -r $b/site/tqdm \$HOME/site/ && cat \$HOME/cw/part.* | xz -dc | tar -x -C \$HOME && rm \$HOME/cw/part.* && export PYTHONPATH=\$PWD:\$HOME/site && ..."
