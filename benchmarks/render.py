@@ -390,7 +390,9 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     floors = _floors(scene, renderer, device, launch, ("floor", "paths"))
     floor_ms = 1e3 * floors["floor"][0]
     paths_s, paths_per_ray = floors["paths"]
-    trace_ms = top.get("trace_paths", float("nan"))
+    # The tracer's passes (trace_paths, then trace_later at K > 1), together.
+    passes = [v for k, v in top.items() if k.startswith("trace_")]
+    trace_ms = sum(passes) if passes else float("nan")
     per_query = trace_ms / (hits * renderer.radar.chirps_per_frame)
     return {
         "preset": preset,
@@ -398,7 +400,7 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
         "ms_per_frame": top,
         "closest_hits_per_ray": hits / n,
         "floor_ms_per_frame": floor_ms,
-        # trace_paths' time per query over the floor's (both query the room, then the bodies; a
+        # The tracer's time per query over the floor's (both query the room, then the bodies; a
         # frame has one row per chirp, the floor's time is per row).
         "trace_ratio_to_floor_per_query": per_query / (floor_ms / n),
         # The two-bounce floor: the tracer's queries (first hit, mirror ray, crossing, next hits,

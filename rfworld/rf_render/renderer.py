@@ -40,12 +40,14 @@ from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
     MAX_BODY_BOXES,
     Materials,
+    RayStart,
     Scene,
     bin_delays,
     build_mesh,
     face_areas,
     synthesize_if,
     synthesize_if_by_antenna,
+    trace_later,
     trace_paths,
 )
 
@@ -454,6 +456,10 @@ class Renderer:
         self._hit_length = wp.zeros((b, n), dtype=float, device=dev)
         self._hit_amp = wp.zeros((b, n), dtype=wp.vec2, device=dev)
         self._queries = wp.zeros((b, cfg.num_rays), dtype=wp.int32, device=dev)
+        # What the tracer's second pass starts from, per row and ray (bounces > 1 only).
+        self._starts = wp.zeros(
+            (b, cfg.num_rays) if cfg.bounces > 1 else (1, 1), dtype=RayStart, device=dev
+        )
         self._traced_rows = 0
         self._iq = wp.zeros((b, self._num_channels, radar.num_samples), dtype=wp.vec2, device=dev)
         if cfg.synthesis == "binned":
@@ -865,9 +871,41 @@ class Renderer:
                     cfg.bounces,
                     row_salt,
                 ],
-                outputs=[self._hit_point, self._hit_length, self._hit_amp, self._queries],
+                outputs=[
+                    self._hit_point,
+                    self._hit_length,
+                    self._hit_amp,
+                    self._queries,
+                    self._starts,
+                ],
                 device=dev,
             )
+            if cfg.bounces > 1:
+                wp.launch(
+                    trace_later,
+                    dim=(count, cfg.num_rays, 1 << (cfg.bounces - 1)),
+                    inputs=[
+                        scene,
+                        self._materials,
+                        self._origins,
+                        self._boresights,
+                        self._radar_positions,
+                        self._radar_rotations,
+                        float(10 ** (self.radar.antenna_gain_dbi / 10)),
+                        float(self.radar.pattern_exponent),
+                        (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
+                        / self.radar.center_frequency_hz,
+                        self._specular_scale,
+                        self._diffuse_scale,
+                        2 * np.pi / self.radar.wavelength_m,
+                        self.radar.max_range_m * 2,
+                        cfg.bounces,
+                        row_salt,
+                        self._starts,
+                    ],
+                    outputs=[self._hit_point, self._hit_length, self._hit_amp, self._queries],
+                    device=dev,
+                )
             self._traced_rows = count
             self._synthesize(count, segments, streams)
             yield count, segments
