@@ -180,3 +180,28 @@ def test_pose_sensitivity_benchmark_runs_and_reports():
         assert set(r[view]) == {"shift_5cm", "heading_90deg", "heading_180deg", "right_arm_out"}
         # Every variant moves the body, so every one changes the map.
         assert all(v > 0 for v in r[view].values())
+
+
+def test_same_heatmaps_tells_identical_maps_from_a_one_ulp_change():
+    import numpy as np
+    import pytest
+
+    same_heatmaps = _load("same_heatmaps")
+    h = np.linspace(1.0, 2.0, 12, dtype=np.float32).reshape(3, 4)
+    v = np.full((3, 2), 0.5, np.float32)
+    q = np.array([7, 9])
+    moved = h.copy()
+    moved[1, 2] = np.nextafter(moved[1, 2], np.float32(3.0))
+    ref = {("lowres", 2, "binned"): (h, v, q), ("rfpose", 1, "exact"): (h, v, q)}
+    new = {
+        ("lowres", 2, "binned"): (h.copy(), v.copy(), q.copy()),
+        ("rfpose", 1, "exact"): (moved, v, q + 1),
+    }
+    same, differ = same_heatmaps.compare(ref, new)
+    assert same["identical"] and same["queries_identical"]
+    assert same["max_difference_over_peak"] == 0.0
+    assert not differ["identical"] and not differ["queries_identical"]
+    ulp = float(moved[1, 2] - h[1, 2])
+    assert differ["max_difference_over_peak"] == pytest.approx(ulp / 2.0)
+    assert ("rfpose", 1, "exact") == (differ["preset"], differ["bounces"], differ["synthesis"])
+    assert len(same_heatmaps.cases()) == 12
