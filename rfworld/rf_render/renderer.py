@@ -841,69 +841,53 @@ class Renderer:
             row_salt.assign(salts)
             row_box.assign(boxes)
             row_grid.assign(grids)
+            # The arguments both passes of the tracer take: the scene and the radar, then the
+            # physics of a vertex.
+            shared = [
+                scene,
+                self._materials,
+                self._origins,
+                self._boresights,
+                self._radar_positions,
+                self._radar_rotations,
+                float(10 ** (self.radar.antenna_gain_dbi / 10)),
+                float(self.radar.pattern_exponent),
+            ]
+            physics = [
+                (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
+                / self.radar.center_frequency_hz,
+                self._specular_scale,
+                self._diffuse_scale,
+                2 * np.pi / self.radar.wavelength_m,
+                self.radar.max_range_m * 2,
+                cfg.bounces,
+                row_salt,
+            ]
+            rays = [
+                self._dirs,
+                self._omega,
+                self._to_centre,
+                float(self._cell_rad[0]),
+                float(self._cell_rad[1]),
+                cfg.num_grid_rays,
+                row_box,
+                row_grid,
+                self._body_jitter,
+            ]
+            paths = [self._hit_point, self._hit_length, self._hit_amp, self._queries]
             wp.launch(
                 trace_paths,
                 dim=(count, cfg.num_rays),
-                inputs=[
-                    scene,
-                    self._materials,
-                    self._origins,
-                    self._boresights,
-                    self._radar_positions,
-                    self._radar_rotations,
-                    float(10 ** (self.radar.antenna_gain_dbi / 10)),
-                    float(self.radar.pattern_exponent),
-                    self._dirs,
-                    self._omega,
-                    self._to_centre,
-                    float(self._cell_rad[0]),
-                    float(self._cell_rad[1]),
-                    cfg.num_grid_rays,
-                    row_box,
-                    row_grid,
-                    self._body_jitter,
-                    (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
-                    / self.radar.center_frequency_hz,
-                    self._specular_scale,
-                    self._diffuse_scale,
-                    2 * np.pi / self.radar.wavelength_m,
-                    self.radar.max_range_m * 2,
-                    cfg.bounces,
-                    row_salt,
-                ],
-                outputs=[
-                    self._hit_point,
-                    self._hit_length,
-                    self._hit_amp,
-                    self._queries,
-                    self._starts,
-                ],
+                inputs=shared + rays + physics,
+                outputs=paths + [self._starts],
                 device=dev,
             )
             if cfg.bounces > 1:
                 wp.launch(
                     trace_later,
                     dim=(count, cfg.num_rays, 1 << (cfg.bounces - 1)),
-                    inputs=[
-                        scene,
-                        self._materials,
-                        self._origins,
-                        self._boresights,
-                        self._radar_positions,
-                        self._radar_rotations,
-                        float(10 ** (self.radar.antenna_gain_dbi / 10)),
-                        float(self.radar.pattern_exponent),
-                        (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
-                        / self.radar.center_frequency_hz,
-                        self._specular_scale,
-                        self._diffuse_scale,
-                        2 * np.pi / self.radar.wavelength_m,
-                        self.radar.max_range_m * 2,
-                        cfg.bounces,
-                        row_salt,
-                        self._starts,
-                    ],
-                    outputs=[self._hit_point, self._hit_length, self._hit_amp, self._queries],
+                    inputs=shared + physics + [self._starts],
+                    outputs=paths,
                     device=dev,
                 )
             self._traced_rows = count

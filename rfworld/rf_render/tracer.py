@@ -296,6 +296,28 @@ class Vertex:
     steps: int
 
 
+@wp.func
+def at_face(h: Hit, p: wp.vec3, chain: float, travelled: float, steps: int) -> Vertex:
+    """The vertex where a path with chain factor ``chain`` [1], ``travelled`` [m] long after
+    ``steps`` queries, enters the face of ``h`` at ``p``."""
+    v = Vertex()
+    v.found = 1
+    v.hit = h
+    v.point = p
+    v.chain = chain
+    v.travelled = travelled
+    v.steps = steps
+    return v
+
+
+@wp.func
+def exit_loss(h: Hit, mats: Materials) -> float:
+    """The factor [1] of leaving a solid through its exit face ``h``, ``h.t`` [m] inside it:
+    the face's transmission and the material's absorption."""
+    m = h.material
+    return mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+
+
 # The states of a path in trace_later. Those that query: FIND (on to the next face the path enters,
 # through exit faces), SEE (a visibility ray from a vertex back to the receiver, through every solid
 # it crosses), CROSS (through the solid the path entered, to its exit face). Those that don't:
@@ -661,16 +683,10 @@ def trace_paths(
         p = pos + d0 * h.t
         travelled += h.t
         if wp.dot(d0, h.normal) > 0.0:
-            m = h.material
-            chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+            chain *= exit_loss(h, mats)
             pos = p + d0 * EPS
         else:
-            first.found = 1
-            first.hit = h
-            first.point = p
-            first.chain = chain
-            first.travelled = travelled
-            first.steps = steps
+            first = at_face(h, p, chain, travelled, steps)
             break
     queries[frame, r] = made
     if first.found == 1:
@@ -819,16 +835,10 @@ def trace_later(
                 p = pos + d * h.t
                 travelled += h.t
                 if wp.dot(d, h.normal) > 0.0:
-                    m = h.material
-                    chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+                    chain *= exit_loss(h, mats)
                     pos = p + d * EPS
                 else:
-                    cur.found = 1
-                    cur.hit = h
-                    cur.point = p
-                    cur.chain = chain
-                    cur.travelled = travelled
-                    cur.steps = steps
+                    cur = at_face(h, p, chain, travelled, steps)
                     state = VERTEX
         elif state == SEE:
             # The visibility ray from vertex j back to the receiver: the product of every
@@ -857,8 +867,7 @@ def trace_later(
             # Inside the solid the path entered at vertex j, to its exit face, and out.
             state = DONE
             if h.found == 1:
-                me = h.material
-                chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * h.t)
+                chain *= exit_loss(h, mats)
                 travelled += h.t + EPS
                 pos = cur.point + d * (h.t + 2.0 * EPS)
                 if chain >= 1.0e-6:
