@@ -89,7 +89,9 @@ class RenderConfig:
         bodies' returns, which vary over the smallest scales, converge as these grow, at a
         fraction of the cost of as many rays over the whole field of view.
       add_noise: add thermal receiver noise (from the radar's noise figure).
-      frames_per_launch: frames traced in one launch (each with all its chirps).
+      frames_per_launch: frames traced in one launch (each with all its chirps). The device holds,
+        per ray and row (a frame's chirp) of a launch, 2^(K-1) K path slots of 24 B and, at K > 1,
+        the 124 B the tracer's second pass starts from: at K = 2 about 220 B.
       bounces: scattering vertices per path, K (1: direct returns only; each vertex reflects or
         transmits, so K = 2 adds wall-body multipath and what lies behind walls and furniture).
       range_window: taper of the range FFT (``heatmap.WINDOWS``).
