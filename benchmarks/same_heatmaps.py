@@ -2,8 +2,8 @@
 
     python benchmarks/same_heatmaps.py --reference .ab/old --scene .benchdata/scene.npz --out same.json
 
-Renders the saved scene (``render.py save``) with the working tree's package and with the one in
-``--reference`` (a directory holding an ``rfworld`` package, e.g. from ``git archive COMMIT
+Renders the saved scene (``render.py save``) with the package in ``--package`` (default: the
+current directory, the working tree) and with the one in ``--reference`` (a directory holding an ``rfworld`` package, e.g. from ``git archive COMMIT
 rfworld``), each in its own process, on the CPU (where Warp's kernels are deterministic): presets
 lowres, rfpose and ti77, 1, 2 and 3 bounces, binned synthesis (and exact at 2 bounces), with body
 rays where the preset's budget has them, noise on and a fixed seed. Per case: whether both
@@ -92,18 +92,20 @@ def compare(reference: dict, new: dict) -> list[dict]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--reference", required=True, help="directory holding the other rfworld")
+    p.add_argument("--package", default=".", help="directory holding the rfworld to check")
     p.add_argument("--scene", default=".benchdata/scene.npz", help="render.py save's scene")
     p.add_argument("--out", help="JSON of every case")
     args = p.parse_args()
-    ref = Path(args.reference)
-    if not (ref / "rfworld" / "__init__.py").is_file():
-        p.error(f"--reference {ref}: no rfworld package in it (git archive COMMIT rfworld)")
+    ref, new = Path(args.reference), Path(args.package)
+    for flag, pkg in (("--reference", ref), ("--package", new)):
+        if not (pkg / "rfworld" / "__init__.py").is_file():
+            p.error(f"{flag} {pkg}: no rfworld package in it (git archive COMMIT rfworld)")
     if not os.path.isfile(args.scene):
         p.error(f"--scene {args.scene}: no such file (python benchmarks/render.py save --out F)")
     todo = cases()
     with tempfile.TemporaryDirectory() as tmp:
         a = _render(ref, args.scene, todo, Path(tmp) / "ref.pkl")
-        b = _render(Path(__file__).resolve().parents[1], args.scene, todo, Path(tmp) / "new.pkl")
+        b = _render(new, args.scene, todo, Path(tmp) / "new.pkl")
     rows = compare(a, b)
     for r in rows:
         same = "identical" if r["identical"] else f"DIFFER {r['max_difference_over_peak']:.3g}"
@@ -114,7 +116,7 @@ def main() -> None:
     if args.out:
         from rfworld.datasets.atomic import atomic_write_json
 
-        atomic_write_json(args.out, {"reference": str(ref), "cases": rows})
+        atomic_write_json(args.out, {"reference": str(ref), "package": str(new), "cases": rows})
     sys.exit(1 if bad else 0)
 
 
