@@ -3,8 +3,9 @@
     python benchmarks/same_heatmaps.py --reference .ab/old --scene .benchdata/scene.npz --out same.json
 
 Renders the saved scene (``render.py save``) with the package in ``--package`` (default: the
-current directory, the working tree) and with the one in ``--reference`` (a directory holding an ``rfworld`` package, e.g. from ``git archive COMMIT
-rfworld``), each in its own process, on the CPU (where Warp's kernels are deterministic): presets
+current directory, the working tree) and with the one in ``--reference`` (each a directory holding
+an ``rfworld`` package, e.g. from ``git archive COMMIT rfworld``), each in its own process, on the
+CPU (where Warp's kernels are deterministic): presets
 lowres, rfpose and ti77, 1, 2 and 3 bounces, binned synthesis (and exact at 2 bounces), with body
 rays where the preset's budget has them, noise on and a fixed seed. Per case: whether both
 heatmaps and the tracer's query counts are identical, else the largest difference relative to
