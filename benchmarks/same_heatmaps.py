@@ -1,6 +1,6 @@
 """Are two rfworld packages' heatmaps the same bit for bit? For a change that should not move them.
 
-    python benchmarks/same_heatmaps.py --reference .ab/old --scene .benchdata/scene.npz --out same.json
+    python benchmarks/same_heatmaps.py --reference .ab/old --out same.json
 
 Renders the saved scene (``render.py save``) with the package in ``--package`` (default: the
 current directory, the working tree) and with the one in ``--reference`` (each a directory holding
