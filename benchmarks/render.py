@@ -390,7 +390,7 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     floors = _floors(scene, renderer, device, launch, ("floor", "paths"))
     floor_ms = 1e3 * floors["floor"][0]
     paths_s, paths_per_ray = floors["paths"]
-    # The tracer's passes (trace_paths, then trace_later at K > 1), together.
+    # The tracer's kernels (one, trace_paths, since session 26; two passes before), together.
     passes = [v for k, v in top.items() if k.startswith("trace_")]
     trace_ms = sum(passes) if passes else float("nan")
     per_query = trace_ms / (hits * renderer.radar.chirps_per_frame)

@@ -40,14 +40,12 @@ from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
     MAX_BODY_BOXES,
     Materials,
-    RayStart,
     Scene,
     bin_delays,
     build_mesh,
     face_areas,
     synthesize_if,
     synthesize_if_by_antenna,
-    trace_later,
     trace_paths,
 )
 
@@ -90,8 +88,8 @@ class RenderConfig:
         fraction of the cost of as many rays over the whole field of view.
       add_noise: add thermal receiver noise (from the radar's noise figure).
       frames_per_launch: frames traced in one launch (each with all its chirps). The device holds,
-        per ray and row (a frame's chirp) of a launch, 2^(K-1) K path slots of 24 B and, at K > 1,
-        the 124 B the tracer's second pass starts from: at K = 2 about 220 B.
+        per ray and row (a frame's chirp) of a launch, 2^(K-1) K path slots of 24 B and a query
+        count of 4 B: at K = 2 about 100 B.
       bounces: scattering vertices per path, K (1: direct returns only; each vertex reflects or
         transmits, so K = 2 adds wall-body multipath and what lies behind walls and furniture).
       range_window: taper of the range FFT (``heatmap.WINDOWS``).
@@ -458,10 +456,6 @@ class Renderer:
         self._hit_length = wp.zeros((b, n), dtype=float, device=dev)
         self._hit_amp = wp.zeros((b, n), dtype=wp.vec2, device=dev)
         self._queries = wp.zeros((b, cfg.num_rays), dtype=wp.int32, device=dev)
-        # What the tracer's second pass starts from, per row and ray (bounces > 1 only).
-        self._starts = wp.zeros(
-            (b, cfg.num_rays) if cfg.bounces > 1 else (1, 1), dtype=RayStart, device=dev
-        )
         self._traced_rows = 0
         self._iq = wp.zeros((b, self._num_channels, radar.num_samples), dtype=wp.vec2, device=dev)
         if cfg.synthesis == "binned":
@@ -843,55 +837,39 @@ class Renderer:
             row_salt.assign(salts)
             row_box.assign(boxes)
             row_grid.assign(grids)
-            # The arguments both passes of the tracer take: the scene and the radar, then the
-            # physics of a vertex.
-            shared = [
-                scene,
-                self._materials,
-                self._origins,
-                self._boresights,
-                self._radar_positions,
-                self._radar_rotations,
-                float(10 ** (self.radar.antenna_gain_dbi / 10)),
-                float(self.radar.pattern_exponent),
-            ]
-            physics = [
-                (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
-                / self.radar.center_frequency_hz,
-                self._specular_scale,
-                self._diffuse_scale,
-                2 * np.pi / self.radar.wavelength_m,
-                self.radar.max_range_m * 2,
-                cfg.bounces,
-                row_salt,
-            ]
-            rays = [
-                self._dirs,
-                self._omega,
-                self._to_centre,
-                float(self._cell_rad[0]),
-                float(self._cell_rad[1]),
-                cfg.num_grid_rays,
-                row_box,
-                row_grid,
-                self._body_jitter,
-            ]
-            paths = [self._hit_point, self._hit_length, self._hit_amp, self._queries]
             wp.launch(
                 trace_paths,
                 dim=(count, cfg.num_rays),
-                inputs=shared + rays + physics,
-                outputs=paths + [self._starts],
+                inputs=[
+                    scene,
+                    self._materials,
+                    self._origins,
+                    self._boresights,
+                    self._radar_positions,
+                    self._radar_rotations,
+                    float(10 ** (self.radar.antenna_gain_dbi / 10)),
+                    float(self.radar.pattern_exponent),
+                    self._dirs,
+                    self._omega,
+                    self._to_centre,
+                    float(self._cell_rad[0]),
+                    float(self._cell_rad[1]),
+                    cfg.num_grid_rays,
+                    row_box,
+                    row_grid,
+                    self._body_jitter,
+                    (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
+                    / self.radar.center_frequency_hz,
+                    self._specular_scale,
+                    self._diffuse_scale,
+                    2 * np.pi / self.radar.wavelength_m,
+                    self.radar.max_range_m * 2,
+                    cfg.bounces,
+                    row_salt,
+                ],
+                outputs=[self._hit_point, self._hit_length, self._hit_amp, self._queries],
                 device=dev,
             )
-            if cfg.bounces > 1:
-                wp.launch(
-                    trace_later,
-                    dim=(count, cfg.num_rays, 1 << (cfg.bounces - 1)),
-                    inputs=shared + physics + [self._starts],
-                    outputs=paths,
-                    device=dev,
-                )
             self._traced_rows = count
             self._synthesize(count, segments, streams)
             yield count, segments

@@ -8,14 +8,12 @@ direction. Every later vertex is connected back to the receiver by a visibility 
 same way by every solid it crosses (metal and bodies stop it); the first vertex needs none, since by
 reciprocity its way back is the way its ray came, with the same loss. Each ray's paths are the
 sequences of choices ``code`` (bit j: reflect 0 or transmit 1 at vertex j); a vertex is recorded by
-the sequence whose later bits are all 0, so every distinct path prefix is counted once. The tracer
-runs in two passes: :func:`trace_paths`, a thread per ray, finds and records the first vertex, which
-every sequence shares, and leaves it in memory; :func:`trace_later`, a thread per ray and sequence,
-goes on from it as a state machine that makes at most one closest-hit query per step, whether it
-looks for the next vertex, casts a visibility ray or crosses a solid (see FIND ... DONE). Splitting
-the work so keeps each kernel's live state small (on a GPU: fewer registers and spills, and the
-threads of a warp in step), with the same arithmetic, so the heatmaps are the same bit for bit as
-from one thread per ray.
+the sequence whose later bits are all 0, so every distinct path prefix is counted once. One thread
+per ray finds the first vertex, which every sequence shares, and follows the sequences in turn,
+querying the BVH wherever a step needs it (Warp inlines each query site, the visibility loop's
+unrolled). On an H200 this tracer rendered 18-22 % more frames per second than a state machine
+with one query site, in one pass or in two (``benchmarks/RESULTS.md``, session 26), with bitwise
+the same heatmaps.
 
 Scattering toward the receiver at a vertex, distance s along the path from the transmitter (the
 ray's unfolded length) and r_o to the receiver, incidence cosine cos(theta_i), scattering cosine
@@ -200,6 +198,37 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
 
 
 @wp.func
+def visibility(
+    scene: Scene, row: int, mats: Materials, start: wp.vec3, d: wp.vec3, distance: float
+):
+    """Amplitude factor [1] of the way from ``start`` along ``d`` over ``distance`` [m]: the
+    product of every crossed face's transmission and of the absorption inside crossed solids; and
+    the closest-hit queries it took."""
+    amp = float(1.0)
+    pos = start
+    left = distance
+    inside = float(0.0)  # distance travelled since the last entry face
+    made = int(0)
+    for _ in range(MAX_CROSSINGS):
+        h = closest_hit(scene, row, pos, d, left)
+        made += 1
+        if h.found == 0:
+            return amp, made
+        m = h.material
+        inside += h.t
+        if wp.dot(d, h.normal) < 0.0:
+            amp *= mats.transmission[m]
+            inside = 0.0
+        else:
+            amp *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * inside)
+        if amp < 1.0e-6:
+            return 0.0, made
+        pos = pos + d * (h.t + EPS)
+        left -= h.t + EPS
+    return 0.0, made
+
+
+@wp.func
 def amplitude_gain(d: wp.vec3, boresight: wp.vec3, gain0: float, exponent: float) -> float:
     """One-way amplitude gain sqrt(G0 cos^q) of an antenna toward ``d`` (0 behind it)."""
     c = wp.max(wp.dot(d, boresight), 0.0)
@@ -285,8 +314,7 @@ def vertex_phasor(mesh: wp.uint64, face: int, u: float, v: float, key: int, salt
 
 @wp.struct
 class Vertex:
-    """Where a path meets a scattering surface (``found`` 0: it leaves the scene): the hit, its
-    point, the path's chain factor [1] and length [m] to it, and the queries it took."""
+    """Where a path meets its next scattering surface (``found`` 0: it leaves the scene)."""
 
     found: int
     hit: Hit
@@ -297,41 +325,43 @@ class Vertex:
 
 
 @wp.func
-def at_face(h: Hit, p: wp.vec3, chain: float, travelled: float, steps: int) -> Vertex:
-    """The vertex where a path with chain factor ``chain`` [1], ``travelled`` [m] long after
-    ``steps`` queries, enters the face of ``h`` at ``p``."""
-    v = Vertex()
-    v.found = 1
-    v.hit = h
-    v.point = p
-    v.chain = chain
-    v.travelled = travelled
-    v.steps = steps
-    return v
-
-
-@wp.func
-def exit_loss(h: Hit, mats: Materials) -> float:
-    """The factor [1] of leaving a solid through its exit face ``h``, ``h.t`` [m] inside it:
-    the face's transmission and the material's absorption."""
-    m = h.material
-    return mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
-
-
-# The states of a path in trace_later. Those that query: FIND (on to the next face the path enters,
-# through exit faces), SEE (a visibility ray from a vertex back to the receiver, through every solid
-# it crosses), CROSS (through the solid the path entered, to its exit face). Those that don't:
-# VERTEX (the path met a face: record the vertex?), RECORD (its amplitude toward the receiver),
-# ONWARD (reflect or go into the solid), DONE. A thread makes at most one query per turn of its
-# loop, whichever state it is in, so the threads of a GPU warp traverse the BVH together and the
-# kernel holds one copy of the traversal instead of one per place a query is made.
-FIND = wp.constant(0)
-SEE = wp.constant(1)
-CROSS = wp.constant(2)
-VERTEX = wp.constant(3)
-RECORD = wp.constant(4)
-ONWARD = wp.constant(5)
-DONE = wp.constant(6)
+def next_vertex(
+    scene: Scene,
+    row: int,
+    mats: Materials,
+    pos: wp.vec3,
+    d: wp.vec3,
+    chain: float,
+    travelled: float,
+    max_distance: float,
+    steps: int,
+    max_steps: int,
+) -> Vertex:
+    """Follows the ray from ``pos`` along ``d`` to the next face it enters, passing through the
+    exit faces of a solid it starts in (a radar inside a wall) with that solid's loss; ``chain``
+    [1] and ``travelled`` [m] carry on from the path so far; at most ``max_steps`` queries in all."""
+    out = Vertex()
+    out.found = 0
+    while steps < max_steps:
+        steps += 1
+        h = closest_hit(scene, row, pos, d, max_distance - travelled)
+        if h.found == 0:
+            break
+        m = h.material
+        p = pos + d * h.t
+        travelled += h.t
+        if wp.dot(d, h.normal) > 0.0:
+            chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+            pos = p + d * EPS
+            continue
+        out.found = 1
+        out.hit = h
+        out.point = p
+        out.chain = chain
+        out.travelled = travelled
+        break
+    out.steps = steps
+    return out
 
 
 # Phase change per cell [rad] at the sweep's top frequency where a cell sample starts to blend
@@ -432,118 +462,6 @@ def _asin(x: float) -> float:
     return wp.float32(wp.asin(wp.float64(x)))
 
 
-@wp.struct
-class Scatter:
-    """A vertex's record: its point [m] in the radar frame, the path length [m] from the
-    transmitter to it and its complex amplitude toward the receiver."""
-
-    point: wp.vec3
-    length: float
-    amplitude: wp.vec2
-
-
-@wp.func
-def scatter(
-    scene: Scene,
-    frame: int,
-    room: int,
-    salt: int,
-    hv: Hit,
-    p: wp.vec3,
-    d: wp.vec3,
-    sa: wp.vec3,
-    se: wp.vec3,
-    a: float,
-    travelled: float,
-    gamma: float,
-    frac: float,
-    origin: wp.vec3,
-    boresight: wp.vec3,
-    g_tx: float,
-    gain0: float,
-    exponent: float,
-    omega: float,
-    to_centre: wp.vec2,
-    band_top: float,
-    specular_scale: float,
-    diffuse_scale: float,
-    wavenumber: float,
-    radar_position: wp.vec3,
-    to_radar: wp.mat33,
-) -> Scatter:
-    """The record of a vertex at ``p`` on the face of ``hv``, reached along ``d`` (cell steps
-    ``sa``, ``se``) after ``travelled`` [m], with the factor ``a`` [1] of the path's chain and
-    its visibility from the receiver (see the module's scattering terms)."""
-    n = hv.normal
-    to_rx = origin - p
-    r_o = wp.length(to_rx)
-    d_o = to_rx / r_o
-    cos_o = wp.dot(d_o, n)
-    cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
-    g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
-    q = d - d_o
-    spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
-    spec = spec * travelled / r_o
-    qt = wp.length(q - n * wp.dot(q, n))
-    footprint = travelled * wp.sqrt(omega) / cos_i
-    x = wavenumber * qt * footprint
-    cell = cell_sample(
-        wavenumber * q,
-        n,
-        d,
-        cos_i,
-        travelled,
-        sa,
-        se,
-        to_centre,
-        band_top,
-        TWO_PI / wavenumber,
-        wp.exp(-x * x / (2.0 * TWO_PI)),
-    )
-    # Rays in one spot share its phase: each carries omega / sqrt(spot solid angle), so a spot's
-    # field converges to sqrt(its solid angle) as rays grow (sparse rays: sqrt(omega) each, an
-    # incoherent sum).
-    spots = spots_per_edge(hv.area, PI / wavenumber)  # lambda / 2
-    spot = hv.area * 2.0 / float(spots * spots)
-    field = wp.vec2()
-    if spots == 1:
-        spot = hv.area * VERTEX_FIELD_FACES
-        if hv.face >= BODY_FACE:
-            mesh = scene.bodies[frame]
-            face = hv.face - BODY_FACE
-            key = BODY_VERTEX_KEY
-        else:
-            mesh = scene.rooms[room]
-            face = hv.face
-            key = 0
-        field = vertex_phasor(mesh, face, hv.u, hv.v, key, salt)
-    else:
-        field = diffuse_phasor(hv.face, hv.u, hv.v, spots, salt)
-    spot = spot * cos_i / (travelled * travelled)
-    share = omega / wp.sqrt(wp.max(spot, omega))
-    diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
-    out = Scatter()
-    out.point = to_radar * (p + cell.shift - radar_position)
-    out.length = travelled + wp.dot(d, cell.shift)
-    out.amplitude = wp.vec2(a * (spec * cell.weight + diff * field[0]), a * diff * field[1])
-    return out
-
-
-@wp.struct
-class RayStart:
-    """What the later vertices of a ray's paths start from: its first vertex (``first.found`` 0:
-    none, the ray has no paths), its direction and cell steps (world frame), solid angle [sr],
-    offset to its cell's centre [cells] and transmit amplitude gain."""
-
-    first: Vertex
-    d: wp.vec3
-    step_az: wp.vec3
-    step_el: wp.vec3
-    omega: float
-    to_centre: wp.vec2
-    g_tx: float
-
-
 @wp.kernel
 def trace_paths(
     scene: Scene,
@@ -574,14 +492,12 @@ def trace_paths(
     vertex_length: wp.array2d(dtype=float),
     vertex_amplitude: wp.array2d(dtype=wp.vec2),
     queries: wp.array2d(dtype=wp.int32),
-    starts: wp.array2d(dtype=RayStart),
 ):
-    """Thread (row, ray r), the first of the tracer's two passes: finds the ray's first vertex,
-    shared by every choice sequence ``code`` of the ray, records it at slots ((r *
-    2^(bounces-1) + code) * bounces) of ``row`` (the vertex point in the radar frame, the path
-    length [m] from the transmitter to it, and, at code 0's slot, its complex amplitude toward the
-    receiver; 0: none) and clears the ray's later slots; with ``bounces`` > 1 it leaves in
-    ``starts[row, r]`` what :func:`trace_later` continues from.
+    """Thread (row, ray r): follows every choice sequence ``code`` of the ray in turn (they share
+    the first vertex, found once) and writes up to ``bounces`` vertices at slots
+    ((r * 2^(bounces-1) + code) * bounces + j) of ``row``: the vertex point in the radar frame, the
+    path length [m] from the transmitter to it, and its complex amplitude toward the receiver (0:
+    none).
 
     Per room (``scene.row_room[row]``), world frame: ``origins`` the transmitter, which is also the
     receiver for visibility; ``boresights``; ``directions`` [rooms, rays] the primary rays; the
@@ -599,7 +515,7 @@ def trace_paths(
     sqrt(Pt) / (4 pi); ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2
     pi / lambda [rad/m]; ``max_distance`` [m] is the longest round-trip path the IF band holds (2
     x maximum range). ``queries`` [row, ray]: the closest-hit queries (each of the room, then of
-    the row's bodies) the ray's threads made, to compare with the one of a bare query kernel.
+    the row's bodies) the ray's thread made, to compare with the one of a bare query kernel.
     """
     frame, r = wp.tid()
     room = scene.row_room[frame]
@@ -613,8 +529,6 @@ def trace_paths(
         vertex_amplitude[frame, slot] = wp.vec2(0.0, 0.0)
         vertex_point[frame, slot] = wp.vec3(0.0, 0.0, 0.0)
         vertex_length[frame, slot] = 0.0
-    start = RayStart()
-    start.first.found = 0
     rotation = radar_rotations[room]
     body_ray = int(0)
     d0 = wp.vec3()
@@ -644,8 +558,6 @@ def trace_paths(
                 de = (box[3] - box[1]) / float(grid[1])
         if found == 0:
             queries[frame, r] = 0
-            if bounces > 1:
-                starts[frame, r] = start
             return  # a ray the row's boxes leave unused
         jitter = body_jitter[k]
         az = box[0] + (float(ia) + jitter[0]) * da
@@ -665,276 +577,141 @@ def trace_paths(
     step_el = rotation * wp.vec3(-dr[2] * dr[0] / cos_el, -dr[2] * dr[1] / cos_el, cos_el)
     step_el = step_el * de
     max_steps = bounces + 4
-    # On along d0 to the first face the ray enters, through the exit faces of a solid it started
-    # in (a radar inside a wall) with that solid's loss.
-    pos = origin
-    chain = float(1.0)
-    travelled = float(0.0)
-    steps = int(0)
-    made = int(0)  # closest-hit queries
-    first = Vertex()
-    first.found = 0
-    while steps < max_steps:
-        steps += 1
-        h = closest_hit(scene, frame, pos, d0, max_distance - travelled)
-        made += 1
-        if h.found == 0:
-            break  # the ray leaves the scene
-        p = pos + d0 * h.t
-        travelled += h.t
-        if wp.dot(d0, h.normal) > 0.0:
-            chain *= exit_loss(h, mats)
-            pos = p + d0 * EPS
-        else:
-            first = at_face(h, p, chain, travelled, steps)
-            break
-    queries[frame, r] = made
-    if first.found == 1:
-        # The boxes' paths come from the boxes' rays only, the others from the field of view's
-        # rays only (a grid ray is tested against the boxes only where it starts a path on a
-        # body).
-        on_body = first.hit.face >= BODY_FACE
-        if body_ray == 1:
-            if not on_body:
-                first.found = 0
-        elif on_body:
-            dr0 = to_radar * d0
-            az = _atan2(dr0[0], dr0[1])
-            el = _asin(wp.clamp(dr0[2], -1.0, 1.0))
-            for b in range(MAX_BODY_BOXES):
-                box = body_box[frame, b]
-                if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
-                    first.found = 0
-    if first.found == 1:
-        # Every sequence's first slot holds the shared first vertex (recorded, with its
-        # amplitude, only by code 0): the IF kernels re-measure each path's first leg from each
-        # transmitter.
-        first_point = to_radar * (first.point - radar_position)
-        for code in range(codes):
-            vertex_point[frame, (r * codes + code) * bounces] = first_point
-            vertex_length[frame, (r * codes + code) * bounces] = first.travelled
-        hv = first.hit
-        p = first.point
-        to_rx = origin - p
-        r_o = wp.length(to_rx)
-        cos_o = wp.dot(to_rx / r_o, hv.normal)
-        # Paths longer than max_distance beat above the IF band (the anti-alias filter). The
-        # first vertex sees the receiver back along the way its ray came (the receiver sits at
-        # the origin): by reciprocity that way's loss equals the chain so far, so it casts no
-        # visibility ray.
-        if cos_o > 0.0 and first.travelled + r_o <= max_distance:
-            m = hv.material
-            rec = scatter(
-                scene, frame, room, salt, hv, p, d0, step_az, step_el, first.chain * first.chain,
-                first.travelled, mats.reflection[m] * hv.factor, mats.diffuse[m], origin,
-                boresight, g_tx, gain0, exponent, omega, to_centre, band_top, specular_scale,
-                diffuse_scale, wavenumber, radar_position, to_radar,
-            )  # fmt: skip
-            slot = r * codes * bounces
-            vertex_point[frame, slot] = rec.point
-            vertex_length[frame, slot] = rec.length
-            vertex_amplitude[frame, slot] = rec.amplitude
-    if bounces > 1:
-        start.first = first
-        start.d = d0
-        start.step_az = step_az
-        start.step_el = step_el
-        start.omega = omega
-        start.to_centre = to_centre
-        start.g_tx = g_tx
-        starts[frame, r] = start
-
-
-@wp.kernel
-def trace_later(
-    scene: Scene,
-    mats: Materials,
-    origins: wp.array(dtype=wp.vec3),
-    boresights: wp.array(dtype=wp.vec3),
-    radar_positions: wp.array(dtype=wp.vec3),
-    radar_rotations: wp.array(dtype=wp.mat33),
-    gain0: float,
-    exponent: float,
-    band_top: float,
-    specular_scale: float,
-    diffuse_scale: float,
-    wavenumber: float,
-    max_distance: float,
-    bounces: int,
-    row_salt: wp.array(dtype=wp.int32),
-    starts: wp.array2d(dtype=RayStart),
-    vertex_point: wp.array2d(dtype=wp.vec3),
-    vertex_length: wp.array2d(dtype=float),
-    vertex_amplitude: wp.array2d(dtype=wp.vec2),
-    queries: wp.array2d(dtype=wp.int32),
-):
-    """Thread (row, ray r, choice sequence ``code``), the second pass (``bounces`` > 1): from the
-    ray's first vertex as :func:`trace_paths` left it in ``starts``, on through vertices 1 ..
-    ``bounces`` - 1 of the sequence, each recorded at slot ((r * 2^(bounces-1) + code) *
-    bounces + j) by the sequence whose later bits are 0, its amplitude seen from the receiver
-    through a visibility ray; the thread's closest-hit queries are added to ``queries[row, r]``.
-    Arguments as :func:`trace_paths`'."""
-    frame, r, code = wp.tid()
-    if starts[frame, r].first.found == 0:
+    first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
+    queries[frame, r] = first.steps
+    if first.found == 0:
         return
-    room = scene.row_room[frame]
-    codes = 1 << (bounces - 1)
-    max_steps = bounces + 4
-    # The path as a state machine (see the module's path states): each turn of the loop makes at
-    # most one closest-hit query, whatever the thread is looking for, then runs the steps that need
-    # none until the next query. It starts at the first vertex, on its way onward.
-    cur = starts[frame, r].first
-    state = int(ONWARD)
-    j = int(0)
-    pos = cur.point
-    d = starts[frame, r].d
-    sa = starts[frame, r].step_az
-    se = starts[frame, r].step_el
-    chain = cur.chain
-    travelled = cur.travelled
-    steps = cur.steps
-    vis = float(0.0)
-    see_pos = wp.vec3(0.0, 0.0, 0.0)
-    see_dir = wp.vec3(0.0, 0.0, 0.0)
-    see_left = float(0.0)
-    see_amp = float(1.0)
-    see_inside = float(0.0)  # distance the visibility ray travelled since its last entry face
-    crossings = int(0)
-    made = int(0)  # closest-hit queries
-    while state != DONE:
-        query = int(0)
-        q_start = pos
-        q_dir = d
-        q_max = max_distance - travelled
-        if state == FIND:
-            if steps < max_steps:
-                steps += 1
-                query = 1
-        elif state == SEE:
-            if crossings < MAX_CROSSINGS:
-                crossings += 1
-                q_start = see_pos
-                q_dir = see_dir
-                q_max = see_left
-                query = 1
-        elif state == CROSS:
-            q_start = cur.point + d * EPS
-            query = 1
-        h = Hit()
-        h.found = 0
-        if query == 1:
-            h = closest_hit(scene, frame, q_start, q_dir, q_max)
-            made += 1
-
-        if state == FIND:
-            # On along d to the next face the path enters, through the exit faces of a solid it
-            # is inside, with that solid's loss.
-            if h.found == 0:
-                state = DONE
-            else:
-                p = pos + d * h.t
-                travelled += h.t
-                if wp.dot(d, h.normal) > 0.0:
-                    chain *= exit_loss(h, mats)
-                    pos = p + d * EPS
-                else:
-                    cur = at_face(h, p, chain, travelled, steps)
-                    state = VERTEX
-        elif state == SEE:
-            # The visibility ray from vertex j back to the receiver: the product of every
-            # crossed face's transmission and of the absorption inside crossed solids.
-            if query == 0:
-                vis = 0.0  # more than MAX_CROSSINGS surfaces
-                state = RECORD
-            elif h.found == 0:
-                vis = see_amp
-                state = RECORD
-            else:
-                m = h.material
-                see_inside += h.t
-                if wp.dot(see_dir, h.normal) < 0.0:
-                    see_amp *= mats.transmission[m]
-                    see_inside = 0.0
-                else:
-                    see_amp *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * see_inside)
-                if see_amp < 1.0e-6:
-                    vis = 0.0
-                    state = RECORD
-                else:
-                    see_pos = see_pos + see_dir * (h.t + EPS)
-                    see_left -= h.t + EPS
-        elif state == CROSS:
-            # Inside the solid the path entered at vertex j, to its exit face, and out.
-            state = DONE
-            if h.found == 1:
-                chain *= exit_loss(h, mats)
-                travelled += h.t + EPS
-                pos = cur.point + d * (h.t + 2.0 * EPS)
-                if chain >= 1.0e-6:
-                    j += 1
-                    state = FIND
-
-        while state >= VERTEX and state < DONE:
-            hv = cur.hit
+    on_body = first.hit.face >= BODY_FACE
+    # The boxes' paths from the boxes' rays only, the others from the field of view's rays only
+    # (a grid ray is tested against the boxes only where it starts a path on a body).
+    if body_ray == 1:
+        if not on_body:
+            return
+    elif on_body:
+        dr0 = to_radar * d0
+        az = _atan2(dr0[0], dr0[1])
+        el = _asin(wp.clamp(dr0[2], -1.0, 1.0))
+        for b in range(MAX_BODY_BOXES):
+            box = body_box[frame, b]
+            if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
+                return
+    first_point = to_radar * (first.point - radar_position)
+    made = first.steps  # closest-hit queries: next_vertex counts its own in ``steps``
+    for code in range(codes):
+        base = (r * codes + code) * bounces
+        # Every sequence's first slot holds the shared first vertex (recorded, with its amplitude,
+        # only by code 0): the IF kernels re-measure each path's first leg from each transmitter.
+        vertex_point[frame, base] = first_point
+        vertex_length[frame, base] = first.travelled
+        cur = first
+        d = d0
+        sa = step_az
+        se = step_el
+        j = int(0)
+        while cur.found == 1:
+            h = cur.hit
             p = cur.point
-            m = hv.material
-            n = hv.normal
-            gamma = mats.reflection[m] * hv.factor
+            chain = cur.chain
+            travelled = cur.travelled
+            m = h.material
+            n = h.normal
+            gamma = mats.reflection[m] * h.factor
             frac = mats.diffuse[m]
-            if state == VERTEX:
-                # Vertex j of sequence ``code``, recorded by the sequence whose later bits are 0.
-                chain = cur.chain
-                travelled = cur.travelled
-                state = ONWARD
-                if (code >> j) == 0:
-                    to_rx = origins[room] - p
-                    r_o = wp.length(to_rx)
-                    cos_o = wp.dot(to_rx / r_o, n)
-                    # Paths longer than max_distance beat above the IF band (the anti-alias
-                    # filter).
-                    if cos_o > 0.0 and travelled + r_o <= max_distance:
-                        see_pos = p + n * EPS
-                        see_dir = to_rx / r_o
-                        see_left = r_o - EPS
-                        see_amp = 1.0
-                        see_inside = 0.0
-                        crossings = 0
-                        state = SEE
-            elif state == RECORD:
-                state = ONWARD
-                if vis > 0.0:
-                    # The ray's constants read again where they are used (not held across the
-                    # queries).
-                    ray = starts[frame, r]
-                    rec = scatter(
-                        scene, frame, room, row_salt[frame], hv, p, d, sa, se, chain * vis,
-                        travelled, gamma, frac, origins[room], boresights[room], ray.g_tx, gain0,
-                        exponent, ray.omega, ray.to_centre, band_top, specular_scale,
-                        diffuse_scale, wavenumber, radar_positions[room],
-                        wp.transpose(radar_rotations[room]),
-                    )  # fmt: skip
-                    slot = (r * codes + code) * bounces + j
-                    vertex_point[frame, slot] = rec.point
-                    vertex_length[frame, slot] = rec.length
-                    vertex_amplitude[frame, slot] = rec.amplitude
-            else:  # ONWARD: reflect (bit j of code 0) or go into the solid (1) toward vertex j + 1.
-                state = DONE
-                if j < bounces - 1:
-                    if ((code >> j) & 1) == 0:
-                        chain *= gamma * wp.sqrt(1.0 - frac)
-                        d = d - n * (2.0 * wp.dot(d, n))
-                        sa = sa - n * (2.0 * wp.dot(sa, n))
-                        se = se - n * (2.0 * wp.dot(se, n))
-                        pos = p + n * EPS
-                        if chain >= 1.0e-6:
-                            j += 1
-                            state = FIND
-                    else:
-                        chain *= mats.transmission[m]
-                        if chain >= 1.0e-6:  # metal and other opaque faces: no query for nothing
-                            state = CROSS
-    if made > 0:
-        wp.atomic_add(queries, frame, r, made)
+            cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
+            if (code >> j) == 0:
+                to_rx = origin - p
+                r_o = wp.length(to_rx)
+                d_o = to_rx / r_o
+                cos_o = wp.dot(d_o, n)
+                # Paths longer than max_distance beat above the IF band (the anti-alias filter).
+                if cos_o > 0.0 and travelled + r_o <= max_distance:
+                    # The first vertex sees the receiver back along the way its ray came (the
+                    # receiver sits at the origin): by reciprocity that way's loss equals the
+                    # chain so far, so only later vertices cast a visibility ray.
+                    vis = chain
+                    if j > 0:
+                        vis, seen = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
+                        made += seen
+                    if vis > 0.0:
+                        g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
+                        q = d - d_o
+                        spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
+                        spec = spec * travelled / r_o
+                        qt = wp.length(q - n * wp.dot(q, n))
+                        footprint = travelled * wp.sqrt(omega) / cos_i
+                        x = wavenumber * qt * footprint
+                        cell = cell_sample(
+                            wavenumber * q,
+                            n,
+                            d,
+                            cos_i,
+                            travelled,
+                            sa,
+                            se,
+                            to_centre,
+                            band_top,
+                            TWO_PI / wavenumber,
+                            wp.exp(-x * x / (2.0 * TWO_PI)),
+                        )
+                        # Rays in one spot share its phase: each carries omega / sqrt(spot solid
+                        # angle), so a spot's field converges to sqrt(its solid angle) as rays
+                        # grow (sparse rays: sqrt(omega) each, an incoherent sum).
+                        spots = spots_per_edge(h.area, PI / wavenumber)  # lambda / 2
+                        spot = h.area * 2.0 / float(spots * spots)
+                        field = wp.vec2()
+                        if spots == 1:
+                            spot = h.area * VERTEX_FIELD_FACES
+                            if h.face >= BODY_FACE:
+                                mesh = scene.bodies[frame]
+                                face = h.face - BODY_FACE
+                                key = BODY_VERTEX_KEY
+                            else:
+                                mesh = scene.rooms[room]
+                                face = h.face
+                                key = 0
+                            field = vertex_phasor(mesh, face, h.u, h.v, key, salt)
+                        else:
+                            field = diffuse_phasor(h.face, h.u, h.v, spots, salt)
+                        spot = spot * cos_i / (travelled * travelled)
+                        share = omega / wp.sqrt(wp.max(spot, omega))
+                        diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
+                        a = chain * vis
+                        vertex_point[frame, base + j] = to_radar * (p + cell.shift - radar_position)
+                        vertex_length[frame, base + j] = travelled + wp.dot(d, cell.shift)
+                        vertex_amplitude[frame, base + j] = wp.vec2(
+                            a * (spec * cell.weight + diff * field[0]),
+                            a * diff * field[1],
+                        )
+            if j == bounces - 1:
+                break
+            pos = p
+            if ((code >> j) & 1) == 0:
+                chain *= gamma * wp.sqrt(1.0 - frac)
+                d = d - n * (2.0 * wp.dot(d, n))
+                sa = sa - n * (2.0 * wp.dot(sa, n))
+                se = se - n * (2.0 * wp.dot(se, n))
+                pos = p + n * EPS
+            else:
+                # Into the solid, to its exit face, and out.
+                chain *= mats.transmission[m]
+                if chain < 1.0e-6:
+                    break  # metal and other opaque faces: no query for nothing
+                inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
+                made += 1
+                if inner.found == 0:
+                    break
+                me = inner.material
+                chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
+                travelled += inner.t + EPS
+                pos = p + d * (inner.t + 2.0 * EPS)
+            if chain < 1.0e-6:
+                break
+            j += 1
+            cur = next_vertex(
+                scene, frame, mats, pos, d, chain, travelled, max_distance, cur.steps, max_steps
+            )
+        made += cur.steps - first.steps  # this sequence's own next-vertex queries
+    queries[frame, r] = made
 
 
 @wp.func
