@@ -224,13 +224,17 @@ def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) 
     return _floors(scene, renderer, device, rows)["floor"][0]
 
 
+RENDER_OPTIONS: dict = {}
+"""RenderConfig options of every timed renderer (``run --no-reuse-static`` sets reuse_static)."""
+
+
 def _renderer(
     scene, preset: str, device: str, rays: tuple[int, int], launch: int, seed: int = 0, **options
 ):
     radar = radar_preset(preset)
     mesh = TriangleMesh(scene["room_vertices"], scene["room_faces"], scene["room_materials"])
     pose = RadarPose(scene["radar_position"], scene["radar_rotation"])
-    cfg = _config(rays, frames_per_launch=launch, **options)
+    cfg = _config(rays, frames_per_launch=launch, **{**RENDER_OPTIONS, **options})
     return Renderer(radar, mesh, pose, cfg, device=device, seed=seed)
 
 
@@ -307,12 +311,21 @@ def _timed(fn, device) -> float:
     return time.perf_counter() - t0
 
 
-def _queries_per_row(renderer: Renderer) -> float:
+def _queries_per_row(renderer: Renderer, rows: int | None = None) -> float:
     """Closest-hit queries per row of the renderer's last launch (NaN for a package from before
-    the tracer counted them, as ``benchmarks/gpu/render_ab.sh`` may time)."""
+    the tracer counted them, as ``benchmarks/gpu/render_ab.sh`` may time), with the traces
+    without bodies of the last render (``RenderConfig.reuse_static``) shared over its ``rows``."""
     if not hasattr(renderer, "last_launch_queries"):
         return float("nan")
-    return float(renderer.last_launch_queries().mean())
+    static = renderer.static_queries() / rows if rows and hasattr(renderer, "static_queries") else 0
+    return float(renderer.last_launch_queries().mean()) + static
+
+
+def _traced_per_row(renderer: Renderer) -> float:
+    """Rays traced per row of the last launch (all of them before ``reuse_static``)."""
+    if not hasattr(renderer, "last_launch_traced_rays"):
+        return float(renderer.config.num_rays)
+    return float(renderer.last_launch_traced_rays().mean())
 
 
 def measure(scene, preset, device, rays, frames, launch) -> dict:
@@ -323,7 +336,8 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
     t_if = _timed(lambda: renderer.if_samples(bodies), device)
     t_all = _timed(lambda: renderer.render(bodies), device)
     n = renderer.config.num_rays
-    hits = _queries_per_row(renderer)
+    hits = _queries_per_row(renderer, frames * renderer.radar.chirps_per_frame)
+    traced = _traced_per_row(renderer)
     floor = _floor_seconds_per_frame(scene, renderer, device, launch)
     per_frame = t_all / frames
     return {
@@ -344,8 +358,12 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
         "floor_ms_per_frame": 1e3 * floor,
         "ratio_to_floor": per_frame / floor,
         "ratio_to_floor_trace_and_synthesis": t_if / frames / floor,
-        # The floor makes one closest-hit query per primary ray; the tracer this many.
+        # The floor makes one closest-hit query per primary ray; the tracer this many (with
+        # reuse_static, the traces without bodies shared over the frames).
         "closest_hits_per_ray": hits / n,
+        "reuse_static": bool(getattr(renderer.config, "reuse_static", False)),
+        # Rays traced per row of the last launch, of rays_per_frame.
+        "traced_rays_per_frame": traced,
     }
 
 
@@ -386,7 +404,7 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
             totals[name] = totals.get(name, 0.0) + r.elapsed
     top = {k: v / frames for k, v in sorted(totals.items(), key=lambda kv: -kv[1])}
     n = renderer.config.num_rays
-    hits = _queries_per_row(renderer)
+    hits = _queries_per_row(renderer, frames * renderer.radar.chirps_per_frame)
     floors = _floors(scene, renderer, device, launch, ("floor", "paths"))
     floor_ms = 1e3 * floors["floor"][0]
     paths_s, paths_per_ray = floors["paths"]
@@ -572,6 +590,8 @@ def _budgets(rays: list[str]) -> list[tuple[int, int, int, int]]:
 
 
 def run(args) -> dict:
+    if args.no_reuse_static:
+        RENDER_OPTIONS["reuse_static"] = False
     scene = dict(np.load(args.scene)) if args.scene else _simulate(args.frames)
     dev = check_device(args.device)
     result = {
@@ -662,6 +682,11 @@ def main() -> None:
         "--room-frames", type=int, default=8, help="frames per room's sequence with --rooms"
     )
     r.add_argument("--out", default=None, help="JSON file to write")
+    r.add_argument(
+        "--no-reuse-static",
+        action="store_true",
+        help="trace every ray of every frame (RenderConfig(reuse_static=False))",
+    )
     r.add_argument(
         "--no-checks",
         action="store_true",

@@ -51,10 +51,13 @@ def test_render_benchmark_runs_and_reports(tmp_path):
         rooms=2,
         room_frames=2,
         no_checks=False,
+        no_reuse_static=False,
         out=str(tmp_path / "render.json"),
     )
     result = render.run(args)
     m, boxed = result["presets"]
+    # Each sequence's room traced once without the person; per frame only the rays it may change.
+    assert m["reuse_static"] and 0 < m["traced_rays_per_frame"] < m["rays_per_frame"]
     assert m["frames"] == 4 and m["rays_per_frame"] == 128
     assert boxed["rays_per_frame"] == 128 + 64 and boxed["floor_ms_per_frame"] > 0
     assert m["frame_pairs_per_s"] > 0 and m["floor_ms_per_frame"] > 0

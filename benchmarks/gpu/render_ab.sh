@@ -2,17 +2,21 @@
 # package; "." is the working tree; "dir@CONSTRUCTOR[/LEAF]" builds every mesh's BVH so, e.g.
 # "lbvh=.@lbvh sah=.@sah sah2=.@sah/2 cubql=.@cubql"; a "+unfused" tail compiles the tracer without
 # fused multiply-adds, RenderConfig(fused_math=False), e.g. "sahu=.@sah+unfused"; a "+bdN" tail launches
-# the tracer's kernels in blocks of N threads instead of Warp's 256, e.g. "bd128=.+bd128"), each timed with the same scene, presets (PRESETS) and rays
+# the tracer's kernels in blocks of N threads instead of Warp's 256, e.g. "bd128=.+bd128"; a "+full"
+# tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
+# tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"), each timed with the same scene, presets (PRESETS) and rays
 # (RAYS, AZxEL or AZxEL+BAZxBEL with body rays), with Warp's per-kernel breakdown; JSON per variant in $OUT. Needs warp in
 # $HOME/site (the wheels' third call). DEVICE (default cuda) and FRAMES (64) for a try elsewhere.
 export WARP_CACHE_PATH=$HOME/warpcache
 nvidia-smi --query-gpu=name --format=csv,noheader
 for v in ${VARIANTS:-new=.}; do
-  name=${v%%=*}; dir=${v#*=}; bvh=""; fused=1; block=0
+  name=${v%%=*}; dir=${v#*=}; bvh=""; fused=1; block=0; full=0
+  case $dir in *+rebuild) full=2; dir=${dir%+rebuild};; esac
+  case $dir in *+full) full=1; dir=${dir%+full};; esac
   case $dir in *+bd*) block=${dir##*+bd}; dir=${dir%+bd*};; esac
   case $dir in *+unfused) fused=0; dir=${dir%+unfused};; esac
   case $dir in *@*) bvh=${dir#*@}; dir=${dir%%@*};; esac
-  PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" "$fused" "$block" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
+  PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" "$fused" "$block" "$full" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
 import json, os, sys
 sys.path[:0] = [os.path.abspath(sys.argv[2]), "benchmarks"]  # ahead of the working directory
 import numpy as np
@@ -25,6 +29,11 @@ if sys.argv[3]:  # "CONSTRUCTOR" or "CONSTRUCTOR/LEAF": the BVH of every mesh, f
 if sys.argv[4] == "0":  # what RenderConfig(fused_math=False) sets
     import warp as wp
     wp.set_module_options({"fuse_fp": False}, module=tracer)
+if sys.argv[6] == "1":  # every ray of every frame
+    render.RENDER_OPTIONS["reuse_static"] = False
+if sys.argv[6] == "2":  # body trees built afresh per launch
+    from rfworld.rf_render import renderer
+    renderer.BODY_TREES = "rebuild"
 if sys.argv[5] != "0":  # threads per block of the tracer's kernels
     import warp as wp
     wp.set_module_options({"block_dim": int(sys.argv[5])}, module=tracer)
@@ -44,7 +53,8 @@ for preset in os.environ.get("PRESETS", "rfpose lowres").split():
           " (%.2f queries/ray, %.3f ms)" % (k["closest_hits_per_ray"],
           k["trace_ratio_to_floor_per_query"], k.get("trace_ratio_to_two_bounce_floor_per_query",
           float("nan")), k.get("two_bounce_floor_queries_per_ray", float("nan")),
-          k.get("two_bounce_floor_ms_per_frame", float("nan"))), flush=True)
+          k.get("two_bounce_floor_ms_per_frame", float("nan"))),
+          "traced rays/frame %.0f" % m.get("traced_rays_per_frame", float("nan")), flush=True)
     out.append({"variant": name, "measure": m, "kernels": k})
 json.dump(out, open(os.path.join(os.environ["OUT"], f"render_{name}.json"), "w"), indent=1)
 PY

@@ -39,11 +39,16 @@ from rfworld.rf_render.radar import RadarConfig
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
     MAX_BODY_BOXES,
+    DelayBinning,
     Materials,
     Scene,
     bin_delays,
+    bin_listed,
     build_mesh,
+    copy_static_bins,
     face_areas,
+    flag_rays,
+    list_flagged,
     synthesize_if,
     synthesize_if_by_antenna,
     trace_paths,
@@ -70,6 +75,19 @@ corners' azimuth and elevation by less than this for the bodies' few-centimetre 
 BODY_BOX_GAP_RAD = 0.05
 """[rad] a gap in azimuth between body vertices at least this wide splits the bodies' box in two
 (more than twice the margin, so boxes never overlap; a body's own triangles span far less)."""
+
+BODY_TREES = "refit"
+"""How each launch row's body BVH follows the bodies: "refit" (built over a sequence's first
+frame, refitted per row) or "rebuild" (built afresh per launch; the same heatmaps, since no return
+depends on the tree)."""
+
+PART_BOX_MARGIN_M = 0.005
+"""[m] widening on every side of the world boxes around the bodies' parts that decide which rays
+of the room's paths without bodies are traced again (far above the rounding of a hit point)."""
+
+MAX_PART_BOXES = 64
+"""World boxes around the bodies' parts (connected pieces of their mesh) per row, at most; more
+parts share boxes (consecutive parts in the mesh's order, so one person's parts go together)."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +121,15 @@ class RenderConfig:
         process from then on; slower). The CPU backend is single-threaded and always deterministic;
         without this option CUDA results vary in the last bits between runs (the sum order of the
         atomics), and ``synthesis="exact"`` is deterministic on both.
+      reuse_static: with binned synthesis, trace each room's paths without bodies once per
+        sequence (per room and diffuse seed) and, per frame, trace again only the rays of the
+        field of view that a body may change (one of the ray's queried legs or visibility rays
+        meets a box around a part of a body, ``PART_BOX_MARGIN_M`` wider) and the rays over the
+        bodies; the delay bins start from the room's and swap those rays' paths without bodies for
+        their paths with them. Every other ray's queries would miss the bodies, so its paths are
+        the same bit for bit; the heatmaps differ from a full trace only in the float32 sums'
+        rounding (the swap). Each (room, seed) of a launch holds its grid rays' slots again, plus
+        about 50 B per grid ray at K = 2 for the legs. Exact synthesis always traces every ray.
       fused_math: let the compiler fuse multiplies and adds into FMA instructions (Warp's
         ``fuse_fp``). The CUDA compiler does so and Warp's CPU backend does not, so CUDA heatmaps
         then differ from CPU ones in the last bits of every float32 step; False compiles the tracer
@@ -125,6 +152,7 @@ class RenderConfig:
     polar: bool = False
     deterministic: bool = False
     fused_math: bool = True
+    reuse_static: bool = True
 
     def __post_init__(self):
         for name in ("rays_azimuth", "rays_elevation", "frames_per_launch"):
@@ -179,6 +207,7 @@ class RenderConfig:
             "polar": self.polar,
             "deterministic": self.deterministic,
             "fused_math": self.fused_math,
+            "reuse_static": self.reuse_static,
         }
 
 
@@ -457,6 +486,19 @@ class Renderer:
         self._hit_amp = wp.zeros((b, n), dtype=wp.vec2, device=dev)
         self._queries = wp.zeros((b, cfg.num_rays), dtype=wp.int32, device=dev)
         self._traced_rows = 0
+        self._traced_rays = 0
+        self._reuse = cfg.reuse_static and cfg.synthesis == "binned"
+        self._no_items = wp.zeros(0, dtype=wp.vec2i, device=dev)
+        self._no_legs = wp.zeros((0, 1), dtype=wp.vec3, device=dev)
+        self._no_mask = wp.zeros((0, 1), dtype=wp.vec2i, device=dev)
+        self._static = None  # arrays of the traces without bodies, allocated on first use
+        if self._reuse:
+            self._flags = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
+            self._offsets = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
+            self._items = wp.zeros(b * cfg.num_rays, dtype=wp.vec2i, device=dev)
+            # The traced rays' slots, ray i of row 0: the same memory as the rows' slots.
+            self._compact = [a.reshape((1, b * n)) for a in (self._hit_point, self._hit_length)]
+            self._compact.append(self._hit_amp.reshape((1, b * n)))
         self._iq = wp.zeros((b, self._num_channels, radar.num_samples), dtype=wp.vec2, device=dev)
         if cfg.synthesis == "binned":
             self._bins = wp.zeros(
@@ -509,25 +551,46 @@ class Renderer:
         (generator, diffuse salt, noise seed)."""
         radar = self.radar
         paths = [self._hit_point, self._hit_length, self._hit_amp, self.config.bounces]
-        geometry = [
-            self._origin,
-            self._tx,
-            self._rx,
-            radar.start_frequency_hz,
-            radar.slope_hz_per_s,
-        ]
+        geometry = self._delay_geometry()
         source = self._iq
         if self.config.synthesis == "binned":
-            self._bins.zero_()
-            t_mid = (radar.num_samples - 1) / 2 / radar.sample_rate_hz
-            bin_delay = radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s)
-            wp.launch(
-                bin_delays,
-                dim=(count, self._hit_amp.shape[1]),
-                inputs=[*paths, *geometry, t_mid, bin_delay],
-                outputs=[self._bins],
-                device=self.device,
-            )
+            binning = self._binning()
+            if self._reuse:
+                st, cfg = self._static, self.config
+                wp.launch(
+                    copy_static_bins,
+                    dim=(count, *self._bins.shape[1:]),
+                    inputs=[self._row_cache, st["bins"]],
+                    outputs=[self._bins],
+                    device=self.device,
+                )
+                if self._traced_rays:
+                    wp.launch(
+                        bin_listed,
+                        dim=(self._traced_rays, cfg.slots_per_ray),
+                        inputs=[
+                            self._items,
+                            *self._compact,
+                            self._row_cache,
+                            cfg.num_grid_rays,
+                            st["point"],
+                            st["length"],
+                            st["amp"],
+                            cfg.slots_per_ray,
+                            binning,
+                        ],
+                        outputs=[self._bins],
+                        device=self.device,
+                    )
+            else:
+                self._bins.zero_()
+                wp.launch(
+                    bin_delays,
+                    dim=(count, self._hit_amp.shape[1]),
+                    inputs=[*paths[:3], binning],
+                    outputs=[self._bins],
+                    device=self.device,
+                )
             bins = self._bins
             fft_rows(bins.reshape((bins.shape[0] * bins.shape[1], bins.shape[2])), inverse=True)
             source = bins
@@ -557,6 +620,174 @@ class Renderer:
                 outputs=[self._iq[g.lo : g.hi]],
                 device=self.device,
             )
+
+    def _delay_geometry(self) -> list:
+        """The IF kernels' inputs after the paths: the tracing origin and the channels'
+        transmitters and receivers (radar frame), start frequency [Hz] and slope [Hz/s]."""
+        radar = self.radar
+        return [self._origin, self._tx, self._rx, radar.start_frequency_hz, radar.slope_hz_per_s]
+
+    def _binning(self) -> DelayBinning:
+        """The inputs of binned synthesis besides the paths."""
+        radar, out = self.radar, DelayBinning()
+        out.bounces = self.config.bounces
+        out.origin, out.tx, out.rx = self._origin, self._tx, self._rx
+        out.start_frequency, out.slope = radar.start_frequency_hz, radar.slope_hz_per_s
+        out.t_mid = (radar.num_samples - 1) / 2 / radar.sample_rate_hz
+        out.bin_delay = radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s)
+        return out
+
+    def _static_begin(self, scene: Scene, capacity: int) -> None:
+        """Makes room for the traces without bodies of ``capacity`` (room, diffuse salt) keys
+        over ``scene``'s rooms, and forgets the keys traced before (each :meth:`render_jobs` call
+        traces its own)."""
+        cfg, dev = self.config, self.device
+        st = self._static
+        if st is None or st["capacity"] < capacity:
+            grid = cfg.num_grid_rays
+            n = grid * cfg.slots_per_ray
+            legs = 1 + 2 ** (cfg.bounces - 1) * (cfg.bounces - 1)
+            st = self._static = {
+                "capacity": capacity,
+                "point": wp.zeros((capacity, n), dtype=wp.vec3, device=dev),
+                "length": wp.zeros((capacity, n), dtype=float, device=dev),
+                "amp": wp.zeros((capacity, n), dtype=wp.vec2, device=dev),
+                "queries": wp.zeros((capacity, grid), dtype=wp.int32, device=dev),
+                "legs": wp.zeros((capacity, grid * legs), dtype=wp.vec3, device=dev),
+                "mask": wp.zeros((capacity, grid), dtype=wp.vec2i, device=dev),
+                "bins": wp.zeros((capacity, *self._bins.shape[1:]), dtype=wp.vec2, device=dev),
+                "box": wp.zeros((capacity, MAX_BODY_BOXES), dtype=wp.vec4, device=dev),
+                "grid": wp.zeros((capacity, MAX_BODY_BOXES), dtype=wp.vec3i, device=dev),
+                "salt": wp.zeros(capacity, dtype=wp.int32, device=dev),
+            }
+            empty = Scene()
+            empty.row_room = wp.zeros(capacity, dtype=wp.int32, device=dev)
+            empty.bodies = wp.zeros(capacity, dtype=wp.uint64, device=dev)
+            empty.body_face_offset = wp.zeros(capacity, dtype=wp.int32, device=dev)
+            empty.body_material = wp.zeros(1, dtype=wp.int32, device=dev)
+            empty.body_reflectivity = wp.ones(1, dtype=float, device=dev)
+            empty.body_area = wp.zeros((capacity, 1), dtype=float, device=dev)
+            st["scene"] = empty
+        empty = st["scene"]
+        empty.rooms = scene.rooms
+        empty.room_face_offset = scene.room_face_offset
+        empty.room_material = scene.room_material
+        empty.room_area = scene.room_area
+        st["keys"] = [None] * st["capacity"]
+        st["used"] = [-1] * st["capacity"]
+        st["launch"] = 0
+        st["queries_made"] = 0
+
+    def _static_rows(self, keys: list[tuple[int, int]]) -> list[int]:
+        """The slot of the trace without bodies of each (room, diffuse salt) in ``keys`` (those of
+        one launch), tracing those not held (in the least recently used slots of keys the launch
+        does not need)."""
+        st, cfg, dev = self._static, self.config, self.device
+        st["launch"] += 1
+        needed = list(dict.fromkeys(keys))
+        new = []
+        for key in needed:
+            if key not in st["keys"]:
+                free = [k for k in range(st["capacity"]) if st["keys"][k] not in needed]
+                slot = min(free, key=lambda k: st["used"][k])
+                st["keys"][slot] = key
+                new.append(slot)
+            st["used"][st["keys"].index(key)] = st["launch"]
+        if new:
+            rooms = np.array([k[0] if k else 0 for k in st["keys"]], np.int32)
+            salts = np.array([k[1] if k else 0 for k in st["keys"]], np.int32)
+            st["scene"].row_room.assign(rooms)
+            st["salt"].assign(salts)
+            grid = cfg.num_grid_rays
+            items = np.stack(
+                [
+                    np.repeat(np.array(new, np.int32), grid),
+                    np.tile(np.arange(grid, dtype=np.int32), len(new)),
+                ],
+                axis=-1,
+            )
+            wp.launch(
+                trace_paths,
+                dim=len(items),
+                inputs=[
+                    *self._trace_inputs(st["scene"], st["box"], st["grid"], st["salt"]),
+                    wp.array(items, dtype=wp.vec2i, device=dev),
+                    0,
+                ],
+                outputs=[st[k] for k in ("point", "length", "amp", "queries", "legs", "mask")],
+                device=dev,
+            )
+            binning = self._binning()
+            st["queries_made"] += int(st["queries"].numpy()[new].sum(dtype=np.int64))
+            for slot in new:
+                one = slice(slot, slot + 1)
+                st["bins"][one].zero_()
+                wp.launch(
+                    bin_delays,
+                    dim=(1, st["amp"].shape[1]),
+                    inputs=[st["point"][one], st["length"][one], st["amp"][one], binning],
+                    outputs=[st["bins"][one]],
+                    device=dev,
+                )
+        return [st["keys"].index(key) for key in keys]
+
+    def _trace_changed(self, inputs: list, count: int, row_room, part_count, part_lo, part_hi):
+        """Traces, in the launch's first ``count`` rows, the rays their bodies may change
+        (``tracer.flag_rays``), into ray after ray of the compact slots."""
+        cfg, dev, st = self.config, self.device, self._static
+        rays = cfg.num_rays
+        n = count * rays
+        wp.launch(
+            flag_rays,
+            dim=(count, rays),
+            inputs=[
+                self._row_cache,
+                row_room,
+                self._origins,
+                part_count,
+                part_lo,
+                part_hi,
+                cfg.num_grid_rays,
+                cfg.bounces,
+                st["legs"],
+                st["mask"],
+            ],
+            outputs=[self._flags],
+            device=dev,
+        )
+        wp.utils.array_scan(self._flags[:n], self._offsets[:n], inclusive=True)
+        total = int(self._offsets[n - 1 : n].numpy()[0])
+        wp.launch(
+            list_flagged,
+            dim=n,
+            inputs=[self._flags, self._offsets, rays],
+            outputs=[self._items],
+            device=dev,
+        )
+        self._queries.zero_()
+        self._traced_rays = total
+        if total:
+            wp.launch(
+                trace_paths,
+                dim=total,
+                inputs=[*inputs, self._items[:total], 1],
+                outputs=[*self._compact, self._queries, self._no_legs, self._no_mask],
+                device=dev,
+            )
+
+    def static_queries(self) -> int:
+        """Closest-hit queries of the traces without bodies in the last :meth:`render_jobs` call
+        (0 without ``RenderConfig.reuse_static``)."""
+        return 0 if self._static is None else self._static["queries_made"]
+
+    def last_launch_traced_rays(self) -> np.ndarray:
+        """[rows] rays traced per row of the last launch: all of them, or with
+        ``RenderConfig.reuse_static`` those its bodies may change (the traces without bodies,
+        once per room and sequence, not counted)."""
+        rows, rays = self._traced_rows, self.config.num_rays
+        if not self._reuse:
+            return np.full(rows, rays, np.int64)
+        return self._flags.numpy()[: rows * rays].reshape(rows, rays).sum(axis=1, dtype=np.int64)
 
     def render(
         self,
@@ -768,7 +999,14 @@ class Renderer:
             points = wp.zeros((b, body.vertices.shape[1]), dtype=wp.vec3, device=dev)
             points.assign(self._row_vertices(body, 0, 1).repeat(b, axis=0))
             indices = wp.array(body.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
-            bodies.append({"points": points, "indices": indices, "meshes": {}})
+            bodies.append(
+                {
+                    "points": points,
+                    "indices": indices,
+                    "meshes": {},
+                    "parts": _mesh_parts(body.faces, body.vertices.shape[1]),
+                }
+            )
             total_faces += len(body.faces)
             materials.append(body.material_ids.astype(np.int32))
             refl = body.reflectivity
@@ -795,35 +1033,73 @@ class Renderer:
         scene.row_room, scene.bodies = row_room, row_bodies
         scene.body_face_offset = row_face_offset
         cfg = self.config
-        for segments in _pack_rows(job_rows, b):
-            count = segments[-1].hi
-            room_ids = np.zeros(b, np.int32)
-            mesh_ids = np.zeros(b, np.uint64)
-            offsets = np.zeros(b, np.int32)
-            salts = np.zeros(b, np.int32)
-            boxes = np.zeros((b, MAX_BODY_BOXES, 4), np.float32)
-            grids = np.zeros((b, MAX_BODY_BOXES, 3), np.int32)
+        if self._reuse:
+            keys = {(job.room, s[1]) for job, s in zip(jobs, streams, strict=True)}
+            self._static_begin(scene, min(len(keys), b))
+            row_cache = wp.zeros(b, dtype=wp.int32, device=dev)
+            part_count = wp.zeros(b, dtype=wp.int32, device=dev)
+            part_lo = wp.zeros((b, MAX_PART_BOXES), dtype=wp.vec3, device=dev)
+            part_hi = wp.zeros((b, MAX_PART_BOXES), dtype=wp.vec3, device=dev)
+
+        def prepare(segments: list[_Segment]) -> dict:
+            """The host's part of a launch (numpy only): each row's room, salt, face offset and
+            body vertices, the boxes of its bodies and of their parts."""
+            out = {
+                "room": np.zeros(b, np.int32),
+                "offset": np.zeros(b, np.int32),
+                "salt": np.zeros(b, np.int32),
+                "boxes": np.zeros((b, MAX_BODY_BOXES, 4), np.float32),
+                "grids": np.zeros((b, MAX_BODY_BOXES, 3), np.int32),
+                "parts": np.zeros((b, MAX_PART_BOXES, 2, 3), np.float32),
+                "counts": np.zeros(b, np.int32),
+                "vertices": {},
+            }
             for g in segments:
                 job = jobs[g.job]
-                room_ids[g.lo : g.hi] = job.room
-                salts[g.lo : g.hi] = streams[g.job][1]
+                out["room"][g.lo : g.hi] = job.room
+                out["salt"][g.lo : g.hi] = streams[g.job][1]
                 d = bodies[g.job]
                 if d is None:
                     continue
-                offsets[g.lo : g.hi] = face_offset[g.job]
+                out["offset"][g.lo : g.hi] = face_offset[g.job]
+                vertices = self._row_vertices(job.bodies, g.first_row, g.hi - g.lo)
+                out["vertices"][g] = vertices
+                if cfg.num_rays > cfg.num_grid_rays:
+                    out["boxes"][g.lo : g.hi], out["grids"][g.lo : g.hi] = self._body_boxes(
+                        vertices, job.room
+                    )
+                if self._reuse:
+                    out["counts"][g.lo : g.hi] = _part_boxes(
+                        vertices, d["parts"], out["parts"][g.lo : g.hi]
+                    )
+            return out
+
+        launches = list(_pack_rows(job_rows, b))
+        ready = prepare(launches[0])
+        for index, segments in enumerate(launches):
+            count = segments[-1].hi
+            room_ids, offsets, salts = ready["room"], ready["offset"], ready["salt"]
+            boxes, grids, parts, counts = (ready[k] for k in ("boxes", "grids", "parts", "counts"))
+            mesh_ids = np.zeros(b, np.uint64)
+            for g in segments:
+                job = jobs[g.job]
+                d = bodies[g.job]
+                if d is None:
+                    continue
                 # A slot's mesh is built over the job's first frame (the points it starts with),
                 # then refitted: the same tree wherever and whenever the job's rows land.
                 meshes = d["meshes"]
+                rebuild = BODY_TREES == "rebuild"
+                if rebuild:
+                    d["points"][g.lo : g.hi].assign(ready["vertices"][g])
                 for slot in range(g.lo, g.hi):
-                    if slot not in meshes:
+                    if slot not in meshes or rebuild:
                         meshes[slot] = build_mesh(d["points"][slot], d["indices"])
                     mesh_ids[slot] = meshes[slot].id
-                vertices = self._row_vertices(job.bodies, g.first_row, g.hi - g.lo)
-                d["points"][g.lo : g.hi].assign(vertices)
-                if cfg.num_rays > cfg.num_grid_rays:
-                    boxes[g.lo : g.hi], grids[g.lo : g.hi] = self._body_boxes(vertices, job.room)
-                for slot in range(g.lo, g.hi):
-                    meshes[slot].refit()
+                if not rebuild:
+                    d["points"][g.lo : g.hi].assign(ready["vertices"][g])
+                    for slot in range(g.lo, g.hi):
+                        meshes[slot].refit()
                 wp.launch(
                     face_areas,
                     dim=(g.hi - g.lo, len(job.bodies.faces)),
@@ -837,42 +1113,111 @@ class Renderer:
             row_salt.assign(salts)
             row_box.assign(boxes)
             row_grid.assign(grids)
-            wp.launch(
-                trace_paths,
-                dim=(count, cfg.num_rays),
-                inputs=[
-                    scene,
-                    self._materials,
-                    self._origins,
-                    self._boresights,
-                    self._radar_positions,
-                    self._radar_rotations,
-                    float(10 ** (self.radar.antenna_gain_dbi / 10)),
-                    float(self.radar.pattern_exponent),
-                    self._dirs,
-                    self._omega,
-                    self._to_centre,
-                    float(self._cell_rad[0]),
-                    float(self._cell_rad[1]),
-                    cfg.num_grid_rays,
-                    row_box,
-                    row_grid,
-                    self._body_jitter,
-                    (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
-                    / self.radar.center_frequency_hz,
-                    self._specular_scale,
-                    self._diffuse_scale,
-                    2 * np.pi / self.radar.wavelength_m,
-                    self.radar.max_range_m * 2,
-                    cfg.bounces,
-                    row_salt,
-                ],
-                outputs=[self._hit_point, self._hit_length, self._hit_amp, self._queries],
-                device=dev,
-            )
+            inputs = self._trace_inputs(scene, row_box, row_grid, row_salt)
+            if self._reuse:
+                slots = self._static_rows([(jobs[g.job].room, streams[g.job][1]) for g in segments])
+                cache = np.zeros(b, np.int32)
+                for g, slot in zip(segments, slots, strict=True):
+                    cache[g.lo : g.hi] = slot
+                row_cache.assign(cache)
+                part_count.assign(counts)
+                part_lo.assign(parts[:, :, 0])
+                part_hi.assign(parts[:, :, 1])
+                self._row_cache = row_cache
+                self._trace_changed(inputs, count, row_room, part_count, part_lo, part_hi)
+            else:
+                self._traced_rays = count * cfg.num_rays
+                wp.launch(
+                    trace_paths,
+                    dim=count * cfg.num_rays,
+                    inputs=[*inputs, self._no_items, 0],
+                    outputs=[
+                        self._hit_point,
+                        self._hit_length,
+                        self._hit_amp,
+                        self._queries,
+                        self._no_legs,
+                        self._no_mask,
+                    ],
+                    device=dev,
+                )
             self._traced_rows = count
             self._synthesize(count, segments, streams)
+            # The next launch's host work while the device runs this one (the caller's read of
+            # this launch's results waits for it).
+            if index + 1 < len(launches):
+                ready = prepare(launches[index + 1])
             yield count, segments
+
+    def _trace_inputs(self, scene: Scene, row_box, row_grid, row_salt) -> list:
+        """The inputs of ``tracer.trace_paths`` up to its rows' diffuse salts."""
+        cfg = self.config
+        return [
+            scene,
+            self._materials,
+            self._origins,
+            self._boresights,
+            self._radar_positions,
+            self._radar_rotations,
+            float(10 ** (self.radar.antenna_gain_dbi / 10)),
+            float(self.radar.pattern_exponent),
+            self._dirs,
+            self._omega,
+            self._to_centre,
+            float(self._cell_rad[0]),
+            float(self._cell_rad[1]),
+            cfg.num_grid_rays,
+            row_box,
+            row_grid,
+            self._body_jitter,
+            (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
+            / self.radar.center_frequency_hz,
+            self._specular_scale,
+            self._diffuse_scale,
+            2 * np.pi / self.radar.wavelength_m,
+            self.radar.max_range_m * 2,
+            cfg.bounces,
+            row_salt,
+        ]
+
+
+def _mesh_parts(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """The connected parts of a mesh with ``faces`` [F, 3] over ``num_vertices`` vertices, at
+    most MAX_PART_BOXES - 1 (consecutive parts, in the order of their first vertex, share one
+    beyond that).
+
+    Returns:
+      (vertices [V'] of the faces, part by part; the index in it where each part starts [P]).
+    """
+    label = np.arange(num_vertices)
+    faces = np.asarray(faces, np.int64)
+    while True:  # every vertex takes its faces' lowest label until none changes
+        low = label[faces].min(axis=1)
+        nxt = label.copy()
+        for k in range(3):
+            np.minimum.at(nxt, faces[:, k], low)
+        nxt = nxt[nxt]
+        if np.array_equal(nxt, label):
+            break
+        label = nxt
+    used = np.unique(faces)
+    order = used[np.argsort(label[used], kind="stable")]
+    starts = np.flatnonzero(np.r_[True, np.diff(label[order]) != 0])
+    per_box = -(-len(starts) // (MAX_PART_BOXES - 1))
+    return order, starts[::per_box]
+
+
+def _part_boxes(vertices: np.ndarray, parts: tuple[np.ndarray, np.ndarray], out: np.ndarray) -> int:
+    """Writes the world boxes around the bodies' parts of each row, from its vertices [rows, V, 3]
+    [m]: ``out`` [rows, MAX_PART_BOXES, (low, high), 3] gets the box around them all at 0 and
+    each part's at 1 to P, each PART_BOX_MARGIN_M wider. Returns the boxes per row, 1 + P."""
+    order, starts = parts
+    v = vertices[:, order]
+    lo = np.minimum.reduceat(v, starts, axis=1) - PART_BOX_MARGIN_M
+    hi = np.maximum.reduceat(v, starts, axis=1) + PART_BOX_MARGIN_M
+    out[:, 0, 0], out[:, 0, 1] = lo.min(axis=1), hi.max(axis=1)
+    out[:, 1 : 1 + len(starts), 0], out[:, 1 : 1 + len(starts), 1] = lo, hi
+    return 1 + len(starts)
 
 
 def _pack_rows(job_rows: list[int], rows_per_launch: int):

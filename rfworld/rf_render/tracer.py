@@ -48,6 +48,13 @@ surface, so the coherent sum over rays is the PO integral and converges as the r
 power falls as R^-4). Meshes are closed solids with outward faces, so a hit whose face normal points
 along the ray is an exit face. The IF kernels sum every recorded vertex's exact per-antenna delay,
 (s + |p - rx_a|) / c.
+
+Reuse. The room is static: a ray whose every query misses a frame's bodies finds what it finds in
+the room without them, bit for bit. :func:`trace_paths` can record where each ray's queries went
+(its legs: straight runs from a vertex, through any solids, to the next vertex or as far as the
+query reached, and the visibility rays); :func:`flag_rays` marks the rays of a frame one of whose
+legs meets a box around a part of a body, and :func:`bin_listed` swaps those rays' paths without
+bodies, already in the room's delay bins, for their paths traced again with the bodies.
 """
 
 from __future__ import annotations
@@ -488,10 +495,14 @@ def trace_paths(
     max_distance: float,
     bounces: int,
     row_salt: wp.array(dtype=wp.int32),
+    items: wp.array(dtype=wp.vec2i),
+    compact: int,
     vertex_point: wp.array2d(dtype=wp.vec3),
     vertex_length: wp.array2d(dtype=float),
     vertex_amplitude: wp.array2d(dtype=wp.vec2),
     queries: wp.array2d(dtype=wp.int32),
+    leg_end: wp.array2d(dtype=wp.vec3),
+    leg_mask: wp.array2d(dtype=wp.vec2i),
 ):
     """Thread (row, ray r): follows every choice sequence ``code`` of the ray in turn (they share
     the first vertex, found once) and writes up to ``bounces`` vertices at slots
@@ -516,8 +527,32 @@ def trace_paths(
     pi / lambda [rad/m]; ``max_distance`` [m] is the longest round-trip path the IF band holds (2
     x maximum range). ``queries`` [row, ray]: the closest-hit queries (each of the room, then of
     the row's bodies) the ray's thread made, to compare with the one of a bare query kernel.
+
+    Thread i traces row and ray ``items[i]`` (``items`` empty: row i // rays, ray i % rays, rays
+    = ``queries.shape[1]``) and writes its slots as ray i of row 0 of the
+    vertex arrays when ``compact`` is 1, at its own row and ray otherwise. ``leg_end`` and
+    ``leg_mask`` [row, ...] (both empty: not written) record where the ray's queries went, for
+    :func:`flag_rays`: the end of leg 0 (from the transmitter to the first vertex, or as far as
+    the query reached) at slot r L (L = 1 + 2^(K-1) (K - 1)), the end of leg j >= 1 of sequence
+    ``code`` at slot r L + 1 + code (K - 1) + j - 1, and per ray the bits (that index - 1) of the
+    legs queried (x) and of the vertices at their ends that cast a visibility ray to the
+    receiver (y).
     """
-    frame, r = wp.tid()
+    i = wp.tid()
+    frame = i // queries.shape[1]
+    r = i - frame * queries.shape[1]
+    if items.shape[0] > 0:
+        frame = items[i][0]
+        r = items[i][1]
+    out_row = frame
+    out_ray = r
+    if compact == 1:
+        out_row = 0
+        out_ray = i
+    log = leg_end.shape[0] > 0
+    legs = 1 + (1 << (bounces - 1)) * (bounces - 1)
+    mask_legs = int(0)
+    mask_vis = int(0)
     room = scene.row_room[frame]
     origin = origins[room]
     boresight = boresights[room]
@@ -525,10 +560,10 @@ def trace_paths(
     to_radar = wp.transpose(radar_rotations[room])
     salt = row_salt[frame]
     codes = 1 << (bounces - 1)
-    for slot in range(r * codes * bounces, (r + 1) * codes * bounces):
-        vertex_amplitude[frame, slot] = wp.vec2(0.0, 0.0)
-        vertex_point[frame, slot] = wp.vec3(0.0, 0.0, 0.0)
-        vertex_length[frame, slot] = 0.0
+    for slot in range(out_ray * codes * bounces, (out_ray + 1) * codes * bounces):
+        vertex_amplitude[out_row, slot] = wp.vec2(0.0, 0.0)
+        vertex_point[out_row, slot] = wp.vec3(0.0, 0.0, 0.0)
+        vertex_length[out_row, slot] = 0.0
     rotation = radar_rotations[room]
     body_ray = int(0)
     d0 = wp.vec3()
@@ -579,6 +614,11 @@ def trace_paths(
     max_steps = bounces + 4
     first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
     queries[frame, r] = first.steps
+    if log:
+        leg_end[frame, r * legs] = wp.where(
+            first.found == 1, first.point, origin + d0 * max_distance
+        )
+        leg_mask[frame, r] = wp.vec2i(0, 0)
     if first.found == 0:
         return
     on_body = first.hit.face >= BODY_FACE
@@ -598,11 +638,12 @@ def trace_paths(
     first_point = to_radar * (first.point - radar_position)
     made = first.steps  # closest-hit queries: next_vertex counts its own in ``steps``
     for code in range(codes):
-        base = (r * codes + code) * bounces
+        base = (out_ray * codes + code) * bounces
         # Every sequence's first slot holds the shared first vertex (recorded, with its amplitude,
         # only by code 0): the IF kernels re-measure each path's first leg from each transmitter.
-        vertex_point[frame, base] = first_point
-        vertex_length[frame, base] = first.travelled
+        vertex_point[out_row, base] = first_point
+        vertex_length[out_row, base] = first.travelled
+        leg = code * (bounces - 1) - 1  # leg j's bit: leg + j
         cur = first
         d = d0
         sa = step_az
@@ -632,6 +673,7 @@ def trace_paths(
                     if j > 0:
                         vis, seen = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
                         made += seen
+                        mask_vis = mask_vis | (1 << (leg + j))
                     if vis > 0.0:
                         g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
                         q = d - d_o
@@ -676,21 +718,26 @@ def trace_paths(
                         share = omega / wp.sqrt(wp.max(spot, omega))
                         diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
                         a = chain * vis
-                        vertex_point[frame, base + j] = to_radar * (p + cell.shift - radar_position)
-                        vertex_length[frame, base + j] = travelled + wp.dot(d, cell.shift)
-                        vertex_amplitude[frame, base + j] = wp.vec2(
+                        vertex_point[out_row, base + j] = to_radar * (
+                            p + cell.shift - radar_position
+                        )
+                        vertex_length[out_row, base + j] = travelled + wp.dot(d, cell.shift)
+                        vertex_amplitude[out_row, base + j] = wp.vec2(
                             a * (spec * cell.weight + diff * field[0]),
                             a * diff * field[1],
                         )
             if j == bounces - 1:
                 break
             pos = p
+            # Where leg j + 1 ends if its queries find nothing: as far as they reach.
+            far = p + d * (max_distance - travelled)
             if ((code >> j) & 1) == 0:
                 chain *= gamma * wp.sqrt(1.0 - frac)
                 d = d - n * (2.0 * wp.dot(d, n))
                 sa = sa - n * (2.0 * wp.dot(sa, n))
                 se = se - n * (2.0 * wp.dot(se, n))
                 pos = p + n * EPS
+                far = p + d * (max_distance - travelled)
             else:
                 # Into the solid, to its exit face, and out.
                 chain *= mats.transmission[m]
@@ -698,6 +745,9 @@ def trace_paths(
                     break  # metal and other opaque faces: no query for nothing
                 inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
                 made += 1
+                if log:
+                    mask_legs = mask_legs | (1 << (leg + j + 1))
+                    leg_end[frame, r * legs + 1 + leg + j + 1] = far
                 if inner.found == 0:
                     break
                 me = inner.material
@@ -710,8 +760,13 @@ def trace_paths(
             cur = next_vertex(
                 scene, frame, mats, pos, d, chain, travelled, max_distance, cur.steps, max_steps
             )
+            if log:
+                mask_legs = mask_legs | (1 << (leg + j))
+                leg_end[frame, r * legs + 1 + leg + j] = wp.where(cur.found == 1, cur.point, far)
         made += cur.steps - first.steps  # this sequence's own next-vertex queries
     queries[frame, r] = made
+    if log:
+        leg_mask[frame, r] = wp.vec2i(mask_legs, mask_vis)
 
 
 @wp.func
@@ -881,41 +936,217 @@ def synthesize_if_by_antenna(
             v = _cmul(v, rot)
 
 
+@wp.struct
+class DelayBinning:
+    """What binned IF synthesis needs besides the paths: the paths' vertices per sequence K
+    (``bounces``); the tracing origin, the channels' transmitters and receivers [m] (radar frame);
+    start frequency f0 [Hz], slope S [Hz/s], mid-chirp time [s] and delay bin [s]."""
+
+    bounces: int
+    origin: wp.vec3
+    tx: wp.array(dtype=wp.vec3)
+    rx: wp.array(dtype=wp.vec3)
+    start_frequency: wp.float64
+    slope: wp.float64
+    t_mid: wp.float64
+    bin_delay: wp.float64
+
+
+@wp.func
+def _bin_vertex(
+    hit_point: wp.array2d(dtype=wp.vec3),
+    hit_length: wp.array2d(dtype=float),
+    c: wp.vec2,
+    row: int,
+    slot: int,
+    binning: DelayBinning,
+    bins: wp.array3d(dtype=wp.vec2),
+    out_row: int,
+):
+    """Adds the vertex in ``slot`` of ``row``, amplitude ``c`` (nothing if 0), to every
+    channel's delay bins of row ``out_row`` (see :func:`bin_delays`)."""
+    if c[0] == 0.0 and c[1] == 0.0:
+        return
+    num_bins = bins.shape[2]
+    b = binning
+    path = _path_start(hit_point, hit_length, row, slot, b.bounces, b.origin)  # every channel's
+    for a in range(bins.shape[1]):
+        tau = _delay(path, b.tx[a], b.rx[a])
+        k = int(tau / b.bin_delay + HALF_F64)
+        if k < num_bins:
+            delta = tau - wp.float64(k) * b.bin_delay
+            cycles = b.start_frequency * tau - HALF_F64 * b.slope * tau * tau
+            cycles += b.slope * delta * b.t_mid
+            wp.atomic_add(bins, out_row, a, k, _cmul(c, _phasor(_cycles_to_phase(cycles))))
+
+
 @wp.kernel
 def bin_delays(
     hit_point: wp.array2d(dtype=wp.vec3),
     hit_length: wp.array2d(dtype=float),
     hit_amplitude: wp.array2d(dtype=wp.vec2),
-    bounces: int,
-    origin: wp.vec3,
-    tx: wp.array(dtype=wp.vec3),
-    rx: wp.array(dtype=wp.vec3),
-    start_frequency: wp.float64,
-    slope: wp.float64,
-    t_mid: wp.float64,
-    bin_delay: wp.float64,
+    binning: DelayBinning,
     bins: wp.array3d(dtype=wp.vec2),
 ):
     """Delay histogram [row, channel, bin] of the recorded vertices, for binned IF synthesis.
 
-    A vertex of delay tau = k dtau + delta (k the nearest bin, ``bin_delay`` dtau = 1 / (M S T),
-    M bins) adds a exp(j 2 pi (f0 tau - S tau^2 / 2 + S delta t_mid)): exact carrier phase, the
-    beat phase S delta t taken at mid-chirp. The IF is then sum_k bins[k] exp(j 2 pi k n / M), an
-    inverse DFT, with a phase error at most pi S dtau T_chirp / 2 = pi N / (2 M) at the chirp's
-    ends. ``bins`` must be zeroed; float atomics make the sum order, so the last bits, vary on CUDA
-    unless ``wp.config.deterministic`` is set.
+    A vertex of delay tau = k dtau + delta (k the nearest bin, ``binning.bin_delay`` dtau = 1 /
+    (M S T), M bins) adds a exp(j 2 pi (f0 tau - S tau^2 / 2 + S delta t_mid)): exact carrier
+    phase, the beat phase S delta t taken at mid-chirp. The IF is then sum_k bins[k] exp(j 2 pi k
+    n / M), an inverse DFT, with a phase error at most pi S dtau T_chirp / 2 = pi N / (2 M) at the
+    chirp's ends. ``bins`` must be zeroed; float atomics make the sum order, so the last bits,
+    vary on CUDA unless ``wp.config.deterministic`` is set.
     """
     f, r = wp.tid()
-    c = hit_amplitude[f, r]
-    if c[0] == 0.0 and c[1] == 0.0:
+    _bin_vertex(hit_point, hit_length, hit_amplitude[f, r], f, r, binning, bins, f)
+
+
+@wp.kernel
+def bin_listed(
+    items: wp.array(dtype=wp.vec2i),
+    hit_point: wp.array2d(dtype=wp.vec3),
+    hit_length: wp.array2d(dtype=float),
+    hit_amplitude: wp.array2d(dtype=wp.vec2),
+    row_cache: wp.array(dtype=wp.int32),
+    grid_rays: int,
+    static_point: wp.array2d(dtype=wp.vec3),
+    static_length: wp.array2d(dtype=float),
+    static_amplitude: wp.array2d(dtype=wp.vec2),
+    slots: int,
+    binning: DelayBinning,
+    bins: wp.array3d(dtype=wp.vec2),
+):
+    """Thread (i, s): item i = (row, ray) was traced again with the row's bodies, its slots at
+    ray i of row 0 of the ``hit_*`` arrays: adds slot s of them to the row's delay bins and, for a
+    ray of the field of view's grid, takes away the same slot of the ray's trace without bodies
+    (ray ``ray`` of row ``row_cache[row]`` of the ``static_*`` arrays), which the bins hold."""
+    i, s = wp.tid()  # s < ``slots``, the slots per ray
+    row = items[i][0]
+    ray = items[i][1]
+    new = i * slots + s
+    _bin_vertex(hit_point, hit_length, hit_amplitude[0, new], 0, new, binning, bins, row)
+    if ray < grid_rays:
+        cache = row_cache[row]
+        old = ray * slots + s
+        c = -static_amplitude[cache, old]
+        _bin_vertex(static_point, static_length, c, cache, old, binning, bins, row)
+
+
+@wp.kernel
+def copy_static_bins(
+    row_cache: wp.array(dtype=wp.int32),
+    static_bins: wp.array3d(dtype=wp.vec2),
+    bins: wp.array3d(dtype=wp.vec2),
+):
+    """bins[row] = static_bins[row_cache[row]]: each row starts from its room's bins without
+    bodies."""
+    row, a, k = wp.tid()
+    bins[row, a, k] = static_bins[row_cache[row], a, k]
+
+
+@wp.func
+def _segment_meets_box(a: wp.vec3, b: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> bool:
+    """Whether the segment from ``a`` to ``b`` [m] meets the axis-aligned box [``lo``, ``hi``]."""
+    t0 = float(0.0)
+    t1 = float(1.0)
+    d = b - a
+    for k in range(3):
+        if wp.abs(d[k]) < 1.0e-9:
+            if a[k] < lo[k] or a[k] > hi[k]:
+                return False
+        else:
+            ta = (lo[k] - a[k]) / d[k]
+            tb = (hi[k] - a[k]) / d[k]
+            t0 = wp.max(t0, wp.min(ta, tb))
+            t1 = wp.min(t1, wp.max(ta, tb))
+    return t0 <= t1
+
+
+@wp.func
+def _leg_meets_boxes(
+    a: wp.vec3,
+    b: wp.vec3,
+    box_lo: wp.array2d(dtype=wp.vec3),
+    box_hi: wp.array2d(dtype=wp.vec3),
+    row: int,
+    boxes: int,
+) -> bool:
+    """Whether the segment from ``a`` to ``b`` meets one of boxes 1 to ``boxes`` - 1 of ``row``
+    (box 0 holds them all and is tested first)."""
+    if not _segment_meets_box(a, b, box_lo[row, 0], box_hi[row, 0]):
+        return False
+    for k in range(1, boxes):
+        if _segment_meets_box(a, b, box_lo[row, k], box_hi[row, k]):
+            return True
+    return False
+
+
+@wp.kernel
+def flag_rays(
+    row_cache: wp.array(dtype=wp.int32),
+    row_room: wp.array(dtype=wp.int32),
+    origins: wp.array(dtype=wp.vec3),
+    box_count: wp.array(dtype=wp.int32),
+    box_lo: wp.array2d(dtype=wp.vec3),
+    box_hi: wp.array2d(dtype=wp.vec3),
+    grid_rays: int,
+    bounces: int,
+    leg_end: wp.array2d(dtype=wp.vec3),
+    leg_mask: wp.array2d(dtype=wp.vec2i),
+    flags: wp.array(dtype=wp.int32),
+):
+    """flags[row * rays + ray] = 1 where the row's trace with bodies may differ from its trace
+    without them (``leg_*`` of row ``row_cache[row]``, :func:`trace_paths`): a ray over the
+    bodies' boxes, or a grid ray one of whose queried legs or visibility rays meets one of the
+    row's world boxes [``box_lo``, ``box_hi``] [m] around its bodies' parts: boxes 1 to
+    ``box_count[row]`` - 1, box 0 around them all (``box_count`` 0: no bodies, nothing to trace
+    again). Elsewhere every query of the trace with bodies misses the
+    bodies, so it finds what the trace without them found, bit for bit."""
+    row, r = wp.tid()
+    rays = flags.shape[0] // row_cache.shape[0]
+    i = row * rays + r
+    boxes = box_count[row]
+    flags[i] = 0
+    if boxes == 0:
         return
-    num_bins = bins.shape[2]
-    path = _path_start(hit_point, hit_length, f, r, bounces, origin)  # once for every channel
-    for a in range(bins.shape[1]):
-        tau = _delay(path, tx[a], rx[a])
-        k = int(tau / bin_delay + HALF_F64)
-        if k < num_bins:
-            delta = tau - wp.float64(k) * bin_delay
-            cycles = start_frequency * tau - HALF_F64 * slope * tau * tau
-            cycles += slope * delta * t_mid
-            wp.atomic_add(bins, f, a, k, _cmul(c, _phasor(_cycles_to_phase(cycles))))
+    if r >= grid_rays:
+        flags[i] = 1
+        return
+    cache = row_cache[row]
+    origin = origins[row_room[row]]
+    legs = 1 + (1 << (bounces - 1)) * (bounces - 1)
+    first = leg_end[cache, r * legs]
+    if _leg_meets_boxes(origin, first, box_lo, box_hi, row, boxes):
+        flags[i] = 1
+        return
+    mask = leg_mask[cache, r]
+    for code in range(1 << (bounces - 1)):
+        start = first
+        for j in range(1, bounces):
+            bit = code * (bounces - 1) + j - 1
+            if ((mask[0] >> bit) & 1) == 0:
+                break
+            end = leg_end[cache, r * legs + 1 + bit]
+            if _leg_meets_boxes(start, end, box_lo, box_hi, row, boxes):
+                flags[i] = 1
+                return
+            if ((mask[1] >> bit) & 1) == 1:
+                if _leg_meets_boxes(end, origin, box_lo, box_hi, row, boxes):
+                    flags[i] = 1
+                    return
+            start = end
+
+
+@wp.kernel
+def list_flagged(
+    flags: wp.array(dtype=wp.int32),
+    offsets: wp.array(dtype=wp.int32),
+    rays: int,
+    items: wp.array(dtype=wp.vec2i),
+):
+    """items[offsets[i] - 1] = (row, ray) of every flagged i = row * ``rays`` + ray, in order
+    (``offsets`` the inclusive prefix sum of ``flags``)."""
+    i = wp.tid()
+    if flags[i] == 1:
+        row = i // rays
+        items[offsets[i] - 1] = wp.vec2i(row, i - row * rays)

@@ -1,10 +1,13 @@
 """The renderer against geometry: a person shows up where they are."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from rfworld.rf_render import MaterialTable, RadarPose, RenderConfig, Renderer, TriangleMesh
 from rfworld.rf_render.radar import radar_preset
+from rfworld.rf_render.renderer import VIEWS
 from rfworld.rf_render.scene import BodySequence
 from rfworld.sim import Humanoid, shoebox_room
 from rfworld.sim.mesh import box_mesh
@@ -85,7 +88,12 @@ def test_if_kernels_agree_with_float64_theory_for_mimo_channels():
     import warp as wp
 
     from rfworld.rf_render.renderer import BIN_OVERSAMPLING
-    from rfworld.rf_render.tracer import bin_delays, synthesize_if, synthesize_if_by_antenna
+    from rfworld.rf_render.tracer import (
+        DelayBinning,
+        bin_delays,
+        synthesize_if,
+        synthesize_if_by_antenna,
+    )
 
     rng = np.random.default_rng(4)
     frames, rays, channels = 2, 150, 5
@@ -114,14 +122,13 @@ def test_if_kernels_agree_with_float64_theory_for_mimo_channels():
         synthesize_if_by_antenna, dim=shape[:2], inputs=[*paths, *tail], outputs=[b], device="cpu"
     )
     bins = wp.zeros((frames, channels, BIN_OVERSAMPLING * samples), dtype=wp.vec2)
-    t_mid = (samples - 1) / 2 / radar.sample_rate_hz
-    bin_delay = radar.sample_rate_hz / (bins.shape[2] * radar.slope_hz_per_s)
+    binning = DelayBinning()
+    binning.bounces, binning.origin, binning.tx, binning.rx = paths[3:7]
+    binning.start_frequency, binning.slope = paths[7:9]
+    binning.t_mid = (samples - 1) / 2 / radar.sample_rate_hz
+    binning.bin_delay = radar.sample_rate_hz / (bins.shape[2] * radar.slope_hz_per_s)
     wp.launch(
-        bin_delays,
-        dim=pts.shape[:2],
-        inputs=[*paths, t_mid, bin_delay],
-        outputs=[bins],
-        device="cpu",
+        bin_delays, dim=pts.shape[:2], inputs=[*paths[:3], binning], outputs=[bins], device="cpu"
     )
     h = bins.numpy()
     h = h[..., 0] + 1j * h[..., 1]
@@ -171,11 +178,13 @@ def _two_rooms():
     return (mesh, mesh2), (pose, pose2), walks, table, (turn, shift)
 
 
-@pytest.mark.parametrize("synthesis", ["binned", "exact"])
-def test_rooms_batched_in_one_launch_render_as_they_do_alone(synthesis):
-    """Jobs in two rooms packed into shared launches (3 frames each, so launches mix rooms and
-    split sequences) give bitwise the heatmaps of each job rendered alone; exact synthesis runs
-    with phase noise, whose per-row tables are drawn from each job's own generator."""
+@pytest.mark.parametrize(("synthesis", "per_launch"), [("binned", 3), ("binned", 2), ("exact", 3)])
+def test_rooms_batched_in_one_launch_render_as_they_do_alone(synthesis, per_launch):
+    """Jobs in two rooms packed into shared launches (3 or 2 frames each, so launches mix rooms
+    and split sequences) give bitwise the heatmaps of each job rendered alone; binned synthesis
+    reuses each room's trace without bodies (at 2 frames per launch three jobs share two slots
+    for them, so one is traced again after another took its slot); exact synthesis runs with
+    phase noise, whose per-row tables are drawn from each job's own generator."""
     import dataclasses
 
     from rfworld.rf_render.renderer import RenderJob
@@ -184,7 +193,7 @@ def test_rooms_batched_in_one_launch_render_as_they_do_alone(synthesis):
     radar = radar_preset("lowres")
     if synthesis == "exact":
         radar = dataclasses.replace(radar, phase_noise_linewidth_hz=2e5)
-    cfg = RenderConfig(24, 16, frames_per_launch=3, synthesis=synthesis)
+    cfg = RenderConfig(24, 16, frames_per_launch=per_launch, synthesis=synthesis)
     jobs = [
         RenderJob(walks[1], room=1, seed=5),
         RenderJob(None, room=0, num_frames=2, seed=1),
@@ -339,7 +348,105 @@ def test_tracer_queries_per_ray_inside_a_closed_box(material, bounces, per_ray):
     f = f[:, ::-1]
     mesh = TriangleMesh(v, f, np.full(len(f), table.index(material), np.int32))
     pose = RadarPose(np.zeros(3), np.eye(3))
-    cfg = RenderConfig(24, 16, add_noise=False, bounces=bounces, frames_per_launch=2)
+    cfg = RenderConfig(
+        24, 16, add_noise=False, bounces=bounces, frames_per_launch=2, reuse_static=False
+    )
     r = Renderer(radar_preset("lowres"), mesh, pose, cfg, table, "cpu", seed=1)
     r.render(None, num_frames=2)
     np.testing.assert_array_equal(r.last_launch_queries(), [per_ray * cfg.num_rays] * 2)
+    np.testing.assert_array_equal(r.last_launch_traced_rays(), [cfg.num_rays] * 2)
+    # Reusing the room's trace: the same queries once, in the trace without bodies, and none per
+    # frame of an empty room.
+    reuse = Renderer(radar_preset("lowres"), mesh, pose, replace(cfg, reuse_static=True), table)
+    reuse.render(None, num_frames=2)
+    np.testing.assert_array_equal(reuse.last_launch_queries(), [0, 0])
+    np.testing.assert_array_equal(reuse.last_launch_traced_rays(), [0, 0])
+    assert reuse._static["queries"].numpy()[0].sum() == per_ray * cfg.num_rays
+
+
+def _furnished_walk(table: MaterialTable, frames: int = 5):
+    """The test room with a wooden table and a glass pane beside a person walking past them."""
+    from rfworld.sim.mesh import box_mesh
+
+    _, mesh, pose, _ = _scene()
+    parts = [(mesh.vertices, mesh.faces, mesh.material_ids)]
+    for centre, size, material in (
+        ((2.8, 3.2, 0.4), (1.0, 0.6, 0.8), "wood"),
+        ((1.5, 3.6, 1.0), (0.8, 0.05, 1.2), "glass"),
+    ):
+        v, f = box_mesh(np.array(centre), np.array(size))
+        parts.append((v, f, np.full(len(f), table.index(material), np.int32)))
+    vertices, faces, ids, base = [], [], [], 0
+    for v, f, m in parts:
+        vertices.append(v)
+        faces.append(f + base)
+        ids.append(m)
+        base += len(v)
+    room = TriangleMesh(np.concatenate(vertices), np.concatenate(faces), np.concatenate(ids))
+    body = Humanoid(1.75)
+    steps = [body.pose(np.array((2.0 + 0.15 * k, 2.6)), 0.0, {}).vertices for k in range(frames)]
+    skin = np.full(len(body.faces), table.index("skin"), np.int32)
+    return room, pose, BodySequence(np.stack(steps).astype(np.float32), body.faces, skin)
+
+
+@pytest.mark.parametrize("bounces", [1, 2, 3])
+def test_reusing_the_rooms_trace_changes_only_the_rounding_of_the_sums(bounces):
+    """``reuse_static`` against a full trace of every ray in every frame, brute force, in a room
+    with furniture a person walks past: every grid ray it does not trace again has bit for bit the
+    slots the full trace gives it with the person there (so the boxes around the body's parts
+    miss nothing a query could hit), it traces again far fewer rays than all, and the heatmaps
+    agree to float32 rounding."""
+    table = MaterialTable()
+    room, pose, walk = _furnished_walk(table)
+    radar = radar_preset("lowres")
+    frames = walk.num_frames
+    maps, renderers = {}, {}
+    for reuse in (False, True):
+        cfg = RenderConfig(
+            48,
+            32,
+            16,
+            16,
+            add_noise=False,
+            bounces=bounces,
+            frames_per_launch=frames,
+            reuse_static=reuse,
+        )
+        renderers[reuse] = Renderer(radar, room, pose, cfg, table, "cpu", seed=2)
+        maps[reuse] = renderers[reuse].render(walk, seed=7)
+    full, reused = renderers[False], renderers[True]
+    grid, rays, slots = cfg.num_grid_rays, cfg.num_rays, cfg.slots_per_ray
+    flags = reused._flags.numpy()[: frames * rays].reshape(frames, rays)
+    traced = reused.last_launch_traced_rays()
+    np.testing.assert_array_equal(traced, flags.sum(axis=1))
+    assert (flags[:, grid:] == 1).all()  # the rays over the body, always
+    assert (traced - (rays - grid) < 0.2 * grid).all() and (traced > rays - grid).all()
+    static = reused._static
+    for name, mine in (("_hit_amp", "amp"), ("_hit_point", "point"), ("_hit_length", "length")):
+        want = getattr(full, name).numpy()[:frames, : grid * slots].reshape(frames, grid, -1)
+        have = static[mine].numpy()[0].reshape(grid, -1)
+        kept = flags[:, :grid] == 0
+        np.testing.assert_array_equal(want[kept], np.broadcast_to(have, want.shape)[kept])
+        # Where the person is, the rays traced again do differ.
+        assert (want[~kept] != np.broadcast_to(have, want.shape)[~kept]).any()
+    for view in VIEWS:
+        a, b = getattr(maps[False], view), getattr(maps[True], view)
+        err = np.linalg.norm((a - b).reshape(frames, -1), axis=1)
+        assert (err <= 1e-5 * np.linalg.norm(a.reshape(frames, -1), axis=1)).all(), view
+
+
+def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monkeypatch):
+    """``renderer.BODY_TREES = "rebuild"`` (the body BVH built afresh per launch, a benchmark
+    variant) against the default refit of the tree built over the first frame: identical heatmaps
+    for a person walking past furniture over two launches."""
+    from rfworld.rf_render import renderer as renderer_module
+
+    table = MaterialTable()
+    room, pose, walk = _furnished_walk(table, frames=4)
+    cfg = RenderConfig(32, 24, 8, 8, add_noise=False, frames_per_launch=2)
+    maps = []
+    for trees in ("refit", "rebuild"):
+        monkeypatch.setattr(renderer_module, "BODY_TREES", trees)
+        maps.append(Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4).render(walk))
+    for view in VIEWS:
+        np.testing.assert_array_equal(getattr(maps[0], view), getattr(maps[1], view))
