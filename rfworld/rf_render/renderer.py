@@ -338,9 +338,10 @@ class Renderer:
 
     One launch traces ``frames_per_launch`` frames (times their chirps), each row with its own room
     and refitted body mesh, and synthesises all their IF samples; the host sees one copy in and one
-    copy out per launch, never one per frame. With several rooms, :meth:`render_jobs` packs the
-    frames of sequences in different rooms into the same launches; every sequence's heatmaps are
-    the same as when it is rendered alone.
+    copy out per launch (with ``RenderConfig.reuse_static`` also the count of rays to trace again),
+    never one per frame, and prepares the next launch while the device works on this one. With
+    several rooms, :meth:`render_jobs` packs the frames of sequences in different rooms into the
+    same launches; every sequence's heatmaps are the same as when it is rendered alone.
 
     Args:
       radar: the radar configuration.
