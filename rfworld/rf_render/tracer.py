@@ -529,14 +529,13 @@ def trace_paths(
     the row's bodies) the ray's thread made, to compare with the one of a bare query kernel.
 
     Thread i traces row and ray ``items[i]`` (``items`` empty: row i // rays, ray i % rays, rays
-    = ``queries.shape[1]``) and writes its slots as ray i of row 0 of the
-    vertex arrays when ``compact`` is 1, at its own row and ray otherwise. ``leg_end`` and
-    ``leg_mask`` [row, ...] (both empty: not written) record where the ray's queries went, for
-    :func:`flag_rays`: the end of leg 0 (from the transmitter to the first vertex, or as far as
-    the query reached) at slot r L (L = 1 + 2^(K-1) (K - 1)), the end of leg j >= 1 of sequence
-    ``code`` at slot r L + 1 + code (K - 1) + j - 1, and per ray the bits (that index - 1) of the
-    legs queried (x) and of the vertices at their ends that cast a visibility ray to the
-    receiver (y).
+    = ``queries.shape[1]``) and writes its slots as ray i of row 0 of the vertex arrays when
+    ``compact`` is 1, at its own row and ray otherwise. ``leg_end`` and ``leg_mask`` [row, ...]
+    (both empty: not written) record where the ray's queries went, for :func:`flag_rays`: the end
+    of leg 0 (from the transmitter to the first vertex, or as far as the query reached) at slot
+    r L (L = 1 + 2^(K-1) (K - 1)), the end of leg j >= 1 of sequence ``code`` at slot r L + 1 +
+    code (K - 1) + j - 1, and per ray the bits (that index - 1) of the legs queried (x) and of the
+    vertices at their ends that cast a visibility ray to the receiver (y).
     """
     i = wp.tid()
     frame = i // queries.shape[1]
