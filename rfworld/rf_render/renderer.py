@@ -507,6 +507,14 @@ class Renderer:
                 dtype=wp.vec2,
                 device=dev,
             )
+            # The inputs of binned synthesis besides the paths.
+            binning = self._binning = DelayBinning()
+            binning.bounces = cfg.bounces
+            binning.origin, binning.tx, binning.rx = self._origin, self._tx, self._rx
+            binning.start_frequency = radar.start_frequency_hz
+            binning.slope = radar.slope_hz_per_s
+            binning.t_mid = (radar.num_samples - 1) / 2 / radar.sample_rate_hz
+            binning.bin_delay = radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s)
         self._no_phase_noise = wp.zeros((1, 1, 2), dtype=float, device=dev)
         self.beamformer = Beamformer(radar, cfg.range_window, cfg.array_window)
         self.imager = DeviceImager(self.beamformer, b, self._num_channels, dev)
@@ -552,10 +560,16 @@ class Renderer:
         (generator, diffuse salt, noise seed)."""
         radar = self.radar
         paths = [self._hit_point, self._hit_length, self._hit_amp, self.config.bounces]
-        geometry = self._delay_geometry()
+        geometry = [
+            self._origin,
+            self._tx,
+            self._rx,
+            radar.start_frequency_hz,
+            radar.slope_hz_per_s,
+        ]
         source = self._iq
         if self.config.synthesis == "binned":
-            binning = self._binning()
+            binning = self._binning
             if self._reuse:
                 st, cfg = self._static, self.config
                 wp.launch(
@@ -621,22 +635,6 @@ class Renderer:
                 outputs=[self._iq[g.lo : g.hi]],
                 device=self.device,
             )
-
-    def _delay_geometry(self) -> list:
-        """The IF kernels' inputs after the paths: the tracing origin and the channels'
-        transmitters and receivers (radar frame), start frequency [Hz] and slope [Hz/s]."""
-        radar = self.radar
-        return [self._origin, self._tx, self._rx, radar.start_frequency_hz, radar.slope_hz_per_s]
-
-    def _binning(self) -> DelayBinning:
-        """The inputs of binned synthesis besides the paths."""
-        radar, out = self.radar, DelayBinning()
-        out.bounces = self.config.bounces
-        out.origin, out.tx, out.rx = self._origin, self._tx, self._rx
-        out.start_frequency, out.slope = radar.start_frequency_hz, radar.slope_hz_per_s
-        out.t_mid = (radar.num_samples - 1) / 2 / radar.sample_rate_hz
-        out.bin_delay = radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s)
-        return out
 
     def _static_begin(self, scene: Scene, capacity: int) -> None:
         """Makes room for the traces without bodies of ``capacity`` (room, diffuse salt) keys
@@ -718,7 +716,7 @@ class Renderer:
                 outputs=[st[k] for k in ("point", "length", "amp", "queries", "legs", "mask")],
                 device=dev,
             )
-            binning = self._binning()
+            binning = self._binning
             st["queries_made"] += int(st["queries"].numpy()[new].sum(dtype=np.int64))
             for slot in new:
                 one = slice(slot, slot + 1)
