@@ -208,3 +208,26 @@ def test_same_heatmaps_tells_identical_maps_from_a_one_ulp_change():
     assert differ["max_difference_over_peak"] == pytest.approx(ulp / 2.0)
     assert ("rfpose", 1, "exact") == (differ["preset"], differ["bounces"], differ["synthesis"])
     assert len(same_heatmaps.cases()) == 12
+
+
+def test_render_timeline_sums_the_cards_busy_and_idle_time_from_a_trace():
+    """Overlapping ops count once, the idle gaps between them are listed longest first with the
+    ops either side, and host-side events are left out (times in us, results in ms)."""
+    timeline = _load("render_timeline")
+    events = [
+        {"ph": "X", "cat": "kernel", "name": "a", "ts": 0.0, "dur": 1000.0},
+        {"ph": "X", "cat": "gpu_memcpy", "name": "copy", "ts": 500.0, "dur": 1000.0},
+        {"ph": "X", "cat": "cpu_op", "name": "host", "ts": 1500.0, "dur": 9000.0},
+        {"ph": "X", "cat": "kernel", "name": "b", "ts": 4500.0, "dur": 500.0},
+        {"ph": "X", "cat": "gpu_memset", "name": "zero", "ts": 5500.0, "dur": 500.0},
+    ]
+    ops = timeline.device_ops(events)
+    assert [o[2] for o in ops] == ["a", "copy", "b", "zero"]
+    out = timeline.timeline_summary(ops)
+    assert out["span_ms"] == 6.0 and out["busy_ms"] == 2.5 and out["idle_ms"] == 3.5
+    assert out["idle_gaps"] == 2
+    assert out["longest_gaps"] == [
+        {"ms": 3.0, "after": "copy", "before": "b"},
+        {"ms": 0.5, "after": "b", "before": "zero"},
+    ]
+    assert out["op_ms"] == {"a": 1.0, "copy": 1.0, "b": 0.5, "zero": 0.5}

@@ -122,12 +122,14 @@ class RenderConfig:
         without this option CUDA results vary in the last bits between runs (the sum order of the
         atomics), and ``synthesis="exact"`` is deterministic on both.
       reuse_static: with binned synthesis, trace each room's paths without bodies once per
-        sequence (per room and diffuse seed) and, per frame, trace again only the rays of the
-        field of view that a body may change (one of the ray's queried legs or visibility rays
-        meets a box around a part of a body, ``PART_BOX_MARGIN_M`` wider) and the rays over the
-        bodies; the delay bins start from the room's and swap those rays' paths without bodies for
-        their paths with them. Every other ray's queries would miss the bodies, so its paths are
-        the same bit for bit; the heatmaps differ from a full trace only in the float32 sums'
+        sequence (per room and diffuse seed) and, per frame, trace again only the choice
+        sequences of the field of view's rays that a body may change (one of the sequence's
+        queried legs or visibility rays meets a box around a part of a body,
+        ``PART_BOX_MARGIN_M`` wider; every sequence of a ray whose first leg does) and the rays
+        over the bodies; the delay bins start from the room's and swap those sequences' paths
+        without bodies for their paths with them. Every other sequence's queries would miss the
+        bodies, so its paths are the same bit for bit; the heatmaps differ from a full trace only
+        in the float32 sums'
         rounding (the swap). Each (room, seed) of a launch holds its grid rays' slots again, plus
         about 50 B per grid ray at K = 2 for the legs. Exact synthesis always traces every ray.
       fused_math: let the compiler fuse multiplies and adds into FMA instructions (Warp's
@@ -339,7 +341,9 @@ class Renderer:
     One launch traces ``frames_per_launch`` frames (times their chirps), each row with its own room
     and refitted body mesh, and synthesises all their IF samples; the host sees one copy in and one
     copy out per launch (with ``RenderConfig.reuse_static`` also the count of rays to trace again),
-    never one per frame, and prepares the next launch while the device works on this one. With
+    never one per frame, prepares the next launch while the device works on this one, and reads a
+    launch's heatmaps (copied into page-locked memory behind its kernels) only once the next
+    launch is queued, so on CUDA the device does not wait for the host between launches. With
     several rooms, :meth:`render_jobs` packs the frames of sequences in different rooms into the
     same launches; every sequence's heatmaps are the same as when it is rendered alone.
 
@@ -489,14 +493,16 @@ class Renderer:
         self._traced_rows = 0
         self._traced_rays = 0
         self._reuse = cfg.reuse_static and cfg.synthesis == "binned"
-        self._no_items = wp.zeros(0, dtype=wp.vec2i, device=dev)
+        self._no_items = wp.zeros(0, dtype=wp.vec3i, device=dev)
         self._no_legs = wp.zeros((0, 1), dtype=wp.vec3, device=dev)
         self._no_mask = wp.zeros((0, 1), dtype=wp.vec2i, device=dev)
         self._static = None  # arrays of the traces without bodies, allocated on first use
+        self._staging = {}  # page-locked host copies of two launches' heatmaps (CUDA)
         if self._reuse:
             self._flags = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
+            self._sequences = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
             self._offsets = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
-            self._items = wp.zeros(b * cfg.num_rays, dtype=wp.vec2i, device=dev)
+            self._items = wp.zeros(b * cfg.num_rays, dtype=wp.vec3i, device=dev)
             # The traced rays' slots, ray i of row 0: the same memory as the rows' slots.
             self._compact = [a.reshape((1, b * n)) for a in (self._hit_point, self._hit_length)]
             self._compact.append(self._hit_amp.reshape((1, b * n)))
@@ -698,10 +704,12 @@ class Renderer:
             st["scene"].row_room.assign(rooms)
             st["salt"].assign(salts)
             grid = cfg.num_grid_rays
+            every = 2 ** (2 ** (cfg.bounces - 1)) - 1  # every choice sequence
             items = np.stack(
                 [
                     np.repeat(np.array(new, np.int32), grid),
                     np.tile(np.arange(grid, dtype=np.int32), len(new)),
+                    np.full(grid * len(new), every, np.int32),
                 ],
                 axis=-1,
             )
@@ -710,7 +718,7 @@ class Renderer:
                 dim=len(items),
                 inputs=[
                     *self._trace_inputs(st["scene"], st["box"], st["grid"], st["salt"]),
-                    wp.array(items, dtype=wp.vec2i, device=dev),
+                    wp.array(items, dtype=wp.vec3i, device=dev),
                     0,
                 ],
                 outputs=[st[k] for k in ("point", "length", "amp", "queries", "legs", "mask")],
@@ -751,7 +759,7 @@ class Renderer:
                 st["legs"],
                 st["mask"],
             ],
-            outputs=[self._flags],
+            outputs=[self._flags, self._sequences],
             device=dev,
         )
         wp.utils.array_scan(self._flags[:n], self._offsets[:n], inclusive=True)
@@ -759,7 +767,7 @@ class Renderer:
         wp.launch(
             list_flagged,
             dim=n,
-            inputs=[self._flags, self._offsets, rays],
+            inputs=[self._flags, self._sequences, self._offsets, rays],
             outputs=[self._items],
             device=dev,
         )
@@ -787,6 +795,16 @@ class Renderer:
         if not self._reuse:
             return np.full(rows, rays, np.int64)
         return self._flags.numpy()[: rows * rays].reshape(rows, rays).sum(axis=1, dtype=np.int64)
+
+    def last_launch_traced_sequences(self) -> np.ndarray:
+        """[rows] choice sequences (2^(K-1) per ray) traced per row of the last launch: all of
+        them, or with ``RenderConfig.reuse_static`` those of the traced rays their bodies may
+        change."""
+        rows, rays = self._traced_rows, self.config.num_rays
+        if not self._reuse:
+            return np.full(rows, rays * 2 ** (self.config.bounces - 1), np.int64)
+        bits = self._sequences.numpy()[: rows * rays].reshape(rows, rays)
+        return np.bitwise_count(bits).sum(axis=1, dtype=np.int64)
 
     def render(
         self,
@@ -816,10 +834,34 @@ class Renderer:
         out = [{key: [] for key in ("cartesian", "doppler", "polar")} for _ in jobs]
         chirps = self._chirps
         taper = window(self.config.doppler_window, chirps)[None, :, None, None]
-        for count, segments in self._launches(jobs):
-            spectra = self.imager.spectra(self._iq, count)
-            for kind in ("cartesian", "polar") if self.config.polar else ("cartesian",):
+        kinds = ("cartesian", "polar") if self.config.polar else ("cartesian",)
+
+        def collect(staged: dict, count: int, segments: list[_Segment]) -> None:
+            """Appends one launch's heatmaps, from host copies, to their jobs' results."""
+            for kind in kinds:
                 maps = {}
+                for v in VIEWS:
+                    shape = self._tables[kind, v].shape
+                    maps[v] = staged[kind, v][: count // chirps].reshape(-1, *shape).copy()
+                    if kind == "cartesian" and self.config.doppler:
+                        f = _complex(staged["field", v][:count]).reshape(-1, chirps, *shape)
+                        spectrum = np.fft.fftshift(np.fft.fft(f * taper, axis=1), axes=1)
+                        maps["doppler", v] = _power(spectrum / taper.sum())
+                for g in segments:
+                    frames = slice(g.lo // chirps, g.hi // chirps)
+                    out[g.job][kind].append({v: maps[v][frames] for v in VIEWS})
+                    if ("doppler", "horizontal") in maps:
+                        out[g.job]["doppler"].append({v: maps["doppler", v][frames] for v in VIEWS})
+
+        # Each launch's heatmaps are copied to the host behind its kernels and read one launch
+        # later, after the next launch's work is queued, so the card never waits for the host's
+        # read (the tracer's one sync per launch, for the count of rays to trace, comes after the
+        # copy in the stream).
+        pending = None
+        for index, (count, segments) in enumerate(self._launches(jobs)):
+            spectra = self.imager.spectra(self._iq, count)
+            staged = {}
+            for kind in kinds:
                 for v in VIEWS:
                     tables, field = self._tables[kind, v], self._fields[kind, v]
                     self.imager.field(spectra, count, tables, field)
@@ -831,17 +873,20 @@ class Renderer:
                         outputs=[power],
                         device=self.device,
                     )
-                    # A copy: on the CPU, .numpy() is a view the next launch overwrites.
-                    maps[v] = power.numpy()[: count // chirps].reshape(-1, *tables.shape).copy()
+                    staged[kind, v] = self._stage(index, (kind, v), power)
                     if kind == "cartesian" and self.config.doppler:
-                        f = _complex(field.numpy()[:count]).reshape(-1, chirps, *tables.shape)
-                        spectrum = np.fft.fftshift(np.fft.fft(f * taper, axis=1), axes=1)
-                        maps["doppler", v] = _power(spectrum / taper.sum())
-                for g in segments:
-                    frames = slice(g.lo // chirps, g.hi // chirps)
-                    out[g.job][kind].append({v: maps[v][frames] for v in VIEWS})
-                    if ("doppler", "horizontal") in maps:
-                        out[g.job]["doppler"].append({v: maps["doppler", v][frames] for v in VIEWS})
+                        staged["field", v] = self._stage(index, ("field", v), field)
+            if self.device.is_cpu:
+                collect(staged, count, segments)
+                continue
+            event = wp.record_event()
+            if pending is not None:
+                wp.synchronize_event(pending[0])
+                collect(*pending[1:])
+            pending = (event, staged, count, segments)
+        if pending is not None:
+            wp.synchronize_event(pending[0])
+            collect(*pending[1:])
 
         def joined(job, key, view):
             parts = out[job][key]
@@ -861,6 +906,21 @@ class Renderer:
             )
             for k in range(len(jobs))
         ]
+
+    def _stage(self, index: int, key, array: wp.array) -> np.ndarray:
+        """A host copy of ``array`` queued behind the launch's work (launch ``index``'s buffer of
+        two in page-locked memory, so the copy runs without the host; on the CPU the array
+        itself), to read once the launch is done."""
+        if self.device.is_cpu:
+            return array.numpy()
+        buffers = self._staging.setdefault((index % 2, key), {})
+        host = buffers.get("host")
+        if host is None or host.shape != array.shape:
+            host = buffers["host"] = wp.empty(
+                array.shape, dtype=array.dtype, device="cpu", pinned=True
+            )
+        wp.copy(host, array)
+        return host.numpy()
 
     def last_launch_queries(self) -> np.ndarray:
         """[rows] closest-hit queries the tracer made per row (a frame, or a chirp with several

@@ -52,9 +52,10 @@ along the ray is an exit face. The IF kernels sum every recorded vertex's exact 
 Reuse. The room is static: a ray whose every query misses a frame's bodies finds what it finds in
 the room without them, bit for bit. :func:`trace_paths` can record where each ray's queries went
 (its legs: straight runs from a vertex, through any solids, to the next vertex or as far as the
-query reached, and the visibility rays); :func:`flag_rays` marks the rays of a frame one of whose
-legs meets a box around a part of a body, and :func:`bin_listed` swaps those rays' paths without
-bodies, already in the room's delay bins, for their paths traced again with the bodies.
+query reached, and the visibility rays); :func:`flag_rays` marks, per ray of a frame, the choice
+sequences one of whose legs meets a box around a part of a body (all of them where the first leg
+does, since they share it), and :func:`bin_listed` swaps those sequences' paths without bodies,
+already in the room's delay bins, for their paths traced again with the bodies.
 """
 
 from __future__ import annotations
@@ -79,6 +80,11 @@ HALF_F64 = wp.constant(wp.float64(0.5))
 NO_MESH = wp.constant(wp.uint64(0))
 EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
 MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
+# A path whose chain of losses [1] (or a visibility ray's) falls below this is not followed: 80 dB
+# under its ray's own first return, past what a heatmap shows (on the benchmark scene, rfpose at
+# 512 x 384 + 128 x 128 rays, 1e-4 against 1e-6 changes the heatmaps by 2e-7 to 4e-7 relative L2
+# and saves 7 % of the queries, mostly of rays across a limb).
+MIN_AMPLITUDE = wp.constant(1.0e-4)
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
 
@@ -228,7 +234,7 @@ def visibility(
             inside = 0.0
         else:
             amp *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * inside)
-        if amp < 1.0e-6:
+        if amp < MIN_AMPLITUDE:
             return 0.0, made
         pos = pos + d * (h.t + EPS)
         left -= h.t + EPS
@@ -495,7 +501,7 @@ def trace_paths(
     max_distance: float,
     bounces: int,
     row_salt: wp.array(dtype=wp.int32),
-    items: wp.array(dtype=wp.vec2i),
+    items: wp.array(dtype=wp.vec3i),
     compact: int,
     vertex_point: wp.array2d(dtype=wp.vec3),
     vertex_length: wp.array2d(dtype=float),
@@ -528,9 +534,11 @@ def trace_paths(
     x maximum range). ``queries`` [row, ray]: the closest-hit queries (each of the room, then of
     the row's bodies) the ray's thread made, to compare with the one of a bare query kernel.
 
-    Thread i traces row and ray ``items[i]`` (``items`` empty: row i // rays, ray i % rays, rays
-    = ``queries.shape[1]``) and writes its slots as ray i of row 0 of the vertex arrays when
-    ``compact`` is 1, at its own row and ray otherwise. ``leg_end`` and ``leg_mask`` [row, ...]
+    Thread i traces row and ray ``items[i]`` = (row, ray, sequences), following only the choice
+    sequences ``code`` whose bit is set in ``sequences`` (the others' slots are left 0; ``items``
+    empty: row i // rays, ray i % rays, rays = ``queries.shape[1]``, every sequence) and writes its
+    slots as ray i of row 0 of the vertex arrays when ``compact`` is 1, at its own row and ray
+    otherwise. ``leg_end`` and ``leg_mask`` [row, ...]
     (both empty: not written) record where the ray's queries went, for :func:`flag_rays`: the end
     of leg 0 (from the transmitter to the first vertex, or as far as the query reached) at slot
     r L (L = 1 + 2^(K-1) (K - 1)), the end of leg j >= 1 of sequence ``code`` at slot r L + 1 +
@@ -540,9 +548,12 @@ def trace_paths(
     i = wp.tid()
     frame = i // queries.shape[1]
     r = i - frame * queries.shape[1]
+    codes = 1 << (bounces - 1)
+    sequences = (1 << codes) - 1
     if items.shape[0] > 0:
         frame = items[i][0]
         r = items[i][1]
+        sequences = items[i][2]
     out_row = frame
     out_ray = r
     if compact == 1:
@@ -558,7 +569,6 @@ def trace_paths(
     radar_position = radar_positions[room]
     to_radar = wp.transpose(radar_rotations[room])
     salt = row_salt[frame]
-    codes = 1 << (bounces - 1)
     for slot in range(out_ray * codes * bounces, (out_ray + 1) * codes * bounces):
         vertex_amplitude[out_row, slot] = wp.vec2(0.0, 0.0)
         vertex_point[out_row, slot] = wp.vec3(0.0, 0.0, 0.0)
@@ -637,6 +647,8 @@ def trace_paths(
     first_point = to_radar * (first.point - radar_position)
     made = first.steps  # closest-hit queries: next_vertex counts its own in ``steps``
     for code in range(codes):
+        if ((sequences >> code) & 1) == 0:
+            continue
         base = (out_ray * codes + code) * bounces
         # Every sequence's first slot holds the shared first vertex (recorded, with its amplitude,
         # only by code 0): the IF kernels re-measure each path's first leg from each transmitter.
@@ -740,7 +752,7 @@ def trace_paths(
             else:
                 # Into the solid, to its exit face, and out.
                 chain *= mats.transmission[m]
-                if chain < 1.0e-6:
+                if chain < MIN_AMPLITUDE:
                     break  # metal and other opaque faces: no query for nothing
                 inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
                 made += 1
@@ -753,7 +765,7 @@ def trace_paths(
                 chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
                 travelled += inner.t + EPS
                 pos = p + d * (inner.t + 2.0 * EPS)
-            if chain < 1.0e-6:
+            if chain < MIN_AMPLITUDE:
                 break
             j += 1
             cur = next_vertex(
@@ -1002,7 +1014,7 @@ def bin_delays(
 
 @wp.kernel
 def bin_listed(
-    items: wp.array(dtype=wp.vec2i),
+    items: wp.array(dtype=wp.vec3i),
     hit_point: wp.array2d(dtype=wp.vec3),
     hit_length: wp.array2d(dtype=float),
     hit_amplitude: wp.array2d(dtype=wp.vec2),
@@ -1015,11 +1027,15 @@ def bin_listed(
     binning: DelayBinning,
     bins: wp.array3d(dtype=wp.vec2),
 ):
-    """Thread (i, s): item i = (row, ray) was traced again with the row's bodies, its slots at
-    ray i of row 0 of the ``hit_*`` arrays: adds slot s of them to the row's delay bins and, for a
-    ray of the field of view's grid, takes away the same slot of the ray's trace without bodies
-    (ray ``ray`` of row ``row_cache[row]`` of the ``static_*`` arrays), which the bins hold."""
+    """Thread (i, s): item i = (row, ray, sequences) was traced again with the row's bodies in
+    the choice sequences whose bits ``sequences`` sets, its slots at ray i of row 0 of the
+    ``hit_*`` arrays: if slot s belongs to one of them (sequence s // K, K = ``binning.bounces``),
+    adds it to the row's delay bins and, for a ray of the field of view's grid, takes away the
+    same slot of the ray's trace without bodies (ray ``ray`` of row ``row_cache[row]`` of the
+    ``static_*`` arrays), which the bins hold."""
     i, s = wp.tid()  # s < ``slots``, the slots per ray
+    if ((items[i][2] >> (s // binning.bounces)) & 1) == 0:
+        return  # a sequence the bodies leave as it was
     row = items[i][0]
     ray = items[i][1]
     new = i * slots + s
@@ -1093,59 +1109,71 @@ def flag_rays(
     leg_end: wp.array2d(dtype=wp.vec3),
     leg_mask: wp.array2d(dtype=wp.vec2i),
     flags: wp.array(dtype=wp.int32),
+    sequences: wp.array(dtype=wp.int32),
 ):
     """flags[row * rays + ray] = 1 where the row's trace with bodies may differ from its trace
-    without them (``leg_*`` of row ``row_cache[row]``, :func:`trace_paths`): a ray over the
-    bodies' boxes, or a grid ray one of whose queried legs or visibility rays meets one of the
-    row's world boxes [``box_lo``, ``box_hi``] [m] around its bodies' parts: boxes 1 to
-    ``box_count[row]`` - 1, box 0 around them all (``box_count`` 0: no bodies, nothing to trace
-    again). Elsewhere every query of the trace with bodies misses the
-    bodies, so it finds what the trace without them found, bit for bit."""
+    without them (``leg_*`` of row ``row_cache[row]``, :func:`trace_paths`), 0 elsewhere, and
+    ``sequences`` the bits of the choice sequences that may differ: every sequence of a ray over
+    the bodies' boxes or of a grid ray whose first leg meets one of the row's world boxes
+    [``box_lo``, ``box_hi``] [m] around its bodies' parts (boxes 1 to ``box_count[row]`` - 1, box
+    0 around them all; ``box_count`` 0: no bodies, nothing to trace again), else those of a grid
+    ray's sequences one of whose own queried legs or visibility rays meets one (each sequence
+    queries its own legs from the shared first vertex on). Elsewhere every query of the trace
+    with bodies misses the bodies, so it finds what the trace without them found, bit for bit."""
     row, r = wp.tid()
     rays = flags.shape[0] // row_cache.shape[0]
     i = row * rays + r
     boxes = box_count[row]
+    codes = 1 << (bounces - 1)
+    every = (1 << codes) - 1
     flags[i] = 0
+    sequences[i] = 0
     if boxes == 0:
         return
     if r >= grid_rays:
         flags[i] = 1
+        sequences[i] = every
         return
     cache = row_cache[row]
     origin = origins[row_room[row]]
-    legs = 1 + (1 << (bounces - 1)) * (bounces - 1)
+    legs = 1 + codes * (bounces - 1)
     first = leg_end[cache, r * legs]
     if _leg_meets_boxes(origin, first, box_lo, box_hi, row, boxes):
         flags[i] = 1
+        sequences[i] = every
         return
     mask = leg_mask[cache, r]
-    for code in range(1 << (bounces - 1)):
+    changed = int(0)
+    for code in range(codes):
         start = first
         for j in range(1, bounces):
             bit = code * (bounces - 1) + j - 1
             if ((mask[0] >> bit) & 1) == 0:
                 break
             end = leg_end[cache, r * legs + 1 + bit]
-            if _leg_meets_boxes(start, end, box_lo, box_hi, row, boxes):
-                flags[i] = 1
-                return
-            if ((mask[1] >> bit) & 1) == 1:
-                if _leg_meets_boxes(end, origin, box_lo, box_hi, row, boxes):
-                    flags[i] = 1
-                    return
+            meets = _leg_meets_boxes(start, end, box_lo, box_hi, row, boxes)
+            if not meets and ((mask[1] >> bit) & 1) == 1:
+                meets = _leg_meets_boxes(end, origin, box_lo, box_hi, row, boxes)
+            if meets:
+                changed = changed | (1 << code)
+                break
             start = end
+    if changed != 0:
+        flags[i] = 1
+        sequences[i] = changed
 
 
 @wp.kernel
 def list_flagged(
     flags: wp.array(dtype=wp.int32),
+    sequences: wp.array(dtype=wp.int32),
     offsets: wp.array(dtype=wp.int32),
     rays: int,
-    items: wp.array(dtype=wp.vec2i),
+    items: wp.array(dtype=wp.vec3i),
 ):
-    """items[offsets[i] - 1] = (row, ray) of every flagged i = row * ``rays`` + ray, in order
-    (``offsets`` the inclusive prefix sum of ``flags``)."""
+    """items[offsets[i] - 1] = (row, ray, its sequences to trace) of every flagged i = row *
+    ``rays`` + ray, in order (``offsets`` the inclusive prefix sum of ``flags``)."""
     i = wp.tid()
     if flags[i] == 1:
         row = i // rays
-        items[offsets[i] - 1] = wp.vec2i(row, i - row * rays)
+        items[offsets[i] - 1] = wp.vec3i(row, i - row * rays, sequences[i])

@@ -392,10 +392,10 @@ def _furnished_walk(table: MaterialTable, frames: int = 5):
 @pytest.mark.parametrize("bounces", [1, 2, 3])
 def test_reusing_the_rooms_trace_changes_only_the_rounding_of_the_sums(bounces):
     """``reuse_static`` against a full trace of every ray in every frame, brute force, in a room
-    with furniture a person walks past: every grid ray it does not trace again has bit for bit the
-    slots the full trace gives it with the person there (so the boxes around the body's parts
-    miss nothing a query could hit), it traces again far fewer rays than all, and the heatmaps
-    agree to float32 rounding."""
+    with furniture a person walks past: every choice sequence of a grid ray it does not trace
+    again has bit for bit the slots the full trace gives it with the person there (so the boxes
+    around the body's parts miss nothing a query could hit), it traces again far fewer rays than
+    all, and the heatmaps agree to float32 rounding."""
     table = MaterialTable()
     room, pose, walk = _furnished_walk(table)
     radar = radar_preset("lowres")
@@ -415,20 +415,29 @@ def test_reusing_the_rooms_trace_changes_only_the_rounding_of_the_sums(bounces):
         renderers[reuse] = Renderer(radar, room, pose, cfg, table, "cpu", seed=2)
         maps[reuse] = renderers[reuse].render(walk, seed=7)
     full, reused = renderers[False], renderers[True]
-    grid, rays, slots = cfg.num_grid_rays, cfg.num_rays, cfg.slots_per_ray
+    grid, rays, codes = cfg.num_grid_rays, cfg.num_rays, 2 ** (bounces - 1)
     flags = reused._flags.numpy()[: frames * rays].reshape(frames, rays)
+    bits = reused._sequences.numpy()[: frames * rays].reshape(frames, rays)
     traced = reused.last_launch_traced_rays()
     np.testing.assert_array_equal(traced, flags.sum(axis=1))
-    assert (flags[:, grid:] == 1).all()  # the rays over the body, always
+    np.testing.assert_array_equal(flags, bits != 0)
+    np.testing.assert_array_equal(
+        reused.last_launch_traced_sequences(), np.bitwise_count(bits).sum(axis=1)
+    )
+    assert (bits[:, grid:] == 2**codes - 1).all()  # the rays over the body: every sequence
     assert (traced - (rays - grid) < 0.2 * grid).all() and (traced > rays - grid).all()
+    # [frames, grid rays, sequences]: whether the sequence was traced again.
+    again = (bits[:, :grid, None] >> np.arange(codes)) & 1 == 1
+    if bounces > 1:  # some rays are traced again in some of their sequences only
+        assert (again.any(axis=2) & ~again.all(axis=2)).any()
     static = reused._static
     for name, mine in (("_hit_amp", "amp"), ("_hit_point", "point"), ("_hit_length", "length")):
-        want = getattr(full, name).numpy()[:frames, : grid * slots].reshape(frames, grid, -1)
-        have = static[mine].numpy()[0].reshape(grid, -1)
-        kept = flags[:, :grid] == 0
-        np.testing.assert_array_equal(want[kept], np.broadcast_to(have, want.shape)[kept])
-        # Where the person is, the rays traced again do differ.
-        assert (want[~kept] != np.broadcast_to(have, want.shape)[~kept]).any()
+        want = getattr(full, name).numpy()[:frames, : grid * codes * bounces]
+        want = want.reshape(frames, grid, codes, -1)
+        have = np.broadcast_to(static[mine].numpy()[0].reshape(grid, codes, -1), want.shape)
+        np.testing.assert_array_equal(want[~again], have[~again])
+        # Where the person is, the sequences traced again do differ.
+        assert (want[again] != have[again]).any()
     for view in VIEWS:
         a, b = getattr(maps[False], view), getattr(maps[True], view)
         err = np.linalg.norm((a - b).reshape(frames, -1), axis=1)
