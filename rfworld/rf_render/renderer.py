@@ -879,7 +879,7 @@ class Renderer:
             if self.device.is_cpu:
                 collect(staged, count, segments)
                 continue
-            event = wp.record_event()
+            event = self.device.stream.record_event()
             if pending is not None:
                 wp.synchronize_event(pending[0])
                 collect(*pending[1:])
