@@ -681,7 +681,7 @@ class Renderer:
         st["keys"] = [None] * st["capacity"]
         st["used"] = [-1] * st["capacity"]
         st["launch"] = 0
-        st["queries_made"] = 0
+        st["queries_made"] = []  # per room trace, its queries summed on the device
 
     def _static_rows(self, keys: list[tuple[int, int]]) -> list[int]:
         """The slot of the trace without bodies of each (room, diffuse salt) in ``keys`` (those of
@@ -725,7 +725,12 @@ class Renderer:
                 device=dev,
             )
             binning = self._binning
-            st["queries_made"] += int(st["queries"].numpy()[new].sum(dtype=np.int64))
+            for slot in new:  # summed on the device (a prefix sum's last entry): no wait here
+                scan = self._offsets[:grid]
+                wp.utils.array_scan(st["queries"][slot], scan, inclusive=True)
+                total = wp.zeros(1, dtype=wp.int32, device=dev)
+                wp.copy(total, scan, src_offset=grid - 1, count=1)
+                st["queries_made"].append(total)
             for slot in new:
                 one = slice(slot, slot + 1)
                 st["bins"][one].zero_()
@@ -785,7 +790,9 @@ class Renderer:
     def static_queries(self) -> int:
         """Closest-hit queries of the traces without bodies in the last :meth:`render_jobs` call
         (0 without ``RenderConfig.reuse_static``)."""
-        return 0 if self._static is None else self._static["queries_made"]
+        if self._static is None:
+            return 0
+        return sum(int(total.numpy()[0]) for total in self._static["queries_made"])
 
     def last_launch_traced_rays(self) -> np.ndarray:
         """[rows] rays traced per row of the last launch: all of them, or with
@@ -1134,6 +1141,8 @@ class Renderer:
             return out
 
         launches = list(_pack_rows(job_rows, b))
+        if self._reuse:  # the first launch's room traces run while the host prepares it
+            self._static_rows([(jobs[g.job].room, streams[g.job][1]) for g in launches[0]])
         ready = prepare(launches[0])
         for index, segments in enumerate(launches):
             count = segments[-1].hi
