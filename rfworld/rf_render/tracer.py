@@ -6,7 +6,8 @@ the solid it hit: across the entry face (sqrt(1 - |Gamma|^2)), through the mater
 (exp(-alpha L) over the length L to the exit face) and across the exit face, then on in the same
 direction. Every later vertex is connected back to the receiver by a visibility ray, attenuated the
 same way by every solid it crosses (metal and bodies stop it); the first vertex needs none, since by
-reciprocity its way back is the way its ray came, with the same loss. Each ray's paths are the
+reciprocity its way back is the way its ray came, with the same loss. A path whose losses together
+fall below MIN_AMPLITUDE (-80 dB) is followed no further. Each ray's paths are the
 sequences of choices ``code`` (bit j: reflect 0 or transmit 1 at vertex j); a vertex is recorded by
 the sequence whose later bits are all 0, so every distinct path prefix is counted once. One thread
 per ray finds the first vertex, which every sequence shares, and follows the sequences in turn,
@@ -80,10 +81,11 @@ HALF_F64 = wp.constant(wp.float64(0.5))
 NO_MESH = wp.constant(wp.uint64(0))
 EPS = wp.constant(1.0e-4)  # offset [m] of a ray restarted at a surface
 MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
-# A path whose chain of losses [1] (or a visibility ray's) falls below this is not followed: 80 dB
-# under its ray's own first return, past what a heatmap shows (on the benchmark scene, rfpose at
-# 512 x 384 + 128 x 128 rays, 1e-4 against 1e-6 changes the heatmaps by 2e-7 to 4e-7 relative L2
-# and saves 7 % of the queries, mostly of rays across a limb).
+# A path is not followed once the product of its losses [1] (its chain, times its visibility ray's
+# on the way back) falls below this: 80 dB under its ray's own first return, past what a heatmap
+# shows. On the benchmark scene (rfpose, 512 x 384 + 128 x 128 rays, 16 frames) 1e-4 against 1e-6
+# changes the heatmaps by 5e-7 to 1.7e-6 relative L2 (at most 6e-4 dB within 40 dB of a frame's
+# peak) and saves 18 % of the queries, mostly of rays into a body's limbs.
 MIN_AMPLITUDE = wp.constant(1.0e-4)
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
@@ -212,11 +214,17 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
 
 @wp.func
 def visibility(
-    scene: Scene, row: int, mats: Materials, start: wp.vec3, d: wp.vec3, distance: float
+    scene: Scene,
+    row: int,
+    mats: Materials,
+    start: wp.vec3,
+    d: wp.vec3,
+    distance: float,
+    floor: float,
 ):
     """Amplitude factor [1] of the way from ``start`` along ``d`` over ``distance`` [m]: the
-    product of every crossed face's transmission and of the absorption inside crossed solids; and
-    the closest-hit queries it took."""
+    product of every crossed face's transmission and of the absorption inside crossed solids (0
+    once it falls below ``floor``); and the closest-hit queries it took."""
     amp = float(1.0)
     pos = start
     left = distance
@@ -234,7 +242,7 @@ def visibility(
             inside = 0.0
         else:
             amp *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * inside)
-        if amp < MIN_AMPLITUDE:
+        if amp < floor:
             return 0.0, made
         pos = pos + d * (h.t + EPS)
         left -= h.t + EPS
@@ -365,6 +373,8 @@ def next_vertex(
         travelled += h.t
         if wp.dot(d, h.normal) > 0.0:
             chain *= mats.transmission[m] * wp.exp(-mats.attenuation[m] * h.t)
+            if chain < MIN_AMPLITUDE:
+                break  # nothing left to follow
             pos = p + d * EPS
             continue
         out.found = 1
@@ -682,7 +692,12 @@ def trace_paths(
                     # chain so far, so only later vertices cast a visibility ray.
                     vis = chain
                     if j > 0:
-                        vis, seen = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS)
+                        # The path ends where chain and visibility together fall below
+                        # MIN_AMPLITUDE (the chain is at least that here).
+                        floor = MIN_AMPLITUDE / chain
+                        vis, seen = visibility(
+                            scene, frame, mats, p + n * EPS, d_o, r_o - EPS, floor
+                        )
                         made += seen
                         mask_vis = mask_vis | (1 << (leg + j))
                     if vis > 0.0:
