@@ -664,6 +664,11 @@ class Renderer:
                 "box": wp.zeros((capacity, MAX_BODY_BOXES), dtype=wp.vec4, device=dev),
                 "grid": wp.zeros((capacity, MAX_BODY_BOXES), dtype=wp.vec3i, device=dev),
                 "salt": wp.zeros(capacity, dtype=wp.int32, device=dev),
+                "parts": (
+                    wp.zeros(capacity, dtype=wp.int32, device=dev),
+                    wp.zeros((capacity, 1), dtype=wp.vec3, device=dev),
+                    wp.zeros((capacity, 1), dtype=wp.vec3, device=dev),
+                ),
             }
             empty = Scene()
             empty.row_room = wp.zeros(capacity, dtype=wp.int32, device=dev)
@@ -717,7 +722,9 @@ class Renderer:
                 trace_paths,
                 dim=len(items),
                 inputs=[
-                    *self._trace_inputs(st["scene"], st["box"], st["grid"], st["salt"]),
+                    *self._trace_inputs(
+                        st["scene"], st["box"], st["grid"], st["parts"], st["salt"]
+                    ),
                     wp.array(items, dtype=wp.vec3i, device=dev),
                     0,
                 ],
@@ -1099,13 +1106,16 @@ class Renderer:
         scene.row_room, scene.bodies = row_room, row_bodies
         scene.body_face_offset = row_face_offset
         cfg = self.config
+        # The boxes around the bodies' parts: what flag_rays tests the room's legs against, and
+        # what a ray over the bodies must meet to be traced.
+        parts_needed = self._reuse or cfg.num_rays > cfg.num_grid_rays
+        part_count = wp.zeros(b, dtype=wp.int32, device=dev)
+        part_lo = wp.zeros((b, MAX_PART_BOXES), dtype=wp.vec3, device=dev)
+        part_hi = wp.zeros((b, MAX_PART_BOXES), dtype=wp.vec3, device=dev)
         if self._reuse:
             keys = {(job.room, s[1]) for job, s in zip(jobs, streams, strict=True)}
             self._static_begin(scene, min(len(keys), b))
             row_cache = wp.zeros(b, dtype=wp.int32, device=dev)
-            part_count = wp.zeros(b, dtype=wp.int32, device=dev)
-            part_lo = wp.zeros((b, MAX_PART_BOXES), dtype=wp.vec3, device=dev)
-            part_hi = wp.zeros((b, MAX_PART_BOXES), dtype=wp.vec3, device=dev)
 
         def prepare(segments: list[_Segment]) -> dict:
             """The host's part of a launch (numpy only): each row's room, salt, face offset and
@@ -1134,7 +1144,7 @@ class Renderer:
                     out["boxes"][g.lo : g.hi], out["grids"][g.lo : g.hi] = self._body_boxes(
                         vertices, job.room
                     )
-                if self._reuse:
+                if parts_needed:
                     out["counts"][g.lo : g.hi] = _part_boxes(
                         vertices, d["parts"], out["parts"][g.lo : g.hi]
                     )
@@ -1181,16 +1191,18 @@ class Renderer:
             row_salt.assign(salts)
             row_box.assign(boxes)
             row_grid.assign(grids)
-            inputs = self._trace_inputs(scene, row_box, row_grid, row_salt)
+            part_count.assign(counts)
+            part_lo.assign(parts[:, :, 0])
+            part_hi.assign(parts[:, :, 1])
+            inputs = self._trace_inputs(
+                scene, row_box, row_grid, (part_count, part_lo, part_hi), row_salt
+            )
             if self._reuse:
                 slots = self._static_rows([(jobs[g.job].room, streams[g.job][1]) for g in segments])
                 cache = np.zeros(b, np.int32)
                 for g, slot in zip(segments, slots, strict=True):
                     cache[g.lo : g.hi] = slot
                 row_cache.assign(cache)
-                part_count.assign(counts)
-                part_lo.assign(parts[:, :, 0])
-                part_hi.assign(parts[:, :, 1])
                 self._row_cache = row_cache
                 self._trace_changed(inputs, count, row_room, part_count, part_lo, part_hi)
             else:
@@ -1217,7 +1229,7 @@ class Renderer:
                 ready = prepare(launches[index + 1])
             yield count, segments
 
-    def _trace_inputs(self, scene: Scene, row_box, row_grid, row_salt) -> list:
+    def _trace_inputs(self, scene: Scene, row_box, row_grid, row_parts, row_salt) -> list:
         """The inputs of ``tracer.trace_paths`` up to its rows' diffuse salts."""
         cfg = self.config
         return [
@@ -1238,6 +1250,7 @@ class Renderer:
             row_box,
             row_grid,
             self._body_jitter,
+            *row_parts,
             (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
             / self.radar.center_frequency_hz,
             self._specular_scale,

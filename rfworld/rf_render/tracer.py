@@ -485,6 +485,43 @@ def _asin(x: float) -> float:
     return wp.float32(wp.asin(wp.float64(x)))
 
 
+@wp.func
+def _segment_meets_box(a: wp.vec3, b: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> bool:
+    """Whether the segment from ``a`` to ``b`` [m] meets the axis-aligned box [``lo``, ``hi``]."""
+    t0 = float(0.0)
+    t1 = float(1.0)
+    d = b - a
+    for k in range(3):
+        if wp.abs(d[k]) < 1.0e-9:
+            if a[k] < lo[k] or a[k] > hi[k]:
+                return False
+        else:
+            ta = (lo[k] - a[k]) / d[k]
+            tb = (hi[k] - a[k]) / d[k]
+            t0 = wp.max(t0, wp.min(ta, tb))
+            t1 = wp.min(t1, wp.max(ta, tb))
+    return t0 <= t1
+
+
+@wp.func
+def _leg_meets_boxes(
+    a: wp.vec3,
+    b: wp.vec3,
+    box_lo: wp.array2d(dtype=wp.vec3),
+    box_hi: wp.array2d(dtype=wp.vec3),
+    row: int,
+    boxes: int,
+) -> bool:
+    """Whether the segment from ``a`` to ``b`` meets one of boxes 1 to ``boxes`` - 1 of ``row``
+    (box 0 holds them all and is tested first)."""
+    if not _segment_meets_box(a, b, box_lo[row, 0], box_hi[row, 0]):
+        return False
+    for k in range(1, boxes):
+        if _segment_meets_box(a, b, box_lo[row, k], box_hi[row, k]):
+            return True
+    return False
+
+
 @wp.kernel
 def trace_paths(
     scene: Scene,
@@ -504,6 +541,9 @@ def trace_paths(
     body_box: wp.array2d(dtype=wp.vec4),
     body_grid: wp.array2d(dtype=wp.vec3i),
     body_jitter: wp.array(dtype=wp.vec2),
+    part_count: wp.array(dtype=wp.int32),
+    part_lo: wp.array2d(dtype=wp.vec3),
+    part_hi: wp.array2d(dtype=wp.vec3),
     band_top: float,
     specular_scale: float,
     diffuse_scale: float,
@@ -535,7 +575,10 @@ def trace_paths(
     b]`` (azimuth and elevation [rad] from, then to, in the radar frame, as seen from the
     transmitter; all zeros: none), box b with its own finer grid of ``body_grid[row, b]`` = (rays
     across azimuth, across elevation, the first of them as r - ``grid_rays``), jittered by
-    ``body_jitter`` [cells]. A path whose first vertex lies on a body is counted from the boxes'
+    ``body_jitter`` [cells]; one of them is traced only if it meets one of the row's world boxes
+    around the bodies' parts, [``part_lo``, ``part_hi``] [m] (boxes 1 to ``part_count[row]`` - 1,
+    box 0 around them all; ``part_count`` 0: no test), since elsewhere its first vertex is not on
+    a body. A path whose first vertex lies on a body is counted from the boxes'
     rays where its ray lies in a box, and from the field of view's elsewhere (the boxes span the
     bodies, so that is nowhere); every other path from the field of view's rays: an unbiased
     estimate that puts the dense rays where the returns vary fastest. ``specular_scale`` =
@@ -618,6 +661,13 @@ def trace_paths(
         low = box[1] + float(ie) * de
         el = low + jitter[1] * de
         d0 = rotation * wp.vec3(_cos(el) * _sin(az), _cos(el) * _cos(az), _sin(el))
+        boxes = part_count[frame]
+        if boxes > 0:
+            if not _leg_meets_boxes(
+                origin, origin + d0 * max_distance, part_lo, part_hi, frame, boxes
+            ):
+                queries[frame, r] = 0
+                return  # it meets no part of a body, so its first vertex is not on one
         omega = da * (_sin(low + de) - _sin(low))
         to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
         body_ray = 1
@@ -1072,43 +1122,6 @@ def copy_static_bins(
     bodies."""
     row, a, k = wp.tid()
     bins[row, a, k] = static_bins[row_cache[row], a, k]
-
-
-@wp.func
-def _segment_meets_box(a: wp.vec3, b: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> bool:
-    """Whether the segment from ``a`` to ``b`` [m] meets the axis-aligned box [``lo``, ``hi``]."""
-    t0 = float(0.0)
-    t1 = float(1.0)
-    d = b - a
-    for k in range(3):
-        if wp.abs(d[k]) < 1.0e-9:
-            if a[k] < lo[k] or a[k] > hi[k]:
-                return False
-        else:
-            ta = (lo[k] - a[k]) / d[k]
-            tb = (hi[k] - a[k]) / d[k]
-            t0 = wp.max(t0, wp.min(ta, tb))
-            t1 = wp.min(t1, wp.max(ta, tb))
-    return t0 <= t1
-
-
-@wp.func
-def _leg_meets_boxes(
-    a: wp.vec3,
-    b: wp.vec3,
-    box_lo: wp.array2d(dtype=wp.vec3),
-    box_hi: wp.array2d(dtype=wp.vec3),
-    row: int,
-    boxes: int,
-) -> bool:
-    """Whether the segment from ``a`` to ``b`` meets one of boxes 1 to ``boxes`` - 1 of ``row``
-    (box 0 holds them all and is tested first)."""
-    if not _segment_meets_box(a, b, box_lo[row, 0], box_hi[row, 0]):
-        return False
-    for k in range(1, boxes):
-        if _segment_meets_box(a, b, box_lo[row, k], box_hi[row, k]):
-            return True
-    return False
 
 
 @wp.kernel
