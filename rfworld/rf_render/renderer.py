@@ -342,8 +342,8 @@ class Renderer:
     and refitted body mesh, and synthesises all their IF samples; the host sees one copy in and one
     copy out per launch (with ``RenderConfig.reuse_static`` also the count of rays to trace again),
     never one per frame, prepares the next launch while the device works on this one, and reads a
-    launch's heatmaps (copied into page-locked memory behind its kernels) only once the next
-    launch is queued, so on CUDA the device does not wait for the host between launches. With
+    launch's heatmaps (copied, on CUDA into page-locked memory, behind its kernels) only once the
+    next launch is queued, so the device need not wait for the host's read. With
     several rooms, :meth:`render_jobs` packs the frames of sequences in different rooms into the
     same launches; every sequence's heatmaps are the same as when it is rendered alone.
 
@@ -497,7 +497,7 @@ class Renderer:
         self._no_legs = wp.zeros((0, 1), dtype=wp.vec3, device=dev)
         self._no_mask = wp.zeros((0, 1), dtype=wp.vec2i, device=dev)
         self._static = None  # arrays of the traces without bodies, allocated on first use
-        self._staging = {}  # page-locked host copies of two launches' heatmaps (CUDA)
+        self._staging = {}  # host copies of two launches' heatmaps (page-locked on CUDA)
         if self._reuse:
             self._flags = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
             self._sequences = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
@@ -850,8 +850,11 @@ class Renderer:
         taper = window(self.config.doppler_window, chirps)[None, :, None, None]
         kinds = ("cartesian", "polar") if self.config.polar else ("cartesian",)
 
-        def collect(staged: dict, count: int, segments: list[_Segment]) -> None:
-            """Appends one launch's heatmaps, from host copies, to their jobs' results."""
+        def collect(event, staged: dict, count: int, segments: list[_Segment]) -> None:
+            """Appends one launch's heatmaps, from their host copies (done once ``event`` is, on
+            CUDA), to their jobs' results."""
+            if event is not None:
+                wp.synchronize_event(event)
             for kind in kinds:
                 maps = {}
                 for v in VIEWS:
@@ -890,17 +893,12 @@ class Renderer:
                     staged[kind, v] = self._stage(index, (kind, v), power)
                     if kind == "cartesian" and self.config.doppler:
                         staged["field", v] = self._stage(index, ("field", v), field)
-            if self.device.is_cpu:
-                collect(staged, count, segments)
-                continue
-            event = self.device.stream.record_event()
+            event = self.device.stream.record_event() if self.device.is_cuda else None
             if pending is not None:
-                wp.synchronize_event(pending[0])
-                collect(*pending[1:])
+                collect(*pending)
             pending = (event, staged, count, segments)
         if pending is not None:
-            wp.synchronize_event(pending[0])
-            collect(*pending[1:])
+            collect(*pending)
 
         def joined(job, key, view):
             parts = out[job][key]
@@ -922,16 +920,14 @@ class Renderer:
         ]
 
     def _stage(self, index: int, key, array: wp.array) -> np.ndarray:
-        """A host copy of ``array`` queued behind the launch's work (launch ``index``'s buffer of
-        two in page-locked memory, so the copy runs without the host; on the CPU the array
-        itself), to read once the launch is done."""
-        if self.device.is_cpu:
-            return array.numpy()
+        """A host copy of ``array`` queued behind the launch's work, into launch ``index``'s
+        buffer of two (page-locked on CUDA, so the copy runs without the host), to read once the
+        launch is done."""
         buffers = self._staging.setdefault((index % 2, key), {})
         host = buffers.get("host")
         if host is None or host.shape != array.shape:
             host = buffers["host"] = wp.empty(
-                array.shape, dtype=array.dtype, device="cpu", pinned=True
+                array.shape, dtype=array.dtype, device="cpu", pinned=self.device.is_cuda
             )
         wp.copy(host, array)
         return host.numpy()
