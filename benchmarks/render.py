@@ -328,6 +328,14 @@ def _traced_per_row(renderer: Renderer) -> float:
     return float(renderer.last_launch_traced_rays().mean())
 
 
+def _sequences_per_row(renderer: Renderer) -> float:
+    """Choice sequences traced per row of the last launch (NaN for a package from before they
+    were counted)."""
+    if not hasattr(renderer, "last_launch_traced_sequences"):
+        return float("nan")
+    return float(renderer.last_launch_traced_sequences().mean())
+
+
 def measure(scene, preset, device, rays, frames, launch) -> dict:
     renderer = _renderer(scene, preset, device, rays, launch)
     warm = _bodies(scene, min(frames, launch))
@@ -338,6 +346,7 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
     n = renderer.config.num_rays
     hits = _queries_per_row(renderer, frames * renderer.radar.chirps_per_frame)
     traced = _traced_per_row(renderer)
+    sequences = _sequences_per_row(renderer)
     floor = _floor_seconds_per_frame(scene, renderer, device, launch)
     per_frame = t_all / frames
     return {
@@ -364,6 +373,8 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
         "reuse_static": bool(getattr(renderer.config, "reuse_static", False)),
         # Rays traced per row of the last launch, of rays_per_frame.
         "traced_rays_per_frame": traced,
+        # Their choice sequences traced (2^(K-1) per ray at most).
+        "traced_sequences_per_frame": sequences,
     }
 
 

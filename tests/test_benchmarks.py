@@ -58,6 +58,8 @@ def test_render_benchmark_runs_and_reports(tmp_path):
     m, boxed = result["presets"]
     # Each sequence's room traced once without the person; per frame only the rays it may change.
     assert m["reuse_static"] and 0 < m["traced_rays_per_frame"] < m["rays_per_frame"]
+    assert m["traced_rays_per_frame"] <= m["traced_sequences_per_frame"]
+    assert m["traced_sequences_per_frame"] <= 2 ** (m["bounces"] - 1) * m["traced_rays_per_frame"]
     assert m["frames"] == 4 and m["rays_per_frame"] == 128
     assert boxed["rays_per_frame"] == 128 + 64 and boxed["floor_ms_per_frame"] > 0
     assert m["frame_pairs_per_s"] > 0 and m["floor_ms_per_frame"] > 0

@@ -54,7 +54,8 @@ for preset in os.environ.get("PRESETS", "rfpose lowres").split():
           k["trace_ratio_to_floor_per_query"], k.get("trace_ratio_to_two_bounce_floor_per_query",
           float("nan")), k.get("two_bounce_floor_queries_per_ray", float("nan")),
           k.get("two_bounce_floor_ms_per_frame", float("nan"))),
-          "traced rays/frame %.0f" % m.get("traced_rays_per_frame", float("nan")), flush=True)
+          "traced rays/frame %.0f" % m.get("traced_rays_per_frame", float("nan")),
+          "sequences %.0f" % m.get("traced_sequences_per_frame", float("nan")), flush=True)
     out.append({"variant": name, "measure": m, "kernels": k})
 json.dump(out, open(os.path.join(os.environ["OUT"], f"render_{name}.json"), "w"), indent=1)
 PY
