@@ -14,6 +14,7 @@ then share launches::
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from collections.abc import Sequence
@@ -1258,16 +1259,30 @@ class Renderer:
         ]
 
 
+_MESH_PARTS: dict = {}  # (vertices, digest of the faces) -> _mesh_parts' result
+
+
 def _mesh_parts(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, np.ndarray]:
     """The connected parts of a mesh with ``faces`` [F, 3] over ``num_vertices`` vertices, at
     most MAX_PART_BOXES - 1 (consecutive parts, in the order of their first vertex, share one
-    beyond that).
+    beyond that). Computed once per topology in a process (every sequence of a corpus shares the
+    body's; the labelling takes tens of ms).
 
     Returns:
       (vertices [V'] of the faces, part by part; the index in it where each part starts [P]).
     """
+    faces = np.ascontiguousarray(faces, np.int64)
+    key = (num_vertices, faces.shape, hashlib.sha1(faces.tobytes()).hexdigest())
+    if key not in _MESH_PARTS:
+        if len(_MESH_PARTS) >= 16:
+            _MESH_PARTS.clear()
+        _MESH_PARTS[key] = _label_parts(faces, num_vertices)
+    return _MESH_PARTS[key]
+
+
+def _label_parts(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_mesh_parts`, computed."""
     label = np.arange(num_vertices)
-    faces = np.asarray(faces, np.int64)
     while True:  # every vertex takes its faces' lowest label until none changes
         low = label[faces].min(axis=1)
         nxt = label.copy()

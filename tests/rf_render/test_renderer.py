@@ -459,3 +459,18 @@ def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monke
         maps.append(Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4).render(walk))
     for view in VIEWS:
         np.testing.assert_array_equal(getattr(maps[0], view), getattr(maps[1], view))
+
+
+def test_mesh_parts_are_the_connected_pieces_labelled_once_per_topology():
+    """Two boxes and a lone triangle: three parts, each listing its own vertices; the labelling
+    is done once per topology (the same faces again give the same arrays back)."""
+    from rfworld.rf_render.renderer import _mesh_parts
+
+    v0, f0 = box_mesh(np.zeros(3), np.ones(3))
+    v1, f1 = box_mesh(np.full(3, 5.0), np.ones(3))
+    faces = np.concatenate([f0, f1 + len(v0), [[16, 17, 18]]])
+    order, starts = _mesh_parts(faces, 20)  # vertex 19 belongs to no face
+    parts = np.split(order, starts[1:])
+    assert [sorted(p) for p in parts] == [list(range(8)), list(range(8, 16)), [16, 17, 18]]
+    again = _mesh_parts(faces.copy(), 20)
+    assert again[0] is order and again[1] is starts
