@@ -130,9 +130,9 @@ class RenderConfig:
         over the bodies; the delay bins start from the room's and swap those sequences' paths
         without bodies for their paths with them. Every other sequence's queries would miss the
         bodies, so its paths are the same bit for bit; the heatmaps differ from a full trace only
-        in the float32 sums'
-        rounding (the swap). Each (room, seed) of a launch holds its grid rays' slots again, plus
-        about 50 B per grid ray at K = 2 for the legs. Exact synthesis always traces every ray.
+        in the float32 sums' rounding (the swap). Each (room, seed) of a launch holds its grid
+        rays' slots again, plus about 50 B per grid ray at K = 2 for the legs. Exact synthesis
+        always traces every ray.
       fused_math: let the compiler fuse multiplies and adds into FMA instructions (Warp's
         ``fuse_fp``). The CUDA compiler does so and Warp's CPU backend does not, so CUDA heatmaps
         then differ from CPU ones in the last bits of every float32 step; False compiles the tracer
@@ -872,7 +872,7 @@ class Renderer:
                         out[g.job]["doppler"].append({v: maps["doppler", v][frames] for v in VIEWS})
 
         # Each launch's heatmaps are copied to the host behind its kernels and read one launch
-        # later, after the next launch's work is queued, so the card never waits for the host's
+        # later, after the next launch's work is queued, so the card need not wait for the host's
         # read (the tracer's one sync per launch, for the count of rays to trace, comes after the
         # copy in the stream).
         pending = None
@@ -924,10 +924,9 @@ class Renderer:
         """A host copy of ``array`` queued behind the launch's work, into launch ``index``'s
         buffer of two (page-locked on CUDA, so the copy runs without the host), to read once the
         launch is done."""
-        buffers = self._staging.setdefault((index % 2, key), {})
-        host = buffers.get("host")
+        host = self._staging.get((index % 2, key))
         if host is None or host.shape != array.shape:
-            host = buffers["host"] = wp.empty(
+            host = self._staging[index % 2, key] = wp.empty(
                 array.shape, dtype=array.dtype, device="cpu", pinned=self.device.is_cuda
             )
         wp.copy(host, array)
