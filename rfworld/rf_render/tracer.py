@@ -578,9 +578,9 @@ def trace_paths(
     ``body_jitter`` [cells]; one of them is traced only if it meets one of the row's world boxes
     around the bodies' parts, [``part_lo``, ``part_hi``] [m] (boxes 1 to ``part_count[row]`` - 1,
     box 0 around them all; ``part_count`` 0: no test), since elsewhere its first vertex is not on
-    a body. A path whose first vertex lies on a body is counted from the boxes'
-    rays where its ray lies in a box, and from the field of view's elsewhere (the boxes span the
-    bodies, so that is nowhere); every other path from the field of view's rays: an unbiased
+    a body. A path whose first vertex lies on a body is counted from the boxes' rays where its
+    ray lies in a box, and from the field of view's elsewhere (the boxes span the bodies, so that
+    is nowhere); every other path from the field of view's rays: an unbiased
     estimate that puts the dense rays where the returns vary fastest. ``specular_scale`` =
     sqrt(Pt) / (4 pi); ``diffuse_scale`` = sqrt(Pt lambda^2 / (4 pi)^3); ``wavenumber`` k = 2
     pi / lambda [rad/m]; ``max_distance`` [m] is the longest round-trip path the IF band holds (2
@@ -591,12 +591,12 @@ def trace_paths(
     sequences ``code`` whose bit is set in ``sequences`` (the others' slots are left 0; ``items``
     empty: row i // rays, ray i % rays, rays = ``queries.shape[1]``, every sequence) and writes its
     slots as ray i of row 0 of the vertex arrays when ``compact`` is 1, at its own row and ray
-    otherwise. ``leg_end`` and ``leg_mask`` [row, ...]
-    (both empty: not written) record where the ray's queries went, for :func:`flag_rays`: the end
-    of leg 0 (from the transmitter to the first vertex, or as far as the query reached) at slot
-    r L (L = 1 + 2^(K-1) (K - 1)), the end of leg j >= 1 of sequence ``code`` at slot r L + 1 +
-    code (K - 1) + j - 1, and per ray the bits (that index - 1) of the legs queried (x) and of the
-    vertices at their ends that cast a visibility ray to the receiver (y).
+    otherwise. ``leg_end`` and ``leg_mask`` [row, ...] (both empty: not written) record where the
+    ray's queries went, for :func:`flag_rays`: the end of leg 0 (from the transmitter to the first
+    vertex, or as far as the query reached) at slot r L (L = 1 + 2^(K-1) (K - 1)), the end of leg j
+    >= 1 of sequence ``code`` at slot r L + 1 + code (K - 1) + j - 1, and per ray the bits (that
+    index - 1) of the legs queried (x) and of the vertices at their ends that cast a visibility ray
+    to the receiver (y).
     """
     i = wp.tid()
     frame = i // queries.shape[1]
