@@ -733,13 +733,13 @@ class Renderer:
                 device=dev,
             )
             binning = self._binning
-            for slot in new:  # summed on the device (a prefix sum's last entry): no wait here
+            for slot in new:
+                # Its queries summed on the device (a prefix sum's last entry): no wait here.
                 scan = self._offsets[:grid]
                 wp.utils.array_scan(st["queries"][slot], scan, inclusive=True)
                 total = wp.zeros(1, dtype=wp.int32, device=dev)
                 wp.copy(total, scan, src_offset=grid - 1, count=1)
                 st["queries_made"].append(total)
-            for slot in new:
                 one = slice(slot, slot + 1)
                 st["bins"][one].zero_()
                 wp.launch(
@@ -1146,9 +1146,13 @@ class Renderer:
                     )
             return out
 
+        def room_keys(segments: list[_Segment]) -> list[tuple[int, int]]:
+            """The (room, diffuse salt) of each segment's room trace without bodies."""
+            return [(jobs[g.job].room, streams[g.job][1]) for g in segments]
+
         launches = list(_pack_rows(job_rows, b))
         if self._reuse:  # the first launch's room traces run while the host prepares it
-            self._static_rows([(jobs[g.job].room, streams[g.job][1]) for g in launches[0]])
+            self._static_rows(room_keys(launches[0]))
         ready = prepare(launches[0])
         for index, segments in enumerate(launches):
             count = segments[-1].hi
@@ -1194,7 +1198,7 @@ class Renderer:
                 scene, row_box, row_grid, (part_count, part_lo, part_hi), row_salt
             )
             if self._reuse:
-                slots = self._static_rows([(jobs[g.job].room, streams[g.job][1]) for g in segments])
+                slots = self._static_rows(room_keys(segments))
                 cache = np.zeros(b, np.int32)
                 for g, slot in zip(segments, slots, strict=True):
                     cache[g.lo : g.hi] = slot
