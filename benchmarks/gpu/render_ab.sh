@@ -4,13 +4,15 @@
 # fused multiply-adds, RenderConfig(fused_math=False), e.g. "sahu=.@sah+unfused"; a "+bdN" tail launches
 # the tracer's kernels in blocks of N threads instead of Warp's 256, e.g. "bd128=.+bd128"; a "+full"
 # tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
-# tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"), each timed with the same scene, presets (PRESETS) and rays
+# tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"; a "+rayorder" tail
+# traces a launch's rays again in ray order, renderer.ITEM_ORDER = "ray"), each timed with the same scene, presets (PRESETS) and rays
 # (RAYS, AZxEL or AZxEL+BAZxBEL with body rays), with Warp's per-kernel breakdown; JSON per variant in $OUT. Needs warp in
 # $HOME/site (the wheels' third call). DEVICE (default cuda) and FRAMES (64) for a try elsewhere.
 export WARP_CACHE_PATH=$HOME/warpcache
 nvidia-smi --query-gpu=name --format=csv,noheader
 for v in ${VARIANTS:-new=.}; do
   name=${v%%=*}; dir=${v#*=}; bvh=""; fused=1; block=0; full=0
+  case $dir in *+rayorder) full=3; dir=${dir%+rayorder};; esac
   case $dir in *+rebuild) full=2; dir=${dir%+rebuild};; esac
   case $dir in *+full) full=1; dir=${dir%+full};; esac
   case $dir in *+bd*) block=${dir##*+bd}; dir=${dir%+bd*};; esac
@@ -34,6 +36,9 @@ if sys.argv[6] == "1":  # every ray of every frame
 if sys.argv[6] == "2":  # body trees built afresh per launch
     from rfworld.rf_render import renderer
     renderer.BODY_TREES = "rebuild"
+if sys.argv[6] == "3":  # the rays traced again in ray order
+    from rfworld.rf_render import renderer
+    renderer.ITEM_ORDER = "ray"
 if sys.argv[5] != "0":  # threads per block of the tracer's kernels
     import warp as wp
     wp.set_module_options({"block_dim": int(sys.argv[5])}, module=tracer)

@@ -49,6 +49,8 @@ from rfworld.rf_render.tracer import (
     copy_static_bins,
     face_areas,
     flag_rays,
+    gather_items,
+    item_kinds,
     list_flagged,
     synthesize_if,
     synthesize_if_by_antenna,
@@ -81,6 +83,12 @@ BODY_TREES = "refit"
 """How each launch row's body BVH follows the bodies: "refit" (built over a sequence's first
 frame, refitted per row) or "rebuild" (built afresh per launch; the same heatmaps, since no return
 depends on the tree)."""
+
+ITEM_ORDER = "kind"
+"""The order of the rays a launch traces again (``RenderConfig.reuse_static``): "ray" (row after
+row, ray after ray) or "kind" (stably sorted by the choice sequences each follows and by whether
+it is a ray over the bodies' boxes, so a warp's threads take the same branches; the same
+heatmaps, each ray's paths binned in another order)."""
 
 PART_BOX_MARGIN_M = 0.005
 """[m] widening on every side of the world boxes around the bodies' parts that decide which rays
@@ -504,6 +512,8 @@ class Renderer:
             self._sequences = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
             self._offsets = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
             self._items = wp.zeros(b * cfg.num_rays, dtype=wp.vec3i, device=dev)
+            self._listed = self._items  # the items in the order traced
+            self._sort = None  # ITEM_ORDER "kind"'s arrays, allocated on first use
             # The traced rays' slots, ray i of row 0: the same memory as the rows' slots.
             self._compact = [a.reshape((1, b * n)) for a in (self._hit_point, self._hit_length)]
             self._compact.append(self._hit_amp.reshape((1, b * n)))
@@ -591,7 +601,7 @@ class Renderer:
                         bin_listed,
                         dim=(self._traced_rays, cfg.slots_per_ray),
                         inputs=[
-                            self._items,
+                            self._listed,
                             *self._compact,
                             self._row_cache,
                             cfg.num_grid_rays,
@@ -751,9 +761,12 @@ class Renderer:
                 )
         return [st["keys"].index(key) for key in keys]
 
-    def _trace_changed(self, inputs: list, count: int, row_room, part_count, part_lo, part_hi):
+    def _trace_changed(
+        self, inputs: list, count: int, row_room, part_count, part_lo, part_hi, body_rays
+    ):
         """Traces, in the launch's first ``count`` rows, the rays their bodies may change
-        (``tracer.flag_rays``), into ray after ray of the compact slots."""
+        (``tracer.flag_rays``; ``body_rays`` its rows' boxes of bodies, ray grids and the rays'
+        jitter), into ray after ray of the compact slots."""
         cfg, dev, st = self.config, self.device, self._static
         rays = cfg.num_rays
         n = count * rays
@@ -768,6 +781,9 @@ class Renderer:
                 part_lo,
                 part_hi,
                 cfg.num_grid_rays,
+                *body_rays,
+                self._radar_rotations,
+                self.radar.max_range_m * 2,
                 cfg.bounces,
                 st["legs"],
                 st["mask"],
@@ -786,14 +802,40 @@ class Renderer:
         )
         self._queries.zero_()
         self._traced_rays = total
+        self._listed = self._items
+        if total and ITEM_ORDER == "kind":
+            self._listed = self._sort_items(total)
         if total:
             wp.launch(
                 trace_paths,
                 dim=total,
-                inputs=[*inputs, self._items[:total], 1],
+                inputs=[*inputs, self._listed[:total], 1],
                 outputs=[*self._compact, self._queries, self._no_legs, self._no_mask],
                 device=dev,
             )
+
+    def _sort_items(self, total: int) -> wp.array:
+        """The first ``total`` items of the launch (``tracer.list_flagged``'s) sorted stably by
+        their kind (``tracer.item_kinds``), in arrays that grow as launches need."""
+        dev = self.device
+        if self._sort is None or len(self._sort[2]) < total:
+            size = max(total, 1024)
+            self._sort = (
+                wp.zeros(2 * size, dtype=wp.int32, device=dev),  # radix_sort_pairs' scratch
+                wp.zeros(2 * size, dtype=wp.int32, device=dev),
+                wp.zeros(size, dtype=wp.vec3i, device=dev),
+            )
+        kinds, order, out = self._sort
+        wp.launch(
+            item_kinds,
+            dim=total,
+            inputs=[self._items, self.config.num_grid_rays],
+            outputs=[kinds, order],
+            device=dev,
+        )
+        wp.utils.radix_sort_pairs(kinds, order, total)
+        wp.launch(gather_items, dim=total, inputs=[self._items, order], outputs=[out], device=dev)
+        return out
 
     def static_queries(self) -> int:
         """Closest-hit queries of the traces without bodies in the last :meth:`render_jobs` call
@@ -1204,7 +1246,15 @@ class Renderer:
                     cache[g.lo : g.hi] = slot
                 row_cache.assign(cache)
                 self._row_cache = row_cache
-                self._trace_changed(inputs, count, row_room, part_count, part_lo, part_hi)
+                self._trace_changed(
+                    inputs,
+                    count,
+                    row_room,
+                    part_count,
+                    part_lo,
+                    part_hi,
+                    (row_box, row_grid, self._body_jitter),
+                )
             else:
                 self._traced_rays = count * cfg.num_rays
                 wp.launch(

@@ -522,6 +522,71 @@ def _leg_meets_boxes(
     return False
 
 
+@wp.struct
+class BodyRay:
+    """A ray over a box of bodies (``found`` 0: one the row's boxes leave unused)."""
+
+    found: int
+    direction: wp.vec3  # world frame
+    solid_angle: float  # [sr]
+    to_centre: wp.vec2  # from the ray to its cell's centre [cells]
+    cell_azimuth: float  # [rad]
+    cell_elevation: float  # [rad]
+
+
+@wp.func
+def body_ray(
+    body_box: wp.array2d(dtype=wp.vec4),
+    body_grid: wp.array2d(dtype=wp.vec3i),
+    body_jitter: wp.array(dtype=wp.vec2),
+    rotation: wp.mat33,
+    row: int,
+    k: int,
+) -> BodyRay:
+    """Ray ``k`` over row ``row``'s boxes of bodies (as :func:`trace_paths` lays them out), the
+    radar's axes the columns of ``rotation``."""
+    out = BodyRay()
+    out.found = 0
+    for b in range(MAX_BODY_BOXES):
+        grid = body_grid[row, b]
+        local = k - grid[2]
+        if out.found == 0 and local >= 0 and local < grid[0] * grid[1]:
+            out.found = 1
+            box = body_box[row, b]
+            ia = local // grid[1]
+            ie = local - ia * grid[1]
+            da = (box[2] - box[0]) / float(grid[0])
+            de = (box[3] - box[1]) / float(grid[1])
+            jitter = body_jitter[k]
+            az = box[0] + (float(ia) + jitter[0]) * da
+            low = box[1] + float(ie) * de
+            el = low + jitter[1] * de
+            out.direction = rotation * wp.vec3(_cos(el) * _sin(az), _cos(el) * _cos(az), _sin(el))
+            out.solid_angle = da * (_sin(low + de) - _sin(low))
+            out.to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
+            out.cell_azimuth = da
+            out.cell_elevation = de
+    return out
+
+
+@wp.func
+def _meets_parts(
+    origin: wp.vec3,
+    d: wp.vec3,
+    max_distance: float,
+    part_count: wp.array(dtype=wp.int32),
+    part_lo: wp.array2d(dtype=wp.vec3),
+    part_hi: wp.array2d(dtype=wp.vec3),
+    row: int,
+) -> bool:
+    """Whether the ray from ``origin`` along ``d`` within ``max_distance`` [m] meets one of row
+    ``row``'s boxes around the bodies' parts (``part_count`` 0: no test, True)."""
+    boxes = part_count[row]
+    if boxes == 0:
+        return True
+    return _leg_meets_boxes(origin, origin + d * max_distance, part_lo, part_hi, row, boxes)
+
+
 @wp.kernel
 def trace_paths(
     scene: Scene,
@@ -627,7 +692,7 @@ def trace_paths(
         vertex_point[out_row, slot] = wp.vec3(0.0, 0.0, 0.0)
         vertex_length[out_row, slot] = 0.0
     rotation = radar_rotations[room]
-    body_ray = int(0)
+    is_body_ray = int(0)
     d0 = wp.vec3()
     omega = float(0.0)
     to_centre = wp.vec2()
@@ -638,39 +703,19 @@ def trace_paths(
         omega = ray_solid_angle[r]
         to_centre = ray_to_centre[r]
     else:
-        k = r - grid_rays
-        box = wp.vec4()
-        ia = int(0)
-        ie = int(0)
-        found = int(0)
-        for b in range(MAX_BODY_BOXES):
-            grid = body_grid[frame, b]
-            local = k - grid[2]
-            if found == 0 and local >= 0 and local < grid[0] * grid[1]:
-                found = 1
-                box = body_box[frame, b]
-                ia = local // grid[1]
-                ie = local - ia * grid[1]
-                da = (box[2] - box[0]) / float(grid[0])
-                de = (box[3] - box[1]) / float(grid[1])
-        if found == 0:
+        ray = body_ray(body_box, body_grid, body_jitter, rotation, frame, r - grid_rays)
+        if ray.found == 0:
             queries[frame, r] = 0
             return  # a ray the row's boxes leave unused
-        jitter = body_jitter[k]
-        az = box[0] + (float(ia) + jitter[0]) * da
-        low = box[1] + float(ie) * de
-        el = low + jitter[1] * de
-        d0 = rotation * wp.vec3(_cos(el) * _sin(az), _cos(el) * _cos(az), _sin(el))
-        boxes = part_count[frame]
-        if boxes > 0:
-            if not _leg_meets_boxes(
-                origin, origin + d0 * max_distance, part_lo, part_hi, frame, boxes
-            ):
-                queries[frame, r] = 0
-                return  # it meets no part of a body, so its first vertex is not on one
-        omega = da * (_sin(low + de) - _sin(low))
-        to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
-        body_ray = 1
+        d0 = ray.direction
+        if not _meets_parts(origin, d0, max_distance, part_count, part_lo, part_hi, frame):
+            queries[frame, r] = 0
+            return  # it meets no part of a body, so its first vertex is not on one
+        omega = ray.solid_angle
+        to_centre = ray.to_centre
+        da = ray.cell_azimuth
+        de = ray.cell_elevation
+        is_body_ray = 1
     g_tx = amplitude_gain(d0, boresight, gain0, exponent)
     # The ray's cell edges as direction steps [1] in the world frame: d(d)/d(az) d_az and
     # d(d)/d(el) d_el at the ray, from its radar-frame direction (x, y, z) = (cos el sin az,
@@ -693,7 +738,7 @@ def trace_paths(
     on_body = first.hit.face >= BODY_FACE
     # The boxes' paths from the boxes' rays only, the others from the field of view's rays only
     # (a grid ray is tested against the boxes only where it starts a path on a body).
-    if body_ray == 1:
+    if is_body_ray == 1:
         if not on_body:
             return
     elif on_body:
@@ -1133,6 +1178,11 @@ def flag_rays(
     box_lo: wp.array2d(dtype=wp.vec3),
     box_hi: wp.array2d(dtype=wp.vec3),
     grid_rays: int,
+    body_box: wp.array2d(dtype=wp.vec4),
+    body_grid: wp.array2d(dtype=wp.vec3i),
+    body_jitter: wp.array(dtype=wp.vec2),
+    radar_rotations: wp.array(dtype=wp.mat33),
+    max_distance: float,
     bounces: int,
     leg_end: wp.array2d(dtype=wp.vec3),
     leg_mask: wp.array2d(dtype=wp.vec2i),
@@ -1141,13 +1191,16 @@ def flag_rays(
 ):
     """flags[row * rays + ray] = 1 where the row's trace with bodies may differ from its trace
     without them (``leg_*`` of row ``row_cache[row]``, :func:`trace_paths`), 0 elsewhere, and
-    ``sequences`` the bits of the choice sequences that may differ: every sequence of a ray over
-    the bodies' boxes or of a grid ray whose first leg meets one of the row's world boxes
-    [``box_lo``, ``box_hi``] [m] around its bodies' parts (boxes 1 to ``box_count[row]`` - 1, box
-    0 around them all; ``box_count`` 0: no bodies, nothing to trace again), else those of a grid
-    ray's sequences one of whose own queried legs or visibility rays meets one (each sequence
-    queries its own legs from the shared first vertex on). Elsewhere every query of the trace
-    with bodies misses the bodies, so it finds what the trace without them found, bit for bit."""
+    ``sequences`` the bits of the choice sequences that may differ: every sequence of a grid ray
+    whose first leg meets one of the row's world boxes [``box_lo``, ``box_hi``] [m] around its
+    bodies' parts (boxes 1 to ``box_count[row]`` - 1, box 0 around them all; ``box_count`` 0: no
+    bodies, nothing to trace again), else those of a grid ray's sequences one of whose own queried
+    legs or visibility rays meets one (each sequence queries its own legs from the shared first
+    vertex on). Elsewhere every query of the trace with bodies misses the bodies, so it finds what
+    the trace without them found, bit for bit. A ray over the bodies' boxes (``body_*`` and the
+    rooms' ``radar_rotations``, as :func:`trace_paths` takes them) has no trace without bodies:
+    every sequence of one whose primary leg, ``max_distance`` long, meets a part's box, and none
+    of the others, which :func:`trace_paths` would leave without a path."""
     row, r = wp.tid()
     rays = flags.shape[0] // row_cache.shape[0]
     i = row * rays + r
@@ -1158,12 +1211,16 @@ def flag_rays(
     sequences[i] = 0
     if boxes == 0:
         return
+    origin = origins[row_room[row]]
     if r >= grid_rays:
-        flags[i] = 1
-        sequences[i] = every
+        rotation = radar_rotations[row_room[row]]
+        ray = body_ray(body_box, body_grid, body_jitter, rotation, row, r - grid_rays)
+        if ray.found == 1:
+            if _meets_parts(origin, ray.direction, max_distance, box_count, box_lo, box_hi, row):
+                flags[i] = 1
+                sequences[i] = every
         return
     cache = row_cache[row]
-    origin = origins[row_room[row]]
     legs = 1 + codes * (bounces - 1)
     first = leg_end[cache, r * legs]
     if _leg_meets_boxes(origin, first, box_lo, box_hi, row, boxes):
@@ -1205,3 +1262,31 @@ def list_flagged(
     if flags[i] == 1:
         row = i // rays
         items[offsets[i] - 1] = wp.vec3i(row, i - row * rays, sequences[i])
+
+
+@wp.kernel
+def item_kinds(
+    items: wp.array(dtype=wp.vec3i),
+    grid_rays: int,
+    kinds: wp.array(dtype=wp.int32),
+    order: wp.array(dtype=wp.int32),
+):
+    """kinds[i] = what item i = (row, ray, sequences) of :func:`list_flagged` asks of
+    :func:`trace_paths`'s thread, 2 x sequences + (1 for a ray over the bodies' boxes, 0 for one
+    of the field of view's grid of ``grid_rays``), and order[i] = i: what a stable sort of the
+    items by kind keys on, so the threads of a warp follow the same choice sequences."""
+    i = wp.tid()
+    item = items[i]
+    kinds[i] = 2 * item[2] + wp.where(item[1] >= grid_rays, 1, 0)
+    order[i] = i
+
+
+@wp.kernel
+def gather_items(
+    items: wp.array(dtype=wp.vec3i),
+    order: wp.array(dtype=wp.int32),
+    out: wp.array(dtype=wp.vec3i),
+):
+    """out[i] = items[order[i]]."""
+    i = wp.tid()
+    out[i] = items[order[i]]

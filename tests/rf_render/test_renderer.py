@@ -424,8 +424,13 @@ def test_reusing_the_rooms_trace_changes_only_the_rounding_of_the_sums(bounces):
     np.testing.assert_array_equal(
         reused.last_launch_traced_sequences(), np.bitwise_count(bits).sum(axis=1)
     )
-    assert (bits[:, grid:] == 2**codes - 1).all()  # the rays over the body: every sequence
-    assert (traced - (rays - grid) < 0.2 * grid).all() and (traced > rays - grid).all()
+    # The rays over the body: every sequence or none, the latter only where the full trace gives
+    # the ray no path (its primary leg meets no box of the body's parts), and there are some.
+    over = bits[:, grid:]
+    assert np.isin(over, [0, 2**codes - 1]).all() and (over == 0).any()
+    full_over = full._hit_amp.numpy()[:frames].reshape(frames, rays, -1, 2)[:, grid:]
+    assert (full_over[over == 0] == 0).all() and (full_over[over != 0] != 0).any()
+    assert (flags[:, :grid].sum(axis=1) < 0.2 * grid).all() and (traced > 0).all()
     # [frames, grid rays, sequences]: whether the sequence was traced again.
     again = (bits[:, :grid, None] >> np.arange(codes)) & 1 == 1
     if bounces > 1:  # some rays are traced again in some of their sequences only
