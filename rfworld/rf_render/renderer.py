@@ -47,6 +47,7 @@ from rfworld.rf_render.tracer import (
     bin_listed,
     build_mesh,
     copy_static_bins,
+    every_ray,
     face_areas,
     flag_rays,
     gather_items,
@@ -721,13 +722,13 @@ class Renderer:
             st["salt"].assign(salts)
             grid = cfg.num_grid_rays
             every = 2 ** (2 ** (cfg.bounces - 1)) - 1  # every choice sequence
-            items = np.stack(
-                [
-                    np.repeat(np.array(new, np.int32), grid),
-                    np.tile(np.arange(grid, dtype=np.int32), len(new)),
-                    np.full(grid * len(new), every, np.int32),
-                ],
-                axis=-1,
+            # Every ray of the new slots, listed on the device (listing 786k on the host took 10
+            # to 20 ms on the dev VM, the card idle). The launch's own list is written after this
+            # trace in the stream's order, so its array can hold them.
+            items = self._items[: len(new) * grid]
+            slots = wp.array(np.array(new, np.int32), dtype=wp.int32, device=dev)
+            wp.launch(
+                every_ray, dim=len(items), inputs=[slots, grid, every], outputs=[items], device=dev
             )
             wp.launch(
                 trace_paths,
@@ -736,7 +737,7 @@ class Renderer:
                     *self._trace_inputs(
                         st["scene"], st["box"], st["grid"], st["parts"], st["salt"]
                     ),
-                    wp.array(items, dtype=wp.vec3i, device=dev),
+                    items,
                     0,
                 ],
                 outputs=[st[k] for k in ("point", "length", "amp", "queries", "legs", "mask")],

@@ -1265,6 +1265,20 @@ def list_flagged(
 
 
 @wp.kernel
+def every_ray(
+    rows: wp.array(dtype=wp.int32),
+    rays: int,
+    sequences: int,
+    items: wp.array(dtype=wp.vec3i),
+):
+    """items[i] = (rows[i // ``rays``], i % ``rays``, ``sequences``): every ray of each row in
+    ``rows``, as :func:`trace_paths` takes items."""
+    i = wp.tid()
+    k = i // rays
+    items[i] = wp.vec3i(rows[k], i - k * rays, sequences)
+
+
+@wp.kernel
 def item_kinds(
     items: wp.array(dtype=wp.vec3i),
     grid_rays: int,
