@@ -91,6 +91,10 @@ row, ray after ray) or "kind" (stably sorted by the choice sequences each follow
 it is a ray over the bodies' boxes, so a warp's threads take the same branches; the same
 heatmaps, each ray's paths binned in another order)."""
 
+BODY_TOPOLOGIES = 4
+"""Body topologies (faces and vertex count) whose launch rows' meshes a renderer keeps between
+calls; the least recently rendered is dropped beyond this."""
+
 PART_BOX_MARGIN_M = 0.005
 """[m] widening on every side of the world boxes around the bodies' parts that decide which rays
 of the room's paths without bodies are traced again (far above the rounding of a hit point)."""
@@ -507,6 +511,7 @@ class Renderer:
         self._no_legs = wp.zeros((0, 1), dtype=wp.vec3, device=dev)
         self._no_mask = wp.zeros((0, 1), dtype=wp.vec2i, device=dev)
         self._static = None  # arrays of the traces without bodies, allocated on first use
+        self._trees = {}  # body topology -> its points, indices and launch rows' meshes
         self._staging = {}  # host copies of two launches' heatmaps (page-locked on CUDA)
         if self._reuse:
             self._flags = wp.zeros(b * cfg.num_rays, dtype=wp.int32, device=dev)
@@ -1068,6 +1073,24 @@ class Renderer:
                 first += n_az * n_el
         return boxes.astype(np.float32), grids
 
+    def _body_trees(self, body: BodySequence) -> dict:
+        """The points [rows, vertices] (vec3), face indices and meshes {launch row: mesh} of
+        ``body``'s topology (its faces and vertex count), kept across calls for the last
+        BODY_TOPOLOGIES topologies: a corpus's sequences with the same people share one body
+        mesh, so its launch rows' trees are built once per renderer, then only refitted."""
+        key = _topology(body.faces, body.vertices.shape[1])
+        entry = self._trees.pop(key, None)
+        if entry is None:
+            while len(self._trees) >= BODY_TOPOLOGIES:
+                self._trees.pop(next(iter(self._trees)))  # the least recently used
+            dev, b = self.device, self._rows
+            points = wp.zeros((b, body.vertices.shape[1]), dtype=wp.vec3, device=dev)
+            points.assign(self._row_vertices(body, 0, 1).repeat(b, axis=0))
+            indices = wp.array(body.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
+            entry = {"points": points, "indices": indices, "meshes": {}}
+        self._trees[key] = entry
+        return entry
+
     def _job_rows(self, jobs: Sequence[RenderJob]) -> list[int]:
         """Rows (frames x chirps) of each job, after checking the jobs."""
         if not jobs:
@@ -1094,8 +1117,8 @@ class Renderer:
         dev = self.device
         b = self._rows
         # Per job: its random streams (diffuse salt and noise seed are drawn as when it renders
-        # alone) and, if it has bodies, a points array [rows, vertices] with a mesh per launch row
-        # it occupies (ids fixed while the points are rewritten and refitted).
+        # alone) and, if it has bodies, its topology's points array [rows, vertices] with a mesh
+        # per launch row (ids fixed while the points are rewritten and refitted).
         streams, bodies, face_offset = [], [], []
         # Entry 0 of the concatenated body face tables is a placeholder (no job has bodies).
         materials, reflectivity = [np.zeros(1, np.int32)], [np.ones(1, np.float32)]
@@ -1108,14 +1131,9 @@ class Renderer:
             if body is None or len(body.faces) == 0:
                 bodies.append(None)
                 continue
-            points = wp.zeros((b, body.vertices.shape[1]), dtype=wp.vec3, device=dev)
-            points.assign(self._row_vertices(body, 0, 1).repeat(b, axis=0))
-            indices = wp.array(body.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
             bodies.append(
                 {
-                    "points": points,
-                    "indices": indices,
-                    "meshes": {},
+                    **self._body_trees(body),
                     "parts": _mesh_parts(body.faces, body.vertices.shape[1]),
                 }
             )
@@ -1207,8 +1225,8 @@ class Renderer:
                 d = bodies[g.job]
                 if d is None:
                     continue
-                # A slot's mesh is built over the job's first frame (the points it starts with),
-                # then refitted: the same tree wherever and whenever the job's rows land.
+                # A slot's mesh is built once over a body of the topology (the points it starts
+                # with), then refitted to each row it holds (no return depends on the tree).
                 meshes = d["meshes"]
                 rebuild = BODY_TREES == "rebuild"
                 if rebuild:
@@ -1325,13 +1343,18 @@ def _mesh_parts(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, np.nd
     Returns:
       (vertices [V'] of the faces, part by part; the index in it where each part starts [P]).
     """
-    faces = np.ascontiguousarray(faces, np.int64)
-    key = (num_vertices, faces.shape, hashlib.sha1(faces.tobytes()).hexdigest())
+    key = _topology(faces, num_vertices)
     if key not in _MESH_PARTS:
         if len(_MESH_PARTS) >= 16:
             _MESH_PARTS.clear()
-        _MESH_PARTS[key] = _label_parts(faces, num_vertices)
+        _MESH_PARTS[key] = _label_parts(np.asarray(faces, np.int64), num_vertices)
     return _MESH_PARTS[key]
+
+
+def _topology(faces: np.ndarray, num_vertices: int) -> tuple:
+    """A key of a mesh's topology: its vertex count, faces' shape and their digest."""
+    faces = np.ascontiguousarray(faces, np.int64)
+    return (num_vertices, faces.shape, hashlib.sha1(faces.tobytes()).hexdigest())
 
 
 def _label_parts(faces: np.ndarray, num_vertices: int) -> tuple[np.ndarray, np.ndarray]:

@@ -466,6 +466,30 @@ def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monke
         np.testing.assert_array_equal(getattr(maps[0], view), getattr(maps[1], view))
 
 
+def test_body_trees_are_kept_between_calls_and_render_what_fresh_trees_render():
+    """A renderer keeps its launch rows' body meshes for the next call with the same topology
+    (the same mesh objects, only refitted) and renders the second walk, over trees built on the
+    first, as a fresh renderer does; a new topology gets its own meshes."""
+    table = MaterialTable()
+    room, pose, walk = _furnished_walk(table, frames=4)
+    later = BodySequence(walk.vertices[::-1] + np.float32(0.2), walk.faces, walk.material_ids)
+    cfg = RenderConfig(32, 24, 8, 8, add_noise=False, frames_per_launch=2)
+    kept = Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4)
+    kept.render(walk)
+    (entry,) = kept._trees.values()
+    meshes = dict(entry["meshes"])
+    assert sorted(meshes) == [0, 1]
+    second = kept.render(later)
+    (again,) = kept._trees.values()
+    assert again is entry and all(again["meshes"][k] is m for k, m in meshes.items())
+    fresh = Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4).render(later)
+    for view in VIEWS:
+        np.testing.assert_array_equal(getattr(second, view), getattr(fresh, view))
+    fewer = BodySequence(walk.vertices, walk.faces[:-2], walk.material_ids[:-2])
+    kept.render(fewer)
+    assert len(kept._trees) == 2
+
+
 def test_mesh_parts_are_the_connected_pieces_labelled_once_per_topology():
     """Two boxes and a lone triangle: three parts, each listing its own vertices; the labelling
     is done once per topology (the same faces again give the same arrays back)."""
