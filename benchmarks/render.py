@@ -446,10 +446,12 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = True) -> list[dict]:
+def agreement(
+    scene, preset, rays, bvh: str | None = tracer.BVH_CONSTRUCTOR, fused_math: bool = True
+) -> list[dict]:
     """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays; every mesh's BVH
-    built by ``bvh`` (None: Warp's default per device, SAH on the CPU and LBVH on CUDA; "sah":
-    the same tree on both), the tracer compiled with or without fused multiply-adds (False stays
+    built by ``bvh`` (by default the renderer's, SAH, the same tree on both; None: Warp's default
+    per device, SAH on the CPU and LBVH on CUDA), the tracer compiled with or without fused multiply-adds (False stays
     on for the process)."""
     out = []
     bodies = _bodies(scene, 4)
@@ -474,7 +476,7 @@ def agreement(scene, preset, rays, bvh: str | None = None, fused_math: bool = Tr
                     {
                         "preset": preset,
                         "rays": "x".join(map(str, rays)),
-                        "bvh": bvh or "default",
+                        "bvh": bvh or "warp default",
                         "fused_math": fused_math,
                         "view": view,
                         "synthesis": synthesis,
@@ -656,7 +658,7 @@ def run(args) -> dict:
             agreement(scene, "lowres", (96, 64))
             + agreement(scene, "rfpose", (256, 192))
             + agreement(scene, "rfpose", body_rays)
-            + agreement(scene, "rfpose", body_rays, bvh="sah")
+            + agreement(scene, "rfpose", body_rays, bvh=None)
             # Last but one: unfused arithmetic stays on for the tracer module once set.
             + agreement(scene, "rfpose", body_rays, bvh="sah", fused_math=False)
         )

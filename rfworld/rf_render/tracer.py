@@ -90,11 +90,13 @@ MIN_AMPLITUDE = wp.constant(1.0e-4)
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
 
-# Every mesh's BVH (built once per mesh, refitted per frame): None is Warp's choice per device,
-# top-down surface-area-heuristic splits ("sah") on the CPU, a bottom-up LBVH ("lbvh") on CUDA,
-# which Warp documents as tracing slightly slower than "sah" (not yet timed here on a card:
-# ``benchmarks/gpu/render_ab.sh`` with VARIANTS="lbvh=.@lbvh sah=.@sah").
-BVH_CONSTRUCTOR = None
+# Every mesh's BVH (built once per mesh, refitted per frame): top-down surface-area-heuristic
+# splits ("sah", built on the host) on every device. None is Warp's choice per device, "sah" on the
+# CPU and a bottom-up LBVH ("lbvh", built on the card) on CUDA. On an H200 SAH trees traced 10-12 %
+# faster (session 29, ``benchmarks/gpu/render_ab.sh`` with VARIANTS="new=. sah=.@sah"); their
+# build costs milliseconds of host time per mesh, paid once per renderer and launch row since the
+# renderer keeps its body meshes between calls.
+BVH_CONSTRUCTOR = "sah"
 BVH_LEAF_SIZE = None  # None: Warp's default for the constructor
 
 
