@@ -56,7 +56,9 @@ the room without them, bit for bit. :func:`trace_paths` can record where each ra
 query reached, and the visibility rays); :func:`flag_rays` marks, per ray of a frame, the choice
 sequences one of whose legs meets a box around a part of a body (all of them where the first leg
 does, since they share it), and :func:`bin_listed` swaps those sequences' paths without bodies,
-already in the room's delay bins, for their paths traced again with the bodies.
+already in the room's delay bins, for their paths traced again with the bodies. A ray over the
+bodies' boxes is listed only where its primary leg meets a part's box, and the listed rays are
+sorted by kind (:func:`item_kinds`), so the threads of a warp follow the same sequences.
 """
 
 from __future__ import annotations
