@@ -447,12 +447,12 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def agreement(
-    scene, preset, rays, bvh: str | None = tracer.BVH_CONSTRUCTOR, fused_math: bool = True
+    scene, preset, rays, bvh: str | None = tracer.BVH_CONSTRUCTOR, fused_math: bool = False
 ) -> list[dict]:
     """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays; every mesh's BVH
     built by ``bvh`` (by default the renderer's, SAH, the same tree on both; None: Warp's default
-    per device, SAH on the CPU and LBVH on CUDA), the tracer compiled with or without fused multiply-adds (False stays
-    on for the process)."""
+    per device, SAH on the CPU and LBVH on CUDA), the tracer compiled with or without fused
+    multiply-adds (by default without, as the renderer)."""
     out = []
     bodies = _bodies(scene, 4)
     with tracer.bvh_constructor(bvh):
@@ -659,8 +659,7 @@ def run(args) -> dict:
             + agreement(scene, "rfpose", (256, 192))
             + agreement(scene, "rfpose", body_rays)
             + agreement(scene, "rfpose", body_rays, bvh=None)
-            # Last but one: unfused arithmetic stays on for the tracer module once set.
-            + agreement(scene, "rfpose", body_rays, bvh="sah", fused_math=False)
+            + agreement(scene, "rfpose", body_rays, fused_math=True)
         )
         print(json.dumps(result["agreement"]))
         result["bvh_sensitivity"] = bvh_sensitivity(scene, "rfpose", body_rays)

@@ -1,7 +1,8 @@
 # A/B of renderer variants on one card in one call: VARIANTS="name=dir ..." (dir holds an rfworld
 # package; "." is the working tree; "dir@CONSTRUCTOR[/LEAF]" builds every mesh's BVH so, e.g.
 # "lbvh=.@lbvh sah=.@sah sah2=.@sah/2 cubql=.@cubql"; a "+unfused" tail compiles the tracer without
-# fused multiply-adds, RenderConfig(fused_math=False), e.g. "sahu=.@sah+unfused"; a "+bdN" tail launches
+# fused multiply-adds, RenderConfig(fused_math=False) (the default from session 29), and a "+fused"
+# tail with them, e.g. "sahf=.@sah+fused"; a "+bdN" tail launches
 # the tracer's kernels in blocks of N threads instead of Warp's 256, e.g. "bd128=.+bd128"; a "+full"
 # tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
 # tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"; a "+rayorder" tail
@@ -17,6 +18,7 @@ for v in ${VARIANTS:-new=.}; do
   case $dir in *+full) full=1; dir=${dir%+full};; esac
   case $dir in *+bd*) block=${dir##*+bd}; dir=${dir%+bd*};; esac
   case $dir in *+unfused) fused=0; dir=${dir%+unfused};; esac
+  case $dir in *+fused) fused=2; dir=${dir%+fused};; esac
   case $dir in *@*) bvh=${dir#*@}; dir=${dir%%@*};; esac
   PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" "$fused" "$block" "$full" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
 import json, os, sys
@@ -28,9 +30,12 @@ name = sys.argv[1]
 if sys.argv[3]:  # "CONSTRUCTOR" or "CONSTRUCTOR/LEAF": the BVH of every mesh, floor's included
     ctor, _, leaf = sys.argv[3].partition("/")
     tracer.BVH_CONSTRUCTOR, tracer.BVH_LEAF_SIZE = ctor, int(leaf) if leaf else None
-if sys.argv[4] == "0":  # what RenderConfig(fused_math=False) sets
+if sys.argv[4] == "0":  # what RenderConfig(fused_math=False) sets (an older package: by hand)
     import warp as wp
     wp.set_module_options({"fuse_fp": False}, module=tracer)
+    render.RENDER_OPTIONS["fused_math"] = False
+if sys.argv[4] == "2":
+    render.RENDER_OPTIONS["fused_math"] = True
 if sys.argv[6] == "1":  # every ray of every frame
     render.RENDER_OPTIONS["reuse_static"] = False
 if sys.argv[6] == "2":  # body trees built afresh per launch

@@ -148,9 +148,10 @@ class RenderConfig:
         always traces every ray.
       fused_math: let the compiler fuse multiplies and adds into FMA instructions (Warp's
         ``fuse_fp``). The CUDA compiler does so and Warp's CPU backend does not, so CUDA heatmaps
-        then differ from CPU ones in the last bits of every float32 step; False compiles the tracer
-        without fusion (for every renderer of the process from then on), for CUDA results that
-        follow the CPU's arithmetic.
+        then differ from CPU ones in the last bits of every float32 step, which the phases carry
+        to 3.6e-4 relative L2 in a frame (rfpose, an H200, session 29). Off by default, so CUDA
+        follows the CPU's arithmetic (5.8e-6 there) for 5-6 % of the frame rate. The tracer module
+        is compiled as the last renderer made asks (every renderer of the process shares it).
     """
 
     rays_azimuth: int = 96
@@ -167,7 +168,7 @@ class RenderConfig:
     doppler_window: str = "hann"
     polar: bool = False
     deterministic: bool = False
-    fused_math: bool = True
+    fused_math: bool = False
     reuse_static: bool = True
 
     def __post_init__(self):
@@ -416,8 +417,9 @@ class Renderer:
         if radar.phase_noise_linewidth_hz > 0 and cfg.synthesis != "exact":
             raise InputError("phase noise needs synthesis 'exact' (binned synthesis has none)")
         dev = self.device
-        if not cfg.fused_math:
-            wp.set_module_options({"fuse_fp": False}, module=tracer)
+        module = wp.get_module(tracer.__name__)
+        if module.options.get("fuse_fp", True) != cfg.fused_math:  # a change recompiles
+            wp.set_module_options({"fuse_fp": cfg.fused_math}, module=tracer)
         if cfg.deterministic:
             wp.set_module_options(
                 {

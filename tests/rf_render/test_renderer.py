@@ -279,10 +279,11 @@ def test_body_rays_leave_an_empty_room_alone_and_find_the_person():
         RenderConfig(body_rays_azimuth=16)
 
 
-def test_unfused_math_compiles_the_tracer_without_fma_and_renders_the_same_scene():
-    """``fused_math=False`` turns Warp's ``fuse_fp`` off for the tracer module (what makes CUDA
-    follow the CPU's float32 steps); on the CPU backend, which emits no fused multiply-adds, the
-    heatmaps stay within float32 rounding of the default build's."""
+def test_fused_math_switches_the_tracers_fma_and_renders_the_same_scene():
+    """By default Warp's ``fuse_fp`` is off for the tracer module (what makes CUDA follow the
+    CPU's float32 steps) and ``fused_math=True`` turns it on for the next renderer; on the CPU
+    backend, which emits no fused multiply-adds, the heatmaps stay within float32 rounding of the
+    default build's."""
     import warp as wp
 
     from rfworld.rf_render import tracer
@@ -291,21 +292,19 @@ def test_unfused_math_compiles_the_tracer_without_fma_and_renders_the_same_scene
     radar = radar_preset("lowres")
     module = wp.get_module(tracer.__name__)
     cfg = RenderConfig(rays_azimuth=32, rays_elevation=24, add_noise=False)
-    fused = Renderer(radar, mesh, pose, cfg, table, "cpu", seed=3).render(None, num_frames=1)
-    assert module.options.get("fuse_fp", True) is True
+    unfused = Renderer(radar, mesh, pose, cfg, table, "cpu", seed=3).render(None, num_frames=1)
+    assert module.options["fuse_fp"] is False
     try:
-        unfused_cfg = RenderConfig(
-            rays_azimuth=32, rays_elevation=24, add_noise=False, fused_math=False
-        )
-        r = Renderer(radar, mesh, pose, unfused_cfg, table, "cpu", seed=3)
-        assert module.options["fuse_fp"] is False
-        unfused = r.render(None, num_frames=1)
+        r = Renderer(radar, mesh, pose, replace(cfg, fused_math=True), table, "cpu", seed=3)
+        assert module.options["fuse_fp"] is True
+        fused = r.render(None, num_frames=1)
     finally:
-        wp.set_module_options({"fuse_fp": True}, module=tracer)
+        Renderer(radar, mesh, pose, cfg, table, "cpu", seed=3)
+    assert module.options["fuse_fp"] is False
     for view in ("horizontal", "vertical"):
         a, b = getattr(fused, view), getattr(unfused, view)
         assert np.linalg.norm(a - b) <= 1e-5 * np.linalg.norm(a), view
-    assert RenderConfig(fused_math=False).to_dict()["fused_math"] is False
+    assert RenderConfig().to_dict()["fused_math"] is False
 
 
 def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
