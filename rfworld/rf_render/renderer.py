@@ -824,10 +824,11 @@ class Renderer:
 
     def _sort_items(self, total: int) -> wp.array:
         """The first ``total`` items of the launch (``tracer.list_flagged``'s) sorted stably by
-        their kind (``tracer.item_kinds``), in arrays that grow as launches need."""
+        their kind (``tracer.item_kinds``), in arrays that grow as launches need (with a quarter
+        to spare, since the count varies from launch to launch)."""
         dev = self.device
         if self._sort is None or len(self._sort[2]) < total:
-            size = max(total, 1024)
+            size = max(total + total // 4, 1024)
             self._sort = (
                 wp.zeros(2 * size, dtype=wp.int32, device=dev),  # radix_sort_pairs' scratch
                 wp.zeros(2 * size, dtype=wp.int32, device=dev),
