@@ -49,6 +49,7 @@ from rfworld.rf_render.tracer import (
     copy_static_bins,
     every_ray,
     face_areas,
+    flag_body_rays,
     flag_rays,
     gather_items,
     item_kinds,
@@ -773,32 +774,34 @@ class Renderer:
         self, inputs: list, count: int, row_room, part_count, part_lo, part_hi, body_rays
     ):
         """Traces, in the launch's first ``count`` rows, the rays their bodies may change
-        (``tracer.flag_rays``; ``body_rays`` its rows' boxes of bodies, ray grids and the rays'
+        (``tracer.flag_rays``, ``tracer.flag_body_rays``; ``body_rays`` its rows' boxes of bodies, ray grids and the rays'
         jitter), into ray after ray of the compact slots."""
         cfg, dev, st = self.config, self.device, self._static
         rays = cfg.num_rays
         n = count * rays
+        parts = [row_room, self._origins, part_count, part_lo, part_hi]
         wp.launch(
             flag_rays,
-            dim=(count, rays),
-            inputs=[
-                self._row_cache,
-                row_room,
-                self._origins,
-                part_count,
-                part_lo,
-                part_hi,
-                cfg.num_grid_rays,
-                *body_rays,
-                self._radar_rotations,
-                self.radar.max_range_m * 2,
-                cfg.bounces,
-                st["legs"],
-                st["mask"],
-            ],
+            dim=(count, cfg.num_grid_rays),
+            inputs=[self._row_cache, *parts, cfg.bounces, st["legs"], st["mask"]],
             outputs=[self._flags, self._sequences],
             device=dev,
         )
+        if rays > cfg.num_grid_rays:
+            wp.launch(
+                flag_body_rays,
+                dim=(count, rays - cfg.num_grid_rays),
+                inputs=[
+                    *parts,
+                    cfg.num_grid_rays,
+                    *body_rays,
+                    self._radar_rotations,
+                    self.radar.max_range_m * 2,
+                    cfg.bounces,
+                ],
+                outputs=[self._flags, self._sequences],
+                device=dev,
+            )
         wp.utils.array_scan(self._flags[:n], self._offsets[:n], inclusive=True)
         total = int(self._offsets[n - 1 : n].numpy()[0])
         wp.launch(

@@ -489,19 +489,42 @@ def _asin(x: float) -> float:
     return wp.float32(wp.asin(wp.float64(x)))
 
 
+@wp.struct
+class Segment:
+    """A segment from ``a`` [m] as its slab test takes it: per axis 1 / (b - a) [1/m] (``inv``),
+    0 where the segment is flat along that axis (``flat`` 1: under 1e-9 m)."""
+
+    a: wp.vec3
+    inv: wp.vec3
+    flat: wp.vec3i
+
+
 @wp.func
-def _segment_meets_box(a: wp.vec3, b: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> bool:
-    """Whether the segment from ``a`` to ``b`` [m] meets the axis-aligned box [``lo``, ``hi``]."""
-    t0 = float(0.0)
-    t1 = float(1.0)
+def _segment(a: wp.vec3, b: wp.vec3) -> Segment:
+    """The segment from ``a`` to ``b`` [m], its three divisions done once for every box."""
+    out = Segment()
+    out.a = a
     d = b - a
     for k in range(3):
         if wp.abs(d[k]) < 1.0e-9:
-            if a[k] < lo[k] or a[k] > hi[k]:
+            out.flat[k] = 1
+        else:
+            out.inv[k] = 1.0 / d[k]
+    return out
+
+
+@wp.func
+def _segment_meets_box(s: Segment, lo: wp.vec3, hi: wp.vec3) -> bool:
+    """Whether segment ``s`` meets the axis-aligned box [``lo``, ``hi``] [m]."""
+    t0 = float(0.0)
+    t1 = float(1.0)
+    for k in range(3):
+        if s.flat[k] == 1:
+            if s.a[k] < lo[k] or s.a[k] > hi[k]:
                 return False
         else:
-            ta = (lo[k] - a[k]) / d[k]
-            tb = (hi[k] - a[k]) / d[k]
+            ta = (lo[k] - s.a[k]) * s.inv[k]
+            tb = (hi[k] - s.a[k]) * s.inv[k]
             t0 = wp.max(t0, wp.min(ta, tb))
             t1 = wp.min(t1, wp.max(ta, tb))
     return t0 <= t1
@@ -518,10 +541,11 @@ def _leg_meets_boxes(
 ) -> bool:
     """Whether the segment from ``a`` to ``b`` meets one of boxes 1 to ``boxes`` - 1 of ``row``
     (box 0 holds them all and is tested first)."""
-    if not _segment_meets_box(a, b, box_lo[row, 0], box_hi[row, 0]):
+    s = _segment(a, b)
+    if not _segment_meets_box(s, box_lo[row, 0], box_hi[row, 0]):
         return False
     for k in range(1, boxes):
-        if _segment_meets_box(a, b, box_lo[row, k], box_hi[row, k]):
+        if _segment_meets_box(s, box_lo[row, k], box_hi[row, k]):
             return True
     return False
 
@@ -928,11 +952,23 @@ def _path_start(
 
 
 @wp.func
+def _tx_length(path: PathStart, tx: wp.vec3) -> wp.float64:
+    """Length [m] (float64) of ``path`` from transmitter ``tx`` to its last vertex: its first
+    vertex re-measured from ``tx``."""
+    return path.inner_length + wp.length(path.first - _f64(tx))
+
+
+@wp.func
+def _rx_delay(path: PathStart, tx_length: wp.float64, rx: wp.vec3) -> wp.float64:
+    """Exact delay [s] (float64) of ``path``, ``tx_length`` [m] long to its last vertex
+    (:func:`_tx_length`), with that vertex connected to receiver ``rx``."""
+    return (tx_length + wp.length(path.last - _f64(rx))) / SPEED_OF_LIGHT_F64
+
+
+@wp.func
 def _delay(path: PathStart, tx: wp.vec3, rx: wp.vec3) -> wp.float64:
-    """Exact delay [s] (float64) of ``path`` from transmitter ``tx`` to receiver ``rx``: its first
-    vertex re-measured from ``tx``, its last connected to ``rx``."""
-    length = path.inner_length + wp.length(path.first - _f64(tx))
-    return (length + wp.length(path.last - _f64(rx))) / SPEED_OF_LIGHT_F64
+    """Exact delay [s] (float64) of ``path`` from transmitter ``tx`` to receiver ``rx``."""
+    return _rx_delay(path, _tx_length(path, tx), rx)
 
 
 @wp.func
@@ -1095,8 +1131,14 @@ def _bin_vertex(
     num_bins = bins.shape[2]
     b = binning
     path = _path_start(hit_point, hit_length, row, slot, b.bounces, b.origin)  # every channel's
+    tx = b.tx[0]
+    tx_length = _tx_length(path, tx)
     for a in range(bins.shape[1]):
-        tau = _delay(path, b.tx[a], b.rx[a])
+        t = b.tx[a]
+        if t[0] != tx[0] or t[1] != tx[1] or t[2] != tx[2]:  # channels share transmitters:
+            tx = t  # each one's leg is measured once
+            tx_length = _tx_length(path, tx)
+        tau = _rx_delay(path, tx_length, b.rx[a])
         k = int(tau / b.bin_delay + HALF_F64)
         if k < num_bins:
             delta = tau - wp.float64(k) * b.bin_delay
@@ -1181,55 +1223,38 @@ def flag_rays(
     box_count: wp.array(dtype=wp.int32),
     box_lo: wp.array2d(dtype=wp.vec3),
     box_hi: wp.array2d(dtype=wp.vec3),
-    grid_rays: int,
-    body_box: wp.array2d(dtype=wp.vec4),
-    body_grid: wp.array2d(dtype=wp.vec3i),
-    body_jitter: wp.array(dtype=wp.vec2),
-    radar_rotations: wp.array(dtype=wp.mat33),
-    max_distance: float,
     bounces: int,
     leg_end: wp.array2d(dtype=wp.vec3),
     leg_mask: wp.array2d(dtype=wp.vec2i),
     flags: wp.array(dtype=wp.int32),
     sequences: wp.array(dtype=wp.int32),
 ):
-    """flags[row * rays + ray] = 1 where the row's trace with bodies may differ from its trace
-    without them (``leg_*`` of row ``row_cache[row]``, :func:`trace_paths`), 0 elsewhere, and
-    ``sequences`` the bits of the choice sequences that may differ: every sequence of a grid ray
-    whose first leg meets one of the row's world boxes [``box_lo``, ``box_hi``] [m] around its
-    bodies' parts (boxes 1 to ``box_count[row]`` - 1, box 0 around them all; ``box_count`` 0: no
-    bodies, nothing to trace again), else those of a grid ray's sequences one of whose own queried
-    legs or visibility rays meets one (each sequence queries its own legs from the shared first
-    vertex on). Elsewhere every query of the trace with bodies misses the bodies, so it finds what
-    the trace without them found, bit for bit. A ray over the bodies' boxes (``body_*`` and the
-    rooms' ``radar_rotations``, as :func:`trace_paths` takes them) has no trace without bodies:
-    every sequence of one whose primary leg, ``max_distance`` long, meets a part's box, and none
-    of the others, which :func:`trace_paths` would leave without a path."""
+    """Thread (row, ray), one per ray of the field of view's grid: flags[row * rays + ray] = 1
+    where the row's trace with bodies may differ from its trace without them (``leg_*`` of row
+    ``row_cache[row]``, :func:`trace_paths`), 0 elsewhere, and ``sequences`` the bits of the
+    choice sequences that may differ: every sequence of a ray whose first leg meets one of the
+    row's world boxes [``box_lo``, ``box_hi``] [m] around its bodies' parts (boxes 1 to
+    ``box_count[row]`` - 1, box 0 around them all; ``box_count`` 0: no bodies, nothing to trace
+    again), else those of the ray's sequences one of whose own queried legs or visibility rays
+    meets one (each sequence queries its own legs from the shared first vertex on). Elsewhere
+    every query of the trace with bodies misses the bodies, so it finds what the trace without
+    them found, bit for bit. The rays over the bodies' boxes are :func:`flag_body_rays`'."""
     row, r = wp.tid()
     rays = flags.shape[0] // row_cache.shape[0]
     i = row * rays + r
     boxes = box_count[row]
     codes = 1 << (bounces - 1)
-    every = (1 << codes) - 1
     flags[i] = 0
     sequences[i] = 0
     if boxes == 0:
         return
     origin = origins[row_room[row]]
-    if r >= grid_rays:
-        rotation = radar_rotations[row_room[row]]
-        ray = body_ray(body_box, body_grid, body_jitter, rotation, row, r - grid_rays)
-        if ray.found == 1:
-            if _meets_parts(origin, ray.direction, max_distance, box_count, box_lo, box_hi, row):
-                flags[i] = 1
-                sequences[i] = every
-        return
     cache = row_cache[row]
     legs = 1 + codes * (bounces - 1)
     first = leg_end[cache, r * legs]
     if _leg_meets_boxes(origin, first, box_lo, box_hi, row, boxes):
         flags[i] = 1
-        sequences[i] = every
+        sequences[i] = (1 << codes) - 1
         return
     mask = leg_mask[cache, r]
     changed = int(0)
@@ -1250,6 +1275,44 @@ def flag_rays(
     if changed != 0:
         flags[i] = 1
         sequences[i] = changed
+
+
+@wp.kernel
+def flag_body_rays(
+    row_room: wp.array(dtype=wp.int32),
+    origins: wp.array(dtype=wp.vec3),
+    box_count: wp.array(dtype=wp.int32),
+    box_lo: wp.array2d(dtype=wp.vec3),
+    box_hi: wp.array2d(dtype=wp.vec3),
+    grid_rays: int,
+    body_box: wp.array2d(dtype=wp.vec4),
+    body_grid: wp.array2d(dtype=wp.vec3i),
+    body_jitter: wp.array(dtype=wp.vec2),
+    radar_rotations: wp.array(dtype=wp.mat33),
+    max_distance: float,
+    bounces: int,
+    flags: wp.array(dtype=wp.int32),
+    sequences: wp.array(dtype=wp.int32),
+):
+    """Thread (row, k), one per ray over the bodies' boxes, ray ``grid_rays`` + k of the row
+    (``body_*`` and the rooms' ``radar_rotations``, as :func:`trace_paths` takes them): such a
+    ray has no trace without bodies, so flags[row * rays + ray] = 1 and every choice sequence's
+    bit in ``sequences`` where its primary leg, ``max_distance`` [m] long, meets one of the boxes
+    around the row's bodies' parts (as :func:`flag_rays` takes them), 0 elsewhere (rays that
+    :func:`trace_paths` would leave without a path)."""
+    row, k = wp.tid()
+    rays = flags.shape[0] // row_room.shape[0]
+    i = row * rays + grid_rays + k
+    flags[i] = 0
+    sequences[i] = 0
+    if box_count[row] == 0:
+        return
+    room = row_room[row]
+    ray = body_ray(body_box, body_grid, body_jitter, radar_rotations[room], row, k)
+    if ray.found == 1:
+        if _meets_parts(origins[room], ray.direction, max_distance, box_count, box_lo, box_hi, row):
+            flags[i] = 1
+            sequences[i] = (1 << (1 << (bounces - 1))) - 1
 
 
 @wp.kernel

@@ -1,10 +1,18 @@
-"""The tracer's cell integral against a brute-force integral over the ray's cell."""
+"""The tracer's cell integral against a brute-force integral over the ray's cell, its ray
+geometry's trig against float64, and its segment-box test against a distance minimisation."""
 
 import numpy as np
 import warp as wp
 
 from rfworld.rf_render.renderer import check_device
-from rfworld.rf_render.tracer import _asin, _atan2, _cos, _sin, cell_sample
+from rfworld.rf_render.tracer import (
+    _asin,
+    _atan2,
+    _cos,
+    _leg_meets_boxes,
+    _sin,
+    cell_sample,
+)
 
 WAVELENGTH_M = 0.05
 K = 2 * np.pi / WAVELENGTH_M  # [rad/m]
@@ -172,3 +180,70 @@ def test_ray_geometry_trig_is_the_float64_result_rounded_to_float32():
         args = [wp.array(x, dtype=float, device=dev), wp.array(y, dtype=float, device=dev)]
         wp.launch(_trig, dim=len(x), inputs=args, outputs=[out], device=dev)
         np.testing.assert_array_equal(out.numpy(), want, err_msg=name)
+
+
+@wp.kernel
+def _legs_meet(
+    a: wp.array(dtype=wp.vec3),
+    b: wp.array(dtype=wp.vec3),
+    lo: wp.array2d(dtype=wp.vec3),
+    hi: wp.array2d(dtype=wp.vec3),
+    out: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    out[i] = wp.where(_leg_meets_boxes(a[i], b[i], lo, hi, i, lo.shape[1]), 1, 0)
+
+
+def _segment_box_distance(a, b, lo, hi):
+    """[m] Distance (float64) from each segment a-b [..., 3] to its box [lo, hi] [..., 3]: the
+    distance from a + t (b - a) to the box is convex in t, so a golden-section search over [0, 1]
+    finds its least; and the depth [m] of the segment's deepest point inside the box (the largest
+    least distance to a face, negative outside), sampled at 257 points."""
+
+    def f(t):
+        p = a + t[..., None] * (b - a)
+        return np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0), axis=-1)
+
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    x0, x1 = np.zeros(a.shape[:-1]), np.ones(a.shape[:-1])
+    for _ in range(60):
+        m0, m1 = x1 - g * (x1 - x0), x0 + g * (x1 - x0)
+        left = f(m0) <= f(m1)
+        x0, x1 = np.where(left, x0, m0), np.where(left, m1, x1)
+    ends = np.minimum(f(np.zeros_like(x0)), f(np.ones_like(x0)))
+    distance = np.minimum(ends, f(0.5 * (x0 + x1)))
+    t = np.linspace(0.0, 1.0, 257)[:, None, None, None]
+    p = a + t * (b - a)
+    depth = np.minimum(p - lo, hi - p).min(axis=-1).max(axis=0)
+    return distance, depth
+
+
+def test_a_leg_meets_a_part_box_where_its_distance_to_the_box_is_zero():
+    """``_leg_meets_boxes`` (what decides which rays the bodies may change) against the distance
+    of segment and box: random segments, most flat along an axis, and a row of three boxes each
+    (box 0 around them, tested first); cases within 1e-4 m of touching are left out."""
+    rng = np.random.default_rng(3)
+    n, parts = 3000, 3
+    a = rng.uniform(-1.5, 1.5, (n, 3))
+    b = a + rng.normal(0.0, 1.0, (n, 3))
+    flat = rng.integers(0, 4, n)  # 3: no flat axis
+    for k in range(3):
+        b[flat == k, k] = a[flat == k, k]
+    u = rng.uniform(0.0, 1.0, (n, parts, 1))  # boxes near a point of the segment
+    centre = a[:, None] + u * (b - a)[:, None] + rng.normal(0.0, 0.4, (n, parts, 3))
+    half = rng.uniform(0.02, 0.3, (n, parts, 3))
+    lo = np.concatenate([(centre - half).min(axis=1, keepdims=True), centre - half], axis=1)
+    hi = np.concatenate([(centre + half).max(axis=1, keepdims=True), centre + half], axis=1)
+    a, b, lo, hi = (x.astype(np.float32) for x in (a, b, lo, hi))
+    f64 = [x.astype(np.float64) for x in (a[:, None], b[:, None], lo[:, 1:], hi[:, 1:])]
+    distance, depth = _segment_box_distance(*f64)
+    distance, depth = distance.min(axis=1), depth.max(axis=1)
+    clear = (distance > 1e-4) | (depth > 1e-4)
+    dev = check_device("cpu")
+    out = wp.zeros(n, dtype=wp.int32, device=dev)
+    args = [wp.array(x, dtype=wp.vec3, device=dev) for x in (a, b, lo, hi)]
+    wp.launch(_legs_meet, dim=n, inputs=args, outputs=[out], device=dev)
+    meets = out.numpy() == 1
+    assert clear.mean() > 0.95 and 0.2 < meets[clear].mean() < 0.8
+    assert 0.2 < meets[clear & (flat < 3)].mean() < 0.8
+    np.testing.assert_array_equal(meets[clear], distance[clear] < 1e-4)
