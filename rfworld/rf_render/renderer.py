@@ -40,13 +40,13 @@ from rfworld.rf_render.radar import RadarConfig
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
     MAX_BODY_BOXES,
-    DelayBinning,
     Materials,
     Scene,
     bin_delays,
     bin_listed,
     build_mesh,
     copy_static_bins,
+    delay_binning,
     every_ray,
     face_areas,
     flag_body_rays,
@@ -534,13 +534,16 @@ class Renderer:
                 device=dev,
             )
             # The inputs of binned synthesis besides the paths.
-            binning = self._binning = DelayBinning()
-            binning.bounces = cfg.bounces
-            binning.origin, binning.tx, binning.rx = self._origin, self._tx, self._rx
-            binning.start_frequency = radar.start_frequency_hz
-            binning.slope = radar.slope_hz_per_s
-            binning.t_mid = (radar.num_samples - 1) / 2 / radar.sample_rate_hz
-            binning.bin_delay = radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s)
+            self._binning = delay_binning(
+                cfg.bounces,
+                self._origin,
+                self._tx,
+                self._rx,
+                radar.start_frequency_hz,
+                radar.slope_hz_per_s,
+                (radar.num_samples - 1) / 2 / radar.sample_rate_hz,
+                radar.sample_rate_hz / (self._bins.shape[2] * radar.slope_hz_per_s),
+            )
         self._no_phase_noise = wp.zeros((1, 1, 2), dtype=float, device=dev)
         self.beamformer = Beamformer(radar, cfg.range_window, cfg.array_window)
         self.imager = DeviceImager(self.beamformer, b, self._num_channels, dev)

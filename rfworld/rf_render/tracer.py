@@ -77,7 +77,9 @@ PI = wp.constant(3.141592653589793)
 TWO_PI = wp.constant(6.283185307179586)
 # The IF kernels measure delays and carrier phases in float64 from the float32 path records, so
 # both backends round the same way (thousands of carrier cycles kept to a micro-radian).
-SPEED_OF_LIGHT_F64 = wp.constant(wp.float64(299792458.0))
+# [s/m] 1 / c: a delay is a length times it (a float64 division costs a card several times a
+# multiplication's float64 instructions, and the delay bins run at the card's float64 rate).
+SECONDS_PER_METRE_F64 = wp.constant(wp.float64(1.0 / 299792458.0))
 TWO_PI_F64 = wp.constant(wp.float64(6.283185307179586))
 HALF_F64 = wp.constant(wp.float64(0.5))
 NO_MESH = wp.constant(wp.uint64(0))
@@ -962,7 +964,7 @@ def _tx_length(path: PathStart, tx: wp.vec3) -> wp.float64:
 def _rx_delay(path: PathStart, tx_length: wp.float64, rx: wp.vec3) -> wp.float64:
     """Exact delay [s] (float64) of ``path``, ``tx_length`` [m] long to its last vertex
     (:func:`_tx_length`), with that vertex connected to receiver ``rx``."""
-    return (tx_length + wp.length(path.last - _f64(rx))) / SPEED_OF_LIGHT_F64
+    return (tx_length + wp.length(path.last - _f64(rx))) * SECONDS_PER_METRE_F64
 
 
 @wp.func
@@ -1101,7 +1103,7 @@ def synthesize_if_by_antenna(
 class DelayBinning:
     """What binned IF synthesis needs besides the paths: the paths' vertices per sequence K
     (``bounces``); the tracing origin, the channels' transmitters and receivers [m] (radar frame);
-    start frequency f0 [Hz], slope S [Hz/s], mid-chirp time [s] and delay bin [s]."""
+    start frequency f0 [Hz], slope S [Hz/s], mid-chirp time [s], delay bin [s] and its reciprocal [1/s]."""
 
     bounces: int
     origin: wp.vec3
@@ -1111,6 +1113,26 @@ class DelayBinning:
     slope: wp.float64
     t_mid: wp.float64
     bin_delay: wp.float64
+    bin_rate: wp.float64  # 1 / bin_delay [1/s]
+
+
+def delay_binning(
+    bounces: int,
+    origin: wp.vec3,
+    tx: wp.array,
+    rx: wp.array,
+    start_frequency_hz: float,
+    slope_hz_per_s: float,
+    t_mid_s: float,
+    bin_delay_s: float,
+) -> DelayBinning:
+    """The :class:`DelayBinning` of these inputs (its ``bin_rate`` the reciprocal of
+    ``bin_delay_s``)."""
+    out = DelayBinning()
+    out.bounces, out.origin, out.tx, out.rx = bounces, origin, tx, rx
+    out.start_frequency, out.slope = start_frequency_hz, slope_hz_per_s
+    out.t_mid, out.bin_delay, out.bin_rate = t_mid_s, bin_delay_s, 1.0 / bin_delay_s
+    return out
 
 
 @wp.func
@@ -1139,7 +1161,7 @@ def _bin_vertex(
             tx = t  # each one's leg is measured once
             tx_length = _tx_length(path, tx)
         tau = _rx_delay(path, tx_length, b.rx[a])
-        k = int(tau / b.bin_delay + HALF_F64)
+        k = int(tau * b.bin_rate + HALF_F64)
         if k < num_bins:
             delta = tau - wp.float64(k) * b.bin_delay
             cycles = b.start_frequency * tau - HALF_F64 * b.slope * tau * tau

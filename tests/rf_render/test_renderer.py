@@ -89,8 +89,8 @@ def test_if_kernels_agree_with_float64_theory_for_mimo_channels():
 
     from rfworld.rf_render.renderer import BIN_OVERSAMPLING
     from rfworld.rf_render.tracer import (
-        DelayBinning,
         bin_delays,
+        delay_binning,
         synthesize_if,
         synthesize_if_by_antenna,
     )
@@ -122,11 +122,11 @@ def test_if_kernels_agree_with_float64_theory_for_mimo_channels():
         synthesize_if_by_antenna, dim=shape[:2], inputs=[*paths, *tail], outputs=[b], device="cpu"
     )
     bins = wp.zeros((frames, channels, BIN_OVERSAMPLING * samples), dtype=wp.vec2)
-    binning = DelayBinning()
-    binning.bounces, binning.origin, binning.tx, binning.rx = paths[3:7]
-    binning.start_frequency, binning.slope = paths[7:9]
-    binning.t_mid = (samples - 1) / 2 / radar.sample_rate_hz
-    binning.bin_delay = radar.sample_rate_hz / (bins.shape[2] * radar.slope_hz_per_s)
+    binning = delay_binning(
+        *paths[3:9],
+        (samples - 1) / 2 / radar.sample_rate_hz,
+        radar.sample_rate_hz / (bins.shape[2] * radar.slope_hz_per_s),
+    )
     wp.launch(
         bin_delays, dim=pts.shape[:2], inputs=[*paths[:3], binning], outputs=[bins], device="cpu"
     )
