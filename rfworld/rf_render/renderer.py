@@ -777,8 +777,8 @@ class Renderer:
         self, inputs: list, count: int, row_room, part_count, part_lo, part_hi, body_rays
     ):
         """Traces, in the launch's first ``count`` rows, the rays their bodies may change
-        (``tracer.flag_rays``, ``tracer.flag_body_rays``; ``body_rays`` its rows' boxes of bodies, ray grids and the rays'
-        jitter), into ray after ray of the compact slots."""
+        (``tracer.flag_rays`` and ``tracer.flag_body_rays``; ``body_rays`` its rows' boxes of
+        bodies, ray grids and the rays' jitter), into ray after ray of the compact slots."""
         cfg, dev, st = self.config, self.device, self._static
         rays = cfg.num_rays
         n = count * rays

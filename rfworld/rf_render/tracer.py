@@ -1103,7 +1103,8 @@ def synthesize_if_by_antenna(
 class DelayBinning:
     """What binned IF synthesis needs besides the paths: the paths' vertices per sequence K
     (``bounces``); the tracing origin, the channels' transmitters and receivers [m] (radar frame);
-    start frequency f0 [Hz], slope S [Hz/s], mid-chirp time [s], delay bin [s] and its reciprocal [1/s]."""
+    start frequency f0 [Hz], slope S [Hz/s], mid-chirp time [s], delay bin [s] and its
+    reciprocal [1/s] (:func:`delay_binning` fills both)."""
 
     bounces: int
     origin: wp.vec3
@@ -1330,11 +1331,12 @@ def flag_body_rays(
     if box_count[row] == 0:
         return
     room = row_room[row]
+    codes = 1 << (bounces - 1)
     ray = body_ray(body_box, body_grid, body_jitter, radar_rotations[room], row, k)
     if ray.found == 1:
         if _meets_parts(origins[room], ray.direction, max_distance, box_count, box_lo, box_hi, row):
             flags[i] = 1
-            sequences[i] = (1 << (1 << (bounces - 1))) - 1
+            sequences[i] = (1 << codes) - 1
 
 
 @wp.kernel
