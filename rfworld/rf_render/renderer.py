@@ -1083,10 +1083,11 @@ class Renderer:
         return boxes.astype(np.float32), grids
 
     def _body_trees(self, body: BodySequence) -> dict:
-        """The points [rows, vertices] (vec3), face indices and meshes {launch row: mesh} of
-        ``body``'s topology (its faces and vertex count), kept across calls for the last
-        BODY_TOPOLOGIES topologies: a corpus's sequences with the same people share one body
-        mesh, so its launch rows' trees are built once per renderer, then only refitted."""
+        """The points [rows, vertices] (vec3), face indices, meshes {launch row: mesh} and parts
+        (:func:`_mesh_parts`) of ``body``'s topology (its faces and vertex count), kept across
+        calls for the last BODY_TOPOLOGIES topologies: a corpus's sequences with the same people
+        share one body mesh, so its launch rows' trees are built once per renderer, then only
+        refitted."""
         key = _topology(body.faces, body.vertices.shape[1])
         entry = self._trees.pop(key, None)
         if entry is None:
@@ -1096,7 +1097,8 @@ class Renderer:
             points = wp.zeros((b, body.vertices.shape[1]), dtype=wp.vec3, device=dev)
             points.assign(self._row_vertices(body, 0, 1).repeat(b, axis=0))
             indices = wp.array(body.faces.astype(np.int32).reshape(-1), dtype=wp.int32, device=dev)
-            entry = {"points": points, "indices": indices, "meshes": {}}
+            parts = _mesh_parts(body.faces, body.vertices.shape[1])
+            entry = {"points": points, "indices": indices, "meshes": {}, "parts": parts}
         self._trees[key] = entry
         return entry
 
@@ -1140,12 +1142,7 @@ class Renderer:
             if body is None or len(body.faces) == 0:
                 bodies.append(None)
                 continue
-            bodies.append(
-                {
-                    **self._body_trees(body),
-                    "parts": _mesh_parts(body.faces, body.vertices.shape[1]),
-                }
-            )
+            bodies.append(self._body_trees(body))
             total_faces += len(body.faces)
             materials.append(body.material_ids.astype(np.int32))
             refl = body.reflectivity
