@@ -616,7 +616,7 @@ def _meets_parts(
     return _leg_meets_boxes(origin, origin + d * max_distance, part_lo, part_hi, row, boxes)
 
 
-@wp.kernel
+@wp.kernel(grid_stride=False)
 def trace_paths(
     scene: Scene,
     mats: Materials,
