@@ -162,13 +162,14 @@ def measure(module_name: str, arch: int = 90, ptxas: str | None = None) -> dict[
 
 def trace_options(spec: str) -> tuple[dict, int | None]:
     """``trace_paths``' own CUDA options, and the threads per block to launch its module in (None:
-    Warp's 256), from ``spec``'s words: "nogs" (no grid-stride loop: one thread per item), "smem"
+    Warp's 256), from ``spec``'s words: "nogs" (no grid-stride loop: one thread per item, the
+    default since session 32), "gs" (Warp's grid-stride loop, the default before), "smem"
     (ptxas may spill registers to shared memory), "lbT/B" (launch bounds: T threads per block, at
     least B blocks per SM, so at most 65536 / (T B) registers a thread)."""
     options, block = {}, None
     for word in spec.split():
-        if word == "nogs":
-            options["grid_stride"] = False
+        if word in ("nogs", "gs"):
+            options["grid_stride"] = word == "gs"
         elif word == "smem":
             options["enable_cuda_smem_spilling"] = True
         elif m := re.fullmatch(r"lb(\d+)/(\d+)", word):
@@ -177,7 +178,7 @@ def trace_options(spec: str) -> tuple[dict, int | None]:
                 raise ValueError(f"launch bounds {word!r}: T a multiple of 32 up to 1024, B >= 1")
             options["launch_bounds"] = (block, int(m.group(2)))
         else:
-            raise ValueError(f"trace option {word!r}: one of nogs, smem, lbT/B (e.g. lb256/2)")
+            raise ValueError(f"trace option {word!r}: one of nogs, gs, smem, lbT/B (e.g. lb256/2)")
     return options, block
 
 
@@ -192,6 +193,30 @@ def apply_trace_options(spec: str) -> None:
     tracer.trace_paths.options.update(options)
     if block is not None:
         wp.set_module_options({"block_dim": block}, module=tracer)
+        launch_in_blocks(block, kernels=(tracer.trace_paths,))
+
+
+def launch_in_blocks(block: int, kernels=None) -> None:
+    """Makes every later ``wp.launch`` of ``kernels`` (default: every kernel of the tracer's module)
+    run in blocks of ``block`` threads. ``wp.launch`` takes 256 whatever the module's
+    ``block_dim`` option, and a kernel compiled with launch bounds of T threads fails to launch in
+    blocks of more than T."""
+    import warp as wp
+
+    from rfworld.rf_render import tracer
+
+    inner = wp.launch
+
+    def launch(kernel, *args, **kwargs):
+        if kernels is None:
+            chosen = kernel.module.name == tracer.__name__
+        else:
+            chosen = any(kernel is k for k in kernels)
+        if chosen and kwargs.get("block_dim") is None:
+            kwargs["block_dim"] = block
+        return inner(kernel, *args, **kwargs)
+
+    wp.launch = launch
 
 
 def run(package: str | None, arch: int, ptxas: str | None, options: str = "") -> dict:
@@ -227,7 +252,7 @@ def main() -> None:
     p.add_argument(
         "--trace-options",
         default="",
-        help='trace_paths compiled with these CUDA options: "nogs", "smem", "lbT/B" (e.g. "nogs lb256/2")',
+        help='trace_paths compiled with these CUDA options: "nogs", "gs", "smem", "lbT/B" (e.g. "lb256/2")',
     )
     p.add_argument("--out", default=None, help="JSON file to write")
     a = p.parse_args()

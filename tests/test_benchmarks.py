@@ -137,11 +137,16 @@ def test_kernel_resources_reads_trace_options_and_names_the_allowed_ones():
     set: each word its own option, launch bounds also the block size to launch in."""
     kr = _load("kernel_resources")
     assert kr.trace_options("") == ({}, None)
+    assert kr.trace_options("gs") == ({"grid_stride": True}, None)
     assert kr.trace_options("nogs lb128/3 smem") == (
         {"grid_stride": False, "launch_bounds": (128, 3), "enable_cuda_smem_spilling": True},
         128,
     )
-    for bad, says in (("lb100/2", "multiple of 32"), ("lb256/0", "B >= 1"), ("fast", "nogs, smem")):
+    for bad, says in (
+        ("lb100/2", "multiple of 32"),
+        ("lb256/0", "B >= 1"),
+        ("fast", "nogs, gs, smem"),
+    ):
         with pytest.raises(ValueError, match=says):
             kr.trace_options(bad)
 

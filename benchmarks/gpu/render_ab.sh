@@ -8,7 +8,9 @@
 # tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"; a "+rayorder" tail
 # traces a launch's rays again in ray order, renderer.ITEM_ORDER = "ray"; "+lbT/B" compiles
 # trace_paths with CUDA launch bounds (T threads per block, at least B blocks per SM: at most
-# 65536 / (T B) registers) and launches it in blocks of T, "+nogs" without Warp's grid-stride loop,
+# 65536 / (T B) registers) and launches it in blocks of T, "+nogs" without Warp's grid-stride loop
+# (the default since session 32), "+gs" with it (the default before), "+nogsall" every kernel of
+# the tracer's module without it,
 # "+smem" with ptxas's register spills in shared memory, the "+lb" tail last, e.g.
 # "lb2=.+nogs+lb256/2"), each timed with
 # the same scene, presets (PRESETS) and rays
@@ -21,9 +23,11 @@ export WARP_CACHE_PATH=$HOME/warpcache
 nvidia-smi --query-gpu=name --format=csv,noheader
 variant() {  # variant NAME=DIR[TAILS] MODE: MODE "compile" (a tiny render) or "time"
   v=$1; mode=$2
-  name=${v%%=*}; dir=${v#*=}; bvh=""; fused=1; block=0; full=0; kopts=""
+  name=${v%%=*}; dir=${v#*=}; bvh=""; fused=1; block=0; full=0; kopts=""; allnogs=0
+  case $dir in *+nogsall*) allnogs=1; dir=${dir/+nogsall/};; esac
   case $dir in *+smem*) kopts="$kopts smem"; dir=${dir/+smem/};; esac
   case $dir in *+nogs*) kopts="$kopts nogs"; dir=${dir/+nogs/};; esac
+  case $dir in *+gs*) kopts="$kopts gs"; dir=${dir/+gs/};; esac
   case $dir in *+lb*) lb=${dir##*+lb}; kopts="$kopts lb$lb"; dir=${dir%+lb*};; esac
   case $dir in *+rayorder) full=3; dir=${dir%+rayorder};; esac
   case $dir in *+rebuild) full=2; dir=${dir%+rebuild};; esac
@@ -32,7 +36,7 @@ variant() {  # variant NAME=DIR[TAILS] MODE: MODE "compile" (a tiny render) or "
   case $dir in *+unfused) fused=0; dir=${dir%+unfused};; esac
   case $dir in *+fused) fused=2; dir=${dir%+fused};; esac
   case $dir in *@*) bvh=${dir#*@}; dir=${dir%%@*};; esac
-  PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" "$fused" "$block" "$full" "$kopts" "$mode" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
+  PYTHONPATH=$HOME/site python - "$name" "$dir" "$bvh" "$fused" "$block" "$full" "$kopts" "$mode" "$allnogs" <<'PY' 2>&1 | grep -v "^Warp\|^Module"
 import json, os, sys
 sys.path[:0] = [os.path.abspath(sys.argv[2]), "benchmarks"]  # ahead of the working directory
 import numpy as np
@@ -56,11 +60,14 @@ if sys.argv[6] == "2":  # body trees built afresh per launch
 if sys.argv[6] == "3":  # the rays traced again in ray order
     from rfworld.rf_render import renderer
     renderer.ITEM_ORDER = "ray"
-if sys.argv[5] != "0":  # threads per block of the tracer's kernels
-    import warp as wp
-    wp.set_module_options({"block_dim": int(sys.argv[5])}, module=tracer)
 import kernel_resources  # trace_paths' own CUDA options ("nogs lb256/2"), before it compiles
+if sys.argv[5] != "0":  # threads per block of the tracer's kernels (wp.launch's block_dim)
+    kernel_resources.launch_in_blocks(int(sys.argv[5]))
 kernel_resources.apply_trace_options(sys.argv[7])
+if sys.argv[9] == "1":  # every kernel of the tracer's module without the grid-stride loop
+    for k in vars(tracer).values():
+        if isinstance(k, type(tracer.trace_paths)):
+            k.options.update({"grid_stride": False})
 scene = dict(np.load(".benchdata/scene.npz"))
 DEV = os.environ.get("DEVICE", "cuda")
 if sys.argv[8] == "compile":  # every kernel a render launches, on a tiny one (the cache keeps them)
