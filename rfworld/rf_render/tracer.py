@@ -616,6 +616,9 @@ def _meets_parts(
     return _leg_meets_boxes(origin, origin + d * max_distance, part_lo, part_hi, row, boxes)
 
 
+# One thread per item, without Warp's grid-stride loop around the body: at the same 255 registers
+# on sm_90 it spills 160 B instead of 288 B, and an H200 traced in 1.02 instead of 1.36 ms per frame
+# (benchmarks/RESULTS.md, session 32). The CPU backend ignores the option.
 @wp.kernel(grid_stride=False)
 def trace_paths(
     scene: Scene,
