@@ -556,14 +556,25 @@ def _room_copies(scene, count: int, frames: int):
 
 def measure_rooms(scene, preset, device, rays, frames, launch, rooms) -> dict:
     """Frame pairs/s of ``rooms`` sequences of ``frames`` frames, one per room, rendered through
-    shared launches and one after another (each alone), on one renderer holding every room."""
+    shared launches and one after another (each alone), on one renderer holding every room: the
+    faster of two timings each, taken in turn after both ways ran once (compilation, the arrays
+    for every room's trace without bodies, the trees of every launch row's bodies)."""
     meshes, poses, bodies = _room_copies(scene, rooms, frames)
     cfg = _config(rays, frames_per_launch=launch)
     renderer = Renderer(radar_preset(preset), meshes, poses, cfg, device=device, seed=0)
     jobs = [RenderJob(b, room=k) for k, b in enumerate(bodies)]
-    renderer.render_jobs(jobs[:1])  # compilation and allocation
-    t_shared = _timed(lambda: renderer.render_jobs(jobs), device)
-    t_alone = _timed(lambda: [renderer.render_jobs([j]) for j in jobs], device)
+
+    def shared():
+        renderer.render_jobs(jobs)
+
+    def alone():
+        for job in jobs:
+            renderer.render_jobs([job])
+
+    shared(), alone()
+    t_shared, t_alone = np.min(
+        [[_timed(shared, device), _timed(alone, device)] for _ in range(2)], 0
+    )
     return {
         "preset": preset,
         "device": device,

@@ -69,8 +69,11 @@ import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING  # no start-up banner or per-module load lines
 # Forward only: no adjoint kernels are generated, which roughly halves the compile time on a fresh
-# machine (the renderer never differentiates).
-wp.set_module_options({"enable_backward": False})
+# machine (the renderer never differentiates). One thread per item, without Warp's grid-stride loop
+# around each kernel's body: on an H100 `trace_paths` spills 160 B instead of 288 B at the same 255
+# registers and traces in 1.03 instead of 1.37 ms per frame, and `flag_rays` takes 0.065 instead of
+# 0.085 ms (benchmarks/RESULTS.md, session 32). The CPU backend ignores the option.
+wp.set_module_options({"enable_backward": False, "default_grid_stride": False})
 
 PI = wp.constant(3.141592653589793)
 TWO_PI = wp.constant(6.283185307179586)
@@ -616,10 +619,7 @@ def _meets_parts(
     return _leg_meets_boxes(origin, origin + d * max_distance, part_lo, part_hi, row, boxes)
 
 
-# One thread per item, without Warp's grid-stride loop around the body: at the same 255 registers
-# on sm_90 it spills 160 B instead of 288 B, and an H200 traced in 1.02 instead of 1.36 ms per frame
-# (benchmarks/RESULTS.md, session 32). The CPU backend ignores the option.
-@wp.kernel(grid_stride=False)
+@wp.kernel
 def trace_paths(
     scene: Scene,
     mats: Materials,
