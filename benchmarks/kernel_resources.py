@@ -13,8 +13,8 @@ loads ptxas reports for the same PTX. A kernel at 255 registers runs at most 256
 an H100, and its spills move through L1 and L2: static figures, to read beside the timings of
 ``render.py`` and ``gpu/render_ab.sh`` on a card. ``--package DIR`` measures the rfworld package in
 DIR (another version, as ``gpu/render_ab.sh`` takes); ``--trace-options`` compiles ``trace_paths``
-with launch bounds, without the grid-stride loop or with shared-memory spills, as the tails of
-``gpu/render_ab.sh``'s variants do (:func:`trace_options`).
+with launch bounds, with or without Warp's grid-stride loop or with shared-memory spills, as the
+tails of ``gpu/render_ab.sh``'s variants do (:func:`trace_options`).
 """
 
 from __future__ import annotations
