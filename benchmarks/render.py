@@ -46,6 +46,10 @@ from rfworld.rf_render import (
 from rfworld.rf_render.renderer import check_device, ray_directions
 from rfworld.rf_render.tracer import build_mesh
 
+# The floor kernels compiled as the tracer's are (forward only, one thread per item, without Warp's
+# grid-stride loop), so the ratio sets like against like.
+wp.set_module_options({"enable_backward": False, "default_grid_stride": False})
+
 
 def save(out: str, frames: int) -> None:
     np.savez_compressed(out, **_simulate(frames))
