@@ -65,9 +65,8 @@ if sys.argv[5] != "0":  # threads per block of the tracer's kernels (wp.launch's
     kernel_resources.launch_in_blocks(int(sys.argv[5]))
 kernel_resources.apply_trace_options(sys.argv[7])
 if sys.argv[9] == "1":  # every kernel of the tracer's module without the grid-stride loop
-    for k in vars(tracer).values():
-        if isinstance(k, type(tracer.trace_paths)):
-            k.options.update({"grid_stride": False})
+    import warp as wp
+    wp.set_module_options({"default_grid_stride": False}, module=tracer)
 scene = dict(np.load(".benchdata/scene.npz"))
 DEV = os.environ.get("DEVICE", "cuda")
 if sys.argv[8] == "compile":  # every kernel a render launches, on a tiny one (the cache keeps them)
