@@ -198,9 +198,10 @@ def apply_trace_options(spec: str) -> None:
 
 def launch_in_blocks(block: int, kernels=None) -> None:
     """Makes every later ``wp.launch`` of ``kernels`` (default: every kernel of the tracer's module)
-    run in blocks of ``block`` threads. ``wp.launch`` takes 256 whatever the module's
-    ``block_dim`` option, and a kernel compiled with launch bounds of T threads fails to launch in
-    blocks of more than T."""
+    run in blocks of ``block`` threads, also where the caller names its own block size (the
+    renderer launches ``trace_paths`` in blocks of ``tracer.TRACE_BLOCK``). ``wp.launch`` takes 256
+    whatever the module's ``block_dim`` option, and a kernel compiled with launch bounds of T
+    threads fails to launch in blocks of more than T."""
     import warp as wp
 
     from rfworld.rf_render import tracer
@@ -212,7 +213,7 @@ def launch_in_blocks(block: int, kernels=None) -> None:
             chosen = kernel.module.name == tracer.__name__
         else:
             chosen = any(kernel is k for k in kernels)
-        if chosen and kwargs.get("block_dim") is None:
+        if chosen:
             kwargs["block_dim"] = block
         return inner(kernel, *args, **kwargs)
 

@@ -116,6 +116,10 @@ def test_kernel_resources_reads_registers_and_stack_from_warps_cubin(tmp_path):
         assert r["stack_bytes"] >= r["local_depot_bytes"] >= 0
         assert r["spilled_bytes"] == r["stack_bytes"] - r["local_depot_bytes"]
     assert tracer["trace_paths"]["local_depot_bytes"] > 0
+    # trace_paths' launch bounds hold: a block of TRACE_BLOCK threads fits one H100 SM's registers.
+    from rfworld.rf_render.tracer import TRACE_BLOCK
+
+    assert tracer["trace_paths"]["registers"] <= 65536 // TRACE_BLOCK
     ptx = (
         ".visible .entry k_0123abcd_cuda_kernel_forward(\n.param .u64 a\n)\n{\n"
         "\t.local .align 16 .b8 \t__local_depot0[304];\n\tret;\n}\n"
@@ -149,6 +153,24 @@ def test_kernel_resources_reads_trace_options_and_names_the_allowed_ones():
     ):
         with pytest.raises(ValueError, match=says):
             kr.trace_options(bad)
+
+
+def test_launch_in_blocks_sets_the_block_size_of_the_chosen_kernels_only(monkeypatch):
+    """``gpu/render_ab.sh``'s ``+bdN`` and ``+lbT/B`` tails: the chosen kernels launch in blocks of
+    N also where the caller names its own size (the renderer's ``trace_paths``), the others as
+    called."""
+    import warp as wp
+
+    from rfworld.rf_render import tracer
+
+    kr = _load("kernel_resources")
+    seen = []
+    monkeypatch.setattr(wp, "launch", lambda kernel, *a, **kw: seen.append((kernel, kw)))
+    kr.launch_in_blocks(64, kernels=(tracer.trace_paths,))
+    wp.launch(tracer.trace_paths, dim=8, block_dim=tracer.TRACE_BLOCK)
+    wp.launch(tracer.every_ray, dim=8, block_dim=128)
+    wp.launch(tracer.face_areas, dim=8)
+    assert [kw.get("block_dim") for _, kw in seen] == [64, 128, None]
 
 
 def test_sim_benchmark_runs_and_reports():
@@ -254,3 +276,51 @@ def test_render_timeline_sums_the_cards_busy_and_idle_time_from_a_trace():
         {"ms": 0.5, "after": "b", "before": "zero"},
     ]
     assert out["op_ms"] == {"a": 1.0, "copy": 1.0, "b": 0.5, "zero": 0.5}
+
+
+def test_ncu_stalls_sums_the_line_rows_of_a_source_page(tmp_path):
+    """A two-file ``cuda,sass`` source page written by hand: the line rows' samples are summed per
+    reason, file and line (instruction rows, which repeat them, are not), as fractions."""
+    stalls = _load("ncu_stalls")
+    cols = ["Line No", "Source", "Address", "Source", stalls.SAMPLES, "stall_wait", "stall_no_inst"]
+    cols += ["stall_wait (Not Issued)"]
+
+    def row(*cells):
+        return ",".join(f'"{c}"' for c in cells)
+
+    page = "\n".join(
+        [
+            row("File Path", "/x/mesh.h"),
+            row("Function Name", "k"),
+            row(*cols),
+            row("10", "a = b;", "-", "-", "6", "4", "2", "9"),
+            row("", "", "0x10", "FADD R1, R2, R3", "6", "4", "2", "9"),
+            row("11", "c = d;", "-", "-", "0", "0", "0", "0"),
+            row("File Path", "/x/tracer.py"),
+            row("Function Name", "k"),
+            row(*cols),
+            row("7", "h = q()", "-", "-", "2", "0", "2", "0"),
+        ]
+    )
+    path = tmp_path / "page.csv"
+    path.write_text(page + "\n")
+    out = stalls.stalls(str(path), top=2)
+    assert out["samples"] == 8
+    assert out["by_reason"] == {"stall_wait": 0.5, "stall_no_inst": 0.5}
+    assert out["by_file"] == {"mesh.h": 0.75, "tracer.py": 0.25}
+    first, second = out["top_lines"]
+    assert (first["file"], first["line"], first["text"], first["share"]) == (
+        "mesh.h",
+        10,
+        "a = b;",
+        0.75,
+    )
+    assert first["reasons"] == {"stall_wait": 4 / 6, "stall_no_inst": 2 / 6}
+    assert (second["file"], second["line"], second["reasons"]) == (
+        "tracer.py",
+        7,
+        {"stall_no_inst": 1.0},
+    )
+    path.write_text(row("Kernel Name", "k") + "\n" + row("Address", "Source") + "\n")
+    with pytest.raises(ValueError, match="cuda,sass"):
+        stalls.stalls(str(path))
