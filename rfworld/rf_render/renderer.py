@@ -39,7 +39,9 @@ from rfworld.rf_render.materials import MaterialTable
 from rfworld.rf_render.radar import RadarConfig
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
+    FLAG_BLOCK,
     MAX_BODY_BOXES,
+    TRACE_BLOCK,
     Materials,
     Scene,
     bin_delays,
@@ -743,6 +745,7 @@ class Renderer:
             )
             wp.launch(
                 trace_paths,
+                block_dim=TRACE_BLOCK,
                 dim=len(items),
                 inputs=[
                     *self._trace_inputs(
@@ -785,8 +788,15 @@ class Renderer:
         parts = [row_room, self._origins, part_count, part_lo, part_hi]
         wp.launch(
             flag_rays,
-            dim=(count, cfg.num_grid_rays),
-            inputs=[self._row_cache, *parts, cfg.bounces, st["legs"], st["mask"]],
+            dim=(-(-cfg.num_grid_rays // FLAG_BLOCK), count, FLAG_BLOCK),
+            inputs=[
+                self._row_cache,
+                *parts,
+                cfg.bounces,
+                st["legs"],
+                st["mask"],
+                cfg.num_grid_rays,
+            ],
             outputs=[self._flags, self._sequences],
             device=dev,
         )
@@ -822,6 +832,7 @@ class Renderer:
         if total:
             wp.launch(
                 trace_paths,
+                block_dim=TRACE_BLOCK,
                 dim=total,
                 inputs=[*inputs, self._listed[:total], 1],
                 outputs=[*self._compact, self._queries, self._no_legs, self._no_mask],
@@ -1284,6 +1295,7 @@ class Renderer:
                 self._traced_rays = count * cfg.num_rays
                 wp.launch(
                     trace_paths,
+                    block_dim=TRACE_BLOCK,
                     dim=count * cfg.num_rays,
                     inputs=[*inputs, self._no_items, 0],
                     outputs=[

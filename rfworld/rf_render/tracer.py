@@ -101,9 +101,12 @@ MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over th
 # CPU and a bottom-up LBVH ("lbvh", built on the card) on CUDA. On an H200 SAH trees traced 10-12 %
 # faster (session 29, ``benchmarks/gpu/render_ab.sh`` with VARIANTS="new=. sah=.@sah"); their
 # build costs milliseconds of host time per mesh, paid once per renderer and launch row since the
-# renderer keeps its body meshes between calls.
+# renderer keeps its body meshes between calls. One triangle per leaf (Warp's default for SAH is 4):
+# the ray-triangle test costs more than a box test, so on an H100 the trace took 0.652 instead of
+# 0.748 ms per frame at issue 4's budget (2 per leaf 0.678, 8 per leaf 0.917), and the floor 0.105
+# instead of 0.109 ms (session 33).
 BVH_CONSTRUCTOR = "sah"
-BVH_LEAF_SIZE = None  # None: Warp's default for the constructor
+BVH_LEAF_SIZE = 1  # None: Warp's default for the constructor
 
 
 @wp.struct
@@ -238,7 +241,9 @@ def visibility(
     left = distance
     inside = float(0.0)  # distance travelled since the last entry face
     made = int(0)
-    for _ in range(MAX_CROSSINGS):
+    # A while loop, not ``for _ in range(MAX_CROSSINGS)``: Warp unrolls a constant range, which
+    # inlined eight copies of the two BVH traversals here and doubled trace_paths' code.
+    while made < MAX_CROSSINGS:
         h = closest_hit(scene, row, pos, d, left)
         made += 1
         if h.found == 0:
@@ -619,7 +624,19 @@ def _meets_parts(
     return _leg_meets_boxes(origin, origin + d * max_distance, part_lo, part_hi, row, boxes)
 
 
-@wp.kernel
+# Threads per block of :func:`trace_paths`, also its launch bounds: at most 65536 / 512 = 128
+# registers a thread, 16 warps per SM of an H100 instead of 8 at 255. Nsight Compute found the
+# trace latency bound (1.2-1.6 active and 0.3 eligible warps per scheduler), and once the
+# visibility loop above stopped doubling the kernel's code the occupancy paid for the 528 B the
+# cap spills: 0.745 instead of 0.961 ms per frame on an H100 at issue 4's budget. Blocks of 512
+# beat two of 256 at the same cap (0.776 ms; presumably as an SM then traces one run of
+# neighbouring sorted rays); caps of 80 and 64 registers in blocks of 256 traced slower (0.83,
+# 0.89 ms), and 1024 threads of 64 registers no faster (0.657 against 0.654-0.656 ms;
+# benchmarks/RESULTS.md, session 33). The CPU ignores both.
+TRACE_BLOCK = 512
+
+
+@wp.kernel(launch_bounds=(TRACE_BLOCK, 1))
 def trace_paths(
     scene: Scene,
     mats: Materials,
@@ -1240,6 +1257,9 @@ def copy_static_bins(
     bins[row, a, k] = static_bins[row_cache[row], a, k]
 
 
+FLAG_BLOCK = wp.constant(32)  # rays of a block of :func:`flag_rays`' threads
+
+
 @wp.kernel
 def flag_rays(
     row_cache: wp.array(dtype=wp.int32),
@@ -1251,10 +1271,16 @@ def flag_rays(
     bounces: int,
     leg_end: wp.array2d(dtype=wp.vec3),
     leg_mask: wp.array2d(dtype=wp.vec2i),
+    grid_rays: int,
     flags: wp.array(dtype=wp.int32),
     sequences: wp.array(dtype=wp.int32),
 ):
-    """Thread (row, ray), one per ray of the field of view's grid: flags[row * rays + ray] = 1
+    """Thread (block, row, lane) for ray = 32 block + lane of the field of view's grid of
+    ``grid_rays`` (the rays of a row's 32-ray block are neighbours in a warp, and the rows of a
+    block follow each other, so a ray's legs come from memory once, not once per row: a thread
+    per (row, ray) swept the whole room trace's legs per row, with 19 % L2 hits on an H100, and
+    took 0.065 instead of 0.055 ms per frame at issue 4's budget; session 33):
+    flags[row * rays + ray] = 1
     where the row's trace with bodies may differ from its trace without them (``leg_*`` of row
     ``row_cache[row]``, :func:`trace_paths`), 0 elsewhere, and ``sequences`` the bits of the
     choice sequences that may differ: every sequence of a ray whose first leg meets one of the
@@ -1264,7 +1290,10 @@ def flag_rays(
     meets one (each sequence queries its own legs from the shared first vertex on). Elsewhere
     every query of the trace with bodies misses the bodies, so it finds what the trace without
     them found, bit for bit. The rays over the bodies' boxes are :func:`flag_body_rays`'."""
-    row, r = wp.tid()
+    block, row, lane = wp.tid()
+    r = block * FLAG_BLOCK + lane
+    if r >= grid_rays:
+        return
     rays = flags.shape[0] // row_cache.shape[0]
     i = row * rays + r
     boxes = box_count[row]
