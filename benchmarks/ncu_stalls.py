@@ -18,6 +18,7 @@ import csv
 import io
 import lzma
 import os
+import sys
 
 SAMPLES = "Warp Stall Sampling (All Samples)"
 
@@ -99,7 +100,11 @@ def main(argv=None) -> None:
     p.add_argument("--top", type=int, default=20, help="source lines to list")
     p.add_argument("--out", default=None, help="JSON file to write")
     a = p.parse_args(argv)
-    result = stalls(a.source, a.top)
+    try:
+        result = stalls(a.source, a.top)
+    except (OSError, ValueError) as e:
+        print(f"ncu_stalls: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     print(f"{result['samples']:.0f} samples")
     for name, part in (("reason", "by_reason"), ("file", "by_file")):
         print(f"by {name}: " + ", ".join(f"{k} {v:.1%}" for k, v in result[part].items()))

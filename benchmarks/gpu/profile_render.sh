@@ -45,10 +45,11 @@ PY
 what="--set ${SET:-full}"
 [ -n "$SECTIONS" ] && what=$(printf -- "--section %s " $SECTIONS)
 KERNELS=${KERNELS:-trace_paths|bin_listed|flag_rays|_bare_queries|_bare_paths}
-# The render launches each of its three kernels once here, the floor kernels run 4 times each.
+# The profiled render launches trace_paths twice (the room without bodies, then the rays its bodies
+# change), flag_rays and bin_listed once; then each floor kernel runs 4 times: 12 in all.
 t0=$(date +%s)
 ncu --clock-control none --profile-from-start off --target-processes all \
-  -k "regex:$KERNELS" -c ${COUNT:-11} $what --import-source yes \
+  -k "regex:$KERNELS" -c ${COUNT:-12} $what --import-source yes \
   -o $OUT/profile -f python $HOME/profile_render.py 2>&1 | grep -v "^Warp\|^Module" | tail -30
 echo "ncu took $(( $(date +%s) - t0 )) s"
 ncu --import $OUT/profile.ncu-rep --page details > $OUT/details.txt 2>&1
