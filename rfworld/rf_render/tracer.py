@@ -1275,8 +1275,8 @@ def flag_rays(
     flags: wp.array(dtype=wp.int32),
     sequences: wp.array(dtype=wp.int32),
 ):
-    """Thread (block, row, lane) for ray = 32 block + lane of the field of view's grid of
-    ``grid_rays`` (the rays of a row's 32-ray block are neighbours in a warp, and the rows of a
+    """Thread (block, row, lane) for ray = FLAG_BLOCK block + lane of the field of view's grid of
+    ``grid_rays`` (the rays of a row's block are neighbours in a warp, and the rows of a
     block follow each other, so a ray's legs come from memory once, not once per row: a thread
     per (row, ray) swept the whole room trace's legs per row, with 19 % L2 hits on an H100, and
     took 0.065 instead of 0.055 ms per frame at issue 4's budget; session 33):
