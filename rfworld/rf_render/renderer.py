@@ -39,6 +39,7 @@ from rfworld.rf_render.materials import MaterialTable
 from rfworld.rf_render.radar import RadarConfig
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 from rfworld.rf_render.tracer import (
+    FIELD_CORNERS,
     FLAG_BLOCK,
     MAX_BODY_BOXES,
     TRACE_BLOCK,
@@ -698,6 +699,7 @@ class Renderer:
             empty = Scene()
             empty.row_room = wp.zeros(capacity, dtype=wp.int32, device=dev)
             empty.bodies = wp.zeros(capacity, dtype=wp.uint64, device=dev)
+            empty.row_meshes = wp.ones(capacity, dtype=wp.int32, device=dev)
             empty.body_face_offset = wp.zeros(capacity, dtype=wp.int32, device=dev)
             empty.body_material = wp.zeros(1, dtype=wp.int32, device=dev)
             empty.body_reflectivity = wp.ones(1, dtype=float, device=dev)
@@ -708,6 +710,7 @@ class Renderer:
         empty.room_face_offset = scene.room_face_offset
         empty.room_material = scene.room_material
         empty.room_area = scene.room_area
+        empty.field_corners = scene.field_corners
         st["keys"] = [None] * st["capacity"]
         st["used"] = [-1] * st["capacity"]
         st["launch"] = 0
@@ -1177,7 +1180,9 @@ class Renderer:
         row_salt = wp.zeros(b, dtype=wp.int32, device=dev)
         row_box = wp.zeros((b, MAX_BODY_BOXES), dtype=wp.vec4, device=dev)
         row_grid = wp.zeros((b, MAX_BODY_BOXES), dtype=wp.vec3i, device=dev)
-        scene.row_room, scene.bodies = row_room, row_bodies
+        row_meshes = wp.zeros(b, dtype=wp.int32, device=dev)
+        scene.row_room, scene.bodies, scene.row_meshes = row_room, row_bodies, row_meshes
+        scene.field_corners = wp.array(FIELD_CORNERS, dtype=wp.int32, device=dev)
         scene.body_face_offset = row_face_offset
         cfg = self.config
         # The boxes around the bodies' parts: what flag_rays tests the room's legs against, and
@@ -1265,6 +1270,7 @@ class Renderer:
                 )
             row_room.assign(room_ids)
             row_bodies.assign(mesh_ids)
+            row_meshes.assign(np.where(mesh_ids != 0, 2, 1).astype(np.int32))
             row_face_offset.assign(offsets)
             row_salt.assign(salts)
             row_box.assign(boxes)

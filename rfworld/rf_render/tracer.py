@@ -95,6 +95,10 @@ MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
 MIN_AMPLITUDE = wp.constant(1.0e-4)
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
+FIELD_CORNERS = (
+    3,
+    4,
+)  # Scene.field_corners: phasors a diffuse field interpolates (vertex, lattice)
 
 # Every mesh's BVH (built once per mesh, refitted per frame): top-down surface-area-heuristic
 # splits ("sah", built on the host) on every device. None is Warp's choice per device, "sah" on the
@@ -149,6 +153,14 @@ class Scene:
     body_material: wp.array(dtype=wp.int32)  # [faces of all body meshes]
     body_reflectivity: wp.array(dtype=float)  # [faces of all body meshes]
     body_area: wp.array2d(dtype=float)  # [rows, faces] [m^2]
+    # Loop counts read from memory: the CUDA compiler unrolls a loop whose trip count it can bound
+    # (up to 8), and a copy of Warp's BVH traversal or of a float32 sine per unrolled trip made
+    # trace_paths' code larger, which its warps wait on instruction fetch for (Nsight Compute's
+    # first stall, session 33). With one traversal in closest_hit and one sine and cosine in
+    # surface_phasor its code went from 206 to 129 KB and an H100 traced a frame in 0.545 instead
+    # of 0.654 ms (benchmarks/RESULTS.md, session 34).
+    row_meshes: wp.array(dtype=wp.int32)  # [rows] meshes queried: 1 the room, 2 then its bodies
+    field_corners: wp.array(dtype=wp.int32)  # [2] FIELD_CORNERS: 3 a face's vertices, 4 a cell's
 
 
 @contextlib.contextmanager
@@ -197,29 +209,29 @@ def closest_hit(scene: Scene, row: int, start: wp.vec3, d: wp.vec3, max_t: float
     h.t = max_t
     h.factor = 1.0
     room = scene.row_room[row]
-    q = wp.mesh_query_ray(scene.rooms[room], start, d, max_t)
-    if q.result:
-        h.found = 1
-        h.t = q.t
-        h.face = q.face
-        h.u = q.u
-        h.v = q.v
-        h.normal = wp.normalize(q.normal)
-        h.material = scene.room_material[scene.room_face_offset[room] + q.face]
-        h.area = scene.room_area[scene.room_face_offset[room] + q.face]
-    body = scene.bodies[row]
-    if body != NO_MESH:
-        qb = wp.mesh_query_ray(body, start, d, h.t)
-        if qb.result:
+    mesh = scene.rooms[room]
+    meshes = scene.row_meshes[row]
+    on_body = int(0)
+    # The room, then the bodies up to the room's hit: one traversal in the code (Scene).
+    while on_body < meshes:
+        q = wp.mesh_query_ray(mesh, start, d, h.t)
+        if q.result:
             h.found = 1
-            h.t = qb.t
-            h.face = qb.face + BODY_FACE
-            h.u = qb.u
-            h.v = qb.v
-            h.normal = wp.normalize(qb.normal)
-            h.material = scene.body_material[scene.body_face_offset[row] + qb.face]
-            h.factor = scene.body_reflectivity[scene.body_face_offset[row] + qb.face]
-            h.area = scene.body_area[row, qb.face]
+            h.t = q.t
+            h.u = q.u
+            h.v = q.v
+            h.normal = wp.normalize(q.normal)
+            if on_body == 0:
+                h.face = q.face
+                h.material = scene.room_material[scene.room_face_offset[room] + q.face]
+                h.area = scene.room_area[scene.room_face_offset[room] + q.face]
+            else:
+                h.face = q.face + BODY_FACE
+                h.material = scene.body_material[scene.body_face_offset[row] + q.face]
+                h.factor = scene.body_reflectivity[scene.body_face_offset[row] + q.face]
+                h.area = scene.body_area[row, q.face]
+        on_body += 1
+        mesh = scene.bodies[row]
     return h
 
 
@@ -286,20 +298,23 @@ LATTICE_PER_SPOT = wp.constant(1.553638799791392)
 
 
 @wp.func
-def _lattice_phasor(face: int, i: int, j: int, salt: int) -> wp.vec2:
-    """The random unit phasor at corner (``i``, ``j``) of a face's diffuse lattice."""
-    state = wp.rand_init(salt, face * 1024 + i * 32 + j)
-    phase = TWO_PI * wp.randf(state)
-    return wp.vec2(wp.cos(phase), wp.sin(phase))
-
-
-@wp.func
-def diffuse_phasor(face: int, u: float, v: float, spots: int, salt: int) -> wp.vec2:
-    """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of a face with
-    ``spots`` >= 2 spots per edge: the bilinear interpolation of random phasors on a lattice
-    LATTICE_PER_SPOT times finer, divided by the root of the weights' squares. The field is
-    continuous across the face (a hit moved by a rounding error changes it by as little), with
-    unit mean power and one spot's correlation area."""
+def surface_phasor(
+    mesh: wp.uint64,
+    face: int,
+    lattice_face: int,
+    key: int,
+    u: float,
+    v: float,
+    spots: int,
+    salt: int,
+    corners: int,
+) -> wp.vec2:
+    """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of ``face`` of
+    ``mesh``: :func:`diffuse_phasor`'s (its lattice keyed by ``lattice_face``) where ``spots`` >=
+    2, else :func:`vertex_phasor`'s (its vertices keyed ``key`` + vertex index). One loop over the
+    ``corners`` phasors (the lattice cell's 4 or the face's 3 vertices, FIELD_CORNERS) draws them,
+    so trace_paths' code holds one sine and one cosine for both fields instead of seven of each."""
+    lattice = spots >= 2
     n = float(spots) * LATTICE_PER_SPOT
     fu = wp.clamp(u, 0.0, 1.0) * n
     fv = wp.clamp(v, 0.0, 1.0) * n
@@ -309,12 +324,44 @@ def diffuse_phasor(face: int, u: float, v: float, spots: int, salt: int) -> wp.v
     tv = fv - float(j)
     wu0 = 1.0 - tu
     wv0 = 1.0 - tv
-    z = _lattice_phasor(face, i, j, salt) * (wu0 * wv0)
-    z += _lattice_phasor(face, i + 1, j, salt) * (tu * wv0)
-    z += _lattice_phasor(face, i, j + 1, salt) * (wu0 * tv)
-    z += _lattice_phasor(face, i + 1, j + 1, salt) * (tu * tv)
-    squares = (wu0 * wu0 + tu * tu) * (wv0 * wv0 + tv * tv)
-    return z / wp.sqrt(squares)
+    w0 = wp.max(u, 0.0)
+    w1 = wp.max(v, 0.0)
+    w2 = wp.max(1.0 - u - v, 0.0)
+    z = wp.vec2(0.0, 0.0)
+    c = int(0)
+    while c < corners:
+        seed = salt + 7919
+        w = w0
+        if lattice:
+            # Corners (i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1) in turn.
+            seed = salt
+            di = c & 1
+            dj = c >> 1
+            offset = lattice_face * 1024 + (i + di) * 32 + j + dj
+            w = wp.where(di == 1, tu, wu0) * wp.where(dj == 1, tv, wv0)
+        else:
+            offset = key + wp.mesh_get_index(mesh, 3 * face + c)
+            if c == 1:
+                w = w1
+            elif c == 2:
+                w = w2
+        state = wp.rand_init(seed, offset)
+        phase = TWO_PI * wp.randf(state)
+        z += wp.vec2(wp.cos(phase), wp.sin(phase)) * w
+        c += 1
+    if lattice:
+        return z / wp.sqrt((wu0 * wu0 + tu * tu) * (wv0 * wv0 + tv * tv))
+    return z / wp.sqrt(wp.max(w0 * w0 + w1 * w1 + w2 * w2, 1.0e-12))
+
+
+@wp.func
+def diffuse_phasor(face: int, u: float, v: float, spots: int, salt: int) -> wp.vec2:
+    """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of a face with
+    ``spots`` >= 2 spots per edge: the bilinear interpolation of random phasors on a lattice
+    LATTICE_PER_SPOT times finer, divided by the root of the weights' squares. The field is
+    continuous across the face (a hit moved by a rounding error changes it by as little), with
+    unit mean power and one spot's correlation area."""
+    return surface_phasor(NO_MESH, 0, face, 0, u, v, spots, salt, 4)
 
 
 # Faces of one spot or less carry a field interpolated between random phasors at their vertices
@@ -330,20 +377,7 @@ def vertex_phasor(mesh: wp.uint64, face: int, u: float, v: float, key: int, salt
     """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of ``face`` of
     ``mesh``: its vertices' random phasors (keyed ``key`` + vertex index) weighted by (u, v,
     1 - u - v), divided by the root of the weights' squares."""
-    w0 = wp.max(u, 0.0)
-    w1 = wp.max(v, 0.0)
-    w2 = wp.max(1.0 - u - v, 0.0)
-    z = wp.vec2(0.0, 0.0)
-    for i in range(3):
-        state = wp.rand_init(salt + 7919, key + wp.mesh_get_index(mesh, 3 * face + i))
-        phase = TWO_PI * wp.randf(state)
-        w = w0
-        if i == 1:
-            w = w1
-        elif i == 2:
-            w = w2
-        z += wp.vec2(wp.cos(phase), wp.sin(phase)) * w
-    return z / wp.sqrt(wp.max(w0 * w0 + w1 * w1 + w2 * w2, 1.0e-12))
+    return surface_phasor(mesh, face, 0, key, u, v, 1, salt, 3)
 
 
 @wp.struct
@@ -584,25 +618,33 @@ def body_ray(
     radar's axes the columns of ``rotation``."""
     out = BodyRay()
     out.found = 0
+    # The box first, then its ray: the trigonometry once in the code, not in each unrolled box.
+    chosen = int(-1)
+    local = int(0)
     for b in range(MAX_BODY_BOXES):
         grid = body_grid[row, b]
-        local = k - grid[2]
-        if out.found == 0 and local >= 0 and local < grid[0] * grid[1]:
-            out.found = 1
-            box = body_box[row, b]
-            ia = local // grid[1]
-            ie = local - ia * grid[1]
-            da = (box[2] - box[0]) / float(grid[0])
-            de = (box[3] - box[1]) / float(grid[1])
-            jitter = body_jitter[k]
-            az = box[0] + (float(ia) + jitter[0]) * da
-            low = box[1] + float(ie) * de
-            el = low + jitter[1] * de
-            out.direction = rotation * wp.vec3(_cos(el) * _sin(az), _cos(el) * _cos(az), _sin(el))
-            out.solid_angle = da * (_sin(low + de) - _sin(low))
-            out.to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
-            out.cell_azimuth = da
-            out.cell_elevation = de
+        mine = k - grid[2]
+        if chosen < 0 and mine >= 0 and mine < grid[0] * grid[1]:
+            chosen = b
+            local = mine
+    if chosen < 0:
+        return out
+    out.found = 1
+    grid = body_grid[row, chosen]
+    box = body_box[row, chosen]
+    ia = local // grid[1]
+    ie = local - ia * grid[1]
+    da = (box[2] - box[0]) / float(grid[0])
+    de = (box[3] - box[1]) / float(grid[1])
+    jitter = body_jitter[k]
+    az = box[0] + (float(ia) + jitter[0]) * da
+    low = box[1] + float(ie) * de
+    el = low + jitter[1] * de
+    out.direction = rotation * wp.vec3(_cos(el) * _sin(az), _cos(el) * _cos(az), _sin(el))
+    out.solid_angle = da * (_sin(low + de) - _sin(low))
+    out.to_centre = wp.vec2(0.5 - jitter[0], 0.5 - jitter[1])
+    out.cell_azimuth = da
+    out.cell_elevation = de
     return out
 
 
@@ -870,20 +912,19 @@ def trace_paths(
                         # grow (sparse rays: sqrt(omega) each, an incoherent sum).
                         spots = spots_per_edge(h.area, PI / wavenumber)  # lambda / 2
                         spot = h.area * 2.0 / float(spots * spots)
-                        field = wp.vec2()
                         if spots == 1:
                             spot = h.area * VERTEX_FIELD_FACES
-                            if h.face >= BODY_FACE:
-                                mesh = scene.bodies[frame]
-                                face = h.face - BODY_FACE
-                                key = BODY_VERTEX_KEY
-                            else:
-                                mesh = scene.rooms[room]
-                                face = h.face
-                                key = 0
-                            field = vertex_phasor(mesh, face, h.u, h.v, key, salt)
-                        else:
-                            field = diffuse_phasor(h.face, h.u, h.v, spots, salt)
+                        mesh = scene.rooms[room]
+                        face = h.face
+                        key = 0
+                        if h.face >= BODY_FACE:
+                            mesh = scene.bodies[frame]
+                            face = h.face - BODY_FACE
+                            key = BODY_VERTEX_KEY
+                        corners = scene.field_corners[wp.where(spots >= 2, 1, 0)]
+                        field = surface_phasor(
+                            mesh, face, h.face, key, h.u, h.v, spots, salt, corners
+                        )
                         spot = spot * cos_i / (travelled * travelled)
                         share = omega / wp.sqrt(wp.max(spot, omega))
                         diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
