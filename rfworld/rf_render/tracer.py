@@ -666,16 +666,16 @@ def _meets_parts(
     return _leg_meets_boxes(origin, origin + d * max_distance, part_lo, part_hi, row, boxes)
 
 
-# Threads per block of :func:`trace_paths`, also its launch bounds: at most 65536 / 512 = 128
-# registers a thread, 16 warps per SM of an H100 instead of 8 at 255. Nsight Compute found the
-# trace latency bound (1.2-1.6 active and 0.3 eligible warps per scheduler), and once the
-# visibility loop above stopped doubling the kernel's code the occupancy paid for the 528 B the
-# cap spills: 0.745 instead of 0.961 ms per frame on an H100 at issue 4's budget. Blocks of 512
-# beat two of 256 at the same cap (0.776 ms; presumably as an SM then traces one run of
-# neighbouring sorted rays); caps of 80 and 64 registers in blocks of 256 traced slower (0.83,
-# 0.89 ms), and 1024 threads of 64 registers no faster (0.657 against 0.654-0.656 ms;
-# benchmarks/RESULTS.md, session 33). The CPU ignores both.
-TRACE_BLOCK = 512
+# Threads per block of :func:`trace_paths`, also its launch bounds: at most 65536 / 1024 = 64
+# registers a thread, 32 warps per SM of an H100 instead of 8 at 255. Nsight Compute found the
+# trace latency bound (1.2-1.6 active and 0.3 eligible warps per scheduler). Once the visibility
+# loop above stopped doubling the kernel's code, blocks of 512 at 128 registers paid for the 528 B
+# they spill (0.745 instead of 0.961 ms per frame on an H100 at issue 4's budget; two blocks of
+# 256 0.776 ms, presumably as an SM then traces one run of neighbouring sorted rays), and once
+# closest_hit held one BVH traversal (Scene), blocks of 1024 at 64 registers (784 B spilled) paid
+# too: 0.494-0.497 instead of 0.551 ms (benchmarks/RESULTS.md, sessions 33 and 34). The CPU
+# ignores both.
+TRACE_BLOCK = 1024
 
 
 @wp.kernel(launch_bounds=(TRACE_BLOCK, 1))
