@@ -1271,19 +1271,28 @@ def bin_listed(
     ``hit_*`` arrays: if slot s belongs to one of them (sequence s // K, K = ``binning.bounces``),
     adds it to the row's delay bins and, for a ray of the field of view's grid, takes away the
     same slot of the ray's trace without bodies (ray ``ray`` of row ``row_cache[row]`` of the
-    ``static_*`` arrays), which the bins hold."""
+    ``static_*`` arrays), which the bins hold; neither where the two are the same vertex (the
+    flags are conservative: where a sequence's queries miss the bodies, it is traced again to the
+    same bits)."""
     i, s = wp.tid()  # s < ``slots``, the slots per ray
     if ((items[i][2] >> (s // binning.bounces)) & 1) == 0:
         return  # a sequence the bodies leave as it was
     row = items[i][0]
     ray = items[i][1]
     new = i * slots + s
-    _bin_vertex(hit_point, hit_length, hit_amplitude[0, new], 0, new, binning, bins, row)
+    c = hit_amplitude[0, new]
     if ray < grid_rays:
         cache = row_cache[row]
         old = ray * slots + s
-        c = -static_amplitude[cache, old]
-        _bin_vertex(static_point, static_length, c, cache, old, binning, bins, row)
+        was = static_amplitude[cache, old]
+        if (
+            c == was
+            and hit_length[0, new] == static_length[cache, old]
+            and hit_point[0, new] == static_point[cache, old]
+        ):
+            return  # the bodies left this vertex as it was: adding it and taking it away cancel
+        _bin_vertex(static_point, static_length, -was, cache, old, binning, bins, row)
+    _bin_vertex(hit_point, hit_length, c, 0, new, binning, bins, row)
 
 
 @wp.kernel
