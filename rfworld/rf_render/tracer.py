@@ -95,10 +95,8 @@ MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
 MIN_AMPLITUDE = wp.constant(1.0e-4)
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
-FIELD_CORNERS = (
-    3,
-    4,
-)  # Scene.field_corners: phasors a diffuse field interpolates (vertex, lattice)
+# Scene.field_corners: phasors a diffuse field interpolates (a face's vertices, a lattice cell's).
+FIELD_CORNERS = (3, 4)
 
 # Every mesh's BVH (built once per mesh, refitted per frame): top-down surface-area-heuristic
 # splits ("sah", built on the host) on every device. None is Warp's choice per device, "sah" on the
@@ -153,12 +151,12 @@ class Scene:
     body_material: wp.array(dtype=wp.int32)  # [faces of all body meshes]
     body_reflectivity: wp.array(dtype=float)  # [faces of all body meshes]
     body_area: wp.array2d(dtype=float)  # [rows, faces] [m^2]
-    # Loop counts read from memory: the CUDA compiler unrolls a loop whose trip count it can bound
-    # (up to 8), and a copy of Warp's BVH traversal or of a float32 sine per unrolled trip made
-    # trace_paths' code larger, which its warps wait on instruction fetch for (Nsight Compute's
+    # Loop counts read from memory: the CUDA compiler unrolled loops of two and of three or four
+    # trips whose counts it could bound, and a copy of Warp's BVH traversal or of a sine per trip
+    # made trace_paths' code larger, which its warps wait on instruction fetch for (Nsight Compute's
     # first stall, session 33). With one traversal in closest_hit and one sine and cosine in
-    # surface_phasor its code went from 206 to 129 KB and an H100 traced a frame in 0.545 instead
-    # of 0.654 ms (benchmarks/RESULTS.md, session 34).
+    # surface_phasor its code went from 206 to 129 KB and an H100 traced a frame in 0.545 instead of
+    # 0.654 ms (benchmarks/RESULTS.md, session 34).
     row_meshes: wp.array(dtype=wp.int32)  # [rows] meshes queried: 1 the room, 2 then its bodies
     field_corners: wp.array(dtype=wp.int32)  # [2] FIELD_CORNERS: 3 a face's vertices, 4 a cell's
 
