@@ -448,6 +448,30 @@ def test_reusing_the_rooms_trace_changes_only_the_rounding_of_the_sums(bounces):
         assert (err <= 1e-5 * np.linalg.norm(a.reshape(frames, -1), axis=1)).all(), view
 
 
+def test_rays_traced_again_past_a_body_they_miss_leave_the_rooms_heatmaps_bit_for_bit():
+    """A body no ray can hit (one triangle of zero area whose box is a metre across, so that
+    many legs meet the box) has rays traced again, every vertex of which comes back as the trace
+    without it gave it, so ``tracer.bin_listed`` adds and takes away none of them: the heatmaps
+    are the empty room's bit for bit (adding a vertex and taking the same one away would leave
+    the rounding of the two sums)."""
+    table = MaterialTable()
+    room, pose, _ = _furnished_walk(table, frames=2)
+    line = np.array([[1.8, 2.2, 0.2], [2.4, 2.8, 0.8], [3.0, 3.4, 1.4]], np.float32)  # collinear
+    sliver = BodySequence(
+        np.stack([line, line]),
+        np.array([[0, 1, 2]], np.int32),
+        np.full(1, table.index("skin"), np.int32),
+    )
+    cfg = RenderConfig(48, 32, add_noise=False, frames_per_launch=2)
+    ren = Renderer(radar_preset("lowres"), room, pose, cfg, table, "cpu", seed=2)
+    with_body = ren.render(sliver, seed=7)
+    assert (ren.last_launch_traced_rays() > 20).all()
+    empty = Renderer(radar_preset("lowres"), room, pose, cfg, table, "cpu", seed=2)
+    without = empty.render(None, num_frames=2, seed=7)
+    for view in VIEWS:
+        np.testing.assert_array_equal(getattr(with_body, view), getattr(without, view))
+
+
 def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monkeypatch):
     """``renderer.BODY_TREES = "rebuild"`` (the body BVH built afresh per launch, a benchmark
     variant) against the default refit of the tree built over the first frame: identical heatmaps
