@@ -4,7 +4,8 @@
 # fused multiply-adds, RenderConfig(fused_math=False) (the default from session 29), and a "+fused"
 # tail with them, e.g. "sahf=.@sah+fused"; a "+bdN" tail launches
 # the tracer's kernels in blocks of N threads instead of Warp's 256 (1024 for trace_paths, its
-# launch bounds since session 34, 512 in session 33, so N <= 1024 unless "+lb" changes them), e.g. "bd128=.+bd128";
+# launch bounds since session 34, 512 in session 33, so N <= 1024 unless "+lb" changes them),
+# e.g. "bd128=.+bd128";
 # "@CONSTRUCTOR" without LEAF takes Warp's default leaf size (4 for SAH; the renderer's is 1); a
 # "+full" tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
 # tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"; a "+rayorder" tail

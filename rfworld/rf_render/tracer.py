@@ -95,8 +95,11 @@ MAX_CROSSINGS = wp.constant(8)  # surfaces a visibility ray may pass through
 MIN_AMPLITUDE = wp.constant(1.0e-4)
 BODY_FACE = wp.constant(1000003)  # Hit.face of body face f: BODY_FACE + f (room faces below)
 MAX_BODY_BOXES = wp.constant(4)  # boxes of bodies per row, for the rays over the bodies
-# Scene.field_corners: phasors a diffuse field interpolates (a face's vertices, a lattice cell's).
-FIELD_CORNERS = (3, 4)
+# Phasors a diffuse field interpolates: a face's vertices, a lattice cell's corners (in this order,
+# Scene.field_corners).
+VERTEX_CORNERS = wp.constant(3)
+LATTICE_CORNERS = wp.constant(4)
+FIELD_CORNERS = (VERTEX_CORNERS, LATTICE_CORNERS)
 
 # Every mesh's BVH (built once per mesh, refitted per frame): top-down surface-area-heuristic
 # splits ("sah", built on the host) on every device. None is Warp's choice per device, "sah" on the
@@ -359,7 +362,7 @@ def diffuse_phasor(face: int, u: float, v: float, spots: int, salt: int) -> wp.v
     LATTICE_PER_SPOT times finer, divided by the root of the weights' squares. The field is
     continuous across the face (a hit moved by a rounding error changes it by as little), with
     unit mean power and one spot's correlation area."""
-    return surface_phasor(NO_MESH, 0, face, 0, u, v, spots, salt, 4)
+    return surface_phasor(NO_MESH, 0, face, 0, u, v, spots, salt, LATTICE_CORNERS)
 
 
 # Faces of one spot or less carry a field interpolated between random phasors at their vertices
@@ -375,7 +378,7 @@ def vertex_phasor(mesh: wp.uint64, face: int, u: float, v: float, key: int, salt
     """The diffuse field's unit-power phasor at barycentric (``u``, ``v``) of ``face`` of
     ``mesh``: its vertices' random phasors (keyed ``key`` + vertex index) weighted by (u, v,
     1 - u - v), divided by the root of the weights' squares."""
-    return surface_phasor(mesh, face, 0, key, u, v, 1, salt, 3)
+    return surface_phasor(mesh, face, 0, key, u, v, 1, salt, VERTEX_CORNERS)
 
 
 @wp.struct
