@@ -456,6 +456,7 @@ class Renderer:
             np.concatenate([m.material_ids for m in rooms]).astype(np.int32), device=dev
         )
         self._room_area = wp.array(np.concatenate(areas), dtype=float, device=dev)
+        self._field_corners = wp.array(FIELD_CORNERS, dtype=wp.int32, device=dev)
         dirs, omega, to_centre = ray_directions(radar, cfg, seed)
         self._dirs = wp.array(
             np.stack([(dirs @ p.rotation.T).astype(np.float32) for p in poses]),
@@ -1171,6 +1172,7 @@ class Renderer:
         scene.room_face_offset = self._room_face_offset
         scene.room_material = self._room_material
         scene.room_area = self._room_area
+        scene.field_corners = self._field_corners
         scene.body_material = wp.array(np.concatenate(materials), dtype=wp.int32, device=dev)
         scene.body_reflectivity = wp.array(np.concatenate(reflectivity), dtype=float, device=dev)
         scene.body_area = wp.zeros((b, max_faces), dtype=float, device=dev)
@@ -1182,7 +1184,6 @@ class Renderer:
         row_grid = wp.zeros((b, MAX_BODY_BOXES), dtype=wp.vec3i, device=dev)
         row_meshes = wp.zeros(b, dtype=wp.int32, device=dev)
         scene.row_room, scene.bodies, scene.row_meshes = row_room, row_bodies, row_meshes
-        scene.field_corners = wp.array(FIELD_CORNERS, dtype=wp.int32, device=dev)
         scene.body_face_offset = row_face_offset
         cfg = self.config
         # The boxes around the bodies' parts: what flag_rays tests the room's legs against, and
