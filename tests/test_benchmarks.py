@@ -110,16 +110,17 @@ def test_kernel_resources_reads_registers_and_stack_from_warps_cubin(tmp_path):
     traversal stack makes trace_paths' depot nonzero); ptxas's report is parsed as written."""
     kr = _load("kernel_resources")
     tracer = kr.measure("rfworld.rf_render.tracer")
-    assert {"trace_paths", "bin_delays", "face_areas"} <= set(tracer)
+    assert {"trace_paths", "trace_first", "trace_sequences", "bin_delays"} <= set(tracer)
     for r in tracer.values():
         assert 0 < r["registers"] <= 255 and r["code_bytes"] > 0
         assert r["stack_bytes"] >= r["local_depot_bytes"] >= 0
         assert r["spilled_bytes"] == r["stack_bytes"] - r["local_depot_bytes"]
     assert tracer["trace_paths"]["local_depot_bytes"] > 0
-    # trace_paths' launch bounds hold: a block of TRACE_BLOCK threads fits one H100 SM's registers.
+    # The tracers' launch bounds hold: a block of TRACE_BLOCK threads fits one H100 SM's registers.
     from rfworld.rf_render.tracer import TRACE_BLOCK
 
-    assert tracer["trace_paths"]["registers"] <= 65536 // TRACE_BLOCK
+    for kernel in ("trace_paths", "trace_sequences"):
+        assert tracer[kernel]["registers"] <= 65536 // TRACE_BLOCK
     ptx = (
         ".visible .entry k_0123abcd_cuda_kernel_forward(\n.param .u64 a\n)\n{\n"
         "\t.local .align 16 .b8 \t__local_depot0[304];\n\tret;\n}\n"

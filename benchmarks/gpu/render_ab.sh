@@ -9,7 +9,8 @@
 # "@CONSTRUCTOR" without LEAF takes Warp's default leaf size (4 for SAH; the renderer's is 1); a
 # "+full" tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
 # tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"; a "+rayorder" tail
-# traces a launch's rays again in ray order, renderer.ITEM_ORDER = "ray"; "+lbT/B" compiles
+# traces a launch's rays again in ray order, renderer.ITEM_ORDER = "ray"; a "+perray" tail traces
+# them a thread per ray, renderer.TRACE_STEPS = "ray" (the default before session 35); "+lbT/B" compiles
 # trace_paths with CUDA launch bounds instead of its own (1024, 1) (T threads per block, at least B
 # blocks per SM: at most 65536 / (T B) registers) and launches it in blocks of T, "+nogs" without
 # Warp's grid-stride loop (the default since session 32), "+gs" with it (the default before), "+nogsall" every kernel of
@@ -33,6 +34,7 @@ variant() {  # variant NAME=DIR[TAILS] MODE: MODE "compile" (a tiny render) or "
   case $dir in *+gs*) kopts="$kopts gs"; dir=${dir/+gs/};; esac
   case $dir in *+lb*) lb=${dir##*+lb}; kopts="$kopts lb$lb"; dir=${dir%+lb*};; esac
   case $dir in *+rayorder) full=3; dir=${dir%+rayorder};; esac
+  case $dir in *+perray) full=4; dir=${dir%+perray};; esac
   case $dir in *+rebuild) full=2; dir=${dir%+rebuild};; esac
   case $dir in *+full) full=1; dir=${dir%+full};; esac
   case $dir in *+bd*) block=${dir##*+bd}; dir=${dir%+bd*};; esac
@@ -63,6 +65,9 @@ if sys.argv[6] == "2":  # body trees built afresh per launch
 if sys.argv[6] == "3":  # the rays traced again in ray order
     from rfworld.rf_render import renderer
     renderer.ITEM_ORDER = "ray"
+if sys.argv[6] == "4":  # the rays traced again a thread per ray
+    from rfworld.rf_render import renderer
+    renderer.TRACE_STEPS = "ray"
 import kernel_resources  # trace_paths' own CUDA options ("nogs lb256/2"), before it compiles
 if sys.argv[5] != "0":  # threads per block of the tracer's kernels (wp.launch's block_dim)
     kernel_resources.launch_in_blocks(int(sys.argv[5]))

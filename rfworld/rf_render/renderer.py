@@ -44,7 +44,10 @@ from rfworld.rf_render.tracer import (
     MAX_BODY_BOXES,
     TRACE_BLOCK,
     Materials,
+    PathHead,
+    PathSlots,
     Scene,
+    Tracing,
     bin_delays,
     bin_listed,
     build_mesh,
@@ -57,9 +60,12 @@ from rfworld.rf_render.tracer import (
     gather_items,
     item_kinds,
     list_flagged,
+    list_pairs,
     synthesize_if,
     synthesize_if_by_antenna,
+    trace_first,
     trace_paths,
+    trace_sequences,
 )
 
 SYNTHESES = ("binned", "exact")
@@ -94,6 +100,12 @@ ITEM_ORDER = "kind"
 row, ray after ray) or "kind" (stably sorted by the choice sequences each follows and by whether
 it is a ray over the bodies' boxes, so a warp's threads take the same branches; the same
 heatmaps, each ray's paths binned in another order)."""
+
+TRACE_STEPS = "wavefront"
+"""How a launch traces the rays its bodies may change (``RenderConfig.reuse_static``): "ray" (a
+thread per ray follows its choice sequences one after another, ``tracer.trace_paths``) or
+"wavefront" (a thread per ray to its first vertex, then a thread per sequence to follow,
+``tracer.trace_first`` and ``tracer.trace_sequences``: the same heatmaps, bit for bit)."""
 
 BODY_TOPOLOGIES = 4
 """Body topologies (faces and vertex count) whose launch rows' meshes a renderer keeps between
@@ -527,6 +539,7 @@ class Renderer:
             self._items = wp.zeros(b * cfg.num_rays, dtype=wp.vec3i, device=dev)
             self._listed = self._items  # the items in the order traced
             self._sort = None  # ITEM_ORDER "kind"'s arrays, allocated on first use
+            self._steps = None  # TRACE_STEPS "wavefront"'s arrays, allocated on first use
             # The traced rays' slots, ray i of row 0: the same memory as the rows' slots.
             self._compact = [a.reshape((1, b * n)) for a in (self._hit_point, self._hit_length)]
             self._compact.append(self._hit_amp.reshape((1, b * n)))
@@ -758,7 +771,11 @@ class Renderer:
                     items,
                     0,
                 ],
-                outputs=[st[k] for k in ("point", "length", "amp", "queries", "legs", "mask")],
+                outputs=[
+                    self._slots(
+                        *(st[k] for k in ("point", "length", "amp", "queries", "legs", "mask"))
+                    )
+                ],
                 device=dev,
             )
             binning = self._binning
@@ -833,15 +850,60 @@ class Renderer:
         self._listed = self._items
         if total and ITEM_ORDER == "kind":
             self._listed = self._sort_items(total)
-        if total:
+        if total and TRACE_STEPS == "wavefront":
+            self._trace_wavefront(inputs, total)
+        elif total:
             wp.launch(
                 trace_paths,
                 block_dim=TRACE_BLOCK,
                 dim=total,
                 inputs=[*inputs, self._listed[:total], 1],
-                outputs=[*self._compact, self._queries, self._no_legs, self._no_mask],
+                outputs=[self._slots(*self._compact, self._queries)],
                 device=dev,
             )
+
+    def _trace_wavefront(self, inputs: list, total: int) -> None:
+        """Traces the ``total`` listed rays in two steps (TRACE_STEPS "wavefront"): each ray to
+        its first vertex (``tracer.trace_first``), then each of its choice sequences to follow in
+        a thread of its own (``tracer.list_pairs``, ``tracer.trace_sequences``), in arrays that
+        grow as launches need (with a quarter to spare)."""
+        dev = self.device
+        codes = 2 ** (self.config.bounces - 1)
+        if self._steps is None or len(self._steps["heads"]) < total:
+            size = max(total + total // 4, 1024)
+            self._steps = {
+                "heads": wp.zeros(size, dtype=PathHead, device=dev),
+                "flags": wp.zeros(size * codes, dtype=wp.int32, device=dev),
+                "offsets": wp.zeros(size * codes, dtype=wp.int32, device=dev),
+                "pairs": wp.zeros(size * codes, dtype=wp.vec2i, device=dev),
+            }
+        st, pairs = self._steps, total * codes
+        items = [*inputs, self._listed[:total], 1]
+        outputs = [self._slots(*self._compact, self._queries)]
+        wp.launch(
+            trace_first,
+            dim=total,
+            inputs=items,
+            outputs=[*outputs, st["heads"], st["flags"]],
+            device=dev,
+        )
+        offsets = st["offsets"][:pairs]
+        wp.utils.array_scan(st["flags"][:pairs], offsets, inclusive=True)
+        wp.launch(
+            list_pairs,
+            dim=pairs,
+            inputs=[st["flags"], offsets, total],
+            outputs=[st["pairs"]],
+            device=dev,
+        )
+        wp.launch(
+            trace_sequences,
+            block_dim=TRACE_BLOCK,
+            dim=pairs,
+            inputs=items,
+            outputs=[*outputs, st["heads"], st["pairs"], offsets],
+            device=dev,
+        )
 
     def _sort_items(self, total: int) -> wp.array:
         """The first ``total`` items of the launch (``tracer.list_flagged``'s) sorted stably by
@@ -1306,12 +1368,7 @@ class Renderer:
                     dim=count * cfg.num_rays,
                     inputs=[*inputs, self._no_items, 0],
                     outputs=[
-                        self._hit_point,
-                        self._hit_length,
-                        self._hit_amp,
-                        self._queries,
-                        self._no_legs,
-                        self._no_mask,
+                        self._slots(self._hit_point, self._hit_length, self._hit_amp, self._queries)
                     ],
                     device=dev,
                 )
@@ -1324,36 +1381,35 @@ class Renderer:
             yield count, segments
 
     def _trace_inputs(self, scene: Scene, row_box, row_grid, row_parts, row_salt) -> list:
-        """The inputs of ``tracer.trace_paths`` up to its rows' diffuse salts."""
-        cfg = self.config
-        return [
-            scene,
-            self._materials,
-            self._origins,
-            self._boresights,
-            self._radar_positions,
-            self._radar_rotations,
-            float(10 ** (self.radar.antenna_gain_dbi / 10)),
-            float(self.radar.pattern_exponent),
-            self._dirs,
-            self._omega,
-            self._to_centre,
-            float(self._cell_rad[0]),
-            float(self._cell_rad[1]),
-            cfg.num_grid_rays,
-            row_box,
-            row_grid,
-            self._body_jitter,
-            *row_parts,
-            (self.radar.start_frequency_hz + self.radar.bandwidth_hz)
-            / self.radar.center_frequency_hz,
-            self._specular_scale,
-            self._diffuse_scale,
-            2 * np.pi / self.radar.wavelength_m,
-            self.radar.max_range_m * 2,
-            cfg.bounces,
-            row_salt,
-        ]
+        """The inputs of the tracer's kernels up to the rays to trace: the scene, the materials
+        and a ``tracer.Tracing`` of the rows' boxes of bodies, grids, parts and diffuse salts."""
+        cfg, radar = self.config, self.radar
+        t = Tracing()
+        t.origins, t.boresights = self._origins, self._boresights
+        t.radar_positions, t.radar_rotations = self._radar_positions, self._radar_rotations
+        t.gain0 = float(10 ** (radar.antenna_gain_dbi / 10))
+        t.exponent = float(radar.pattern_exponent)
+        t.directions, t.ray_solid_angle, t.ray_to_centre = self._dirs, self._omega, self._to_centre
+        t.cell_azimuth, t.cell_elevation = float(self._cell_rad[0]), float(self._cell_rad[1])
+        t.grid_rays = cfg.num_grid_rays
+        t.body_box, t.body_grid, t.body_jitter = row_box, row_grid, self._body_jitter
+        t.part_count, t.part_lo, t.part_hi = row_parts
+        t.band_top = (radar.start_frequency_hz + radar.bandwidth_hz) / radar.center_frequency_hz
+        t.specular_scale, t.diffuse_scale = self._specular_scale, self._diffuse_scale
+        t.wavenumber = 2 * np.pi / radar.wavelength_m
+        t.max_distance = radar.max_range_m * 2
+        t.bounces = cfg.bounces
+        t.row_salt = row_salt
+        return [scene, self._materials, t]
+
+    def _slots(self, point, length, amplitude, queries, legs=None, mask=None) -> PathSlots:
+        """A ``tracer.PathSlots`` over these arrays (no legs: not logged)."""
+        out = PathSlots()
+        out.vertex_point, out.vertex_length, out.vertex_amplitude = point, length, amplitude
+        out.queries = queries
+        out.leg_end = self._no_legs if legs is None else legs
+        out.leg_mask = self._no_mask if mask is None else mask
+        return out
 
 
 _MESH_PARTS: dict = {}  # (vertices, digest of the faces) -> _mesh_parts' result

@@ -58,7 +58,10 @@ sequences one of whose legs meets a box around a part of a body (all of them whe
 does, since they share it), and :func:`bin_listed` swaps those sequences' paths without bodies,
 already in the room's delay bins, for their paths traced again with the bodies. A ray over the
 bodies' boxes is listed only where its primary leg meets a part's box, and the listed rays are
-sorted by kind (:func:`item_kinds`), so the threads of a warp follow the same sequences.
+sorted by kind (:func:`item_kinds`), so the threads of a warp follow the same sequences. The
+renderer traces them in two steps (a wavefront): :func:`trace_first` takes each ray to its first
+vertex (:func:`start_path`), :func:`trace_sequences` follows each of its choice sequences in a
+thread of its own (:func:`follow_sequence`), as :func:`trace_paths` does them one after another.
 """
 
 from __future__ import annotations
@@ -667,55 +670,359 @@ def _meets_parts(
     return _leg_meets_boxes(origin, origin + d * max_distance, part_lo, part_hi, row, boxes)
 
 
-# Threads per block of :func:`trace_paths`, also its launch bounds: at most 65536 / 1024 = 64
+# Threads per block of :func:`trace_paths` and :func:`trace_sequences`, also their launch bounds
+# (:func:`trace_first`, a query a thread, keeps Warp's 256): at most 65536 / 1024 = 64
 # registers a thread, 32 warps per SM of an H100 instead of 8 at 255. Nsight Compute found the
 # trace latency bound (1.2-1.6 active and 0.3 eligible warps per scheduler). Once the visibility
 # loop above stopped doubling the kernel's code, blocks of 512 at 128 registers paid for the 528 B
 # they spill (0.745 instead of 0.961 ms per frame on an H100 at issue 4's budget; two blocks of
 # 256 0.776 ms, presumably as an SM then traces one run of neighbouring sorted rays), and once
 # closest_hit held one BVH traversal (Scene), blocks of 1024 at 64 registers (784 B spilled) paid
-# too: 0.494-0.497 instead of 0.551 ms (benchmarks/RESULTS.md, sessions 33 and 34). The CPU
-# ignores both.
+# too: 0.494-0.497 instead of 0.551 ms (benchmarks/RESULTS.md, sessions 33 and 34). Split in two
+# steps (session 35), trace_sequences spills 528 B at 64 registers in 85 KB of code, and the two
+# took 0.418 ms. The CPU ignores both.
 TRACE_BLOCK = 1024
+
+
+@wp.struct
+class Tracing:
+    """What the tracer's kernels take besides the scene, the materials, the rays to trace and
+    their slots: each room's radar and its rays, the rows' boxes of bodies and their parts, the
+    scales and the limits (as :func:`trace_paths` documents them)."""
+
+    origins: wp.array(dtype=wp.vec3)
+    boresights: wp.array(dtype=wp.vec3)
+    radar_positions: wp.array(dtype=wp.vec3)
+    radar_rotations: wp.array(dtype=wp.mat33)
+    gain0: float
+    exponent: float
+    directions: wp.array2d(dtype=wp.vec3)
+    ray_solid_angle: wp.array(dtype=float)
+    ray_to_centre: wp.array(dtype=wp.vec2)
+    cell_azimuth: float
+    cell_elevation: float
+    grid_rays: int
+    body_box: wp.array2d(dtype=wp.vec4)
+    body_grid: wp.array2d(dtype=wp.vec3i)
+    body_jitter: wp.array(dtype=wp.vec2)
+    part_count: wp.array(dtype=wp.int32)
+    part_lo: wp.array2d(dtype=wp.vec3)
+    part_hi: wp.array2d(dtype=wp.vec3)
+    band_top: float
+    specular_scale: float
+    diffuse_scale: float
+    wavenumber: float
+    max_distance: float
+    bounces: int
+    row_salt: wp.array(dtype=wp.int32)
+
+
+@wp.struct
+class PathSlots:
+    """Where the tracer's kernels write: each path's vertices, the queries per ray and, where
+    ``leg_end`` is not empty, the legs (as :func:`trace_paths` documents them)."""
+
+    vertex_point: wp.array2d(dtype=wp.vec3)
+    vertex_length: wp.array2d(dtype=float)
+    vertex_amplitude: wp.array2d(dtype=wp.vec2)
+    queries: wp.array2d(dtype=wp.int32)
+    leg_end: wp.array2d(dtype=wp.vec3)
+    leg_mask: wp.array2d(dtype=wp.vec2i)
+
+
+@wp.struct
+class PathHead:
+    """A ray's start, shared by its choice sequences: its first vertex and what each sequence
+    carries on from it (``alive`` 0: no sequence to follow)."""
+
+    alive: int
+    first: Vertex
+    d0: wp.vec3  # the primary ray's direction, world frame
+    step_az: wp.vec3  # its cell's edges as direction steps [1], world frame
+    step_el: wp.vec3
+    omega: float  # its solid angle [sr]
+    to_centre: wp.vec2  # from the ray to its cell's centre [cells]
+    g_tx: float  # the transmit amplitude gain along it [1]
+
+
+@wp.func
+def _out_slot(compact: int, frame: int, r: int, i: int):
+    """Where thread i writes ray ``r`` of row ``frame``: as ray i of row 0 (``compact`` 1) or
+    at its own row and ray."""
+    if compact == 1:
+        return 0, i
+    return frame, r
+
+
+@wp.func
+def start_path(
+    scene: Scene,
+    mats: Materials,
+    t: Tracing,
+    frame: int,
+    r: int,
+    out_row: int,
+    out_ray: int,
+    slots: PathSlots,
+) -> PathHead:
+    """Ray ``r`` of row ``frame`` up to its first vertex, as :func:`trace_paths` takes them: its
+    output slots zeroed, its queries so far in ``queries[frame, r]`` and, where ``leg_end`` is
+    not empty, its first leg logged. Not alive where it has no first vertex, or where that vertex
+    belongs to the other kind of ray (over the bodies' boxes or the field of view's grid)."""
+    out = PathHead()
+    out.alive = 0
+    codes = 1 << (t.bounces - 1)
+    log = slots.leg_end.shape[0] > 0
+    legs = 1 + codes * (t.bounces - 1)
+    room = scene.row_room[frame]
+    origin = t.origins[room]
+    boresight = t.boresights[room]
+    for slot in range(out_ray * codes * t.bounces, (out_ray + 1) * codes * t.bounces):
+        slots.vertex_amplitude[out_row, slot] = wp.vec2(0.0, 0.0)
+        slots.vertex_point[out_row, slot] = wp.vec3(0.0, 0.0, 0.0)
+        slots.vertex_length[out_row, slot] = 0.0
+    rotation = t.radar_rotations[room]
+    to_radar = wp.transpose(rotation)
+    is_body_ray = int(0)
+    d0 = wp.vec3()
+    omega = float(0.0)
+    to_centre = wp.vec2()
+    da = t.cell_azimuth
+    de = t.cell_elevation
+    if r < t.grid_rays:
+        d0 = t.directions[room, r]
+        omega = t.ray_solid_angle[r]
+        to_centre = t.ray_to_centre[r]
+    else:
+        ray = body_ray(t.body_box, t.body_grid, t.body_jitter, rotation, frame, r - t.grid_rays)
+        if ray.found == 0:
+            slots.queries[frame, r] = 0
+            return out  # a ray the row's boxes leave unused
+        d0 = ray.direction
+        if not _meets_parts(origin, d0, t.max_distance, t.part_count, t.part_lo, t.part_hi, frame):
+            slots.queries[frame, r] = 0
+            return out  # it meets no part of a body, so its first vertex is not on one
+        omega = ray.solid_angle
+        to_centre = ray.to_centre
+        da = ray.cell_azimuth
+        de = ray.cell_elevation
+        is_body_ray = 1
+    g_tx = amplitude_gain(d0, boresight, t.gain0, t.exponent)
+    # The ray's cell edges as direction steps [1] in the world frame: d(d)/d(az) d_az and
+    # d(d)/d(el) d_el at the ray, from its radar-frame direction (x, y, z) = (cos el sin az,
+    # cos el cos az, sin el).
+    dr = to_radar * d0
+    cos_el = wp.max(wp.sqrt(dr[0] * dr[0] + dr[1] * dr[1]), 1.0e-6)
+    step_az = rotation * wp.vec3(dr[1], -dr[0], 0.0) * da
+    step_el = rotation * wp.vec3(-dr[2] * dr[0] / cos_el, -dr[2] * dr[1] / cos_el, cos_el)
+    step_el = step_el * de
+    max_steps = t.bounces + 4
+    first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, t.max_distance, 0, max_steps)
+    slots.queries[frame, r] = first.steps
+    if log:
+        slots.leg_end[frame, r * legs] = wp.where(
+            first.found == 1, first.point, origin + d0 * t.max_distance
+        )
+        slots.leg_mask[frame, r] = wp.vec2i(0, 0)
+    if first.found == 0:
+        return out
+    on_body = first.hit.face >= BODY_FACE
+    # The boxes' paths from the boxes' rays only, the others from the field of view's rays only
+    # (a grid ray is tested against the boxes only where it starts a path on a body).
+    if is_body_ray == 1:
+        if not on_body:
+            return out
+    elif on_body:
+        dr0 = to_radar * d0
+        az = _atan2(dr0[0], dr0[1])
+        el = _asin(wp.clamp(dr0[2], -1.0, 1.0))
+        for b in range(MAX_BODY_BOXES):
+            box = t.body_box[frame, b]
+            if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
+                return out
+    out.alive = 1
+    out.first = first
+    out.d0 = d0
+    out.step_az = step_az
+    out.step_el = step_el
+    out.omega = omega
+    out.to_centre = to_centre
+    out.g_tx = g_tx
+    return out
+
+
+@wp.func
+def follow_sequence(
+    scene: Scene,
+    mats: Materials,
+    t: Tracing,
+    head: PathHead,
+    code: int,
+    frame: int,
+    r: int,
+    out_row: int,
+    out_ray: int,
+    slots: PathSlots,
+):
+    """Choice sequence ``code`` of ray ``r`` of row ``frame`` from its start ``head``
+    (:func:`start_path`), as :func:`trace_paths` follows it: writes its slots and, where
+    ``leg_end`` is not empty, logs its legs. Returns the closest-hit queries it made after the
+    first vertex's, and the bits of the legs it queried and of the vertices that cast a
+    visibility ray (``leg_mask``'s)."""
+    codes = 1 << (t.bounces - 1)
+    log = slots.leg_end.shape[0] > 0
+    legs = 1 + codes * (t.bounces - 1)
+    mask_legs = int(0)
+    mask_vis = int(0)
+    room = scene.row_room[frame]
+    origin = t.origins[room]
+    boresight = t.boresights[room]
+    radar_position = t.radar_positions[room]
+    to_radar = wp.transpose(t.radar_rotations[room])
+    salt = t.row_salt[frame]
+    first = head.first
+    omega = head.omega
+    to_centre = head.to_centre
+    g_tx = head.g_tx
+    max_steps = t.bounces + 4
+    made = int(0)
+    base = (out_ray * codes + code) * t.bounces
+    # Every sequence's first slot holds the shared first vertex (recorded, with its amplitude,
+    # only by code 0): the IF kernels re-measure each path's first leg from each transmitter.
+    slots.vertex_point[out_row, base] = to_radar * (first.point - radar_position)
+    slots.vertex_length[out_row, base] = first.travelled
+    leg = code * (t.bounces - 1) - 1  # leg j's bit: leg + j
+    cur = first
+    d = head.d0
+    sa = head.step_az
+    se = head.step_el
+    j = int(0)
+    while cur.found == 1:
+        h = cur.hit
+        p = cur.point
+        chain = cur.chain
+        travelled = cur.travelled
+        m = h.material
+        n = h.normal
+        gamma = mats.reflection[m] * h.factor
+        frac = mats.diffuse[m]
+        cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
+        if (code >> j) == 0:
+            to_rx = origin - p
+            r_o = wp.length(to_rx)
+            d_o = to_rx / r_o
+            cos_o = wp.dot(d_o, n)
+            # Paths longer than max_distance beat above the IF band (the anti-alias filter).
+            if cos_o > 0.0 and travelled + r_o <= t.max_distance:
+                # The first vertex sees the receiver back along the way its ray came (the
+                # receiver sits at the origin): by reciprocity that way's loss equals the
+                # chain so far, so only later vertices cast a visibility ray.
+                vis = chain
+                if j > 0:
+                    # The path ends where chain and visibility together fall below
+                    # MIN_AMPLITUDE (the chain is at least that here).
+                    floor = MIN_AMPLITUDE / chain
+                    vis, seen = visibility(scene, frame, mats, p + n * EPS, d_o, r_o - EPS, floor)
+                    made += seen
+                    mask_vis = mask_vis | (1 << (leg + j))
+                if vis > 0.0:
+                    g = g_tx * amplitude_gain(-d_o, boresight, t.gain0, t.exponent)
+                    q = d - d_o
+                    spec = t.specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
+                    spec = spec * travelled / r_o
+                    qt = wp.length(q - n * wp.dot(q, n))
+                    footprint = travelled * wp.sqrt(omega) / cos_i
+                    x = t.wavenumber * qt * footprint
+                    cell = cell_sample(
+                        t.wavenumber * q,
+                        n,
+                        d,
+                        cos_i,
+                        travelled,
+                        sa,
+                        se,
+                        to_centre,
+                        t.band_top,
+                        TWO_PI / t.wavenumber,
+                        wp.exp(-x * x / (2.0 * TWO_PI)),
+                    )
+                    # Rays in one spot share its phase: each carries omega / sqrt(spot solid
+                    # angle), so a spot's field converges to sqrt(its solid angle) as rays
+                    # grow (sparse rays: sqrt(omega) each, an incoherent sum).
+                    spots = spots_per_edge(h.area, PI / t.wavenumber)  # lambda / 2
+                    spot = h.area * 2.0 / float(spots * spots)
+                    if spots == 1:
+                        spot = h.area * VERTEX_FIELD_FACES
+                    mesh = scene.rooms[room]
+                    face = h.face
+                    key = 0
+                    if h.face >= BODY_FACE:
+                        mesh = scene.bodies[frame]
+                        face = h.face - BODY_FACE
+                        key = BODY_VERTEX_KEY
+                    corners = scene.field_corners[wp.where(spots >= 2, 1, 0)]
+                    field = surface_phasor(mesh, face, h.face, key, h.u, h.v, spots, salt, corners)
+                    spot = spot * cos_i / (travelled * travelled)
+                    share = omega / wp.sqrt(wp.max(spot, omega))
+                    diff = t.diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
+                    a = chain * vis
+                    slots.vertex_point[out_row, base + j] = to_radar * (
+                        p + cell.shift - radar_position
+                    )
+                    slots.vertex_length[out_row, base + j] = travelled + wp.dot(d, cell.shift)
+                    slots.vertex_amplitude[out_row, base + j] = wp.vec2(
+                        a * (spec * cell.weight + diff * field[0]),
+                        a * diff * field[1],
+                    )
+        if j == t.bounces - 1:
+            break
+        pos = p
+        # Where leg j + 1 ends if its queries find nothing: as far as they reach.
+        far = p + d * (t.max_distance - travelled)
+        if ((code >> j) & 1) == 0:
+            chain *= gamma * wp.sqrt(1.0 - frac)
+            d = d - n * (2.0 * wp.dot(d, n))
+            sa = sa - n * (2.0 * wp.dot(sa, n))
+            se = se - n * (2.0 * wp.dot(se, n))
+            pos = p + n * EPS
+            far = p + d * (t.max_distance - travelled)
+        else:
+            # Into the solid, to its exit face, and out.
+            chain *= mats.transmission[m]
+            if chain < MIN_AMPLITUDE:
+                break  # metal and other opaque faces: no query for nothing
+            inner = closest_hit(scene, frame, p + d * EPS, d, t.max_distance - travelled)
+            made += 1
+            if log:
+                mask_legs = mask_legs | (1 << (leg + j + 1))
+                slots.leg_end[frame, r * legs + 1 + leg + j + 1] = far
+            if inner.found == 0:
+                break
+            me = inner.material
+            chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
+            travelled += inner.t + EPS
+            pos = p + d * (inner.t + 2.0 * EPS)
+        if chain < MIN_AMPLITUDE:
+            break
+        j += 1
+        cur = next_vertex(
+            scene, frame, mats, pos, d, chain, travelled, t.max_distance, cur.steps, max_steps
+        )
+        if log:
+            mask_legs = mask_legs | (1 << (leg + j))
+            slots.leg_end[frame, r * legs + 1 + leg + j] = wp.where(cur.found == 1, cur.point, far)
+    made += cur.steps - first.steps  # this sequence's own next-vertex queries
+    return made, mask_legs, mask_vis
 
 
 @wp.kernel(launch_bounds=(TRACE_BLOCK, 1))
 def trace_paths(
     scene: Scene,
     mats: Materials,
-    origins: wp.array(dtype=wp.vec3),
-    boresights: wp.array(dtype=wp.vec3),
-    radar_positions: wp.array(dtype=wp.vec3),
-    radar_rotations: wp.array(dtype=wp.mat33),
-    gain0: float,
-    exponent: float,
-    directions: wp.array2d(dtype=wp.vec3),
-    ray_solid_angle: wp.array(dtype=float),
-    ray_to_centre: wp.array(dtype=wp.vec2),
-    cell_azimuth: float,
-    cell_elevation: float,
-    grid_rays: int,
-    body_box: wp.array2d(dtype=wp.vec4),
-    body_grid: wp.array2d(dtype=wp.vec3i),
-    body_jitter: wp.array(dtype=wp.vec2),
-    part_count: wp.array(dtype=wp.int32),
-    part_lo: wp.array2d(dtype=wp.vec3),
-    part_hi: wp.array2d(dtype=wp.vec3),
-    band_top: float,
-    specular_scale: float,
-    diffuse_scale: float,
-    wavenumber: float,
-    max_distance: float,
-    bounces: int,
-    row_salt: wp.array(dtype=wp.int32),
+    t: Tracing,
     items: wp.array(dtype=wp.vec3i),
     compact: int,
-    vertex_point: wp.array2d(dtype=wp.vec3),
-    vertex_length: wp.array2d(dtype=float),
-    vertex_amplitude: wp.array2d(dtype=wp.vec2),
-    queries: wp.array2d(dtype=wp.int32),
-    leg_end: wp.array2d(dtype=wp.vec3),
-    leg_mask: wp.array2d(dtype=wp.vec2i),
+    slots: PathSlots,
 ):
     """Thread (row, ray r): follows every choice sequence ``code`` of the ray in turn (they share
     the first vertex, found once) and writes up to ``bounces`` vertices at slots
@@ -756,229 +1063,111 @@ def trace_paths(
     to the receiver (y).
     """
     i = wp.tid()
-    frame = i // queries.shape[1]
-    r = i - frame * queries.shape[1]
-    codes = 1 << (bounces - 1)
+    frame = i // slots.queries.shape[1]
+    r = i - frame * slots.queries.shape[1]
+    codes = 1 << (t.bounces - 1)
     sequences = (1 << codes) - 1
     if items.shape[0] > 0:
         frame = items[i][0]
         r = items[i][1]
         sequences = items[i][2]
-    out_row = frame
-    out_ray = r
-    if compact == 1:
-        out_row = 0
-        out_ray = i
-    log = leg_end.shape[0] > 0
-    legs = 1 + (1 << (bounces - 1)) * (bounces - 1)
+    out_row, out_ray = _out_slot(compact, frame, r, i)
+    head = start_path(scene, mats, t, frame, r, out_row, out_ray, slots)
+    if head.alive == 0:
+        return
+    made = head.first.steps  # closest-hit queries: next_vertex counts its own in ``steps``
     mask_legs = int(0)
     mask_vis = int(0)
-    room = scene.row_room[frame]
-    origin = origins[room]
-    boresight = boresights[room]
-    radar_position = radar_positions[room]
-    to_radar = wp.transpose(radar_rotations[room])
-    salt = row_salt[frame]
-    for slot in range(out_ray * codes * bounces, (out_ray + 1) * codes * bounces):
-        vertex_amplitude[out_row, slot] = wp.vec2(0.0, 0.0)
-        vertex_point[out_row, slot] = wp.vec3(0.0, 0.0, 0.0)
-        vertex_length[out_row, slot] = 0.0
-    rotation = radar_rotations[room]
-    is_body_ray = int(0)
-    d0 = wp.vec3()
-    omega = float(0.0)
-    to_centre = wp.vec2()
-    da = cell_azimuth
-    de = cell_elevation
-    if r < grid_rays:
-        d0 = directions[room, r]
-        omega = ray_solid_angle[r]
-        to_centre = ray_to_centre[r]
-    else:
-        ray = body_ray(body_box, body_grid, body_jitter, rotation, frame, r - grid_rays)
-        if ray.found == 0:
-            queries[frame, r] = 0
-            return  # a ray the row's boxes leave unused
-        d0 = ray.direction
-        if not _meets_parts(origin, d0, max_distance, part_count, part_lo, part_hi, frame):
-            queries[frame, r] = 0
-            return  # it meets no part of a body, so its first vertex is not on one
-        omega = ray.solid_angle
-        to_centre = ray.to_centre
-        da = ray.cell_azimuth
-        de = ray.cell_elevation
-        is_body_ray = 1
-    g_tx = amplitude_gain(d0, boresight, gain0, exponent)
-    # The ray's cell edges as direction steps [1] in the world frame: d(d)/d(az) d_az and
-    # d(d)/d(el) d_el at the ray, from its radar-frame direction (x, y, z) = (cos el sin az,
-    # cos el cos az, sin el).
-    dr = to_radar * d0
-    cos_el = wp.max(wp.sqrt(dr[0] * dr[0] + dr[1] * dr[1]), 1.0e-6)
-    step_az = rotation * wp.vec3(dr[1], -dr[0], 0.0) * da
-    step_el = rotation * wp.vec3(-dr[2] * dr[0] / cos_el, -dr[2] * dr[1] / cos_el, cos_el)
-    step_el = step_el * de
-    max_steps = bounces + 4
-    first = next_vertex(scene, frame, mats, origin, d0, 1.0, 0.0, max_distance, 0, max_steps)
-    queries[frame, r] = first.steps
-    if log:
-        leg_end[frame, r * legs] = wp.where(
-            first.found == 1, first.point, origin + d0 * max_distance
-        )
-        leg_mask[frame, r] = wp.vec2i(0, 0)
-    if first.found == 0:
-        return
-    on_body = first.hit.face >= BODY_FACE
-    # The boxes' paths from the boxes' rays only, the others from the field of view's rays only
-    # (a grid ray is tested against the boxes only where it starts a path on a body).
-    if is_body_ray == 1:
-        if not on_body:
-            return
-    elif on_body:
-        dr0 = to_radar * d0
-        az = _atan2(dr0[0], dr0[1])
-        el = _asin(wp.clamp(dr0[2], -1.0, 1.0))
-        for b in range(MAX_BODY_BOXES):
-            box = body_box[frame, b]
-            if az >= box[0] and az < box[2] and el >= box[1] and el < box[3]:
-                return
-    first_point = to_radar * (first.point - radar_position)
-    made = first.steps  # closest-hit queries: next_vertex counts its own in ``steps``
     for code in range(codes):
         if ((sequences >> code) & 1) == 0:
             continue
-        base = (out_ray * codes + code) * bounces
-        # Every sequence's first slot holds the shared first vertex (recorded, with its amplitude,
-        # only by code 0): the IF kernels re-measure each path's first leg from each transmitter.
-        vertex_point[out_row, base] = first_point
-        vertex_length[out_row, base] = first.travelled
-        leg = code * (bounces - 1) - 1  # leg j's bit: leg + j
-        cur = first
-        d = d0
-        sa = step_az
-        se = step_el
-        j = int(0)
-        while cur.found == 1:
-            h = cur.hit
-            p = cur.point
-            chain = cur.chain
-            travelled = cur.travelled
-            m = h.material
-            n = h.normal
-            gamma = mats.reflection[m] * h.factor
-            frac = mats.diffuse[m]
-            cos_i = wp.max(-wp.dot(d, n), 1.0e-3)
-            if (code >> j) == 0:
-                to_rx = origin - p
-                r_o = wp.length(to_rx)
-                d_o = to_rx / r_o
-                cos_o = wp.dot(d_o, n)
-                # Paths longer than max_distance beat above the IF band (the anti-alias filter).
-                if cos_o > 0.0 and travelled + r_o <= max_distance:
-                    # The first vertex sees the receiver back along the way its ray came (the
-                    # receiver sits at the origin): by reciprocity that way's loss equals the
-                    # chain so far, so only later vertices cast a visibility ray.
-                    vis = chain
-                    if j > 0:
-                        # The path ends where chain and visibility together fall below
-                        # MIN_AMPLITUDE (the chain is at least that here).
-                        floor = MIN_AMPLITUDE / chain
-                        vis, seen = visibility(
-                            scene, frame, mats, p + n * EPS, d_o, r_o - EPS, floor
-                        )
-                        made += seen
-                        mask_vis = mask_vis | (1 << (leg + j))
-                    if vis > 0.0:
-                        g = g_tx * amplitude_gain(-d_o, boresight, gain0, exponent)
-                        q = d - d_o
-                        spec = specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
-                        spec = spec * travelled / r_o
-                        qt = wp.length(q - n * wp.dot(q, n))
-                        footprint = travelled * wp.sqrt(omega) / cos_i
-                        x = wavenumber * qt * footprint
-                        cell = cell_sample(
-                            wavenumber * q,
-                            n,
-                            d,
-                            cos_i,
-                            travelled,
-                            sa,
-                            se,
-                            to_centre,
-                            band_top,
-                            TWO_PI / wavenumber,
-                            wp.exp(-x * x / (2.0 * TWO_PI)),
-                        )
-                        # Rays in one spot share its phase: each carries omega / sqrt(spot solid
-                        # angle), so a spot's field converges to sqrt(its solid angle) as rays
-                        # grow (sparse rays: sqrt(omega) each, an incoherent sum).
-                        spots = spots_per_edge(h.area, PI / wavenumber)  # lambda / 2
-                        spot = h.area * 2.0 / float(spots * spots)
-                        if spots == 1:
-                            spot = h.area * VERTEX_FIELD_FACES
-                        mesh = scene.rooms[room]
-                        face = h.face
-                        key = 0
-                        if h.face >= BODY_FACE:
-                            mesh = scene.bodies[frame]
-                            face = h.face - BODY_FACE
-                            key = BODY_VERTEX_KEY
-                        corners = scene.field_corners[wp.where(spots >= 2, 1, 0)]
-                        field = surface_phasor(
-                            mesh, face, h.face, key, h.u, h.v, spots, salt, corners
-                        )
-                        spot = spot * cos_i / (travelled * travelled)
-                        share = omega / wp.sqrt(wp.max(spot, omega))
-                        diff = diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
-                        a = chain * vis
-                        vertex_point[out_row, base + j] = to_radar * (
-                            p + cell.shift - radar_position
-                        )
-                        vertex_length[out_row, base + j] = travelled + wp.dot(d, cell.shift)
-                        vertex_amplitude[out_row, base + j] = wp.vec2(
-                            a * (spec * cell.weight + diff * field[0]),
-                            a * diff * field[1],
-                        )
-            if j == bounces - 1:
-                break
-            pos = p
-            # Where leg j + 1 ends if its queries find nothing: as far as they reach.
-            far = p + d * (max_distance - travelled)
-            if ((code >> j) & 1) == 0:
-                chain *= gamma * wp.sqrt(1.0 - frac)
-                d = d - n * (2.0 * wp.dot(d, n))
-                sa = sa - n * (2.0 * wp.dot(sa, n))
-                se = se - n * (2.0 * wp.dot(se, n))
-                pos = p + n * EPS
-                far = p + d * (max_distance - travelled)
-            else:
-                # Into the solid, to its exit face, and out.
-                chain *= mats.transmission[m]
-                if chain < MIN_AMPLITUDE:
-                    break  # metal and other opaque faces: no query for nothing
-                inner = closest_hit(scene, frame, p + d * EPS, d, max_distance - travelled)
-                made += 1
-                if log:
-                    mask_legs = mask_legs | (1 << (leg + j + 1))
-                    leg_end[frame, r * legs + 1 + leg + j + 1] = far
-                if inner.found == 0:
-                    break
-                me = inner.material
-                chain *= mats.transmission[me] * wp.exp(-mats.attenuation[me] * inner.t)
-                travelled += inner.t + EPS
-                pos = p + d * (inner.t + 2.0 * EPS)
-            if chain < MIN_AMPLITUDE:
-                break
-            j += 1
-            cur = next_vertex(
-                scene, frame, mats, pos, d, chain, travelled, max_distance, cur.steps, max_steps
-            )
-            if log:
-                mask_legs = mask_legs | (1 << (leg + j))
-                leg_end[frame, r * legs + 1 + leg + j] = wp.where(cur.found == 1, cur.point, far)
-        made += cur.steps - first.steps  # this sequence's own next-vertex queries
-    queries[frame, r] = made
-    if log:
-        leg_mask[frame, r] = wp.vec2i(mask_legs, mask_vis)
+        more, legs_bits, vis_bits = follow_sequence(
+            scene, mats, t, head, code, frame, r, out_row, out_ray, slots
+        )
+        made += more
+        mask_legs = mask_legs | legs_bits
+        mask_vis = mask_vis | vis_bits
+    slots.queries[frame, r] = made
+    if slots.leg_end.shape[0] > 0:
+        slots.leg_mask[frame, r] = wp.vec2i(mask_legs, mask_vis)
+
+
+@wp.kernel
+def trace_first(
+    scene: Scene,
+    mats: Materials,
+    t: Tracing,
+    items: wp.array(dtype=wp.vec3i),
+    compact: int,
+    slots: PathSlots,
+    heads: wp.array(dtype=PathHead),
+    pair_flags: wp.array(dtype=wp.int32),
+):
+    """The wavefront's first step, for ``items`` (n of them; as :func:`trace_paths` takes them):
+    thread i takes item i's ray to its first vertex (:func:`start_path`), keeps its start in
+    ``heads[i]`` and sets pair_flags[code n + i] to 1 for each of its choice sequences ``code``
+    to follow (an alive start, the item's bit set), 0 for the others. :func:`list_pairs` lists
+    them, :func:`trace_sequences` follows them: thread after thread busy with one sequence, where
+    one thread per ray left most of a warp's threads idle (a ray over the bodies' boxes that
+    misses them, a ray with one sequence to follow beside one with two)."""
+    i = wp.tid()
+    n = items.shape[0]
+    codes = 1 << (t.bounces - 1)
+    frame = items[i][0]
+    r = items[i][1]
+    sequences = items[i][2]
+    out_row, out_ray = _out_slot(compact, frame, r, i)
+    head = start_path(scene, mats, t, frame, r, out_row, out_ray, slots)
+    heads[i] = head
+    for code in range(codes):
+        follow = head.alive == 1 and ((sequences >> code) & 1) == 1
+        pair_flags[code * n + i] = wp.where(follow, 1, 0)
+
+
+@wp.kernel
+def list_pairs(
+    pair_flags: wp.array(dtype=wp.int32),
+    offsets: wp.array(dtype=wp.int32),
+    items: int,
+    pairs: wp.array(dtype=wp.vec2i),
+):
+    """pairs[offsets[k] - 1] = (item, code) of every flagged k = code ``items`` + item of
+    :func:`trace_first` (``offsets`` the inclusive prefix sum of ``pair_flags``): the choice
+    sequences to follow, sequence 0 of every item first, in the items' order."""
+    k = wp.tid()
+    if pair_flags[k] == 1:
+        code = k // items
+        pairs[offsets[k] - 1] = wp.vec2i(k - code * items, code)
+
+
+@wp.kernel(launch_bounds=(TRACE_BLOCK, 1))
+def trace_sequences(
+    scene: Scene,
+    mats: Materials,
+    t: Tracing,
+    items: wp.array(dtype=wp.vec3i),
+    compact: int,
+    slots: PathSlots,
+    heads: wp.array(dtype=PathHead),
+    pairs: wp.array(dtype=wp.vec2i),
+    offsets: wp.array(dtype=wp.int32),
+):
+    """The wavefront's second step: thread k follows pair k = (item i, sequence ``code``) of
+    :func:`list_pairs` from ``heads[i]`` (:func:`follow_sequence`), writing what
+    :func:`trace_paths` writes for it, and adds its queries to the item's in ``queries`` (threads
+    from the count of pairs, the last of ``offsets``, on have none)."""
+    k = wp.tid()
+    if k >= offsets[offsets.shape[0] - 1]:
+        return
+    i = pairs[k][0]
+    code = pairs[k][1]
+    frame = items[i][0]
+    r = items[i][1]
+    out_row, out_ray = _out_slot(compact, frame, r, i)
+    more, legs_bits, vis_bits = follow_sequence(
+        scene, mats, t, heads[i], code, frame, r, out_row, out_ray, slots
+    )
+    wp.atomic_add(slots.queries, frame, r, more)
 
 
 @wp.func

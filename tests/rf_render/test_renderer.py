@@ -489,6 +489,30 @@ def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monke
         np.testing.assert_array_equal(getattr(maps[0], view), getattr(maps[1], view))
 
 
+@pytest.mark.parametrize("bounces", [1, 2, 3])
+def test_wavefront_trace_renders_what_a_thread_per_ray_renders(monkeypatch, bounces):
+    """``renderer.TRACE_STEPS`` "wavefront" (a thread per ray to its first vertex, then one per
+    choice sequence, ``tracer.trace_first`` and ``tracer.trace_sequences``) against "ray" (a
+    thread per ray following its sequences in turn, ``tracer.trace_paths``): the same heatmaps
+    and closest-hit queries bit for bit, for a person walking past furniture over two launches,
+    with the rays over the bodies' boxes, at 1 to 3 bounces (1, 2 and 4 sequences per ray)."""
+    from rfworld.rf_render import renderer as renderer_module
+
+    table = MaterialTable()
+    room, pose, walk = _furnished_walk(table, frames=4)
+    cfg = RenderConfig(32, 24, 8, 8, bounces=bounces, add_noise=False, frames_per_launch=2)
+    maps, queries = [], []
+    for steps in ("ray", "wavefront"):
+        monkeypatch.setattr(renderer_module, "TRACE_STEPS", steps)
+        ren = Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4)
+        maps.append(ren.render(walk))
+        queries.append(ren.last_launch_queries())
+        assert ren.last_launch_traced_rays().sum() > 0
+    np.testing.assert_array_equal(queries[0], queries[1])
+    for view in VIEWS:
+        np.testing.assert_array_equal(getattr(maps[0], view), getattr(maps[1], view))
+
+
 def test_body_trees_are_kept_between_calls_and_render_what_fresh_trees_render():
     """A renderer keeps its launch rows' body meshes for the next call with the same topology
     (the same mesh objects, only refitted) and renders the second walk, over trees built on the
