@@ -1028,7 +1028,8 @@ def trace_paths(
     the first vertex, found once) and writes up to ``bounces`` vertices at slots
     ((r * 2^(bounces-1) + code) * bounces + j) of ``row``: the vertex point in the radar frame, the
     path length [m] from the transmitter to it, and its complex amplitude toward the receiver (0:
-    none).
+    none). The names below are the fields of ``t`` (:class:`Tracing`) and of ``slots``
+    (:class:`PathSlots`).
 
     Per room (``scene.row_room[row]``), world frame: ``origins`` the transmitter, which is also the
     receiver for visibility; ``boresights``; ``directions`` [rooms, rays] the primary rays; the
