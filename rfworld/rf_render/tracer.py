@@ -690,31 +690,31 @@ class Tracing:
     their slots: each room's radar and its rays, the rows' boxes of bodies and their parts, the
     scales and the limits (as :func:`trace_paths` documents them)."""
 
-    origins: wp.array(dtype=wp.vec3)
-    boresights: wp.array(dtype=wp.vec3)
-    radar_positions: wp.array(dtype=wp.vec3)
-    radar_rotations: wp.array(dtype=wp.mat33)
-    gain0: float
-    exponent: float
-    directions: wp.array2d(dtype=wp.vec3)
-    ray_solid_angle: wp.array(dtype=float)
-    ray_to_centre: wp.array(dtype=wp.vec2)
-    cell_azimuth: float
-    cell_elevation: float
+    origins: wp.array(dtype=wp.vec3)  # [rooms] the transmitter (also the receiver) [m], world
+    boresights: wp.array(dtype=wp.vec3)  # [rooms] unit vectors, world
+    radar_positions: wp.array(dtype=wp.vec3)  # [rooms] [m], world
+    radar_rotations: wp.array(dtype=wp.mat33)  # [rooms] the radar frame's axes as columns
+    gain0: float  # the antennas' peak power gain G0 [1]
+    exponent: float  # q of the gain pattern G0 cos^q [1]
+    directions: wp.array2d(dtype=wp.vec3)  # [rooms, grid rays] unit vectors, world
+    ray_solid_angle: wp.array(dtype=float)  # [grid rays] [sr]
+    ray_to_centre: wp.array(dtype=wp.vec2)  # [grid rays] [cells]
+    cell_azimuth: float  # the grid's cell [rad]
+    cell_elevation: float  # [rad]
     grid_rays: int
-    body_box: wp.array2d(dtype=wp.vec4)
-    body_grid: wp.array2d(dtype=wp.vec3i)
-    body_jitter: wp.array(dtype=wp.vec2)
-    part_count: wp.array(dtype=wp.int32)
-    part_lo: wp.array2d(dtype=wp.vec3)
-    part_hi: wp.array2d(dtype=wp.vec3)
-    band_top: float
-    specular_scale: float
-    diffuse_scale: float
-    wavenumber: float
-    max_distance: float
+    body_box: wp.array2d(dtype=wp.vec4)  # [rows, MAX_BODY_BOXES] [rad], radar frame
+    body_grid: wp.array2d(dtype=wp.vec3i)  # [rows, MAX_BODY_BOXES] (across az, across el, first)
+    body_jitter: wp.array(dtype=wp.vec2)  # [body rays] [cells]
+    part_count: wp.array(dtype=wp.int32)  # [rows] boxes around the bodies' parts, 0: no test
+    part_lo: wp.array2d(dtype=wp.vec3)  # [rows, parts] [m], world
+    part_hi: wp.array2d(dtype=wp.vec3)  # [rows, parts] [m], world
+    band_top: float  # the sweep's top over its centre frequency [1]
+    specular_scale: float  # sqrt(Pt) / (4 pi)
+    diffuse_scale: float  # sqrt(Pt lambda^2 / (4 pi)^3)
+    wavenumber: float  # [rad/m]
+    max_distance: float  # the longest round-trip path the IF band holds [m]
     bounces: int
-    row_salt: wp.array(dtype=wp.int32)
+    row_salt: wp.array(dtype=wp.int32)  # [rows] the diffuse phases' seeds
 
 
 @wp.struct
@@ -722,12 +722,12 @@ class PathSlots:
     """Where the tracer's kernels write: each path's vertices, the queries per ray and, where
     ``leg_end`` is not empty, the legs (as :func:`trace_paths` documents them)."""
 
-    vertex_point: wp.array2d(dtype=wp.vec3)
-    vertex_length: wp.array2d(dtype=float)
-    vertex_amplitude: wp.array2d(dtype=wp.vec2)
-    queries: wp.array2d(dtype=wp.int32)
-    leg_end: wp.array2d(dtype=wp.vec3)
-    leg_mask: wp.array2d(dtype=wp.vec2i)
+    vertex_point: wp.array2d(dtype=wp.vec3)  # [rows, slots] [m], radar frame
+    vertex_length: wp.array2d(dtype=float)  # [rows, slots] from the transmitter [m]
+    vertex_amplitude: wp.array2d(dtype=wp.vec2)  # [rows, slots] complex, toward the receiver
+    queries: wp.array2d(dtype=wp.int32)  # [rows, rays] closest-hit queries
+    leg_end: wp.array2d(dtype=wp.vec3)  # [rows, rays x legs] [m], world; empty: not logged
+    leg_mask: wp.array2d(dtype=wp.vec2i)  # [rows, rays] the legs queried, the visibility rays
 
 
 @wp.struct
