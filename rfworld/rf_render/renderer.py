@@ -101,11 +101,13 @@ row, ray after ray) or "kind" (stably sorted by the choice sequences each follow
 it is a ray over the bodies' boxes, so a warp's threads take the same branches; the same
 heatmaps, each ray's paths binned in another order)."""
 
-TRACE_STEPS = "wavefront"
+TRACE_STEPS: str | None = None
 """How a launch traces the rays its bodies may change (``RenderConfig.reuse_static``): "ray" (a
-thread per ray follows its choice sequences one after another, ``tracer.trace_paths``) or
+thread per ray follows its choice sequences one after another, ``tracer.trace_paths``),
 "wavefront" (a thread per ray to its first vertex, then a thread per sequence to follow,
-``tracer.trace_first`` and ``tracer.trace_sequences``: the same heatmaps, bit for bit)."""
+``tracer.trace_first`` and ``tracer.trace_sequences``: the same heatmaps, bit for bit) or None,
+the wavefront on CUDA (it fills warps that a thread per ray left two-thirds idle) and a thread per
+ray on the CPU (one thread: 100 lowres frames took 0.46 instead of 0.43 s as a wavefront)."""
 
 BODY_TOPOLOGIES = 4
 """Body topologies (faces and vertex count) whose launch rows' meshes a renderer keeps between
@@ -539,7 +541,7 @@ class Renderer:
             self._items = wp.zeros(b * cfg.num_rays, dtype=wp.vec3i, device=dev)
             self._listed = self._items  # the items in the order traced
             self._sort = None  # ITEM_ORDER "kind"'s arrays, allocated on first use
-            self._steps = None  # TRACE_STEPS "wavefront"'s arrays, allocated on first use
+            self._steps = None  # the wavefront's arrays, allocated on first use
             # The traced rays' slots, ray i of row 0: the same memory as the rows' slots.
             self._compact = [a.reshape((1, b * n)) for a in (self._hit_point, self._hit_length)]
             self._compact.append(self._hit_amp.reshape((1, b * n)))
@@ -850,7 +852,8 @@ class Renderer:
         self._listed = self._items
         if total and ITEM_ORDER == "kind":
             self._listed = self._sort_items(total)
-        if total and TRACE_STEPS == "wavefront":
+        steps = TRACE_STEPS or ("wavefront" if dev.is_cuda else "ray")
+        if total and steps == "wavefront":
             self._trace_wavefront(inputs, total)
         elif total:
             wp.launch(
@@ -863,7 +866,7 @@ class Renderer:
             )
 
     def _trace_wavefront(self, inputs: list, total: int) -> None:
-        """Traces the ``total`` listed rays in two steps (TRACE_STEPS "wavefront"): each ray to
+        """Traces the ``total`` listed rays in two steps (TRACE_STEPS, "wavefront"): each ray to
         its first vertex (``tracer.trace_first``), then each of its choice sequences to follow in
         a thread of its own (``tracer.list_pairs``, ``tracer.trace_sequences``), in arrays that
         grow as launches need (with a quarter to spare)."""
