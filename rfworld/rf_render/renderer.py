@@ -531,6 +531,10 @@ class Renderer:
         self._no_items = wp.zeros(0, dtype=wp.vec3i, device=dev)
         self._no_legs = wp.zeros((0, 1), dtype=wp.vec3, device=dev)
         self._no_mask = wp.zeros((0, 1), dtype=wp.vec2i, device=dev)
+        # Where the tracer writes the rows' paths (fixed arrays, so the struct is built once).
+        self._row_slots = self._slots(
+            self._hit_point, self._hit_length, self._hit_amp, self._queries
+        )
         self._static = None  # arrays of the traces without bodies, allocated on first use
         self._trees = {}  # body topology -> its points, indices and launch rows' meshes
         self._staging = {}  # host copies of two launches' heatmaps (page-locked on CUDA)
@@ -545,6 +549,7 @@ class Renderer:
             # The traced rays' slots, ray i of row 0: the same memory as the rows' slots.
             self._compact = [a.reshape((1, b * n)) for a in (self._hit_point, self._hit_length)]
             self._compact.append(self._hit_amp.reshape((1, b * n)))
+            self._compact_slots = self._slots(*self._compact, self._queries)
         self._iq = wp.zeros((b, self._num_channels, radar.num_samples), dtype=wp.vec2, device=dev)
         if cfg.synthesis == "binned":
             self._bins = wp.zeros(
@@ -861,7 +866,7 @@ class Renderer:
                 block_dim=TRACE_BLOCK,
                 dim=total,
                 inputs=[*inputs, self._listed[:total], 1],
-                outputs=[self._slots(*self._compact, self._queries)],
+                outputs=[self._compact_slots],
                 device=dev,
             )
 
@@ -882,7 +887,7 @@ class Renderer:
             }
         st, pairs = self._steps, total * codes
         items = [*inputs, self._listed[:total], 1]
-        outputs = [self._slots(*self._compact, self._queries)]
+        outputs = [self._compact_slots]
         wp.launch(
             trace_first,
             dim=total,
@@ -1370,9 +1375,7 @@ class Renderer:
                     block_dim=TRACE_BLOCK,
                     dim=count * cfg.num_rays,
                     inputs=[*inputs, self._no_items, 0],
-                    outputs=[
-                        self._slots(self._hit_point, self._hit_length, self._hit_amp, self._queries)
-                    ],
+                    outputs=[self._row_slots],
                     device=dev,
                 )
             self._traced_rows = count
