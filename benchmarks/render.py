@@ -126,23 +126,13 @@ def _bare_seen(room: wp.uint64, body: wp.uint64, p: wp.vec3, n: wp.vec3, origin:
     return wp.where(h[3] < 0.0, 1.0, 0.0)
 
 
-@wp.kernel
-def _bare_paths(
-    room: wp.uint64,
-    bodies: wp.array(dtype=wp.uint64),
-    origin: wp.vec3,
-    directions: wp.array(dtype=wp.vec3),
-    max_t: float,
-    seen: wp.array2d(dtype=float),
-    queries: wp.array2d(dtype=int),
-):
-    """The two-bounce floor: the tracer's query pattern at K = 2 with nothing else. A primary
-    ray's first hit, then a mirror ray to the second hit and a visibility ray from it back to the
-    origin, and a ray straight through to the first solid's exit face, on to the next hit and back
-    to the origin: up to six closest-hit queries (the tracer skips the crossing at opaque faces)."""
-    row, r = wp.tid()
-    body = bodies[row]
-    d = directions[r]
+@wp.func
+def _bare_path(room: wp.uint64, body: wp.uint64, origin: wp.vec3, d: wp.vec3, max_t: float):
+    """The two-bounce floor's queries for the primary ray along ``d``: its first hit, then a mirror
+    ray to the second hit and a visibility ray from it back to the origin, and a ray straight
+    through to the first solid's exit face, on to the next hit and back to the origin: up to six
+    closest-hit queries (the tracer skips the crossing at opaque faces). Returns the visibility
+    rays that saw the origin and the queries made."""
     made = wp.int32(1)
     total = wp.float32(0.0)
     h = _bare_hit(room, body, origin, d, max_t)
@@ -166,8 +156,67 @@ def _bare_paths(
                 n3 = wp.vec3(h3[0], h3[1], h3[2])
                 total += _bare_seen(room, body, s + d * h3[3], n3, origin)
                 made += 1
+    return total, made
+
+
+@wp.kernel
+def _bare_paths(
+    room: wp.uint64,
+    bodies: wp.array(dtype=wp.uint64),
+    origin: wp.vec3,
+    directions: wp.array(dtype=wp.vec3),
+    max_t: float,
+    seen: wp.array2d(dtype=float),
+    queries: wp.array2d(dtype=int),
+):
+    """The two-bounce floor: the tracer's query pattern at K = 2 with nothing else
+    (:func:`_bare_path`), for primary ray r of row ``row``."""
+    row, r = wp.tid()
+    total, made = _bare_path(room, bodies[row], origin, directions[r], max_t)
     seen[row, r] = total
     queries[row, r] = made
+
+
+@wp.kernel
+def _bare_listed(
+    scene: tracer.Scene,
+    t: tracer.Tracing,
+    items: wp.array(dtype=wp.vec3i),
+    paths: int,
+    seen: wp.array(dtype=float),
+    queries: wp.array(dtype=int),
+):
+    """The floors of the rays a launch traced again (``items``, the renderer's list of them),
+    with its meshes and rays: thread i queries item i's ray from the origin once (``paths`` 0) or
+    follows the two-bounce floor's pattern (:func:`_bare_path`, ``paths`` 1)."""
+    i = wp.tid()
+    row = items[i][0]
+    r = items[i][1]
+    room = scene.row_room[row]
+    d = wp.vec3()
+    if r < t.grid_rays:
+        d = t.directions[room, r]
+    else:
+        ray = tracer.body_ray(
+            t.body_box, t.body_grid, t.body_jitter, t.radar_rotations[room], row, r - t.grid_rays
+        )
+        d = ray.direction
+        meets = tracer._meets_parts(
+            t.origins[room], d, t.max_distance, t.part_count, t.part_lo, t.part_hi, row
+        )
+        if ray.found == 0 or not meets:  # rays the tracer drops before their first query
+            seen[i] = 0.0
+            queries[i] = 0
+            return
+    mesh, body, origin = scene.rooms[room], scene.bodies[row], t.origins[room]
+    if paths == 1:
+        total, made = _bare_path(mesh, body, origin, d, t.max_distance)
+        seen[i] = total
+        queries[i] = made
+    else:
+        h = _bare_hit(mesh, body, origin, d, t.max_distance)
+        seen[i] = h[3]
+        queries[i] = 1
 
 
 def _floors(scene, renderer: Renderer, device: str, rows: int, kernels=("floor",)) -> dict:
@@ -340,13 +389,22 @@ def _sequences_per_row(renderer: Renderer) -> float:
     return float(renderer.last_launch_traced_sequences().mean())
 
 
-def measure(scene, preset, device, rays, frames, launch) -> dict:
+def measure(scene, preset, device, rays, frames, launch, repeats: int = 1) -> dict:
+    """Frame pairs/s of ``renderer.render`` over ``frames`` frames and of ``if_samples`` (trace
+    and synthesis only), each the median of ``repeats`` renders after a warm-up (one render on a
+    card varies by about 5 % from run to run, so a change smaller than that needs several), with
+    the floor and the tracer's counts of the last render."""
+    if repeats < 1:
+        raise ValueError(f"measure: repeats must be at least 1, got {repeats}")
     renderer = _renderer(scene, preset, device, rays, launch)
     warm = _bodies(scene, min(frames, launch))
     renderer.render(warm)  # compilation and allocation
     bodies = _bodies(scene, frames)
-    t_if = _timed(lambda: renderer.if_samples(bodies), device)
-    t_all = _timed(lambda: renderer.render(bodies), device)
+    t_ifs, t_alls = [], []
+    for _ in range(repeats):  # alternating, so both see the same drift of the machine
+        t_ifs.append(_timed(lambda: renderer.if_samples(bodies), device))
+        t_alls.append(_timed(lambda: renderer.render(bodies), device))
+    t_if, t_all = float(np.median(t_ifs)), float(np.median(t_alls))
     n = renderer.config.num_rays
     hits = _queries_per_row(renderer, frames * renderer.radar.chirps_per_frame)
     traced = _traced_per_row(renderer)
@@ -363,7 +421,10 @@ def measure(scene, preset, device, rays, frames, launch) -> dict:
         "frames_per_launch": launch,
         "room_triangles": int(len(scene["room_faces"])),
         "body_triangles": int(len(bodies.faces)),
+        "repeats": repeats,
         "frame_pairs_per_s": frames / t_all,
+        # The slowest and the fastest of the renders.
+        "frame_pairs_per_s_range": [frames / max(t_alls), frames / min(t_alls)],
         "if_frames_per_s": frames / t_if,
         "rays_per_s": frames * n / t_all,
         "ms_per_frame": 1e3 * per_frame,
@@ -407,6 +468,7 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     renderer = _renderer(scene, preset, device, rays, launch)
     renderer.render(_bodies(scene, launch))
     bodies = _bodies(scene, frames)
+    last = _keep_last_trace_inputs(renderer)
     totals: dict[str, float] = {}
     if check_device(device).is_cpu:
         with _timed_cpu_launches(totals):
@@ -429,10 +491,12 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     passes = [v for k, v in top.items() if k.split()[-1].startswith("trace_")]
     trace_ms = sum(passes) if passes else float("nan")
     per_query = trace_ms / (hits * renderer.radar.chirps_per_frame)
+    changed = _changed_floors(renderer, last, device)
     return {
         "preset": preset,
         "rays_per_frame": n,
         "ms_per_frame": top,
+        "trace_ms_per_frame": trace_ms,
         "closest_hits_per_ray": hits / n,
         "floor_ms_per_frame": floor_ms,
         # The tracer's time per query over the floor's (both query the room, then the bodies; a
@@ -445,7 +509,62 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
         "two_bounce_floor_queries_per_ray": paths_per_ray,
         "trace_ratio_to_two_bounce_floor_per_query": per_query
         / (1e3 * paths_s / (paths_per_ray * n)),
+        # The same two floors over only the rays the last launch traced again, with its meshes
+        # and rays (reuse_static; NaN without): what the queries of the rays the bodies change
+        # cost with nothing else, against trace_ms_per_frame (which holds the room's traces too).
+        **changed,
     }
+
+
+def _keep_last_trace_inputs(renderer: Renderer) -> dict:
+    """A dict that holds, after each render, the tracer's inputs (scene, materials, tracing) and
+    rows of the last launch's trace of the rays its bodies change (``Renderer._trace_changed``)."""
+    last: dict = {}
+    trace = getattr(renderer, "_trace_changed", None)
+    if trace is None:
+        return last
+
+    def keep(inputs, count, *rest):
+        last.update(inputs=list(inputs), rows=count)
+        return trace(inputs, count, *rest)
+
+    renderer._trace_changed = keep
+    return last
+
+
+def _changed_floors(renderer: Renderer, last: dict, device: str) -> dict:
+    """[ms per frame] of ``_bare_listed``'s two floors over the items the last launch traced again
+    (best of three launches, over that launch's rows), and their queries per item; NaN where
+    nothing was traced again or the tracer takes no ``Tracing`` (an older package)."""
+    nan = float("nan")
+    out = {
+        "changed_rays_floor_ms_per_frame": nan,
+        "changed_two_bounce_floor_ms_per_frame": nan,
+        "changed_two_bounce_floor_queries_per_item": nan,
+    }
+    total = int(getattr(renderer, "_traced_rays", 0) or 0)
+    if not last or not total or not hasattr(tracer, "Tracing"):
+        return out
+    dev = check_device(device)
+    scene, _, tracing = last["inputs"][:3]
+    items = renderer._listed[:total]
+    seen = wp.zeros(total, dtype=float, device=dev)
+    queries = wp.zeros(total, dtype=int, device=dev)
+    for paths, key in ((0, "changed_rays_floor"), (1, "changed_two_bounce_floor")):
+        args = [scene, tracing, items, paths]
+        wp.launch(_bare_listed, dim=total, inputs=args, outputs=[seen, queries], device=dev)
+        best = min(
+            _timed(
+                lambda a=args: wp.launch(
+                    _bare_listed, dim=total, inputs=a, outputs=[seen, queries], device=dev
+                ),
+                device,
+            )
+            for _ in range(3)
+        )
+        out[f"{key}_ms_per_frame"] = 1e3 * best / last["rows"]
+    out["changed_two_bounce_floor_queries_per_item"] = float(queries.numpy().mean())
+    return out
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
@@ -639,7 +758,7 @@ def run(args) -> dict:
     budgets = _budgets(args.rays)
     for preset in args.presets:
         for rays in budgets:
-            m = measure(scene, preset, args.device, rays, args.frames, args.launch)
+            m = measure(scene, preset, args.device, rays, args.frames, args.launch, args.repeats)
             print(json.dumps(m))
             result["presets"].append(m)
     if args.rooms > 1:
@@ -702,6 +821,9 @@ def main() -> None:
     r.add_argument("--rays", nargs="+", default=["96x64"], help="budgets AZxEL")
     r.add_argument("--frames", type=int, default=64)
     r.add_argument("--launch", type=int, default=16, help="frames per launch")
+    r.add_argument(
+        "--repeats", type=int, default=1, help="renders per budget, their median reported"
+    )
     r.add_argument("--curves", action="store_true", help="time vs rays and vs triangles")
     r.add_argument("--max-rays", type=int, default=1_600_000)
     r.add_argument(
@@ -730,6 +852,8 @@ def main() -> None:
     c.add_argument("--repeats", type=int, default=1, help="fresh jitter seeds per budget")
     c.add_argument("--out", default=None, help="JSON file to write")
     a = p.parse_args()
+    if getattr(a, "repeats", 1) < 1:
+        p.error(f"--repeats must be at least 1, got {a.repeats}")
     if a.cmd == "save":
         save(a.out, a.frames)
     elif a.cmd == "converge":

@@ -48,6 +48,7 @@ def test_render_benchmark_runs_and_reports(tmp_path):
         rays=["16x8", "16x8+8x8"],
         frames=4,
         launch=2,
+        repeats=2,
         curves=False,
         max_rays=0,
         rooms=2,
@@ -65,9 +66,14 @@ def test_render_benchmark_runs_and_reports(tmp_path):
     assert m["frames"] == 4 and m["rays_per_frame"] == 128
     assert boxed["rays_per_frame"] == 128 + 64 and boxed["floor_ms_per_frame"] > 0
     assert m["frame_pairs_per_s"] > 0 and m["floor_ms_per_frame"] > 0
+    slowest, fastest = m["frame_pairs_per_s_range"]  # the median of two renders lies between
+    assert m["repeats"] == 2 and slowest <= m["frame_pairs_per_s"] <= fastest
     (k,) = result["kernels"]
     assert k["two_bounce_floor_queries_per_ray"] >= 1 and k["two_bounce_floor_ms_per_frame"] > 0
     assert k["trace_ratio_to_two_bounce_floor_per_query"] > 0
+    # The floors of the rays the last launch traced again: one query a ray, then up to six.
+    assert 0 < k["changed_rays_floor_ms_per_frame"] < k["changed_two_bounce_floor_ms_per_frame"]
+    assert 0 < k["changed_two_bounce_floor_queries_per_item"] <= 6
     shared = result["rooms"][0]
     assert shared["rooms"] == 2 and shared["frames_per_room"] == 2
     assert shared["frame_pairs_per_s_shared_launches"] > 0

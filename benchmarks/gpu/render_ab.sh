@@ -19,7 +19,8 @@
 # "lb2=.+nogs+lb256/2"), each timed with
 # the same scene, presets (PRESETS) and rays
 # (RAYS, AZxEL or AZxEL+BAZxBEL with body rays), with Warp's per-kernel breakdown; JSON per variant in $OUT. Needs warp in
-# $HOME/site (the wheels' third call). DEVICE (default cuda) and FRAMES (64) for a try elsewhere.
+# $HOME/site (the wheels' third call). DEVICE (default cuda) and FRAMES (64) for a try elsewhere;
+# REPEATS (5) renders per variant, their median reported with the slowest and fastest.
 # First every variant's kernels compile side by side, each in its own process (a tiny render;
 # Warp's kernel cache is safe to share), so the card waits for one compile instead of one per
 # variant; COMPILE_FIRST=0 compiles each as its timing starts instead.
@@ -87,13 +88,14 @@ if sys.argv[8] == "compile":  # every kernel a render launches, on a tiny one (t
 rays = tuple(int(x) for x in os.environ.get("RAYS", "1024x1024").replace("+", "x").split("x"))
 launch = int(os.environ.get("LAUNCH", "16"))
 FRAMES = int(os.environ.get("FRAMES", "64"))
+REPEATS = int(os.environ.get("REPEATS", "5"))
 out = []
 for preset in os.environ.get("PRESETS", "rfpose lowres").split():
-    m = render.measure(scene, preset, DEV, rays, FRAMES, launch)
+    m = render.measure(scene, preset, DEV, rays, FRAMES, launch, REPEATS)  # a median of REPEATS
     k = render.kernel_breakdown(scene, preset, DEV, rays, FRAMES, launch)
     top = {n: round(t, 4) for n, t in list(k["ms_per_frame"].items())[:4]}
     print(name, os.path.dirname(render.__file__), sys.modules["rfworld"].__file__)
-    print(name, preset, m["rays_per_frame"], "frame pairs/s %.1f" % m["frame_pairs_per_s"],
+    print(name, preset, m["rays_per_frame"], "frame pairs/s %.1f (%.1f-%.1f)" % (m["frame_pairs_per_s"], *m["frame_pairs_per_s_range"]),
           "floor ms %.4f ratio %.1f" % (m["floor_ms_per_frame"], m["ratio_to_floor"]), top,
           "queries/ray %.2f, trace per query %.2fx the floor's, %.2fx the two-bounce floor's"
           " (%.2f queries/ray, %.3f ms)" % (k["closest_hits_per_ray"],
