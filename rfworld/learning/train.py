@@ -213,6 +213,19 @@ def _device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def _global_mean(values: dict[str, torch.Tensor], world: int) -> dict[str, float]:
+    """The step's losses over the global batch: each process's mean over its own clips, averaged
+    over the ``world`` processes (equal shards, as DistributedDataParallel averages their
+    gradients), so that the logged curve of N processes is that of one with N times the batch."""
+    if world == 1:
+        return {k: float(v) for k, v in values.items()}
+    import torch.distributed as dist
+
+    stacked = torch.stack([v.float().reshape(()) for v in values.values()])
+    dist.all_reduce(stacked)  # the same keys in the same order on every rank
+    return {k: float(v) / world for k, v in zip(values, stacked.cpu(), strict=True)}
+
+
 class EpochSampler(torch.utils.data.Sampler):
     """A seeded permutation per epoch (``set_epoch``, as ``DistributedSampler``): every epoch's
     order depends on the seed and epoch only, so a resumed run sees the same batches."""
@@ -435,7 +448,8 @@ def _fit(
     size per process), gradients are averaged by DistributedDataParallel (batch norm synchronised on
     CUDA), contrastive negatives are gathered across processes, and rank 0 alone writes; the other
     ranks return None. On CUDA the steps run under bf16 autocast. Logs: ``RUN/log.jsonl`` (one line
-    per step) and TensorBoard scalars under ``RUN/tb`` when TensorBoard is installed.
+    per step, the losses averaged over the processes, so the global batch's) and TensorBoard
+    scalars under ``RUN/tb`` when TensorBoard is installed.
     """
     import contextlib
 
@@ -565,7 +579,7 @@ def _fit(
                 step += 1
                 batches += 1
                 clips_seen += len(batch["sequence"]) * place.world
-                vals = {k: float(v.detach()) for k, v in losses.items()}
+                vals = _global_mean({k: v.detach() for k, v in losses.items()}, place.world)
                 for k, v in vals.items():
                     sums[k] = sums.get(k, 0.0) + v
                 if log is not None:

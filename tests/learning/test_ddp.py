@@ -32,3 +32,27 @@ def test_two_process_training_gathers_negatives_and_writes_once(tiny_corpus, tmp
     assert state["world_size"] == 2 and state["epoch"] == 2
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["world_size"] == 2 and len(metrics["epochs"]) == 2
+
+
+def _mean_on_rank(rank: int, init: str, out: str) -> None:
+    import torch.distributed as dist
+
+    from rfworld.learning.train import _global_mean
+
+    dist.init_process_group("gloo", init_method=init, rank=rank, world_size=2)
+    try:
+        values = {"loss": torch.tensor(1.0 + rank), "loss_masked": torch.tensor(10.0 * rank)}
+        torch.save(_global_mean(values, 2), f"{out}.{rank}")
+    finally:
+        dist.destroy_process_group()
+
+
+def test_logged_losses_are_the_global_batch_means(tmp_path):
+    """Each rank logs the mean of every rank's loss (equal shards), not its own half's."""
+    import torch.multiprocessing as mp
+
+    out = str(tmp_path / "mean")
+    init = (tmp_path / "store").as_uri()
+    mp.start_processes(_mean_on_rank, args=(init, out), nprocs=2, start_method="spawn")
+    for rank in (0, 1):
+        assert torch.load(f"{out}.{rank}") == {"loss": 1.5, "loss_masked": 5.0}
