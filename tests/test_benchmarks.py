@@ -331,3 +331,34 @@ def test_ncu_stalls_sums_the_line_rows_of_a_source_page(tmp_path):
     path.write_text(row("Kernel Name", "k") + "\n" + row("Address", "Source") + "\n")
     with pytest.raises(ValueError, match="cuda,sass"):
         stalls.stalls(str(path))
+
+
+def test_multi_gpu_summary_scales_against_the_fewest_gpus(tmp_path, capsys):
+    """Issue 8's figures from runs laid out as ``gpu/multi_gpu.sh`` leaves them, by hand: 2 GPUs
+    at 1.8x one GPU's frames/s are 90 % efficient, and the loss curve's largest relative step
+    away from one GPU's is read off."""
+    mg = _load("multi_gpu")
+    runs = tmp_path / "runs"
+    for n, seconds, clips, loss in ((1, 10.0, 4.0, [1.0, 0.5]), (2, 10.0 / 1.8, 6.0, [1.1, 0.5])):
+        gen, train = runs / f"gen_{n}", runs / f"train_{n}"
+        gen.mkdir(parents=True)
+        train.mkdir()
+        frames = [{"frames": 300}, {"frames": 600}]
+        (gen / "manifest.json").write_text(json.dumps({"sequences": frames}))
+        (gen / "seconds").write_text(f"{seconds}\n")
+        epochs = [{"epoch": k + 1, "loss": v} for k, v in enumerate(loss)]
+        metrics = {"world_size": n, "clips_per_s": clips, "epochs": epochs}
+        (train / "metrics.json").write_text(json.dumps(metrics))
+    one, two = mg.summarize(runs)
+    assert (
+        one["generation"]["frames_per_s"] == 90.0 and one["generation"]["scaling_efficiency"] == 1
+    )
+    assert abs(two["generation"]["frames_per_s_per_gpu"] - 81.0) < 1e-9
+    assert abs(two["generation"]["scaling_efficiency"] - 0.9) < 1e-9
+    assert two["training"]["scaling_efficiency"] == 0.75
+    assert abs(two["training"]["max_relative_loss_difference"] - 0.1) < 1e-9
+    out = tmp_path / "mg.json"
+    assert mg.main(["--runs", str(runs), "--card", "H100", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["card"] == "H100"
+    assert mg.main(["--runs", str(tmp_path / "none")]) == 2
+    assert "no gen_N/ or train_N/ runs" in capsys.readouterr().err
