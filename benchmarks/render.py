@@ -260,16 +260,19 @@ def _floors(scene, renderer: Renderer, device: str, rows: int, kernels=("floor",
         if name == "paths":
             queries = wp.zeros((rows, len(dirs)), dtype=int, device=dev)
             kernel, outputs = _bare_paths, [hits, queries]
-        wp.launch(kernel, dim=hits.shape, inputs=args, outputs=outputs, device=dev)
-        wp.synchronize_device(dev)
-        best = np.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
-            wp.launch(kernel, dim=hits.shape, inputs=args, outputs=outputs, device=dev)
-            wp.synchronize_device(dev)
-            best = min(best, time.perf_counter() - t0)
+        best = _best_launch_seconds(kernel, hits.shape, args, outputs, device)
         out[name] = (best / rows, float(queries.numpy().mean()) if name == "paths" else 1.0)
     return out
+
+
+def _best_launch_seconds(kernel, dim, inputs: list, outputs: list, device: str) -> float:
+    """[s] The fastest of three launches of ``kernel`` after one that warms it up."""
+
+    def launch():
+        wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=device)
+
+    _timed(launch, device)
+    return min(_timed(launch, device) for _ in range(3))
 
 
 def _floor_seconds_per_frame(scene, renderer: Renderer, device: str, rows: int) -> float:
@@ -552,16 +555,7 @@ def _changed_floors(renderer: Renderer, last: dict, device: str) -> dict:
     queries = wp.zeros(total, dtype=int, device=dev)
     for paths, key in ((0, "changed_rays_floor"), (1, "changed_two_bounce_floor")):
         args = [scene, tracing, items, paths]
-        wp.launch(_bare_listed, dim=total, inputs=args, outputs=[seen, queries], device=dev)
-        best = min(
-            _timed(
-                lambda a=args: wp.launch(
-                    _bare_listed, dim=total, inputs=a, outputs=[seen, queries], device=dev
-                ),
-                device,
-            )
-            for _ in range(3)
-        )
+        best = _best_launch_seconds(_bare_listed, total, args, [seen, queries], device)
         out[f"{key}_ms_per_frame"] = 1e3 * best / last["rows"]
     out["changed_two_bounce_floor_queries_per_item"] = float(queries.numpy().mean())
     return out
