@@ -145,7 +145,7 @@ class CorpusConfig:
         )
 
 
-DEFAULT_RAYS = {"lowres": (96, 64), "rfpose": (512, 384), "ti77": (512, 384)}
+DEFAULT_RAYS = {"lowres": (96, 64), "rfpose": (512, 384), "ti77": (512, 384), "hires": (768, 576)}
 """Default primary rays (azimuth, elevation) per radar preset."""
 
 

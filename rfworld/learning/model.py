@@ -28,6 +28,10 @@ class ModelConfig:
       target_size: ROI size [pixels] of the reconstructed input crop.
       pose_pool: bins per axis the pose head keeps of each view's ROI features (average pooling
         of the ``roi_size`` bins; ``roi_size`` keeps them all: where in its box the body is).
+      pose_head: ``frame`` (each frame's keypoints from its own ROI features) or ``temporal``
+        (dilated temporal convolutions over the whole clip's ROI features and the box track, so
+        a frame's keypoints can use seconds of context: which way the person walked, what the
+        limbs did; see ``TemporalPoseHead``).
     """
 
     width: int = 16
@@ -36,6 +40,7 @@ class ModelConfig:
     roi_size: int = 6
     target_size: int = 12
     pose_pool: int = 2
+    pose_head: str = "frame"
 
     @property
     def temporal_reach(self) -> int:
@@ -204,7 +209,80 @@ class PoseHead(nn.Module):
             self.mlp[-1].weight.zero_()
             self.mlp[-1].bias.copy_(offset_m.reshape(-1))
 
-    def forward(self, rois: dict[str, torch.Tensor]) -> torch.Tensor:
-        """rois {view: [N, C, r, r]} -> [N, 14, 3] offsets [m]."""
+    def forward(
+        self, rois: dict[str, torch.Tensor], track_m: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """rois {view: [B * T, C, r, r]} -> [B * T, 14, 3] offsets [m] (``track_m`` unused)."""
         parts = [self.pool(self.per_view[v](rois[v])).flatten(1) for v in VIEWS]
         return self.mlp(torch.cat(parts, 1)).view(-1, self.num_keypoints, 3)
+
+
+POSE_HEADS = ("frame", "temporal")
+
+TEMPORAL_DILATIONS = (1, 2, 4, 8, 16)
+"""Dilations of the temporal head's 3-tap convolutions: 2 * (1 + 2 + 4 + 8 + 16) = 62 frames of
+context on each side of a frame (2 s at 30 frames/s), on top of the encoder's own reach."""
+
+
+class TemporalPoseHead(PoseHead):
+    """Task sub-network over a clip: each frame's pooled ROI features of both views and the box
+    track (the box anchor relative to the clip's mean anchor [m], its frame-to-frame step [m] and
+    whether the frame has a box) -> a residual stack of dilated temporal convolutions -> 14
+    keypoint offsets [m] per frame. Not causal: a frame sees the clip before and after it."""
+
+    TRACK_FEATURES = 7
+
+    def __init__(self, cfg: ModelConfig, in_channels: int, num_keypoints: int = 14, hidden=256):
+        super().__init__(cfg, in_channels, num_keypoints)
+        feat = 2 * in_channels * cfg.pose_pool**2 + self.TRACK_FEATURES
+        self.inp = nn.Conv1d(feat, hidden, 1)
+        self.temporal = nn.ModuleList(
+            nn.Sequential(
+                nn.Conv1d(hidden, hidden, 3, padding=d, dilation=d),
+                nn.BatchNorm1d(hidden),
+                nn.ReLU(inplace=True),
+            )
+            for d in TEMPORAL_DILATIONS
+        )
+        # The last layer is the frame head's, so init_mean_offset starts both at the mean pose.
+        self.mlp = nn.Sequential(nn.Identity(), nn.Identity(), nn.Linear(hidden, num_keypoints * 3))
+
+    def forward(
+        self, rois: dict[str, torch.Tensor], track_m: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """rois {view: [B * T, C, r, r]}, track_m [B, T, 7] -> [B * T, 14, 3] offsets [m]."""
+        if track_m is None:
+            raise ValueError("the temporal pose head needs the box track [B, T, 7]")
+        b, t = track_m.shape[:2]
+        parts = [self.pool(self.per_view[v](rois[v])).flatten(1) for v in VIEWS]
+        x = torch.cat([torch.cat(parts, 1).view(b, t, -1), track_m.to(parts[0].dtype)], -1)
+        h = self.inp(x.transpose(1, 2))
+        for layer in self.temporal:
+            h = h + layer(h)
+        return self.mlp(h.transpose(1, 2)).reshape(-1, self.num_keypoints, 3)
+
+
+def box_track(anchor_m: torch.Tensor, boxed: torch.Tensor) -> torch.Tensor:
+    """[B, T, 7] track features of box anchors [B, T, 3] [m] with ``boxed`` [B, T] bool: the
+    anchor minus the clip's mean anchor over boxed frames [m], the step from the previous boxed
+    frame [m] (0 at the first and where either frame has no box), and the box flag; 0 without
+    a box."""
+    w = boxed.to(anchor_m.dtype)[..., None]
+    mean = (anchor_m * w).sum(1, keepdim=True) / w.sum(1, keepdim=True).clamp_min(1.0)
+    rel = (anchor_m - mean) * w
+    step = torch.zeros_like(rel)
+    step[:, 1:] = (rel[:, 1:] - rel[:, :-1]) * w[:, 1:] * w[:, :-1]
+    return torch.cat([rel, step, w], -1)
+
+
+def pose_head(cfg: ModelConfig, in_channels: int) -> PoseHead:
+    """The pose head ``cfg.pose_head`` names.
+
+    Raises:
+      ValueError: an unknown head.
+    """
+    if cfg.pose_head not in POSE_HEADS:
+        raise ValueError(
+            f"pose head: unknown {cfg.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}"
+        )
+    return (TemporalPoseHead if cfg.pose_head == "temporal" else PoseHead)(cfg, in_channels)

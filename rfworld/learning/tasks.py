@@ -36,6 +36,7 @@ from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
 from rfworld.learning.features import FeatureCache, frozen_features
+from rfworld.learning.floors import prior_action_map, reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments, reid_scores
 from rfworld.learning.model import (
@@ -285,6 +286,7 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
                 present[sid][sl] |= here
     detections: list[Segment] = []
     truth: list[Segment] = []
+    spans: list[tuple[str, int, int]] = []  # every scored person-track, for the prior baseline
     for sid in ds.sequence_ids:
         scored = (counts[sid] > 0) & present[sid]  # [frames, people]
         with h5py.File(Path(data_dir) / entries[sid]["file"], "r") as f:
@@ -296,6 +298,7 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
                 if len(run) == 0:
                     continue
                 first, last = int(run[0]), int(run[-1]) + 1
+                spans.append((video, first, last))
                 mean = sums[sid][first:last, person] / counts[sid][first:last, person][:, None]
                 detections += [
                     dataclasses.replace(d, start=d.start + first, end=d.end + first)
@@ -308,15 +311,35 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
                 if len(inside):  # the labelled part that was scored
                     truth.append(Segment(video, int(cls), int(inside[0]), int(inside[-1]) + 1))
     result = {"task": "action", "split": split}
+    frames, segments = _class_counts(
+        data_dir, read_split(data_dir, cfg.split), state["num_classes"]
+    )
+    prior = prior_action_map(frames, segments, spans, truth, ACTION_THRESHOLDS)
     for thr in ACTION_THRESHOLDS:
         m, aps = detection_map(detections, truth, state["num_classes"], thr)
         result[f"map_at_{thr:g}"] = m
+        result[f"prior_map_at_{thr:g}"] = prior[thr]
         result[f"ap_per_class_at_{thr:g}"] = {
             c: a for c, a in zip(manifest["action_classes"], aps, strict=True) if not np.isnan(a)
         }
     result["detections"] = len(detections)
     result["ground_truth_segments"] = len(truth)
     return result
+
+
+def _class_counts(data_dir, sequence_ids: list[str], num_classes: int):
+    """[C] labelled frames and [C] segments per class of the first ``TASK_PEOPLE`` people of the
+    sequences (labels only)."""
+    entries = {e["id"]: e for e in read_manifest(data_dir)["sequences"]}
+    frames, segments = np.zeros(num_classes), np.zeros(num_classes)
+    for sid in sequence_ids:
+        with h5py.File(Path(data_dir) / entries[sid]["file"], "r") as f:
+            labelled = f["labels/actions"][()].reshape(-1, 4)
+        for who, cls, a, b in labelled:
+            if who < TASK_PEOPLE:
+                frames[cls] += b - a
+                segments[cls] += 1
+    return frames, segments
 
 
 def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
@@ -345,12 +368,15 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
         feats[part] = (np.array(rows), np.array(ids), np.array(sessions))
     q, g = feats["reid_query"], feats["reid_gallery"]
     score = reid_scores(q[0], q[1], q[2], g[0], g[1], g[2])
+    chance = reid_chance(q[1], q[2], g[1], g[2])
     return {
         "task": "reid",
         "split": "reid_query/reid_gallery",
         "map": score.mean_ap,
         "cmc_1": score.cmc[1],
         "cmc_5": score.cmc[5],
+        "chance_map": chance.mean_ap,
+        "chance_cmc_1": chance.cmc_1,
         "queries": score.queries,
         "queries_skipped": score.skipped,
         "gallery_items": int(len(g[0])),

@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 import torch
 from torch import nn
@@ -29,12 +30,14 @@ from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from rfworld.learning.contrastive import ContrastiveConfig
 from rfworld.learning.features import FeatureCache, frozen_features
+from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.inputs import (
     TASK_PEOPLE,
     Normalizer,
     all_boxes,
     box_anchor_m,
     boxed,
+    has_box,
     person_boxes,
 )
 from rfworld.learning.masking import MASKING_STRATEGIES
@@ -42,19 +45,21 @@ from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.metrics import ROOT_JOINTS, PoseError, mean_pose_error_mm, pose_error
 from rfworld.learning.model import (
     FEATURE_STRIDE,
+    POSE_HEADS,
     VIEWS,
     ModelConfig,
-    PoseHead,
     RadarEncoder,
+    box_track,
     crop_rois,
     per_person,
+    pose_head,
     to_channels_last,
 )
 from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
-_LEGACY_CONFIG = {"box_gate_m": 0.0, "pose_pool": 2}
+_LEGACY_CONFIG = {"box_gate_m": 0.0, "pose_pool": 2, "pose_head": "frame"}
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
 CUDNN_ALGORITHMS = ("heuristic", "search")
@@ -85,6 +90,8 @@ class TrainConfig:
         behind, shows the head nothing to place); 0 keeps them all. Evaluation scores every frame.
       pose_pool: the pose head's ROI bins per axis after pooling (``ModelConfig.pose_pool``; 1 to
         the ROI's 6).
+      pose_head: ``frame`` or ``temporal`` (``ModelConfig.pose_head``: keypoints from each frame
+        alone, or from dilated temporal convolutions over the clip and its box track).
       temperature, queue_size, momentum, positive_window, cpc_horizon: contrastive settings
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
       split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
@@ -115,6 +122,7 @@ class TrainConfig:
     boxes: str = "tracker"
     box_gate_m: float = 0.75
     pose_pool: int = 2
+    pose_head: str = "frame"
     temperature: float = 0.1
     queue_size: int = 1024
     momentum: float = 0.99
@@ -133,6 +141,10 @@ class TrainConfig:
         if not isinstance(self.pose_pool, int) or not 1 <= self.pose_pool <= roi:
             raise InputError(
                 f"--pose-pool: must be an integer from 1 to {roi} (got {self.pose_pool})"
+            )
+        if self.pose_head not in POSE_HEADS:
+            raise InputError(
+                f"--pose-head: unknown {self.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}"
             )
         if self.stride < 0 or self.num_workers < 0 or not self.box_gate_m >= 0:
             raise InputError("--stride, --num-workers and --box-gate-m must be >= 0")
@@ -167,7 +179,7 @@ class TrainConfig:
         return self
 
     def model_config(self) -> ModelConfig:
-        return ModelConfig(width=self.width, pose_pool=self.pose_pool)
+        return ModelConfig(width=self.width, pose_pool=self.pose_pool, pose_head=self.pose_head)
 
     def contrastive_config(self) -> ContrastiveConfig:
         return ContrastiveConfig(
@@ -335,7 +347,7 @@ class PoseModel(nn.Module):
         self.cfg = cfg
         self.grids = grids
         self.encoder = RadarEncoder(cfg)
-        self.head = PoseHead(cfg, self.encoder.out_channels)
+        self.head = pose_head(cfg, self.encoder.out_channels)
 
     def forward(
         self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor], feats: dict | None = None
@@ -353,8 +365,9 @@ class PoseModel(nn.Module):
                 )
                 for v in VIEWS
             }
-            offsets = self.head(rois).view(b, t, -1, 3)
-            return box_anchor_m(box, self.grids)[:, :, None, :] + offsets
+            anchor = box_anchor_m(box, self.grids)
+            offsets = self.head(rois, box_track(anchor, has_box(box))).view(b, t, -1, 3)
+            return anchor[:, :, None, :] + offsets
 
         return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
 
@@ -490,7 +503,7 @@ def _fit(
         # Settings added since a run was made read as what they did then; ones that do not
         # change this kind of run are not compared.
         ignored = {"epochs", "memory_format", "cudnn_algorithms"} | (
-            {"box_gate_m", "pose_pool"} if kind != "pose" else set()
+            {"box_gate_m", "pose_pool", "pose_head"} if kind != "pose" else set()
         )
         old = {**_LEGACY_CONFIG, **state["config"]}
         old = {k: v for k, v in old.items() if k not in ignored}
@@ -865,6 +878,26 @@ def _pose_validation(data_dir, cfg: TrainConfig, cache: FeatureCache | None):
     return validate
 
 
+def sequence_headings(
+    data_dir: str | Path, sequence_ids: list[str], max_people: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per sequence, the [T, max_people] facing yaw [rad] of each person (NaN where absent) and
+    the heading a track alone shows (``floors.track_heading_rad``, past frames only); labels only."""
+    files = {e["id"]: e for e in read_manifest(data_dir)["sequences"]}
+    out = {}
+    for sid in sequence_ids:
+        with h5py.File(Path(data_dir) / files[sid]["file"], "r") as f:
+            k = f["labels/keypoints"][:, :max_people]
+            here = f["labels/present"][:, :max_people]
+        t, p = here.shape
+        true_h = np.full((t, max_people), np.nan)
+        track_h = np.full((t, max_people), np.nan)
+        true_h[:, :p] = np.where(here, heading_rad(k.reshape(-1, 14, 3)).reshape(t, p), np.nan)
+        track_h[:, :p] = track_heading_rad(k, here, float(files[sid]["fps"]))
+        out[sid] = (true_h, track_h)
+    return out
+
+
 def evaluate_pose(
     checkpoint: str | Path,
     data_dir: str | Path,
@@ -891,26 +924,44 @@ def evaluate_pose(
     normalizer = Normalizer(**state["normalizer"])
     start = state.get("start_offset_m")
     gate_m = cfg.box_gate_m if cfg.box_gate_m > 0 else ON_PERSON_M
-    preds, starts, trues, valid, has_box, on_person = [], [], [], [], [], []
+    preds, starts, trues, valid, with_box, on_person = [], [], [], [], [], []
+    headings = sequence_headings(data_dir, ds.sequence_ids, TASK_PEOPLE)
+    known, tracked = [], []
     for batch, boxes, pred in _pose_batches(model, ds, normalizer, dev, batch_size):
         preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
+        for seq, first in zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True):
+            true_h, track_h = headings[ds.sequence_ids[seq]]
+            frames = slice(first, first + cfg.clip_len)
+            known.append(true_h[frames].reshape(-1))
+            tracked.append(track_h[frames].reshape(-1))
         anchor = box_anchor_m(boxes, grids).cpu()  # [B, T, P, 3]
         if start is not None:  # the head's starting point: the mean offsets at each box
             starts.append((anchor[..., None, :] + torch.tensor(start)).numpy().reshape(-1, 14, 3))
         trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
         valid.append(batch["present"].numpy().reshape(-1))
         box = boxed(batch)
-        has_box.append(box.numpy().reshape(-1))
+        with_box.append(box.numpy().reshape(-1))
         on_person.append(
             (_within_gate(anchor, batch["keypoints"], gate_m) & box).numpy().reshape(-1)
         )
     # Every present person-frame is scored, also those without a box (a tracker miss).
-    present, has_box = np.concatenate(valid), np.concatenate(has_box)
+    present, with_box = np.concatenate(valid), np.concatenate(with_box)
     on_person = np.concatenate(on_person) & present
     trues, preds = np.concatenate(trues), np.concatenate(preds)
     err: PoseError = pose_error(preds, trues, present)
     trained_on = read_split(data_dir, cfg.split)
-    floor = mean_pose_error_mm(person_keypoints(data_dir, trained_on, TASK_PEOPLE), trues[present])
+    train_keypoints = person_keypoints(data_dir, trained_on, TASK_PEOPLE)
+    floor = mean_pose_error_mm(train_keypoints, trues[present])
+    known, tracked = np.concatenate(known)[present], np.concatenate(tracked)[present]
+    floors = {
+        "heading_known_root_relative_error_mm": heading_pose_error_mm(
+            train_keypoints, trues[present], known
+        ),
+        "track_heading_root_relative_error_mm": heading_pose_error_mm(
+            train_keypoints, trues[present], tracked
+        ),
+        "track_heading_frames": int(np.isfinite(tracked).sum()),
+    }
     baseline = {}
     if start is not None:
         starts = np.concatenate(starts)
@@ -941,11 +992,12 @@ def evaluate_pose(
         "root_relative_error_mm": err.root_relative_mm,
         "root_error_mm": err.root_mm,
         "mean_pose_root_relative_error_mm": floor,
+        **floors,
         **baseline,
         **subset,
         "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
         "frames_scored": err.count,
-        "person_frames_without_box": int((present & ~has_box).sum()),
+        "person_frames_without_box": int((present & ~with_box).sum()),
         "init": state.get("init"),
         "setting": state.get("setting"),
     }

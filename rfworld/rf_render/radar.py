@@ -345,6 +345,13 @@ def _rfpose() -> RadarConfig:
     return _t_array_radar("rfpose", 1.8e9, 1.0e-3, 128, 12, ((96, 96), (96, 48)), True)
 
 
+def _hires() -> RadarConfig:
+    # An upper bound for learnability studies, not a product: the RF-Pose band's start with 4 GHz
+    # swept (3.7 cm range bins) and 48 + 48 elements (about 4x rfpose's angular resolution), on
+    # 5 cm x 6.25 cm grids. What a model learns here and not on rfpose, the radar cannot show.
+    return _t_array_radar("hires", 4.0e9, 1.0e-3, 256, 48, ((160, 128), (160, 64)), True)
+
+
 def _lowres() -> RadarConfig:
     # Cheap and coarse for tests: 1 GHz (15 cm range bins), 8 + 8 elements (~14.5 deg).
     return _t_array_radar("lowres", 1.0e9, 100e-6, 64, 8, ((48, 48), (48, 24)), False)
@@ -385,7 +392,7 @@ def _ti77() -> RadarConfig:
     )
 
 
-PRESETS = {"lowres": _lowres, "rfpose": _rfpose, "ti77": _ti77}
+PRESETS = {"lowres": _lowres, "rfpose": _rfpose, "ti77": _ti77, "hires": _hires}
 """Preset factories by name."""
 
 

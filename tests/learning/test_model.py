@@ -74,3 +74,49 @@ def test_pose_head_keeps_the_bins_it_is_asked_for():
     for bad in (0, 7):
         with pytest.raises(InputError, match="--pose-pool: must be an integer from 1 to 6"):
             TrainConfig(pose_pool=bad).validated()
+
+
+def test_temporal_pose_head_sees_other_frames_and_the_frame_head_does_not():
+    """A change in frame 0's features or track moves the temporal head's answer at frame 20
+    (its dilated convolutions reach 62 frames) and leaves the frame head's alone; both start at
+    the mean offset."""
+    from rfworld.errors import InputError
+    from rfworld.learning.model import box_track, pose_head
+
+    torch.manual_seed(0)
+    b, t = 2, 32
+    rois = {v: torch.randn(b * t, 8, 6, 6) for v in ("horizontal", "vertical")}
+    anchor = torch.randn(b, t, 3)
+    track = box_track(anchor, torch.ones(b, t, dtype=torch.bool))
+    changed = {v: r.clone() for v, r in rois.items()}
+    for r in changed.values():
+        r.view(b, t, 8, 6, 6)[:, 0] += 5.0
+    for kind, reaches in (("frame", False), ("temporal", True)):
+        head = pose_head(ModelConfig(width=4, pose_head=kind), 8).eval()
+        mean = torch.randn(14, 3)
+        head.init_mean_offset(mean)
+        out = head(rois, track).view(b, t, 14, 3)
+        assert torch.allclose(out, mean.expand_as(out))  # the mean pose at the start
+        torch.nn.init.normal_(head.mlp[-1].weight)
+        before = head(rois, track).view(b, t, 14, 3)[:, 20]
+        after = head(changed, track).view(b, t, 14, 3)[:, 20]
+        assert (not torch.allclose(before, after)) == reaches
+    with pytest.raises(ValueError, match="needs the box track"):
+        pose_head(ModelConfig(width=4, pose_head="temporal"), 8)(rois)
+    with pytest.raises(InputError, match="--pose-head: unknown 'lstm'; choose one of: frame"):
+        TrainConfig(pose_head="lstm").validated()
+
+
+def test_box_track_is_relative_to_the_clip_and_zero_without_a_box():
+    from rfworld.learning.model import box_track
+
+    anchor = torch.tensor([[[1.0, 2.0, 0.0], [2.0, 2.0, 0.0], [9.0, 9.0, 9.0], [3.0, 2.0, 0.0]]])
+    boxed = torch.tensor([[True, True, False, True]])
+    got = box_track(anchor, boxed)[0]
+    torch.testing.assert_close(
+        got[:, :3], torch.tensor([[-1.0, 0, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0]])
+    )
+    torch.testing.assert_close(
+        got[:, 3:6], torch.tensor([[0.0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0]])
+    )
+    torch.testing.assert_close(got[:, 6], torch.tensor([1.0, 1.0, 0.0, 1.0]))

@@ -1,0 +1,36 @@
+# The learnability sweep on one GPU machine (benchmarks/learnability.py), resumable across calls.
+#   PHASE=gen    generate_dataset GEN_ARGS into CORPUS (the kit's wheels unpacked first), timed
+#   PHASE=train  every spec of SPECS ("HOURS:CONTEXT:TASK:HEAD", e.g. "1:100:pose:temporal"), PAR
+#                at a time on the card, until BUDGET seconds pass (a spec cut short resumes from
+#                its last epoch in the next call); rows merged into $OUT/learnability.json with
+#                the plot, and each run's log
+# Figures are recorded with the card's name and the commit.
+set -uo pipefail
+CORPUS=${CORPUS:-$HOME/learn}
+RUNS=${RUNS:-$HOME/learn_runs}
+DEVICE=${DEVICE:-cuda}
+mkdir -p "$RUNS" "$OUT"
+if [ "${PHASE:-train}" = gen ]; then
+  START=$(date +%s)
+  benchmarks/gpu/rf generate_dataset ${GEN_ARGS:---rooms 10 --subjects 60 --radar rfpose} \
+    --device "$DEVICE" --workers ${WORKERS:-12} --render-workers ${RENDER_WORKERS:-3} \
+    --out "$CORPUS" --no-progress 2>&1 | tail -5
+  echo "generate seconds: $(( $(date +%s) - START ))"
+  du -sh "$CORPUS"; df -h "$HOME" | tail -1
+  python benchmarks/learnability.py floors "$CORPUS" --out "$OUT/floors_$(basename "$CORPUS").json"
+  exit 0
+fi
+one() {  # HOURS:CONTEXT:TASK:HEAD
+  IFS=: read -r h c t head <<< "$1"
+  python benchmarks/learnability.py run --corpus "$CORPUS" --hours "$h" --contexts "$c" \
+    --tasks "$t" --pose-head "${head:-frame}" --device "$DEVICE" --runs "$RUNS" \
+    --num-workers ${NW:-3} ${RUN_ARGS:-} --out "$RUNS/rows_$(basename "$CORPUS")_${h}_${c}_${t}_${head:-frame}.json" \
+    > "$RUNS/log_$(basename "$CORPUS")_${h}_${c}_${t}_${head:-frame}.txt" 2>&1
+}
+export -f one; export CORPUS RUNS DEVICE NW RUN_ARGS
+timeout ${BUDGET:-540} bash -c 'printf "%s\n" $SPECS | xargs -P ${PAR:-4} -I{} bash -c "one {}"' || true
+nvidia-smi --query-gpu=name,memory.used --format=csv,noheader 2>/dev/null
+python benchmarks/learnability.py merge "$RUNS"/rows_*.json --out "$OUT/learnability.json"
+python benchmarks/learnability.py plot "$OUT/learnability.json" --out "$OUT/learnability.png" || true
+tail -n 3 "$RUNS"/log_*.txt | grep -v "^$" | tail -40
+tar -czf "$OUT/logs.tgz" -C "$RUNS" $(cd "$RUNS" && ls log_*.txt) 2>/dev/null || true

@@ -1,0 +1,334 @@
+"""Learnability: what a supervised model from random init learns from a corpus, beside the trivial
+floors on the same cross-subject test split.
+
+    python benchmarks/learnability.py run --corpus corpus/ --hours 0.3 1 --contexts 16 100 \\
+        --tasks pose action reid --runs runs/learn --out benchmarks/results/learnability.json
+    python benchmarks/learnability.py floors corpus/            # labels only: the pose floors
+    python benchmarks/learnability.py plot benchmarks/results/learnability.json --out curve.png
+    python benchmarks/learnability.py merge runs/learn/rows_*.json --out all.json  # parallel jobs
+
+``run`` trains each (hours, context, task) with ground-truth boxes in the fine-tune setting (the
+whole network from random init) through rfworld's own ``train_pose`` / ``train_task`` and scores
+the ``test`` split with ``evaluate``'s functions. Hours are seeded, nested subsets of the
+``train`` split written as ``splits/learn_<hours>h.json`` into the corpus; a context of N frames
+trains and scores clips of N frames. Each result is one row per metric, appended atomically to
+``--out`` (a list of rows; a row already there for the same corpus, hours, context, task and
+settings is kept and not run again, so a killed job resumes):
+
+    radar, hours, identities, context_frames, task, metric, value, floor, card, commit, command
+    (+ corpus, test_identities, pose_head, width, epochs, seconds, extra floors)
+
+Metrics and floors: pose ``root_relative_error_mm`` against the mean training pose (and, as
+``floor_heading_known`` / ``floor_track_heading``, that pose turned to the true heading or to
+the heading the track alone shows), ``error_mm`` against the mean keypoint offsets at the box;
+action ``map_at_0.1`` / ``map_at_0.5`` against a detector that sees no input (class frequencies
+and mean lengths); re-ID ``cmc_1`` / ``map`` against random embeddings. mAP and CMC as fractions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from rfworld.datasets.atomic import atomic_write_json
+from rfworld.datasets.reader import person_keypoints
+from rfworld.datasets.schema import SPLITS_DIR, read_manifest, read_split
+from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
+from rfworld.learning.metrics import mean_pose_error_mm
+from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
+from rfworld.learning.train import TrainConfig, evaluate_pose, train_pose
+
+TASKS = ("pose", "action", "reid")
+
+
+def card(device: str) -> str:
+    """The device's name, as figures are recorded with."""
+    if device.startswith("cuda"):
+        import torch
+
+        return torch.cuda.get_device_name(torch.device(device))
+    return f"cpu ({os.cpu_count()} cores)"
+
+
+def commit() -> str:
+    """The checkout's commit (``+dirty`` when it has changes), or ``unknown``."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--", "rfworld", "benchmarks"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")  # fmt: skip
+
+
+def _hours(corpus: Path, ids: list[str]) -> float:
+    entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
+    return sum(entries[s]["frames"] / entries[s]["fps"] for s in ids) / 3600.0
+
+
+def hours_split(corpus: Path, hours: float, seed: int = 0) -> tuple[str, float]:
+    """Writes ``splits/learn_<hours>h.json``: the fewest sequences of a seeded order of the
+    ``train`` split that reach ``hours`` (all of it when it holds less; a smaller request is a
+    prefix of a larger one). Returns the split's name and its hours of sequences."""
+    train = read_split(corpus, "train")
+    order = [train[i] for i in np.random.default_rng(seed).permutation(len(train))]
+    chosen = []
+    for sid in order:
+        if chosen and _hours(corpus, chosen) >= hours:
+            break
+        chosen.append(sid)
+    name = f"learn_{hours:g}h"
+    atomic_write_json(corpus / SPLITS_DIR / f"{name}.json", {"sequences": sorted(chosen)})
+    return name, _hours(corpus, chosen)
+
+
+def identities(corpus: Path, ids: list[str]) -> int:
+    """Distinct identities in the sequences."""
+    entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
+    return len({p for s in ids for p in entries[s]["subjects"]})
+
+
+def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "test") -> dict:
+    """Labels only: the root-relative floors [mm] over every present person-frame of the test
+    split (the first three people), and how well the track shows the heading."""
+    entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
+    train = person_keypoints(corpus, read_split(corpus, train_split), 3)
+    test, known, causal, both = [], [], [], []
+    for sid in read_split(corpus, test_split):
+        with h5py.File(corpus / entries[sid]["file"], "r") as f:
+            k, here = f["labels/keypoints"][:, :3], f["labels/present"][:, :3]
+        fps = float(entries[sid]["fps"])
+        test.append(k[here])
+        known.append(heading_rad(k[here]))
+        causal.append(track_heading_rad(k, here, fps)[here])
+        both.append(track_heading_rad(k, here, fps, causal=False)[here])
+    test = np.concatenate(test)
+    known, causal, both = (np.concatenate(v) for v in (known, causal, both))
+    off = np.abs(np.angle(np.exp(1j * (causal - known))))
+    seen = np.isfinite(off)
+    return {
+        "person_frames": len(test),
+        "mean_pose_root_relative_error_mm": mean_pose_error_mm(train, test),
+        "heading_known_root_relative_error_mm": heading_pose_error_mm(train, test, known),
+        "track_heading_root_relative_error_mm": heading_pose_error_mm(train, test, causal),
+        "track_heading_two_sided_root_relative_error_mm": heading_pose_error_mm(train, test, both),
+        "track_heading_share": float(seen.mean()),
+        "track_heading_median_error_deg": float(np.degrees(np.median(off[seen])))
+        if seen.any()
+        else float("nan"),
+        "track_heading_within_30deg_share": float((off[seen] < np.radians(30)).mean())
+        if seen.any()
+        else float("nan"),
+    }
+
+
+def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
+    """(metric, value, floor, extra) of one evaluation."""
+    if task == "pose":
+        extra = {
+            "floor_heading_known": values["heading_known_root_relative_error_mm"],
+            "floor_track_heading": values["track_heading_root_relative_error_mm"],
+            "root_error_mm": values["root_error_mm"],
+        }
+        return [
+            ("root_relative_error_mm", values["root_relative_error_mm"],
+             values["mean_pose_root_relative_error_mm"], extra),
+            ("error_mm", values["mean_error_mm"], values["box_mean_pose_error_mm"], {}),
+        ]  # fmt: skip
+    if task == "action":
+        return [
+            (f"map_at_{t}", values[f"map_at_{t}"], values[f"prior_map_at_{t}"], {})
+            for t in ("0.1", "0.5")
+        ]
+    return [
+        ("cmc_1", values["cmc_1"], values["chance_cmc_1"], {"queries": values["queries"]}),
+        ("map", values["map"], values["chance_map"], {}),
+    ]
+
+
+def _train_and_score(task, corpus, run, cfg, device) -> dict:
+    done = run / "eval.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    resume = (run / "last.pt").is_file()
+    if task == "pose":
+        train_pose(
+            corpus, run, cfg, setting="finetune", device=device, resume=resume, progress=False
+        )
+        ckpt = run / "best.pt" if (run / "best.pt").is_file() else run / "last.pt"
+        values = evaluate_pose(ckpt, corpus, "test", device)
+    else:
+        train_task(
+            task, corpus, run, cfg, setting="finetune", device=device, resume=resume, progress=False
+        )
+        values = (evaluate_action if task == "action" else evaluate_reid)(
+            run / "last.pt", corpus, device=device
+        )
+    atomic_write_json(done, values)
+    return values
+
+
+def run(a: argparse.Namespace) -> list[dict]:
+    corpus = Path(a.corpus)
+    manifest = read_manifest(corpus)
+    radar = a.radar or manifest["radar"]["name"]
+    out = Path(a.out)
+    rows = json.loads(out.read_text()) if out.is_file() else []
+    command = shlex.join(["python", "benchmarks/learnability.py", *sys.argv[1:]])
+    test_ids = identities(corpus, read_split(corpus, "test"))
+    for hours in a.hours:
+        split, got_hours = hours_split(corpus, hours)
+        train_ids = identities(corpus, read_split(corpus, split))
+        frames = sum(
+            e["frames"] for e in manifest["sequences"] if e["id"] in set(read_split(corpus, split))
+        )
+        for context in a.contexts:
+            batch = max(1, a.batch_frames // context)
+            epochs = max(a.epochs, int(np.ceil(a.min_steps * batch * context / max(frames, 1))))
+            for task in a.tasks:
+                key = {
+                    "corpus": corpus.name, "radar": radar, "hours": round(got_hours, 3),
+                    "context_frames": context, "task": task, "pose_head": a.pose_head,
+                    "width": a.width, "epochs": epochs,
+                }  # fmt: skip
+                if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
+                    print(f"kept: {key}")
+                    continue
+                cfg = TrainConfig(
+                    epochs=epochs, batch_size=batch, clip_len=context, stride=context,
+                    width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
+                    pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
+                    lr=a.lr,
+                )  # fmt: skip
+                tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}_w{a.width}_e{epochs}"
+                t0 = time.perf_counter()
+                values = _train_and_score(task, corpus, Path(a.runs) / tag, cfg, a.device)
+                seconds = time.perf_counter() - t0
+                for metric, value, floor, extra in _rows_of(task, values):
+                    rows.append(
+                        key | {
+                            "identities": train_ids, "test_identities": test_ids,
+                            "metric": metric, "value": float(value), "floor": float(floor),
+                            "card": card(a.device), "commit": commit(), "command": command,
+                            "seconds": round(seconds, 1), "batch_size": batch, **extra,
+                        }
+                    )  # fmt: skip
+                    print(f"{radar} {got_hours:.2f} h c{context} {task} {metric}: "
+                          f"{value:.4g} (floor {floor:.4g})", flush=True)  # fmt: skip
+                atomic_write_json(out, rows)
+    return rows
+
+
+def merge(paths: list[str], out: str) -> list[dict]:
+    """Rows of several ``run`` outputs (and of ``out`` itself, if it exists) in one list, a row
+    repeated across files kept once."""
+    rows, seen = [], set()
+    for path in [out, *paths]:
+        if not Path(path).is_file():
+            continue
+        for r in json.loads(Path(path).read_text()):
+            key = json.dumps(
+                {k: v for k, v in r.items() if k not in ("seconds", "command")}, sort_keys=True
+            )
+            if key not in seen:
+                seen.add(key)
+                rows.append(r)
+    atomic_write_json(out, rows)
+    return rows
+
+
+def plot(a: argparse.Namespace) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = json.loads(Path(a.json).read_text())
+    panels = [("pose", "root_relative_error_mm", "root-relative error [mm]"),
+              ("action", "map_at_0.1", "mAP@0.1"), ("reid", "cmc_1", "CMC-1")]  # fmt: skip
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    for ax, (task, metric, label) in zip(axes, panels, strict=True):
+        sel = [r for r in rows if r["task"] == task and r["metric"] == metric]
+        groups = sorted({(r["radar"], r["context_frames"], r.get("pose_head", "")) for r in sel})
+        for g in groups:
+            pts = sorted((r["hours"], r["value"], r["floor"]) for r in sel
+                         if (r["radar"], r["context_frames"], r.get("pose_head", "")) == g)  # fmt: skip
+            h, v, f = (np.array(x) for x in zip(*pts, strict=True))
+            line = ax.plot(h, v, "o-", label=f"{g[0]}, {g[1]} frames {g[2]}".strip())[0]
+            ax.plot(h, f, "--", color=line.get_color(), alpha=0.5)
+        ax.set_xscale("log")
+        ax.set_xlabel("training data [h]")
+        ax.set_ylabel(label)
+        ax.set_title(f"{task} (dashed: floor)")
+        if groups:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(a.out, dpi=110)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="train and score; rows appended to --out")
+    r.add_argument("--corpus", required=True)
+    r.add_argument("--radar", default="", help="label of the rows (default: the manifest's)")
+    r.add_argument("--hours", type=float, nargs="+", default=[1.0], help="training data [h]")
+    r.add_argument("--contexts", type=int, nargs="+", default=[100], help="clip lengths [frames]")
+    r.add_argument("--tasks", nargs="+", choices=TASKS, default=list(TASKS))
+    r.add_argument("--epochs", type=int, default=10, help="epochs at least [count]")
+    r.add_argument("--min-steps", type=int, default=0, help="optimiser steps at least [count]")
+    r.add_argument("--batch-frames", type=int, default=3200, help="frames per batch [count]")
+    r.add_argument("--width", type=int, default=16)
+    r.add_argument("--lr", type=float, default=1e-3)
+    r.add_argument("--pose-head", default="frame", choices=("frame", "temporal"))
+    r.add_argument("--pose-pool", type=int, default=2)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--num-workers", type=int, default=4)
+    r.add_argument("--device", default="cpu")
+    r.add_argument("--runs", required=True, help="run directories (kept: a killed job resumes)")
+    r.add_argument("--out", required=True, help="rows JSON (appended)")
+    f = sub.add_parser("floors", help="the pose floors of a corpus's test split (labels only)")
+    f.add_argument("corpus")
+    f.add_argument("--out", default="")
+    m = sub.add_parser("merge", help="rows of several run outputs into one file")
+    m.add_argument("files", nargs="+")
+    m.add_argument("--out", required=True)
+    g = sub.add_parser("plot", help="error against hours from the rows")
+    g.add_argument("json")
+    g.add_argument("--out", required=True)
+    a = p.parse_args(argv)
+    if a.cmd == "run":
+        run(a)
+    elif a.cmd == "merge":
+        print(f"{len(merge(a.files, a.out))} rows in {a.out}")
+    elif a.cmd == "floors":
+        res = pose_floors(Path(a.corpus))
+        print(json.dumps(res, indent=2))
+        if a.out:
+            atomic_write_json(a.out, res)
+    else:
+        plot(a)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
