@@ -28,6 +28,7 @@ one() {  # HOURS:CONTEXT:TASK:HEAD
     > "$RUNS/log_$(basename "$CORPUS")_${h}_${c}_${t}_${head:-frame}.txt" 2>&1
 }
 export -f one; export CORPUS RUNS DEVICE NW RUN_ARGS
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(( $(nproc) / ${PAR:-4} > 0 ? $(nproc) / ${PAR:-4} : 1 ))}
 timeout ${BUDGET:-540} bash -c 'printf "%s\n" $SPECS | xargs -P ${PAR:-4} -I{} bash -c "one {}"' || true
 nvidia-smi --query-gpu=name,memory.used --format=csv,noheader 2>/dev/null
 python benchmarks/learnability.py merge "$RUNS"/rows_*.json --out "$OUT/learnability.json"
