@@ -4,6 +4,7 @@ floors on the same cross-subject test split.
     python benchmarks/learnability.py run --corpus corpus/ --hours 0.3 1 --contexts 16 100 \\
         --tasks pose action reid --runs runs/learn --out benchmarks/results/learnability.json
     python benchmarks/learnability.py floors corpus/            # labels only: the pose floors
+    python benchmarks/learnability.py align corpus/             # labels on the maps' returns
     python benchmarks/learnability.py plot benchmarks/results/learnability.json --out curve.png
     python benchmarks/learnability.py merge runs/learn/rows_*.json --out all.json  # parallel jobs
 
@@ -41,7 +42,7 @@ import numpy as np
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.reader import person_keypoints
-from rfworld.datasets.schema import SPLITS_DIR, read_manifest, read_split
+from rfworld.datasets.schema import SPLITS_DIR, GridSpec, read_manifest, read_split
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
@@ -139,6 +140,56 @@ def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "tes
         if seen.any()
         else float("nan"),
     }
+
+
+def _pixels(grid: GridSpec, depth_m: np.ndarray, cross_m: np.ndarray):
+    """(row, col) pixel coordinates (centres at integers) of points on a view's grid."""
+    (r0, _), (c0, _) = grid.extent_m
+    dr, dc = grid.pixel_size_m()
+    return (depth_m - r0) / dr - 0.5, (cross_m - c0) / dc - 0.5
+
+
+def label_alignment(corpus: Path, split: str = "test", every: int = 3) -> dict:
+    """Do the labels sit on the people's returns? Per view, over every ``every``-th frame of the
+    split's one-person sequences: the strongest pixel of the map with each pixel's median over the
+    sequence removed (the moving returns), and its distance [pixels] to the nearest keypoint
+    projected as the README states (horizontal: depth hypot(y, z), azimuth x; vertical: depth
+    hypot(x, y), elevation z), and its offset from the projected pelvis [m]."""
+    manifest = read_manifest(corpus)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    entries = {e["id"]: e for e in manifest["sequences"]}
+    near: dict[str, list] = {v: [] for v in grids}
+    pelvis: dict[str, list] = {v: [] for v in grids}
+    for sid in read_split(corpus, split):
+        with h5py.File(corpus / entries[sid]["file"], "r") as f:
+            if f["labels/present"].shape[1] != 1:
+                continue
+            k = f["labels/keypoints"][:, 0]
+            frames = np.flatnonzero(f["labels/present"][:, 0])[::every]
+            for view, g in grids.items():
+                power = f[f"radar/{view}"][()]
+                moving = np.abs(power - np.median(power, 0))
+                x, y, z = k[..., 0], k[..., 1], k[..., 2]
+                depth, cross = (np.hypot(y, z), x) if view == "horizontal" else (np.hypot(x, y), z)
+                rows, cols = _pixels(g, depth, cross)  # [T, 14]
+                dr, dc = g.pixel_size_m()
+                for t in frames:
+                    i, j = np.unravel_index(np.argmax(moving[t]), moving[t].shape)
+                    near[view].append(np.min(np.hypot(rows[t] - i, cols[t] - j)))
+                    pr, pc = rows[t, [8, 11]].mean(), cols[t, [8, 11]].mean()
+                    pelvis[view].append(((i - pr) * dr, (j - pc) * dc))
+    out = {}
+    for view in grids:
+        if not near[view]:
+            continue
+        d, o = np.array(near[view]), np.array(pelvis[view])
+        out[view] = {
+            "frames": len(d),
+            "peak_to_nearest_keypoint_median_px": float(np.median(d)),
+            "peak_within_2px_of_a_keypoint_share": float((d < 2).mean()),
+            "peak_minus_pelvis_median_m": [float(v) for v in np.median(o, 0)],
+        }
+    return out
 
 
 def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
@@ -309,6 +360,10 @@ def main(argv: list[str] | None = None) -> int:
     f = sub.add_parser("floors", help="the pose floors of a corpus's test split (labels only)")
     f.add_argument("corpus")
     f.add_argument("--out", default="")
+    al = sub.add_parser("align", help="the strongest moving return against the labels")
+    al.add_argument("corpus")
+    al.add_argument("--split", default="test")
+    al.add_argument("--out", default="")
     m = sub.add_parser("merge", help="rows of several run outputs into one file")
     m.add_argument("files", nargs="+")
     m.add_argument("--out", required=True)
@@ -320,8 +375,12 @@ def main(argv: list[str] | None = None) -> int:
         run(a)
     elif a.cmd == "merge":
         print(f"{len(merge(a.files, a.out))} rows in {a.out}")
-    elif a.cmd == "floors":
-        res = pose_floors(Path(a.corpus))
+    elif a.cmd in ("floors", "align"):
+        res = (
+            pose_floors(Path(a.corpus))
+            if a.cmd == "floors"
+            else label_alignment(Path(a.corpus), a.split)
+        )
         print(json.dumps(res, indent=2))
         if a.out:
             atomic_write_json(a.out, res)

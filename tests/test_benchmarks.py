@@ -362,3 +362,39 @@ def test_multi_gpu_summary_scales_against_the_fewest_gpus(tmp_path, capsys):
     assert json.loads(out.read_text())["card"] == "H100"
     assert mg.main(["--runs", str(tmp_path / "none")]) == 2
     assert "no gen_N/ or train_N/ runs" in capsys.readouterr().err
+
+
+def test_learnability_runs_resumes_and_reports_floors(tiny_corpus, tmp_path, capsys):
+    """One pose run on the tiny corpus writes rows with their floors; the same command again
+    keeps them and trains nothing; merge keeps a row once; floors and align read labels only."""
+    import shutil
+
+    learn = _load("learnability")
+    corpus = tmp_path / "tiny"
+    shutil.copytree(tiny_corpus, corpus)
+    args = ["run", "--corpus", str(corpus), "--hours", "1", "--contexts", "8", "--tasks", "pose",
+            "--epochs", "1", "--width", "4", "--batch-frames", "24", "--num-workers", "0",
+            "--pose-head", "temporal", "--runs", str(tmp_path / "runs"),
+            "--out", str(tmp_path / "rows.json")]  # fmt: skip
+    assert learn.main(args) == 0
+    rows = json.loads((tmp_path / "rows.json").read_text())
+    assert [r["metric"] for r in rows] == ["root_relative_error_mm", "error_mm"]
+    first = rows[0]
+    assert first["radar"] == "lowres" and first["context_frames"] == 8 and first["task"] == "pose"
+    assert first["floor"] > 0 and first["value"] > 0 and first["floor_heading_known"] > 0
+    assert first["identities"] >= 1 and first["card"].startswith("cpu")
+    assert (corpus / "splits" / "learn_1h.json").is_file()
+    assert learn.main(args) == 0
+    assert "kept:" in capsys.readouterr().out
+    assert json.loads((tmp_path / "rows.json").read_text()) == rows
+    merged = learn.merge([str(tmp_path / "rows.json")] * 2, str(tmp_path / "all.json"))
+    assert len(merged) == 2
+    floors = learn.pose_floors(corpus)
+    assert (
+        floors["heading_known_root_relative_error_mm"] < floors["mean_pose_root_relative_error_mm"]
+    )
+    align = learn.label_alignment(corpus, "train", every=5)
+    assert set(align) == {"horizontal", "vertical"}
+    assert align["horizontal"]["peak_to_nearest_keypoint_median_px"] >= 0
+    learn.plot(argparse.Namespace(json=str(tmp_path / "all.json"), out=str(tmp_path / "c.png")))
+    assert (tmp_path / "c.png").stat().st_size > 0

@@ -18,6 +18,7 @@ if [ "${PHASE:-train}" = gen ]; then
   echo "generate seconds: $(( $(date +%s) - START ))"
   du -sh "$CORPUS"; df -h "$HOME" | tail -1
   python benchmarks/learnability.py floors "$CORPUS" --out "$OUT/floors_$(basename "$CORPUS").json"
+  python benchmarks/learnability.py align "$CORPUS" --out "$OUT/align_$(basename "$CORPUS").json"
   exit 0
 fi
 one() {  # HOURS:CONTEXT:TASK:HEAD
