@@ -5,6 +5,7 @@ floors on the same cross-subject test split.
         --tasks pose action reid --runs runs/learn --out benchmarks/results/learnability.json
     python benchmarks/learnability.py floors corpus/            # labels only: the pose floors
     python benchmarks/learnability.py align corpus/             # labels on the maps' returns
+    python benchmarks/learnability.py oracle corpus/ oracle/    # maps drawn from the labels
     python benchmarks/learnability.py plot benchmarks/results/learnability.json --out curve.png
     python benchmarks/learnability.py merge runs/learn/rows_*.json --out all.json  # parallel jobs
 
@@ -192,6 +193,44 @@ def label_alignment(corpus: Path, split: str = "test", every: int = 3) -> dict:
     return out
 
 
+ORACLE_SIGMA_PX = 0.75
+"""[pixels] width of each keypoint's spot on an oracle map."""
+
+
+def oracle_corpus(src: Path, dst: Path) -> Path:
+    """A copy of corpus ``src`` whose maps are drawn from its labels: every keypoint of every
+    present person a Gaussian spot (``ORACLE_SIGMA_PX``) of 1 nW, projected as the README
+    states, on a 1e-15 W floor. A radar that resolved every joint as an unlabelled point: what a
+    learner reaches on it bounds what any radar's maps of these scenes can teach it."""
+    import shutil
+
+    if dst.exists():
+        raise SystemExit(f"oracle: {dst} exists")
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("tracker"))
+    manifest = read_manifest(dst)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    from rfworld.datasets.sequence import file_sha256
+
+    for e in manifest["sequences"]:
+        path = dst / e["file"]
+        with h5py.File(path, "r+") as f:
+            k, here = f["labels/keypoints"][()], f["labels/present"][()]
+            x, y, z = k[..., 0], k[..., 1], k[..., 2]
+            for view, g in grids.items():
+                depth, cross = (np.hypot(y, z), x) if view == "horizontal" else (np.hypot(x, y), z)
+                rows, cols = _pixels(g, depth, cross)  # [T, P, 14]
+                ri, ci = np.arange(g.shape[0]), np.arange(g.shape[1])
+                wr = np.exp(-((ri - rows[..., None]) ** 2) / (2 * ORACLE_SIGMA_PX**2))
+                wc = np.exp(-((ci - cols[..., None]) ** 2) / (2 * ORACLE_SIGMA_PX**2))
+                wr = wr * here[..., None, None]  # absent people draw nothing
+                maps = np.einsum("tpkr,tpkc->trc", wr, wc) * 1e-9 + 1e-15
+                f[f"radar/{view}"][...] = maps.astype(np.float32)
+        e["sha256"] = file_sha256(path)
+    manifest["config"] = {**manifest.get("config", {}), "oracle_maps": True}
+    atomic_write_json(dst / "manifest.json", manifest)
+    return dst
+
+
 def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
     """(metric, value, floor, extra) of one evaluation."""
     if task == "pose":
@@ -364,6 +403,9 @@ def main(argv: list[str] | None = None) -> int:
     al.add_argument("corpus")
     al.add_argument("--split", default="test")
     al.add_argument("--out", default="")
+    o = sub.add_parser("oracle", help="a copy of a corpus with maps drawn from its labels")
+    o.add_argument("corpus")
+    o.add_argument("out")
     m = sub.add_parser("merge", help="rows of several run outputs into one file")
     m.add_argument("files", nargs="+")
     m.add_argument("--out", required=True)
@@ -373,6 +415,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.cmd == "run":
         run(a)
+    elif a.cmd == "oracle":
+        print(f"oracle corpus in {oracle_corpus(Path(a.corpus), Path(a.out))}")
     elif a.cmd == "merge":
         print(f"{len(merge(a.files, a.out))} rows in {a.out}")
     elif a.cmd in ("floors", "align"):
