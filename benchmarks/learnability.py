@@ -114,11 +114,18 @@ def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "tes
     split (the first three people), and how well the track shows the heading."""
     entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
     train = person_keypoints(corpus, read_split(corpus, train_split), 3)
-    test, known, causal, both = [], [], [], []
+    classes = read_manifest(corpus)["action_classes"]
+    test, known, causal, both, action = [], [], [], [], []
     for sid in read_split(corpus, test_split):
         with h5py.File(corpus / entries[sid]["file"], "r") as f:
             k, here = f["labels/keypoints"][:, :3], f["labels/present"][:, :3]
+            segments = f["labels/actions"][()].reshape(-1, 4)
         fps = float(entries[sid]["fps"])
+        label = np.full(here.shape, -1)
+        for who, cls, a, b in segments:
+            if who < label.shape[1]:
+                label[a:b, who] = cls
+        action.append(label[here])
         test.append(k[here])
         known.append(heading_rad(k[here]))
         causal.append(track_heading_rad(k, here, fps)[here])
@@ -127,6 +134,17 @@ def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "tes
     known, causal, both = (np.concatenate(v) for v in (known, causal, both))
     off = np.abs(np.angle(np.exp(1j * (causal - known))))
     seen = np.isfinite(off)
+    action = np.concatenate(action)
+    by_action = {
+        classes[c]: {
+            "frames": int((action == c).sum()),
+            "track_heading_median_error_deg": float(
+                np.degrees(np.median(off[(action == c) & seen]))
+            ),
+        }
+        for c in np.unique(action[seen])
+        if c >= 0
+    }
     return {
         "person_frames": len(test),
         "mean_pose_root_relative_error_mm": mean_pose_error_mm(train, test),
@@ -140,6 +158,7 @@ def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "tes
         "track_heading_within_30deg_share": float((off[seen] < np.radians(30)).mean())
         if seen.any()
         else float("nan"),
+        "by_action": by_action,
     }
 
 
