@@ -398,3 +398,15 @@ def test_learnability_runs_resumes_and_reports_floors(tiny_corpus, tmp_path, cap
     assert align["horizontal"]["peak_to_nearest_keypoint_median_px"] >= 0
     learn.plot(argparse.Namespace(json=str(tmp_path / "all.json"), out=str(tmp_path / "c.png")))
     assert (tmp_path / "c.png").stat().st_size > 0
+
+
+def test_learnability_oracle_maps_put_every_spot_on_a_keypoint(tiny_corpus, tmp_path):
+    from rfworld.datasets.validate import validate_corpus
+
+    learn = _load("learnability")
+    oracle = learn.oracle_corpus(tiny_corpus, tmp_path / "oracle")
+    assert validate_corpus(oracle).ok
+    align = learn.label_alignment(oracle, "train", every=1)
+    for view in ("horizontal", "vertical"):
+        assert align[view]["peak_to_nearest_keypoint_median_px"] < 0.75
+        assert align[view]["peak_within_2px_of_a_keypoint_share"] == 1.0

@@ -1,6 +1,7 @@
 # The learnability sweep on one GPU machine (benchmarks/learnability.py), resumable across calls.
-#   PHASE=gen    generate_dataset GEN_ARGS into CORPUS (the kit's wheels unpacked first), timed
-#   PHASE=train  every spec of SPECS ("HOURS:CONTEXT:TASK:HEAD", e.g. "1:100:pose:temporal"), PAR
+#   PHASE=gen    generate_dataset GEN_ARGS into CORPUS (the kit's wheels unpacked first), timed, its
+#                floors and label alignment; with ORACLE=DIR also its oracle copy (maps from labels)
+#   PHASE=train  every spec of SPECS ("HOURS:CONTEXT:TASK:HEAD[:CORPUS]", e.g. "1:100:pose:temporal"), PAR
 #                at a time on the card, until BUDGET seconds pass (a spec cut short resumes from
 #                its last epoch in the next call); rows merged into $OUT/learnability.json with
 #                the plot, and each run's log
@@ -19,14 +20,15 @@ if [ "${PHASE:-train}" = gen ]; then
   du -sh "$CORPUS"; df -h "$HOME" | tail -1
   python benchmarks/learnability.py floors "$CORPUS" --out "$OUT/floors_$(basename "$CORPUS").json"
   python benchmarks/learnability.py align "$CORPUS" --out "$OUT/align_$(basename "$CORPUS").json"
+  [ -n "${ORACLE:-}" ] && python benchmarks/learnability.py oracle "$CORPUS" "$ORACLE"
   exit 0
 fi
-one() {  # HOURS:CONTEXT:TASK:HEAD
-  IFS=: read -r h c t head <<< "$1"
-  python benchmarks/learnability.py run --corpus "$CORPUS" --hours "$h" --contexts "$c" \
+one() {  # HOURS:CONTEXT:TASK:HEAD[:CORPUS]
+  IFS=: read -r h c t head corpus <<< "$1"
+  corpus=${corpus:-$CORPUS}; tag="$(basename "$corpus")_${h}_${c}_${t}_${head:-frame}"
+  python benchmarks/learnability.py run --corpus "$corpus" --hours "$h" --contexts "$c" \
     --tasks "$t" --pose-head "${head:-frame}" --device "$DEVICE" --runs "$RUNS" \
-    --num-workers ${NW:-3} ${RUN_ARGS:-} --out "$RUNS/rows_$(basename "$CORPUS")_${h}_${c}_${t}_${head:-frame}.json" \
-    > "$RUNS/log_$(basename "$CORPUS")_${h}_${c}_${t}_${head:-frame}.txt" 2>&1
+    --num-workers ${NW:-3} ${RUN_ARGS:-} --out "$RUNS/rows_$tag.json" > "$RUNS/log_$tag.txt" 2>&1
 }
 export -f one; export CORPUS RUNS DEVICE NW RUN_ARGS
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(( $(nproc) / ${PAR:-4} > 0 ? $(nproc) / ${PAR:-4} : 1 ))}
