@@ -299,7 +299,8 @@ def _train_and_score(task, corpus, run, cfg, device) -> dict:
 def run(a: argparse.Namespace) -> list[dict]:
     corpus = Path(a.corpus)
     manifest = read_manifest(corpus)
-    radar = a.radar or manifest["radar"]["name"]
+    oracle = manifest.get("config", {}).get("oracle_maps", False)
+    radar = a.radar or manifest["radar"]["name"] + ("_oracle" if oracle else "")
     out = Path(a.out)
     rows = json.loads(out.read_text()) if out.is_file() else []
     command = shlex.join(["python", "benchmarks/learnability.py", *sys.argv[1:]])
