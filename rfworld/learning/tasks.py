@@ -8,11 +8,13 @@ of ``rfworld.learning.metrics``.
   labelled, boxed frames. Evaluation runs over whole sequences (clips tiled, overlaps averaged),
   per person, turns per-frame probabilities into scored segments (runs of the top class, within
   the frames where the person is present) and reports mAP at temporal IoU 0.1 and 0.5 against all
-  people's ground-truth segments (a detection can only match its own person's segments).
+  people's ground-truth segments (a detection can only match its own person's segments), beside
+  the mAP of a detector that sees no input (``floors.prior_action_map``).
 - ``reid``: per frame as above, averaged over the clip's boxed frames, a linear embedding; trained
   as classification over the ``reid_train`` identities. Evaluation embeds every person of every clip
   of the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and person present, its
-  sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance).
+  sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance), beside random
+  embeddings' (``floors.reid_chance``).
 
 Boxes are the ground truth or the tracker's, matched to the people (``rfworld.datasets.reader``).
 """
