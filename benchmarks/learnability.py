@@ -318,6 +318,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                 key = {
                     "corpus": corpus.name, "radar": radar, "hours": round(got_hours, 3),
                     "context_frames": context, "task": task, "pose_head": a.pose_head,
+                    "pose_crop": a.pose_crop,
                     "width": a.width, "epochs": epochs,
                 }  # fmt: skip
                 if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
@@ -327,9 +328,11 @@ def run(a: argparse.Namespace) -> list[dict]:
                     epochs=epochs, batch_size=batch, clip_len=context, stride=context,
                     width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
                     pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
+                    pose_crop=a.pose_crop,
                     lr=a.lr,
                 )  # fmt: skip
-                tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}_w{a.width}_e{epochs}"
+                crop = f"_crop{a.pose_crop}" if a.pose_crop else ""
+                tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{crop}_w{a.width}_e{epochs}"
                 t0 = time.perf_counter()
                 values = _train_and_score(task, corpus, Path(a.runs) / tag, cfg, a.device)
                 seconds = time.perf_counter() - t0
@@ -378,10 +381,13 @@ def plot(a: argparse.Namespace) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     for ax, (task, metric, label) in zip(axes, panels, strict=True):
         sel = [r for r in rows if r["task"] == task and r["metric"] == metric]
-        groups = sorted({(r["radar"], r["context_frames"], r.get("pose_head", "")) for r in sel})
+        def group(r):
+            crop = f" crop {r['pose_crop']}" if r.get("pose_crop") else ""
+            return r["radar"], r["context_frames"], r.get("pose_head", "") + crop
+
+        groups = sorted({group(r) for r in sel})
         for g in groups:
-            pts = sorted((r["hours"], r["value"], r["floor"]) for r in sel
-                         if (r["radar"], r["context_frames"], r.get("pose_head", "")) == g)  # fmt: skip
+            pts = sorted((r["hours"], r["value"], r["floor"]) for r in sel if group(r) == g)
             h, v, f = (np.array(x) for x in zip(*pts, strict=True))
             line = ax.plot(h, v, "o-", label=f"{g[0]}, {g[1]} frames {g[2]}".strip())[0]
             ax.plot(h, f, "--", color=line.get_color(), alpha=0.5)
@@ -411,6 +417,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--lr", type=float, default=1e-3)
     r.add_argument("--pose-head", default="frame", choices=("frame", "temporal"))
     r.add_argument("--pose-pool", type=int, default=2)
+    r.add_argument("--pose-crop", type=int, default=0, help="input crop the head reads [pixels]")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--num-workers", type=int, default=4)
     r.add_argument("--device", default="cpu")

@@ -244,6 +244,10 @@ _TRAIN_FIELDS = {
         "pelvis [m]; 0 = keep all",
     ),
     "pose_pool": (_int_at_least(1), "pose head: ROI bins per axis kept after pooling (1 to 6)"),
+    "pose_crop": (
+        _int_at_least(0),
+        "pose head: side of the input heatmap crop it also reads [pixels]; 0 = none",
+    ),
     "pose_head": (str, "pose head: frame (each frame alone) or temporal (the clip and box track)"),
     "temperature": (_positive_float, "contrastive InfoNCE temperature"),
     "queue_size": (_int_at_least(1), "MoCo queue length [keys]"),

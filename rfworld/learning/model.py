@@ -28,6 +28,10 @@ class ModelConfig:
       target_size: ROI size [pixels] of the reconstructed input crop.
       pose_pool: bins per axis the pose head keeps of each view's ROI features (average pooling
         of the ``roi_size`` bins; ``roi_size`` keeps them all: where in its box the body is).
+      pose_crop: 0, or the pose head also reads an N x N crop of each view's input heatmap at the
+        box (ROI Align on the normalised input, before the encoder's 4x downsampling: a person
+        spans only a few input pixels, about one feature pixel on lowres), through a small
+        convolutional network per view.
       pose_head: ``frame`` (each frame's keypoints from its own ROI features) or ``temporal``
         (dilated temporal convolutions over the whole clip's ROI features and the box track, so
         a frame's keypoints can use seconds of context: which way the person walked, what the
@@ -40,6 +44,7 @@ class ModelConfig:
     roi_size: int = 6
     target_size: int = 12
     pose_pool: int = 2
+    pose_crop: int = 0
     pose_head: str = "frame"
 
     @property
@@ -197,7 +202,10 @@ class PoseHead(nn.Module):
         super().__init__()
         self.num_keypoints = num_keypoints
         self.per_view = nn.ModuleDict({v: ResBlock2d(in_channels) for v in VIEWS})
-        feat = 2 * in_channels * cfg.pose_pool**2
+        self.crops = (
+            nn.ModuleDict({v: InputCropNet() for v in VIEWS}) if cfg.pose_crop > 0 else None
+        )
+        feat = self.frame_features(cfg, in_channels)
         self.mlp = nn.Sequential(
             nn.Linear(feat, 256), nn.ReLU(inplace=True), nn.Linear(256, num_keypoints * 3)
         )
@@ -209,12 +217,51 @@ class PoseHead(nn.Module):
             self.mlp[-1].weight.zero_()
             self.mlp[-1].bias.copy_(offset_m.reshape(-1))
 
+    def frame_features(self, cfg: ModelConfig, in_channels: int) -> int:
+        """Length of one frame's feature vector: pooled ROI features and input crops' codes."""
+        crops = 2 * InputCropNet.OUT_FEATURES if cfg.pose_crop > 0 else 0
+        return 2 * in_channels * cfg.pose_pool**2 + crops
+
+    def per_frame(self, rois: dict[str, torch.Tensor], crops: dict | None) -> torch.Tensor:
+        """[B * T, F] features of each frame: rois {view: [B * T, C, r, r]}, crops {view:
+        [B * T, 1, N, N]} (or None when the head reads none)."""
+        parts = [self.pool(self.per_view[v](rois[v])).flatten(1) for v in VIEWS]
+        if self.crops is not None:
+            if crops is None:
+                raise ValueError("this pose head reads input crops: pass them")
+            parts += [self.crops[v](crops[v]) for v in VIEWS]
+        return torch.cat(parts, 1)
+
     def forward(
-        self, rois: dict[str, torch.Tensor], track_m: torch.Tensor | None = None
+        self,
+        rois: dict[str, torch.Tensor],
+        track_m: torch.Tensor | None = None,
+        crops: dict[str, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """rois {view: [B * T, C, r, r]} -> [B * T, 14, 3] offsets [m] (``track_m`` unused)."""
-        parts = [self.pool(self.per_view[v](rois[v])).flatten(1) for v in VIEWS]
-        return self.mlp(torch.cat(parts, 1)).view(-1, self.num_keypoints, 3)
+        return self.mlp(self.per_frame(rois, crops)).view(-1, self.num_keypoints, 3)
+
+
+class InputCropNet(nn.Module):
+    """A view's input crop [N, 1, n, n] -> [N, 128]: two 3x3 convolutions (the second of stride
+    2) and average pooling to 2 x 2."""
+
+    OUT_FEATURES = 128
+
+    def __init__(self, channels: int = 32):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(1, channels // 2, 3, padding=1, bias=False),
+            nn.BatchNorm2d(channels // 2),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(channels // 2, channels, 3, stride=2, padding=1, bias=False),
+            nn.BatchNorm2d(channels),
+            nn.ReLU(inplace=True),
+            nn.AdaptiveAvgPool2d(2),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x).flatten(1)
 
 
 POSE_HEADS = ("frame", "temporal")
@@ -234,7 +281,7 @@ class TemporalPoseHead(PoseHead):
 
     def __init__(self, cfg: ModelConfig, in_channels: int, num_keypoints: int = 14, hidden=256):
         super().__init__(cfg, in_channels, num_keypoints)
-        feat = 2 * in_channels * cfg.pose_pool**2 + self.TRACK_FEATURES
+        feat = self.frame_features(cfg, in_channels) + self.TRACK_FEATURES
         self.inp = nn.Conv1d(feat, hidden, 1)
         self.temporal = nn.ModuleList(
             nn.Sequential(
@@ -248,14 +295,17 @@ class TemporalPoseHead(PoseHead):
         self.mlp = nn.Sequential(nn.Identity(), nn.Identity(), nn.Linear(hidden, num_keypoints * 3))
 
     def forward(
-        self, rois: dict[str, torch.Tensor], track_m: torch.Tensor | None = None
+        self,
+        rois: dict[str, torch.Tensor],
+        track_m: torch.Tensor | None = None,
+        crops: dict[str, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """rois {view: [B * T, C, r, r]}, track_m [B, T, 7] -> [B * T, 14, 3] offsets [m]."""
         if track_m is None:
             raise ValueError("the temporal pose head needs the box track [B, T, 7]")
         b, t = track_m.shape[:2]
-        parts = [self.pool(self.per_view[v](rois[v])).flatten(1) for v in VIEWS]
-        x = torch.cat([torch.cat(parts, 1).view(b, t, -1), track_m.to(parts[0].dtype)], -1)
+        frames = self.per_frame(rois, crops)
+        x = torch.cat([frames.view(b, t, -1), track_m.to(frames.dtype)], -1)
         h = self.inp(x.transpose(1, 2))
         for layer in self.temporal:
             h = h + layer(h)

@@ -59,7 +59,7 @@ from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
-_LEGACY_CONFIG = {"box_gate_m": 0.0, "pose_pool": 2, "pose_head": "frame"}
+_LEGACY_CONFIG = {"box_gate_m": 0.0, "pose_pool": 2, "pose_crop": 0, "pose_head": "frame"}
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
 CUDNN_ALGORITHMS = ("heuristic", "search")
@@ -90,6 +90,9 @@ class TrainConfig:
         behind, shows the head nothing to place); 0 keeps them all. Evaluation scores every frame.
       pose_pool: the pose head's ROI bins per axis after pooling (``ModelConfig.pose_pool``; 1 to
         the ROI's 6).
+      pose_crop: 0, or the side [pixels] of the crop of each view's input heatmap the pose head
+        also reads (``ModelConfig.pose_crop``; the encoder then runs at every step of the fixed
+        setting too, since the head needs the heatmaps).
       pose_head: ``frame`` or ``temporal`` (``ModelConfig.pose_head``: keypoints from each frame
         alone, or from dilated temporal convolutions over the clip and its box track).
       temperature, queue_size, momentum, positive_window, cpc_horizon: contrastive settings
@@ -122,6 +125,7 @@ class TrainConfig:
     boxes: str = "tracker"
     box_gate_m: float = 0.75
     pose_pool: int = 2
+    pose_crop: int = 0
     pose_head: str = "frame"
     temperature: float = 0.1
     queue_size: int = 1024
@@ -142,6 +146,8 @@ class TrainConfig:
             raise InputError(
                 f"--pose-pool: must be an integer from 1 to {roi} (got {self.pose_pool})"
             )
+        if not isinstance(self.pose_crop, int) or not 0 <= self.pose_crop <= 64:
+            raise InputError(f"--pose-crop: must be an integer from 0 to 64 (got {self.pose_crop})")
         if self.pose_head not in POSE_HEADS:
             raise InputError(
                 f"--pose-head: unknown {self.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}"
@@ -179,7 +185,12 @@ class TrainConfig:
         return self
 
     def model_config(self) -> ModelConfig:
-        return ModelConfig(width=self.width, pose_pool=self.pose_pool, pose_head=self.pose_head)
+        return ModelConfig(
+            width=self.width,
+            pose_pool=self.pose_pool,
+            pose_crop=self.pose_crop,
+            pose_head=self.pose_head,
+        )
 
     def contrastive_config(self) -> ContrastiveConfig:
         return ContrastiveConfig(
@@ -366,7 +377,11 @@ class PoseModel(nn.Module):
                 for v in VIEWS
             }
             anchor = box_anchor_m(box, self.grids)
-            offsets = self.head(rois, box_track(anchor, has_box(box))).view(b, t, -1, 3)
+            crops = None
+            if self.cfg.pose_crop > 0:
+                n = self.cfg.pose_crop
+                crops = {v: crop_rois(x[v][:, None], box[v], n, 1.0).flatten(0, 1) for v in VIEWS}
+            offsets = self.head(rois, box_track(anchor, has_box(box)), crops).view(b, t, -1, 3)
             return anchor[:, :, None, :] + offsets
 
         return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
@@ -503,7 +518,7 @@ def _fit(
         # Settings added since a run was made read as what they did then; ones that do not
         # change this kind of run are not compared.
         ignored = {"epochs", "memory_format", "cudnn_algorithms"} | (
-            {"box_gate_m", "pose_pool", "pose_head"} if kind != "pose" else set()
+            {"box_gate_m", "pose_pool", "pose_crop", "pose_head"} if kind != "pose" else set()
         )
         old = {**_LEGACY_CONFIG, **state["config"]}
         old = {k: v for k, v in old.items() if k not in ignored}
@@ -795,8 +810,10 @@ def train_pose(
         extra["start_offset_m"] = offset.tolist()
         return prepare_encoder(model, init_state, setting)
 
-    cache = FeatureCache() if setting == "fixed" else None
-    val_cache = FeatureCache() if setting == "fixed" else None
+    # A head that reads the input crops needs the heatmaps at every step: no feature cache.
+    cached = setting == "fixed" and cfg.pose_crop == 0
+    cache = FeatureCache() if cached else None
+    val_cache = FeatureCache() if cached else None
 
     def step_loss(model, x, batch, dev, gen):
         boxes = all_boxes(batch, dev)

@@ -120,3 +120,33 @@ def test_box_track_is_relative_to_the_clip_and_zero_without_a_box():
         got[:, 3:6], torch.tensor([[0.0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0]])
     )
     torch.testing.assert_close(got[:, 6], torch.tensor([1.0, 1.0, 0.0, 1.0]))
+
+
+def test_pose_crop_reads_the_input_inside_the_box_only():
+    """With --pose-crop the head reads the input heatmap at the box: changing input pixels inside
+    the box moves the keypoints even where the encoder's features are held fixed; changing them
+    outside does not."""
+    from rfworld.datasets.schema import GridSpec
+    from rfworld.errors import InputError
+    from rfworld.learning.train import PoseModel
+
+    torch.manual_seed(0)
+    grids = {
+        "horizontal": GridSpec(("depth", "azimuth"), ((0.0, 8.0), (-4.0, 4.0)), (16, 16)),
+        "vertical": GridSpec(("depth", "elevation"), ((0.0, 8.0), (-1.6, 2.0)), (16, 8)),
+    }
+    model = PoseModel(ModelConfig(width=4, pose_crop=8), grids).eval()
+    torch.nn.init.normal_(model.head.mlp[-1].weight)
+    x = {"horizontal": torch.randn(1, 4, 16, 16), "vertical": torch.randn(1, 4, 16, 8)}
+    box = {v: torch.tensor([2.0, 4.0, 6.0, 9.0]).expand(1, 4, 4) for v in x}
+    feats = model.encoder(x)
+    with torch.no_grad():
+        base = model(x, box, feats)
+        inside = {v: t.clone() for v, t in x.items()}
+        inside["horizontal"][..., 5:8, 3:5] += 3.0
+        outside = {v: t.clone() for v, t in x.items()}
+        outside["horizontal"][..., 12:, 10:] += 3.0
+        assert not torch.allclose(model(inside, box, feats), base)
+        torch.testing.assert_close(model(outside, box, feats), base)
+    with pytest.raises(InputError, match="--pose-crop: must be an integer from 0 to 64"):
+        TrainConfig(pose_crop=-1).validated()
