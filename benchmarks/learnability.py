@@ -381,6 +381,7 @@ def plot(a: argparse.Namespace) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     for ax, (task, metric, label) in zip(axes, panels, strict=True):
         sel = [r for r in rows if r["task"] == task and r["metric"] == metric]
+
         def group(r):
             crop = f" crop {r['pose_crop']}" if r.get("pose_crop") else ""
             return r["radar"], r["context_frames"], r.get("pose_head", "") + crop
