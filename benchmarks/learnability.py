@@ -391,11 +391,11 @@ def plot(a: argparse.Namespace) -> None:
             pts = sorted((r["hours"], r["value"], r["floor"]) for r in sel if group(r) == g)
             h, v, f = (np.array(x) for x in zip(*pts, strict=True))
             line = ax.plot(h, v, "o-", label=f"{g[0]}, {g[1]} frames {g[2]}".strip())[0]
-            ax.plot(h, f, "--", color=line.get_color(), alpha=0.5)
+            ax.plot(h, f, "x--", color=line.get_color(), alpha=0.5)
         ax.set_xscale("log")
         ax.set_xlabel("training data [h]")
         ax.set_ylabel(label)
-        ax.set_title(f"{task} (dashed: floor)")
+        ax.set_title(f"{task} (x, dashed: floor)")
         if groups:
             ax.legend(fontsize=7)
     fig.tight_layout()
