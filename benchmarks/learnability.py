@@ -79,28 +79,25 @@ def commit() -> str:
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-    return head + ("+dirty" if dirty else "")  # fmt: skip
+    return head + ("+dirty" if dirty else "")
 
 
-def _hours(corpus: Path, ids: list[str]) -> float:
-    entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
-    return sum(entries[s]["frames"] / entries[s]["fps"] for s in ids) / 3600.0
-
-
-def hours_split(corpus: Path, hours: float, seed: int = 0) -> tuple[str, float]:
+def hours_split(corpus: Path, hours: float, seed: int = 0) -> tuple[str, float, list[str]]:
     """Writes ``splits/learn_<hours>h.json``: the fewest sequences of a seeded order of the
     ``train`` split that reach ``hours`` (all of it when it holds less; a smaller request is a
-    prefix of a larger one). Returns the split's name and its hours of sequences."""
+    prefix of a larger one). Returns the split's name, its hours of sequences and their ids."""
+    entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
     train = read_split(corpus, "train")
     order = [train[i] for i in np.random.default_rng(seed).permutation(len(train))]
-    chosen = []
+    chosen, seconds = [], 0.0
     for sid in order:
-        if chosen and _hours(corpus, chosen) >= hours:
+        if chosen and seconds / 3600.0 >= hours:
             break
         chosen.append(sid)
+        seconds += entries[sid]["frames"] / entries[sid]["fps"]
     name = f"learn_{hours:g}h"
     atomic_write_json(corpus / SPLITS_DIR / f"{name}.json", {"sequences": sorted(chosen)})
-    return name, _hours(corpus, chosen)
+    return name, seconds / 3600.0, sorted(chosen)
 
 
 def identities(corpus: Path, ids: list[str]) -> int:
@@ -112,9 +109,10 @@ def identities(corpus: Path, ids: list[str]) -> int:
 def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "test") -> dict:
     """Labels only: the root-relative floors [mm] over every present person-frame of the test
     split (the first three people), and how well the track shows the heading."""
-    entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
+    manifest = read_manifest(corpus)
+    entries = {e["id"]: e for e in manifest["sequences"]}
     train = person_keypoints(corpus, read_split(corpus, train_split), 3)
-    classes = read_manifest(corpus)["action_classes"]
+    classes = manifest["action_classes"]
     test, known, causal, both, action = [], [], [], [], []
     for sid in read_split(corpus, test_split):
         with h5py.File(corpus / entries[sid]["file"], "r") as f:
@@ -306,11 +304,10 @@ def run(a: argparse.Namespace) -> list[dict]:
     command = shlex.join(["python", "benchmarks/learnability.py", *sys.argv[1:]])
     test_ids = identities(corpus, read_split(corpus, "test"))
     for hours in a.hours:
-        split, got_hours = hours_split(corpus, hours)
-        train_ids = identities(corpus, read_split(corpus, split))
-        frames = sum(
-            e["frames"] for e in manifest["sequences"] if e["id"] in set(read_split(corpus, split))
-        )
+        split, got_hours, chosen = hours_split(corpus, hours)
+        train_ids = identities(corpus, chosen)
+        picked = set(chosen)
+        frames = sum(e["frames"] for e in manifest["sequences"] if e["id"] in picked)
         for context in a.contexts:
             batch = max(1, a.batch_frames // context)
             epochs = max(a.epochs, int(np.ceil(a.min_steps * batch * context / max(frames, 1))))

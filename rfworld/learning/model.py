@@ -211,11 +211,16 @@ class PoseHead(nn.Module):
         )
         self.pool = nn.AdaptiveAvgPool2d(cfg.pose_pool)
 
+    @property
+    def output_layer(self) -> nn.Linear:
+        """The last layer, whose outputs are the 14 x 3 offsets."""
+        return self.mlp[-1]
+
     def init_mean_offset(self, offset_m: torch.Tensor) -> None:
         """Starts the head at the mean pose: output weights 0, bias = mean offset [14, 3] [m]."""
         with torch.no_grad():
-            self.mlp[-1].weight.zero_()
-            self.mlp[-1].bias.copy_(offset_m.reshape(-1))
+            self.output_layer.weight.zero_()
+            self.output_layer.bias.copy_(offset_m.reshape(-1))
 
     def frame_features(self, cfg: ModelConfig, in_channels: int) -> int:
         """Length of one frame's feature vector: pooled ROI features and input crops' codes."""
@@ -232,14 +237,20 @@ class PoseHead(nn.Module):
             parts += [self.crops[v](crops[v]) for v in VIEWS]
         return torch.cat(parts, 1)
 
+    def decode(self, frames: torch.Tensor, track_m: torch.Tensor | None) -> torch.Tensor:
+        """[B * T, F] frame features -> [B * T, 14 * 3] offsets [m] (``track_m`` unused)."""
+        return self.mlp(frames)
+
     def forward(
         self,
         rois: dict[str, torch.Tensor],
         track_m: torch.Tensor | None = None,
         crops: dict[str, torch.Tensor] | None = None,
     ) -> torch.Tensor:
-        """rois {view: [B * T, C, r, r]} -> [B * T, 14, 3] offsets [m] (``track_m`` unused)."""
-        return self.mlp(self.per_frame(rois, crops)).view(-1, self.num_keypoints, 3)
+        """rois {view: [B * T, C, r, r]}, the box track [B, T, 7] (``box_track``) and the input
+        crops (with ``pose_crop``) -> [B * T, 14, 3] offsets [m]."""
+        frames = self.per_frame(rois, crops)
+        return self.decode(frames, track_m).reshape(-1, self.num_keypoints, 3)
 
 
 class InputCropNet(nn.Module):
@@ -281,6 +292,7 @@ class TemporalPoseHead(PoseHead):
 
     def __init__(self, cfg: ModelConfig, in_channels: int, num_keypoints: int = 14, hidden=256):
         super().__init__(cfg, in_channels, num_keypoints)
+        del self.mlp  # the frame head's; this head decodes through time instead
         feat = self.frame_features(cfg, in_channels) + self.TRACK_FEATURES
         self.inp = nn.Conv1d(feat, hidden, 1)
         self.temporal = nn.ModuleList(
@@ -291,25 +303,22 @@ class TemporalPoseHead(PoseHead):
             )
             for d in TEMPORAL_DILATIONS
         )
-        # The last layer is the frame head's, so init_mean_offset starts both at the mean pose.
-        self.mlp = nn.Sequential(nn.Identity(), nn.Identity(), nn.Linear(hidden, num_keypoints * 3))
+        self.out = nn.Linear(hidden, num_keypoints * 3)
 
-    def forward(
-        self,
-        rois: dict[str, torch.Tensor],
-        track_m: torch.Tensor | None = None,
-        crops: dict[str, torch.Tensor] | None = None,
-    ) -> torch.Tensor:
-        """rois {view: [B * T, C, r, r]}, track_m [B, T, 7] -> [B * T, 14, 3] offsets [m]."""
+    @property
+    def output_layer(self) -> nn.Linear:
+        return self.out
+
+    def decode(self, frames: torch.Tensor, track_m: torch.Tensor | None) -> torch.Tensor:
+        """[B * T, F] frame features and the track [B, T, 7] -> [B * T, 14 * 3] offsets [m]."""
         if track_m is None:
             raise ValueError("the temporal pose head needs the box track [B, T, 7]")
         b, t = track_m.shape[:2]
-        frames = self.per_frame(rois, crops)
         x = torch.cat([frames.view(b, t, -1), track_m.to(frames.dtype)], -1)
         h = self.inp(x.transpose(1, 2))
         for layer in self.temporal:
             h = h + layer(h)
-        return self.mlp(h.transpose(1, 2)).reshape(-1, self.num_keypoints, 3)
+        return self.out(h.transpose(1, 2)).reshape(b * t, -1)
 
 
 def box_track(anchor_m: torch.Tensor, boxed: torch.Tensor) -> torch.Tensor:

@@ -97,7 +97,7 @@ def test_temporal_pose_head_sees_other_frames_and_the_frame_head_does_not():
         head.init_mean_offset(mean)
         out = head(rois, track).view(b, t, 14, 3)
         assert torch.allclose(out, mean.expand_as(out))  # the mean pose at the start
-        torch.nn.init.normal_(head.mlp[-1].weight)
+        torch.nn.init.normal_(head.output_layer.weight)
         before = head(rois, track).view(b, t, 14, 3)[:, 20]
         after = head(changed, track).view(b, t, 14, 3)[:, 20]
         assert (not torch.allclose(before, after)) == reaches
@@ -136,7 +136,7 @@ def test_pose_crop_reads_the_input_inside_the_box_only():
         "vertical": GridSpec(("depth", "elevation"), ((0.0, 8.0), (-1.6, 2.0)), (16, 8)),
     }
     model = PoseModel(ModelConfig(width=4, pose_crop=8), grids).eval()
-    torch.nn.init.normal_(model.head.mlp[-1].weight)
+    torch.nn.init.normal_(model.head.output_layer.weight)
     x = {"horizontal": torch.randn(1, 4, 16, 16), "vertical": torch.randn(1, 4, 16, 8)}
     box = {v: torch.tensor([2.0, 4.0, 6.0, 9.0]).expand(1, 4, 4) for v in x}
     feats = model.encoder(x)
