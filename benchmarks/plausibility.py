@@ -1,7 +1,9 @@
 """Motion plausibility over generated timelines: body-furniture and body-body penetration (MuJoCo
-collision detection), feet below the floor, per action.
+collision detection), feet below the floor, per action; joint and root speeds against the limits
+(10 m/s for any joint outside jump, punch, kick and fall; 3 m/s for the root outside jog and
+fall); the share of still frames (stand, sit, lie) whose chest wall moves.
 
-python benchmarks/plausibility.py --episodes 20 --seconds 30 --out plausibility.json
+python benchmarks/plausibility.py --episodes 30 --seconds 30 --out benchmarks/results/plausibility.json
 """
 
 from __future__ import annotations
@@ -9,18 +11,40 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import subprocess
+import sys
 from collections import defaultdict
 
 import numpy as np
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.sim import draw_identity
+from rfworld.sim.episode import episode_of
 from rfworld.sim.plausibility import FurnitureContacts, body_body_penetration_m
 from rfworld.sim.room_generator import ROOM_KINDS, generate_room
 from rfworld.sim.timeline import simulate_performers
 
 LIMIT_M = 0.02
-"""Penetration [m] counted as a violation (the issue's bound)."""
+"""Penetration [m] counted as a violation."""
+
+JOINT_LIMIT_MPS, ROOT_LIMIT_MPS = 10.0, 3.0
+"""Speed limits [m/s] of any keypoint and of the root (hip midpoint, horizontal)."""
+
+FAST_ACTIONS, LOOSE_ROOT_ACTIONS = ("jump", "punch", "kick", "fall"), ("jog", "fall")
+"""Actions exempt from the joint limit, and from the root limit."""
+
+STILL_ACTIONS = ("stand", "sit", "lie")
+
+
+def _speeds(p, fps: float) -> dict:
+    """Per frame pair: fastest keypoint and root speed [m/s], and whether either frame is exempt."""
+    kp = np.stack(p.keypoints)
+    joint = np.linalg.norm(np.diff(kp, axis=0), axis=-1).max(-1) * fps
+    root = np.linalg.norm(np.diff(kp[:, [8, 11], :2].mean(1), axis=0), axis=-1) * fps
+    pairs = list(zip(p.labels[:-1], p.labels[1:], strict=True))
+    fast = np.array([a in FAST_ACTIONS or b in FAST_ACTIONS for a, b in pairs])
+    loose = np.array([a in LOOSE_ROOT_ACTIONS or b in LOOSE_ROOT_ACTIONS for a, b in pairs])
+    return {"joint": joint[~fast], "root": root[~loose]}
 
 
 def _summary(depths: list[float]) -> dict:
@@ -32,16 +56,34 @@ def _summary(depths: list[float]) -> dict:
     }
 
 
+def _speed_summary(speeds: np.ndarray, limit: float) -> dict:
+    return {
+        "limit": limit,
+        "frame_pairs": len(speeds),
+        "over_limit": int((speeds > limit).sum()),
+        "max": float(speeds.max(initial=0.0)),
+        "p99": float(np.percentile(speeds, 99)) if len(speeds) else 0.0,
+    }
+
+
 def run(episodes: int, seconds: float, max_people: int) -> dict:
     furniture = defaultdict(list)
     body_body = defaultdict(list)
     floor = []
+    joint, root, still, still_moving = [], [], 0, 0
     for k in range(episodes):
         room = generate_room(f"p{k}", list(ROOM_KINDS)[k % len(ROOM_KINDS)], k)
         people = 1 + k % max_people
         ids = [draw_identity(3 * k + i, 0) for i in range(people)]
         performers = simulate_performers(room, ids, seconds, 30.0, seed=k)
-        for p in performers:
+        for p, person in zip(performers, episode_of(room, performers, k).people, strict=True):
+            speeds = _speeds(p, 30.0)
+            joint.append(speeds["joint"])
+            root.append(speeds["root"])
+            labels = np.array(p.labels)
+            calm = np.isin(labels[1:], STILL_ACTIONS)
+            still += int(calm.sum())
+            still_moving += int((np.diff(person.vitals.chest_m)[calm] != 0).sum())
             contacts = FurnitureContacts(p.body, room)
             for q, label, verts in zip(p.qpos, p.labels, p.vertices, strict=True):
                 furniture[label].append(contacts.depth_m(q))
@@ -57,6 +99,8 @@ def run(episodes: int, seconds: float, max_people: int) -> dict:
     all_f = [d for v in furniture.values() for d in v]
     return {
         "machine": platform.node(),
+        "commit": _commit(),
+        "command": "python " + " ".join(sys.argv),
         "episodes": episodes,
         "seconds_per_episode": seconds,
         "max_people": max_people,
@@ -65,9 +109,18 @@ def run(episodes: int, seconds: float, max_people: int) -> dict:
         "body_body": {
             a: _summary(v) for a, v in sorted(body_body.items()) if max(v) > 0 or a == "all"
         },
+        "joint_speed_mps": _speed_summary(np.concatenate(joint), JOINT_LIMIT_MPS),
+        "root_speed_mps": _speed_summary(np.concatenate(root), ROOT_LIMIT_MPS),
+        "still_frames": still,
+        "still_frames_with_chest_motion_share": still_moving / max(still, 1),
         "lowest_surface_point_m": min(z for _, z in floor),
         "lowest_surface_point_outside_falls_m": min(z for a, z in floor if a != "fall"),
     }
+
+
+def _commit() -> str:
+    run = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return run.stdout.strip()
 
 
 def main() -> None:

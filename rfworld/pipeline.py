@@ -259,7 +259,21 @@ def render_episode(
         fps=episode.fps,
         room=episode.room.name,
         seed=seed,
+        vitals=_vital_labels(people),
     )
+
+
+def _vital_labels(people) -> dict[str, np.ndarray]:
+    """The people's vital signs as [T, P] label arrays (none if any person lacks them)."""
+    if not people or any(p.vitals is None for p in people):
+        return {}
+    fields = {
+        "breathing_rate_bpm": "breathing_rate_bpm",
+        "heart_rate_bpm": "heart_rate_bpm",
+        "chest_displacement_m": "chest_m",
+        "breathing_event": "event",
+    }
+    return {k: np.stack([getattr(p.vitals, a) for p in people], axis=1) for k, a in fields.items()}
 
 
 def _git_commit() -> str | None:

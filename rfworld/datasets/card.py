@@ -7,13 +7,14 @@ with matplotlib's Agg backend (PNG, no timestamps: the same corpus gives the sam
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from rfworld.datasets.atomic import atomic_write, atomic_write_text
+from rfworld.datasets.schema import VITAL_LABELS
 from rfworld.datasets.splits import SPLIT_NAMES
 
 CARD_NAME = "README.md"
@@ -34,6 +35,9 @@ class CorpusStats:
       range_counts: [len(RANGE_BINS_M) - 1] person-frames per distance bin (pelvis to radar).
       occupancy: people present -> frames with that many.
       frames: total frames.
+      vitals: vital-sign label -> (min, mean, max) over present person-frames (empty when the
+        corpus has none).
+      breathing_events: event value (0 none, 1 sigh, 2 apnoea) -> present person-frames.
     """
 
     action_frames: np.ndarray
@@ -43,6 +47,8 @@ class CorpusStats:
     range_counts: np.ndarray
     occupancy: dict[int, int]
     frames: int
+    vitals: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    breathing_events: dict[int, int] = field(default_factory=dict)
 
 
 def corpus_stats(root: Path, manifest: dict) -> CorpusStats:
@@ -56,6 +62,7 @@ def corpus_stats(root: Path, manifest: dict) -> CorpusStats:
     ranges = np.zeros(len(RANGE_BINS_M) - 1, np.int64)
     occupancy: dict[int, int] = {}
     frames = 0
+    vital_values: dict[str, list[np.ndarray]] = {}
     for e in manifest["sequences"]:
         with h5py.File(root / e["file"], "r") as f:
             lab = f["labels"]
@@ -63,6 +70,9 @@ def corpus_stats(root: Path, manifest: dict) -> CorpusStats:
             pelvis = lab["keypoints"][()][:, :, hips].mean(axis=2)  # [T, P, 3]
             ids = lab["person_ids"][()]
             actions = lab["actions"][()].reshape(-1, 4)
+            for name in VITAL_LABELS:
+                if name in lab:
+                    vital_values.setdefault(name, []).append(lab[name][()][present])
         frames += len(present)
         for k, pid in enumerate(ids):
             id_frames[int(pid)] = id_frames.get(int(pid), 0) + int(present[:, k].sum())
@@ -74,7 +84,39 @@ def corpus_stats(root: Path, manifest: dict) -> CorpusStats:
         for _, cls, a, b in actions:
             act_f[cls] += b - a
             act_s[cls] += 1
-    return CorpusStats(act_f, act_s, id_frames, id_rooms, ranges, occupancy, frames)
+    vitals, events = {}, {}
+    for name, parts in vital_values.items():
+        x = np.concatenate(parts)
+        if name == "breathing_event":
+            events = {
+                int(k): int(n) for k, n in zip(*np.unique(x, return_counts=True), strict=True)
+            }
+        elif len(x):
+            vitals[name] = (float(x.min()), float(x.mean()), float(x.max()))
+    return CorpusStats(act_f, act_s, id_frames, id_rooms, ranges, occupancy, frames, vitals, events)
+
+
+def _vitals_section(stats: CorpusStats, fps: float) -> list[str]:
+    """The card's lines on breathing and heartbeat (none for a corpus without them)."""
+    if not stats.vitals:
+        return []
+    units = {"breathing_rate_bpm": "1/min", "heart_rate_bpm": "1/min", "chest_displacement_m": "m"}
+    ev = stats.breathing_events
+    return [
+        "## Vital signs",
+        "",
+        "Every body breathes and its heart beats (`rfworld.sim.vitals`); per person-frame labels:",
+        "",
+        "| label | min | mean | max |",
+        "|---|---|---|---|",
+        *(
+            f"| `{n}` [{units[n]}] | {lo:.4g} | {mean:.4g} | {hi:.4g} |"
+            for n, (lo, mean, hi) in stats.vitals.items()
+        ),
+        "",
+        f"Sighs {ev.get(1, 0) / fps:.1f} person-seconds, apnoea {ev.get(2, 0) / fps:.1f}.",
+        "",
+    ]
 
 
 def _bar_png(labels, values, title, xlabel, ylabel) -> bytes:
@@ -197,6 +239,7 @@ def write_card(root: str | Path, manifest: dict) -> Path:
         "|---|---|",
         *(f"| {k} | {stats.occupancy[k]} |" for k in sorted(stats.occupancy)),
         "",
+        *_vitals_section(stats, fps),
         "## Splits",
         "",
         "In `splits/`: " + ", ".join(f"`{n}`" for n in SPLIT_NAMES) + " (see "

@@ -22,7 +22,7 @@ from mcap.writer import Writer
 
 from rfworld.datasets.atomic import atomic_write
 from rfworld.datasets.images import colorize_db, draw_line, encode_png, upscale
-from rfworld.datasets.schema import SKELETON_EDGES, GridSpec, read_manifest
+from rfworld.datasets.schema import SKELETON_EDGES, VITAL_LABELS, GridSpec, read_manifest
 from rfworld.errors import InputError
 
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
@@ -112,6 +112,7 @@ def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> i
             present = f["labels/present"][()]
             ids = f["labels/person_ids"][()]
             actions = f["labels/actions"][()]
+            vitals = {n: f["labels"][n][()] for n in VITAL_LABELS if n in f["labels"]}
             fov = {v: f[f"radar/fov_{v}"][()] for v in grids}
             w = Writer(stream)
             w.start(profile="", library="rfworld")
@@ -215,6 +216,8 @@ def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> i
                             "identity": int(ids[p]),
                             "present": bool(present[t, p]),
                             "action": act[0] if act else None,
+                            # breathing and heart rate [1/min], chest displacement, event
+                            **{n: v[t, p].item() for n, v in vitals.items()},
                         }
                     )
                 emit("labels", t, {"frame": t, "people": people})

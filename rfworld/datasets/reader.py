@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from rfworld.datasets.schema import GridSpec, read_manifest, read_split
+from rfworld.datasets.schema import VITAL_LABELS, GridSpec, read_manifest, read_split
 from rfworld.errors import InputError
 
 
@@ -86,6 +86,8 @@ class RadarClipDataset(Dataset):
     - ``boxes_horizontal``, ``boxes_vertical`` [T, P, 4] float32 pixels (x0, y0, x1, y1)
     - ``person_ids`` [P] int64 (-1 for padding); ``actions`` [T, P] int64 class id per frame (-1: none)
     - ``sequence`` (int, index into ``self.sequence_ids``) and ``start`` (int, first frame)
+    - where the corpus has them, the vital signs ``breathing_rate_bpm``, ``heart_rate_bpm``,
+      ``chest_displacement_m`` [T, P] float32 and ``breathing_event`` [T, P] int8 (0 padding)
 
     (:meth:`without_heatmaps`: the same items without the two heatmaps.)
 
@@ -223,8 +225,15 @@ class RadarClipDataset(Dataset):
             if self.heatmaps
             else {}
         )
+        vitals = {}
+        for name, (dtype, _, _) in VITAL_LABELS.items():
+            if name in lab:
+                x = np.zeros((T, P), dtype)
+                x[:, :p] = lab[name][s, :p]
+                vitals[name] = torch.from_numpy(x)
         return {
             **views,
+            **vitals,
             "keypoints": torch.from_numpy(keypoints),
             "present": torch.from_numpy(present),
             "boxes_horizontal": torch.from_numpy(boxes_h),

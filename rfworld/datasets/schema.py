@@ -6,7 +6,9 @@ Layout of a corpus directory ``DIR``::
     DIR/manifest.json                 everything below, plus one entry per sequence
     DIR/sequences/<sequence_id>.h5    radar/{horizontal,vertical}, radar/fov_{horizontal,vertical},
                                       labels/{keypoints,present,person_ids,boxes_horizontal,
-                                      boxes_vertical,actions}
+                                      boxes_vertical,actions}, and (added to v1; older corpora
+                                      lack them) labels/{breathing_rate_bpm,heart_rate_bpm,
+                                      chest_displacement_m,breathing_event}
     DIR/splits/{train,val,test}.json  sequence ids
 """
 
@@ -24,6 +26,19 @@ SCHEMA_VERSION = 1
 MANIFEST_NAME = "manifest.json"
 SEQUENCES_DIR = "sequences"
 SPLITS_DIR = "splits"
+
+VITAL_LABELS = {
+    # name: (dtype, units, meaning)
+    "breathing_rate_bpm": (np.float32, "1/min", "breaths per minute (0 during an apnoea)"),
+    "heart_rate_bpm": (np.float32, "1/min", "heartbeats per minute"),
+    "chest_displacement_m": (
+        np.float32,
+        "m",
+        "outward displacement of the sternum from full exhalation (breathing and heartbeat)",
+    ),
+    "breathing_event": (np.int8, "", "0 none, 1 sigh, 2 apnoea"),
+}
+"""Per person-frame vital-sign labels under ``labels/`` ([T, P] each)."""
 
 KEYPOINT_NAMES: tuple[str, ...] = (
     "head",

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from rfworld.datasets.atomic import atomic_write
+from rfworld.datasets.schema import VITAL_LABELS
 
 POWER_UNITS = "W (received power per pixel after matched filtering and beamforming)"
 
@@ -33,6 +34,9 @@ class SequenceData:
       fps: frame rate [1/s].
       room: room id.
       seed: the sequence's seed.
+      vitals: per person-frame vital signs by name, each [T, P] (``VITAL_LABELS``: breathing
+        and heart rate [1/min], chest-wall displacement [m], breathing event); empty for a
+        corpus without them.
     """
 
     sequence_id: str
@@ -49,6 +53,7 @@ class SequenceData:
     fps: float
     room: str
     seed: int
+    vitals: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def num_frames(self) -> int:
@@ -134,6 +139,10 @@ def write_sequence(path: str | Path, seq: SequenceData) -> str:
                 seq.actions.astype(np.int64).reshape(-1, 4),
                 layout="person index, class id, start frame, end frame (exclusive)",
             )
+            for name, (dtype, units, meaning) in VITAL_LABELS.items():
+                if name in seq.vitals:
+                    data = np.asarray(seq.vitals[name]).astype(dtype)
+                    _dataset(labels, name, data, units=units, dims="time, person", meaning=meaning)
 
     atomic_write(path, write)
     return file_sha256(path)

@@ -9,7 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from rfworld.datasets.schema import SPLITS_DIR, read_manifest, read_split
+from rfworld.datasets.schema import SPLITS_DIR, VITAL_LABELS, read_manifest, read_split
 from rfworld.datasets.sequence import file_sha256
 from rfworld.datasets.splits import SPLIT_NAMES, check_splits
 from rfworld.errors import InputError
@@ -88,6 +88,15 @@ def _check_sequence(path: Path, entry: dict, manifest: dict, report: ValidationR
         for person, cls, a, b in f["labels/actions"][()].reshape(-1, 4):
             if not (0 <= person < p and 0 <= cls < n_classes and 0 <= a < b <= t):
                 report.faults.append(f"{sid}: action row {[person, cls, a, b]} out of range")
+        for name, (dtype, _, _) in VITAL_LABELS.items():
+            if name in f["labels"]:
+                x = f["labels"][name]
+                if x.shape != (t, p) or x.dtype != dtype:
+                    report.faults.append(
+                        f"{sid}: labels/{name} must be {np.dtype(dtype)} [{t}, {p}]"
+                    )
+                elif not np.isfinite(x[()]).all() or (x[()] < 0).any():
+                    report.faults.append(f"{sid}: labels/{name} must be finite and >= 0")
         if float(f.attrs["fps"]) != float(entry["fps"]) or f.attrs["room"] != entry["room"]:
             report.faults.append(f"{sid}: file attributes disagree with the manifest")
 

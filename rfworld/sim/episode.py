@@ -12,6 +12,7 @@ from rfworld.sim.identity import Identity
 from rfworld.sim.motions import ActionParams
 from rfworld.sim.performer import Performer
 from rfworld.sim.room import Room
+from rfworld.sim.vitals import VitalSigns, simulate_vitals
 from rfworld.sim.walk import plan_path
 
 
@@ -28,6 +29,7 @@ class PersonTrack:
       material_names: material of the body surface.
       present: [num_frames] bool, True where the person is in the room.
       reflectivity: factor on the body's reflection amplitude [1] (the identity's clothing).
+      vitals: breathing and heartbeat frame by frame (already moving ``vertices``).
     """
 
     identity: Identity
@@ -38,6 +40,7 @@ class PersonTrack:
     material_names: tuple[str, ...]
     present: np.ndarray
     reflectivity: float = 1.0
+    vitals: VitalSigns | None = None
 
 
 @dataclass(frozen=True)
@@ -87,7 +90,7 @@ def simulate_walk_episode(
     rng = np.random.default_rng(seed)
     path = plan_path(room, rng)
     start_heading = float(np.arctan2(*(path[1] - path[0])[::-1]))
-    p = Performer(identity, fps, path[0], start_heading)
+    p = Performer(identity, fps, path[0], start_heading, seed=hash_seed(seed, 0))
     p.act("stand", ActionParams(), num_frames, duration_s=lead_in_s)
     p.walk(path, num_frames - p.num_frames)
     while p.num_frames < num_frames:
@@ -95,20 +98,31 @@ def simulate_walk_episode(
     return episode_of(room, [p], seed)
 
 
+def hash_seed(seed: int, index: int) -> int:
+    """A seed [0, 2**63) for person ``index`` of the episode seeded ``seed``."""
+    return int(np.random.default_rng([int(seed), 4177, int(index)]).integers(2**63))
+
+
 def episode_of(room: Room, performers: list[Performer], seed: int) -> Episode:
-    """Packs what performers recorded (all the same length) into an :class:`Episode`."""
+    """Packs what performers recorded (all the same length) into an :class:`Episode`, each body
+    breathing and its heart beating (seeded by ``seed`` and the person's index)."""
     people, actions = [], []
     for index, p in enumerate(performers):
+        vitals = simulate_vitals(p.identity.vitals, p.labels, p.fps, seed=hash_seed(seed, index))
+        vertices = np.stack(p.vertices).astype(np.float32)
+        for t, q in enumerate(p.qpos):
+            vertices[t] += p.body.breathing_offsets(q, vitals.chest_m[t], vitals.abdomen_m[t])
         people.append(
             PersonTrack(
                 identity=p.identity,
                 keypoints=np.stack(p.keypoints).astype(np.float32),
-                vertices=np.stack(p.vertices).astype(np.float32),
+                vertices=vertices,
                 faces=p.body.faces,
                 material_index=np.zeros(len(p.body.faces), dtype=np.int32),
                 material_names=("skin",),
                 present=np.ones(p.num_frames, dtype=bool),
                 reflectivity=p.identity.clothing_reflectivity,
+                vitals=vitals,
             )
         )
         actions += segments_from_frame_labels(index, p.labels)

@@ -48,6 +48,9 @@ def physics_model(body: Humanoid, room: Room | None) -> mujoco.MjModel:
         size=[50, 50, 0.1],
         condim=3,
         friction=[1.0, 0.005, 0.0001],
+        solref=[FLOOR_TIME_CONSTANT_S, 1.0],
+        solimp=SOLIMP + [0.5, 2.0],
+        priority=1,  # its contact parameters, not a mix with the body's
     )
     if room is not None:
         from rfworld.sim.furniture import furniture_parts
@@ -63,6 +66,9 @@ def physics_model(body: Humanoid, room: Room | None) -> mujoco.MjModel:
                     pos=pos,
                     quat=[np.cos(f.yaw / 2), 0, 0, np.sin(f.yaw / 2)],
                     condim=3,
+                    solref=[FLOOR_TIME_CONSTANT_S, 1.0],
+                    solimp=SOLIMP + [0.5, 2.0],
+                    priority=1,
                 )
     return spec.compile()
 

@@ -110,6 +110,12 @@ _LIMB_BODIES = (
 )
 _TRUNK_BODIES = ("root", "lowerback", "upperback", "thorax")
 
+CHEST_GEOMS = ("thorax", "upperback")
+"""Geoms whose front moves with the chest wall."""
+
+ABDOMEN_GEOMS = ("lowerback",)
+"""Geoms whose front moves with the abdominal wall."""
+
 
 def _reshape(spec: mujoco.MjSpec, shape: BodyShape) -> None:
     """Applies segment lengths, widths and girths to an unscaled spec in place."""
@@ -151,6 +157,22 @@ def _build_spec(scale: float, shape: BodyShape = BodyShape()) -> mujoco.MjSpec:
             pos = np.asarray(kp["offset"], dtype=float) * scale
         parent.add_site(name="kp_" + kp["name"], pos=pos, size=[0.01 * scale, 0, 0])
     return spec
+
+
+def _local_normals(model: mujoco.MjModel, local: np.ndarray, vgeom: np.ndarray) -> np.ndarray:
+    """Outward unit normals [V, 3] of the template's capsule and sphere vertices, geom frame
+    (capsules lie along z, centred); zero for other geom types."""
+    normals = np.zeros_like(local)
+    for g in np.unique(vgeom):
+        m = vgeom == g
+        v = local[m].copy()
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            half = model.geom_size[g][1]
+            v[:, 2] -= np.clip(v[:, 2], -half, half)
+        elif model.geom_type[g] != mujoco.mjtGeom.mjGEOM_SPHERE:
+            continue
+        normals[m] = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return normals
 
 
 def _geom_template(model: mujoco.MjModel, detail: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -246,10 +268,16 @@ class Humanoid:
             if self.model.joint(j).name != "root"
         }
         self.neutral = dict(humanoid_table()["neutral_pose_rad"])
+        self._breathing = self._breathing_template()
 
     @property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(self._joint_adr)
+
+    @property
+    def joint_addresses(self) -> dict[str, int]:
+        """qpos index of each hinge joint, by name."""
+        return self._joint_adr
 
     @property
     def num_vertices(self) -> int:
@@ -273,6 +301,43 @@ class Humanoid:
         ids = self._vgeom if geom_ids is None else geom_ids[self._vgeom]
         xmat = data.geom_xmat[ids].reshape(-1, 3, 3)
         return (np.einsum("vij,vj->vi", xmat, self._local) + data.geom_xpos[ids]).astype(np.float32)
+
+    def _breathing_template(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(vertex ids [N], their geoms [N], local normals [N, 3], (chest, abdomen) weights
+        [2, N]) of the trunk's front: a weight is the normal's share along the facing direction
+        in the neutral pose (1 at the front, 0 from the sides back)."""
+        parts = [CHEST_GEOMS, ABDOMEN_GEOMS]
+        ids = [[self.model.geom(n).id for n in names] for names in parts]
+        vertex = np.nonzero(np.isin(self._vgeom, ids[0] + ids[1]))[0]
+        normals = _local_normals(self.model, self._local, self._vgeom)[vertex]
+        data = mujoco.MjData(self.model)
+        data.qpos[3:7] = _CANONICAL_QUAT
+        for name, value in self.neutral.items():
+            data.qpos[self._joint_adr[name]] = value
+        mujoco.mj_kinematics(self.model, data)
+        geoms = self._vgeom[vertex]
+        world = np.einsum("vij,vj->vi", data.geom_xmat[geoms].reshape(-1, 3, 3), normals)
+        front = np.clip(world[:, 0], 0.0, 1.0)  # the neutral body faces +x
+        weights = np.stack([np.isin(geoms, g) * front for g in ids])
+        return vertex, geoms, normals, weights
+
+    def breathing_offsets(self, qpos: np.ndarray, chest_m: float, abdomen_m: float) -> np.ndarray:
+        """Surface displacement [V, 3] float32 [m] of the body in pose ``qpos`` when the front of
+        the chest wall has moved ``chest_m`` and that of the abdomen ``abdomen_m`` outward: each
+        front vertex along its outward normal, scaled by its weight (the sternum moves the
+        full ``chest_m``)."""
+        vertex, geoms, normals, weights = self._breathing
+        data = self._scratch
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(self.model, data)
+        world = np.einsum("vij,vj->vi", data.geom_xmat[geoms].reshape(-1, 3, 3), normals)
+        out = np.zeros((self.num_vertices, 3), np.float32)
+        out[vertex] = world * (chest_m * weights[0] + abdomen_m * weights[1])[:, None]
+        return out
+
+    @functools.cached_property
+    def _scratch(self) -> mujoco.MjData:
+        return mujoco.MjData(self.model)
 
     def spec(self) -> mujoco.MjSpec:
         """A fresh spec of this body (same scale and shape), e.g. to add a floor for physics."""

@@ -8,6 +8,7 @@ import numpy as np
 
 from rfworld.errors import InputError
 from rfworld.sim.humanoid import BodyShape
+from rfworld.sim.vitals import VitalProfile, draw_vital_profile
 
 STATURE_DRAW_RANGE_M = (1.50, 1.95)
 """Statures [m] identities are drawn from."""
@@ -26,6 +27,7 @@ class Identity:
       shape: body proportions (segment lengths, widths, girths).
       posture_lean_rad: forward lean of the trunk at the lower back [rad].
       clothing_reflectivity: factor on the body's reflection amplitude [1] (clothing, skin).
+      vitals: resting breathing and heartbeat.
     """
 
     identity_id: int
@@ -36,6 +38,7 @@ class Identity:
     shape: BodyShape = BodyShape()
     posture_lean_rad: float = 0.0
     clothing_reflectivity: float = 1.0
+    vitals: VitalProfile = VitalProfile()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -80,4 +83,8 @@ def draw_identity(identity_id: int, corpus_seed: int) -> Identity:
         shape=shape,
         posture_lean_rad=round(float(rng.uniform(-0.03, 0.12)), 4),
         clothing_reflectivity=round(float(rng.uniform(0.6, 1.0)), 4),
+        # Its own stream: adding vital signs left every earlier draw of an identity as it was.
+        vitals=draw_vital_profile(
+            np.random.default_rng([int(corpus_seed), 7919, int(identity_id), 1])
+        ),
     )

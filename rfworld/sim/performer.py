@@ -1,5 +1,6 @@
-"""A person performing over time: poses frame by frame with the contact foot planted, and records
-keypoints, surface and per-frame action labels."""
+"""A person performing over time: poses frame by frame with the contact foot planted, blends each
+new motion in from the pose the last one left, and records keypoints, surface and per-frame action
+labels."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import numpy as np
 from rfworld.sim.fall import simulate_fall
 from rfworld.sim.humanoid import Humanoid
 from rfworld.sim.identity import Identity
-from rfworld.sim.motions import ACTIONS, ActionParams
+from rfworld.sim.idle import STILLNESS, IdleMotion
+from rfworld.sim.motions import ACTIONS, ActionParams, smooth
 from rfworld.sim.walk import (
     WALK,
     Gait,
@@ -18,6 +20,15 @@ from rfworld.sim.walk import (
     leg_speed_mps,
 )
 
+BLEND_S = 0.4
+"""Shortest time [s] over which a new motion takes over from the pose the last one left."""
+
+BLEND_RATE_RAD_PER_S = 2.5
+"""Mean joint speed [rad/s] a blend stays under: larger gaps between poses blend for longer."""
+
+STILLNESS_TIME_CONSTANT_S = 0.5
+"""Time constant [s] with which idle motion fades in and out as actions change."""
+
 
 class Performer:
     """Poses one identity frame by frame.
@@ -25,14 +36,28 @@ class Performer:
     The foot that touched the floor in the previous frame does not slide: each pose is translated
     so that it stays put (``lock_feet=False`` lets a scripted root move freely instead).
 
+    Motions join without a jump: where a new one starts (another label, or a new walk or action)
+    its joint angles are offset to the last recorded pose and the offset decays to zero over
+    ``BLEND_S`` or more (an inertialisation blend), so the body moves on from where it was.
+    Standing, sitting and lying, the body is never frozen: it sways and moves its head
+    (:mod:`rfworld.sim.idle`).
+
     Args:
       identity: who.
       fps: frame rate [1/s].
       root_xy: (2,) start position [m].
       heading: start facing direction [rad].
+      seed: seed of the idle motion (default: the identity's id).
     """
 
-    def __init__(self, identity: Identity, fps: float, root_xy: np.ndarray, heading: float):
+    def __init__(
+        self,
+        identity: Identity,
+        fps: float,
+        root_xy: np.ndarray,
+        heading: float,
+        seed: int | None = None,
+    ):
         self.identity = identity
         self.fps = float(fps)
         self.body = Humanoid(identity.stature_m, shape=identity.shape)
@@ -40,6 +65,11 @@ class Performer:
         self.root = np.asarray(root_xy, dtype=float).copy()
         self.heading = float(heading)
         self._planted: tuple[int, np.ndarray] | None = None
+        self._blend: tuple[dict[str, float], int, int] | None = None  # offsets, start, frames
+        self._new_motion = False
+        idle_seed = identity.identity_id if seed is None else seed
+        self._idle = IdleMotion.draw(np.random.default_rng([int(idle_seed), 5023]))
+        self._stillness: tuple[float, float] | None = None  # (legs, upper) weights
         self.qpos: list[np.ndarray] = []
         self.keypoints: list[np.ndarray] = []
         self.vertices: list[np.ndarray] = []
@@ -51,14 +81,73 @@ class Performer:
 
     def mark(self) -> tuple:
         """The current state, for :meth:`rollback`."""
-        return (self.num_frames, self.root.copy(), self.heading, self._planted)
+        return (
+            self.num_frames,
+            self.root.copy(),
+            self.heading,
+            self._planted,
+            self._blend,
+            self._stillness,
+        )
 
     def rollback(self, mark: tuple) -> None:
         """Forgets every frame recorded since ``mark`` and returns to that state."""
-        n, root, heading, planted = mark
+        n, root, heading, self._planted, self._blend, self._stillness = mark
         for frames in (self.qpos, self.keypoints, self.vertices, self.labels):
             del frames[n:]
-        self.root, self.heading, self._planted = root.copy(), heading, planted
+        self.root, self.heading = root.copy(), heading
+        self._new_motion = False
+
+    def _full(self, joints: dict[str, float]) -> dict[str, float]:
+        """Every joint the pose will take: ``joints`` over the neutral pose and the lean."""
+        return {**self.body.neutral, "lowerbackrx": self.identity.posture_lean_rad, **joints}
+
+    def _with_idle(self, label: str, joints: dict[str, float]) -> dict[str, float]:
+        """``joints`` plus the idle motion of this frame, faded by how still ``label`` is."""
+        target = STILLNESS.get(label, (0.0, 0.0))
+        if self._stillness is None:
+            self._stillness = target
+        else:
+            a = 1.0 - np.exp(-1.0 / (self.fps * STILLNESS_TIME_CONSTANT_S))
+            self._stillness = tuple(
+                w + a * (g - w) for w, g in zip(self._stillness, target, strict=True)
+            )
+        legs, upper = self._stillness
+        if legs < 1e-4 and upper < 1e-4:
+            return joints
+        full = self._full(joints)
+        idle = self._idle.joints(self.num_frames / self.fps, legs, upper)
+        return {**full, **{k: full.get(k, 0.0) + v for k, v in idle.items()}}
+
+    def begin_motion(self) -> None:
+        """Marks the next frame as the first of a new motion (it is blended in)."""
+        self._new_motion = True
+
+    def _blended(self, label: str, joints: dict[str, float]) -> dict[str, float]:
+        """``joints`` with what is left of the blend into the current motion added."""
+        n = self.num_frames
+        if n and (self._new_motion or label != self.labels[-1]):
+            last = self.qpos[-1]
+            target = self._full(joints)
+            offsets = {
+                name: float(last[adr]) - target.get(name, 0.0)
+                for name, adr in self.body.joint_addresses.items()
+            }
+            gap = max(abs(v) for v in offsets.values())
+            if gap > 1e-4:
+                frames = max(BLEND_S, 1.5 * gap / BLEND_RATE_RAD_PER_S) * self.fps
+                self._blend = (offsets, n, max(2, int(np.ceil(frames))))
+        self._new_motion = False
+        if self._blend is None:
+            return joints
+        offsets, start, frames = self._blend
+        k = n - start + 1
+        if k >= frames:
+            self._blend = None
+            return joints
+        left = 1.0 - smooth(k / frames)
+        base = self._full(joints)
+        return {name: base.get(name, 0.0) + left * v for name, v in offsets.items()}
 
     def frame(
         self,
@@ -75,6 +164,7 @@ class Performer:
         guess = self.root if root_xy is None else np.asarray(root_xy, dtype=float)
         if heading is not None:
             self.heading = float(heading)
+        joints = self._blended(label, self._with_idle(label, joints))
         posed = self.body.pose(
             guess,
             self.heading,
@@ -112,6 +202,7 @@ class Performer:
         cadence = self.identity.cadence_steps_per_s * gait.cadence_factor
         walker = PathFollower(path, speed, cadence / 2, self.fps)
         walker.heading = self.heading
+        self.begin_motion()
         for _ in range(max_frames):
             if walker.done:
                 break
@@ -145,6 +236,7 @@ class Performer:
         seconds = duration_s or spec.duration_s / params.speed
         n = max(2, int(round(seconds * self.fps)))
         base = self.heading
+        self.begin_motion()
         for i in range(min(n, max_frames)):
             m = spec.motion(i / (n - 1), params, n / self.fps)
             self.frame(label or name, m.joints, root_dz=m.root_dz, heading=base + m.heading_offset)

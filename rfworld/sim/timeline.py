@@ -10,7 +10,7 @@ import types
 import numpy as np
 
 from rfworld.errors import InputError
-from rfworld.sim.episode import Episode, episode_of
+from rfworld.sim.episode import Episode, episode_of, hash_seed
 from rfworld.sim.furniture import KINDS, SEAT_HEIGHT_M
 from rfworld.sim.identity import Identity
 from rfworld.sim.motions import (
@@ -25,7 +25,7 @@ from rfworld.sim.navigation import FloorGrid
 from rfworld.sim.performer import Performer
 from rfworld.sim.plausibility import BodyContacts, FurnitureContacts
 from rfworld.sim.room import Furniture, Room
-from rfworld.sim.walk import JOG, WALK, walkable_grid
+from rfworld.sim.walk import JOG, TURN_RATE_RAD_PER_S, WALK, walkable_grid
 
 IN_PLACE = tuple(a for a, spec in ACTIONS.items() if spec.needs is None)
 """Actions done wherever the person stands."""
@@ -333,9 +333,14 @@ def _step_to(p: Performer, where: np.ndarray, heading: float, label: str, budget
     """A short shuffle (``STEP_TO_SEAT_S``) that moves the pelvis to ``where`` and turns it to
     ``heading``; the feet slide (it bridges the last few decimetres of a walk)."""
     start, h0 = p.root.copy(), p.heading
-    seconds = max(STEP_TO_SEAT_S, float(np.linalg.norm(where - start)) / STEP_SPEED_MPS)
-    n = int(round(seconds * p.fps))
     turn = float(np.angle(np.exp(1j * (heading - h0))))
+    # Smoothstep peaks at 1.5 times its mean rate: the turn stays under TURN_RATE_RAD_PER_S.
+    seconds = max(
+        STEP_TO_SEAT_S,
+        float(np.linalg.norm(where - start)) / STEP_SPEED_MPS,
+        1.5 * abs(turn) / TURN_RATE_RAD_PER_S,
+    )
+    n = int(round(seconds * p.fps))
     for i in range(1, n + 1):
         if p.num_frames >= budget:
             return
@@ -644,7 +649,7 @@ def simulate_performers(
         sub = np.random.default_rng([int(seed), 2718, k])
         cells = np.argwhere(zone.free)
         start = (cells[int(sub.integers(len(cells)))] + 0.5) * zone.cell_m
-        p = Performer(who, fps, start, float(sub.uniform(-np.pi, np.pi)))
+        p = Performer(who, fps, start, float(sub.uniform(-np.pi, np.pi)), seed=hash_seed(seed, k))
         seats = [f for f in room.furniture if _usable_seat(p, room, zone, f)]
         p.act("stand", ActionParams(), total, duration_s=float(sub.uniform(0.5, 1.0)))
         fall_at = total

@@ -17,6 +17,9 @@ RAMP_S = 0.5
 HEADING_TIME_CONSTANT_S = 0.12
 """Time constant [s] of the heading's first-order blend towards the walking direction."""
 
+TURN_RATE_RAD_PER_S = 3.0
+"""Fastest turn [rad/s] while walking (people turn at up to about 3 rad/s, 170 deg/s)."""
+
 
 MAX_PATH_TRIES = 200
 """Random goals tried before a path plan gives up."""
@@ -141,7 +144,8 @@ class PathFollower:
             desired = float(np.arctan2(*(target - root_xy)[::-1]))
             error = float(np.angle(np.exp(1j * (desired - self.heading))))
             blend = 1.0 - np.exp(-dt / HEADING_TIME_CONSTANT_S)
-            self.heading += blend * error
+            limit = TURN_RATE_RAD_PER_S * dt
+            self.heading += float(np.clip(blend * error, -limit, limit))
         # Slow down into sharp turns (to 30% of full gait when facing 90 deg or more away).
         goal = float(np.clip(np.cos(error), 0.3, 1.0))
         if remaining <= self.speed_mps * RAMP_S / 2 + 0.05:

@@ -59,7 +59,9 @@ def test_validation_passes_then_catches_corruption(tiny_corpus, tmp_path):
     entry = read_manifest(broken)["sequences"][0]
     with open(broken / entry["file"], "r+b") as f:
         f.seek(-100, 2)
-        f.write(b"\x00" * 50)
+        flipped = bytes(b ^ 0xFF for b in f.read(50))
+        f.seek(-100, 2)
+        f.write(flipped)
     report = validate_corpus(broken)
     assert not report.ok and any("sha256" in line for line in report.faults)
 

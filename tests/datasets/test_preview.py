@@ -31,3 +31,25 @@ def test_png_summary_is_a_png(tiny_corpus, tmp_path):
     frame = write_png(tiny_corpus, entry["id"], out)
     assert frame == entry["frames"] // 2
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_mcap_labels_carry_the_vital_signs(tiny_corpus, tmp_path):
+    import json
+
+    import h5py
+
+    entry = read_manifest(tiny_corpus)["sequences"][0]
+    out = tmp_path / "seq.mcap"
+    write_mcap(tiny_corpus, entry["id"], out)
+    with h5py.File(tiny_corpus / entry["file"]) as f:
+        chest = f["labels/chest_displacement_m"][()]
+        rate = f["labels/breathing_rate_bpm"][()]
+    with open(out, "rb") as f:
+        labels = [
+            json.loads(m.data) for _, c, m in make_reader(f).iter_messages() if c.topic == "/labels"
+        ]
+    for t, msg in enumerate(labels):
+        for p, person in enumerate(msg["people"]):
+            assert person["chest_displacement_m"] == float(chest[t, p])
+            assert person["breathing_rate_bpm"] == float(rate[t, p])
+    assert 0 < chest.max() < 0.05
