@@ -44,6 +44,7 @@ import numpy as np
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.reader import person_keypoints
 from rfworld.datasets.schema import SPLITS_DIR, GridSpec, read_manifest, read_split
+from rfworld.datasets.sequence import encode_power, read_power
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
@@ -185,7 +186,7 @@ def label_alignment(corpus: Path, split: str = "test", every: int = 3) -> dict:
             k = f["labels/keypoints"][:, 0]
             frames = np.flatnonzero(f["labels/present"][:, 0])[::every]
             for view, g in grids.items():
-                power = f[f"radar/{view}"][()]
+                power = read_power(f[f"radar/{view}"])
                 moving = np.abs(power - np.median(power, 0))
                 x, y, z = k[..., 0], k[..., 1], k[..., 2]
                 depth, cross = (np.hypot(y, z), x) if view == "horizontal" else (np.hypot(x, y), z)
@@ -241,7 +242,8 @@ def oracle_corpus(src: Path, dst: Path) -> Path:
                 wc = np.exp(-((ci - cols[..., None]) ** 2) / (2 * ORACLE_SIGMA_PX**2))
                 wr = wr * here[..., None, None]  # absent people draw nothing
                 maps = np.einsum("tpkr,tpkc->trc", wr, wc) * 1e-9 + 1e-15
-                f[f"radar/{view}"][...] = maps.astype(np.float32)
+                stored = f[f"radar/{view}"]
+                stored[...] = encode_power(maps, stored.attrs.get("storage", "float32"))
         e["sha256"] = file_sha256(path)
     manifest["config"] = {**manifest.get("config", {}), "oracle_maps": True}
     atomic_write_json(dst / "manifest.json", manifest)

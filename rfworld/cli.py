@@ -130,6 +130,13 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--radar", choices=sorted(PRESETS), default="lowres", help="radar preset")
     p.add_argument(
+        "--storage",
+        choices=("float32", "float16"),
+        default="float32",
+        help="heatmaps as float32 power, or as float16 log power (half the size, within "
+        "0.0625 dB; readers return float32 power)",
+    )
+    p.add_argument(
         "--rays-azimuth",
         type=_int_at_least(0),
         default=0,
@@ -197,6 +204,7 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             radar=a.radar,
             max_people=a.max_people,
             through_wall=a.through_wall,
+            storage=a.storage,
             rays_azimuth=a.rays_azimuth,
             rays_elevation=a.rays_elevation,
             body_rays_azimuth=a.body_rays_azimuth,

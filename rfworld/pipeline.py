@@ -23,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 import rfworld
-from rfworld.datasets.schema import KEYPOINT_NAMES, SKELETON_EDGES
+from rfworld.datasets.schema import KEYPOINT_NAMES, SKELETON_EDGES, STORAGES
 from rfworld.datasets.sequence import SequenceData
 from rfworld.datasets.splits import make_splits, subject_groups
 from rfworld.datasets.writer import CorpusWriter, check_output_dir, write_entry
@@ -78,6 +78,8 @@ class CorpusConfig:
         a fraction of the cost of as many more rays over the field of view.
       seed: corpus seed; every sequence's seed derives from it and the sequence id.
       max_people: most people in one sequence (1 to 3).
+      storage: how heatmaps are stored (``rfworld.datasets.schema.STORAGES``): ``float32`` power,
+        or ``float16`` log power (half the size; readers return float32 power either way).
     """
 
     rooms: int = 2
@@ -93,6 +95,7 @@ class CorpusConfig:
     max_people: int = 3
     minutes_per_subject: float = 0.0
     through_wall: float = 0.0
+    storage: str = "float32"
 
     @property
     def sessions_per_subject(self) -> int:
@@ -132,6 +135,8 @@ class CorpusConfig:
                 f"--body-rays-azimuth, --body-rays-elevation: must both be 0 or both in [8, 4096] "
                 f"(got {body[0]} and {body[1]})"
             )
+        if self.storage not in STORAGES:
+            raise InputError(f"--storage {self.storage}: choose one of: {', '.join(STORAGES)}")
         radar_preset(self.radar)
         return self
 
@@ -434,7 +439,7 @@ def _render_job(
     while len(_RENDERERS) > keep:
         _RENDERERS.pop(next(iter(_RENDERERS)))
     seq = render_episode(renderer, episode, item.seed, item.sequence_id)
-    return write_entry(out, seq, list(item.subjects), item.room)
+    return write_entry(out, seq, list(item.subjects), item.room, cfg.storage)
 
 
 def _local_sequences(cfg, todo, rooms, identities, devices, workers, out: Path):
@@ -529,7 +534,8 @@ def generate_corpus(
         raise InputError(f"--workers: must be an integer >= 1 (got {workers})")
     cfg = cfg.validated()
     config_record = dataclasses.asdict(cfg)
-    existing = check_output_dir(out_dir, config_record)
+    # Fields added since a corpus was made count at their defaults, so it still resumes.
+    existing = check_output_dir(out_dir, config_record, dataclasses.asdict(CorpusConfig()))
     if resume and not existing:
         raise InputError(f"--resume: {out_dir} holds no rfworld corpus to resume")
     radar = radar_preset(cfg.radar)
@@ -567,7 +573,7 @@ def generate_corpus(
     bar = tqdm(total=len(todo), desc="sequences", unit="seq", disable=not progress)
     if executor == "ray":
         made = (
-            write_entry(out_dir, seq, list(item.subjects), item.room)
+            write_entry(out_dir, seq, list(item.subjects), item.room, cfg.storage)
             for item, seq in _ray_sequences(cfg, todo, device, address)
         )
     else:

@@ -48,6 +48,7 @@ from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write, atomic_write_json
 from rfworld.datasets.schema import COCO17_FROM_OURS, GridSpec, read_manifest, read_split
+from rfworld.datasets.sequence import read_power
 from rfworld.datasets.silhouette import skeleton_masks
 from rfworld.errors import InputError
 
@@ -183,8 +184,8 @@ def _check_out(out: Path, fmt: str) -> None:
 def _read(root: Path, entry: dict) -> dict:
     with h5py.File(root / entry["file"], "r") as f:
         return {
-            "horizontal": f["radar/horizontal"][()],
-            "vertical": f["radar/vertical"][()],
+            "horizontal": read_power(f["radar/horizontal"]),
+            "vertical": read_power(f["radar/vertical"]),
             "fov_horizontal": f["radar/fov_horizontal"][()],
             "fov_vertical": f["radar/fov_vertical"][()],
             "keypoints": f["labels/keypoints"][()],

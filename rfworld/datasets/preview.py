@@ -23,6 +23,7 @@ from mcap.writer import Writer
 from rfworld.datasets.atomic import atomic_write
 from rfworld.datasets.images import colorize_db, draw_line, encode_png, upscale
 from rfworld.datasets.schema import SKELETON_EDGES, VITAL_LABELS, GridSpec, read_manifest
+from rfworld.datasets.sequence import read_power
 from rfworld.errors import InputError
 
 _TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
@@ -151,7 +152,9 @@ def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> i
             for t in range(f["radar/horizontal"].shape[0]):
                 stamp = _time(t, fps)
                 for v in ("horizontal", "vertical"):
-                    img = _view_image(f[f"radar/{v}"][t], fov[v], grids[v], v, kp[t], present[t])
+                    img = _view_image(
+                        read_power(f[f"radar/{v}"], t), fov[v], grids[v], v, kp[t], present[t]
+                    )
                     h, wd, _ = img.shape
                     emit(
                         v,
@@ -261,7 +264,7 @@ def write_png(
         kp, present = f["labels/keypoints"][t], f["labels/present"][t]
         panels = []
         for v in ("horizontal", "vertical"):
-            maps = f[f"radar/{v}"][()]
+            maps = read_power(f[f"radar/{v}"])
             fov = f[f"radar/fov_{v}"][()]
             background = np.median(maps, axis=0)
             moving = np.abs(maps[t] - background)

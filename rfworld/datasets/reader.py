@@ -14,6 +14,7 @@ import torch
 from torch.utils.data import Dataset
 
 from rfworld.datasets.schema import VITAL_LABELS, GridSpec, read_manifest, read_split
+from rfworld.datasets.sequence import read_power
 from rfworld.errors import InputError
 
 
@@ -219,8 +220,8 @@ class RadarClipDataset(Dataset):
                     actions[lo - c.start : hi - c.start, person] = cls
         views = (
             {
-                "horizontal": torch.from_numpy(f["radar/horizontal"][s]),
-                "vertical": torch.from_numpy(f["radar/vertical"][s]),
+                "horizontal": torch.from_numpy(read_power(f["radar/horizontal"], s)),
+                "vertical": torch.from_numpy(read_power(f["radar/vertical"], s)),
             }
             if self.heatmaps
             else {}

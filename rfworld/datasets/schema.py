@@ -27,6 +27,18 @@ MANIFEST_NAME = "manifest.json"
 SEQUENCES_DIR = "sequences"
 SPLITS_DIR = "splits"
 
+STORAGES = ("float32", "float16")
+"""How heatmaps are stored: ``float32`` power [W], or ``float16`` log power 10 log10(P / 1 W)
+[dB] (half the bytes before compression; readers give float32 power back either way, within
+``FLOAT16_DB_ERROR`` for powers of at least ``FLOAT16_MIN_POWER_W``)."""
+
+FLOAT16_DB_ERROR = 0.0625
+"""Largest error [dB] float16 log-power storage adds: half of float16's spacing, 2**-3 dB, between
+128 and 256 dB of magnitude."""
+
+FLOAT16_MIN_POWER_W = 1e-25
+"""Smallest power [W] the error bound holds for (-250 dB); zero power stays zero."""
+
 VITAL_LABELS = {
     # name: (dtype, units, meaning)
     "breathing_rate_bpm": (np.float32, "1/min", "breaths per minute (0 during an apnoea)"),

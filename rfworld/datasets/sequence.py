@@ -10,9 +10,27 @@ import h5py
 import numpy as np
 
 from rfworld.datasets.atomic import atomic_write
-from rfworld.datasets.schema import VITAL_LABELS
+from rfworld.datasets.schema import STORAGES, VITAL_LABELS
+from rfworld.errors import InputError
 
 POWER_UNITS = "W (received power per pixel after matched filtering and beamforming)"
+DB_UNITS = "dB re 1 W (10 log10 of the received power per pixel; -inf where it is 0)"
+
+
+def encode_power(power_w: np.ndarray, storage: str) -> np.ndarray:
+    """Heatmap power [W] as stored: float32 power, or float16 10 log10(P) [dB] (``STORAGES``)."""
+    if storage == "float32":
+        return np.asarray(power_w, np.float32)
+    with np.errstate(divide="ignore"):
+        return (10.0 * np.log10(np.asarray(power_w, np.float64))).astype(np.float16)
+
+
+def read_power(dataset: h5py.Dataset, selection=()) -> np.ndarray:
+    """float32 power [W] of a stored heatmap (or of ``dataset[selection]``), whatever its storage."""
+    x = dataset[selection]
+    if dataset.attrs.get("storage", "float32") == "float16":
+        return np.power(np.float32(10.0), x.astype(np.float32) / np.float32(10.0))
+    return x
 
 
 @dataclass(frozen=True)
@@ -79,11 +97,18 @@ def _dataset(group: h5py.Group, name: str, data: np.ndarray, **attrs) -> None:
         ds.attrs[k] = v
 
 
-def write_sequence(path: str | Path, seq: SequenceData) -> str:
-    """Writes ``seq`` to ``path`` atomically; returns the file's sha256 hex digest.
+def write_sequence(path: str | Path, seq: SequenceData, storage: str = "float32") -> str:
+    """Writes ``seq`` to ``path`` atomically, its heatmaps as ``storage`` (``STORAGES``); returns
+    the file's sha256 hex digest.
 
     The bytes depend only on ``seq`` (no timestamps), so the same data gives the same file.
+
+    Raises:
+      InputError: unknown storage.
     """
+    if storage not in STORAGES:
+        raise InputError(f"--storage {storage}: choose one of: {', '.join(STORAGES)}")
+    map_units = POWER_UNITS if storage == "float32" else DB_UNITS
 
     def write(tmp: str) -> None:
         with h5py.File(tmp, "w", track_order=True, libver=("earliest", "v110")) as f:
@@ -92,20 +117,16 @@ def write_sequence(path: str | Path, seq: SequenceData) -> str:
             f.attrs["seed"] = int(seq.seed)
             f.attrs["sequence_id"] = seq.sequence_id
             radar = f.create_group("radar", track_order=True)
-            _dataset(
-                radar,
-                "horizontal",
-                seq.horizontal.astype(np.float32),
-                units=POWER_UNITS,
-                dims="time, depth, azimuth",
-            )
-            _dataset(
-                radar,
-                "vertical",
-                seq.vertical.astype(np.float32),
-                units=POWER_UNITS,
-                dims="time, depth, elevation",
-            )
+            for view, dims in (("horizontal", "azimuth"), ("vertical", "elevation")):
+                _dataset(
+                    radar,
+                    view,
+                    encode_power(getattr(seq, view), storage),
+                    units=map_units,
+                    dims=f"time, depth, {dims}",
+                    # float32 files carry no storage attribute (their bytes are unchanged)
+                    **({"storage": storage} if storage != "float32" else {}),
+                )
             _dataset(radar, "fov_horizontal", seq.fov_horizontal.astype(bool))
             _dataset(radar, "fov_vertical", seq.fov_vertical.astype(bool))
             labels = f.create_group("labels", track_order=True)

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 
 from rfworld.datasets.schema import SPLITS_DIR, VITAL_LABELS, read_manifest, read_split
-from rfworld.datasets.sequence import file_sha256
+from rfworld.datasets.sequence import file_sha256, read_power
 from rfworld.datasets.splits import SPLIT_NAMES, check_splits
 from rfworld.errors import InputError
 
@@ -61,7 +61,7 @@ def _check_sequence(path: Path, entry: dict, manifest: dict, report: ValidationR
             if ds.dtype.type not in dtypes:
                 report.faults.append(f"{sid}: {name} dtype {ds.dtype}")
         for view in ("horizontal", "vertical"):
-            x = f[f"radar/{view}"][()]
+            x = read_power(f[f"radar/{view}"])
             if not np.isfinite(x).all():
                 report.faults.append(f"{sid}: radar/{view} has NaN or Inf")
             if (x < 0).any():

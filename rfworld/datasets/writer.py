@@ -23,11 +23,12 @@ from rfworld.datasets.sequence import SequenceData, file_sha256, write_sequence
 from rfworld.errors import InputError
 
 
-def check_output_dir(out_dir: str | Path, config: dict) -> bool:
+def check_output_dir(out_dir: str | Path, config: dict, defaults: dict | None = None) -> bool:
     """Checks that ``out_dir`` may receive this corpus, creating nothing.
 
     Returns:
-      True when ``out_dir`` already holds an rfworld corpus with the same config (resume).
+      True when ``out_dir`` already holds an rfworld corpus with the same config (resume; a
+      field its config lacks counts at its value in ``defaults``).
 
     Raises:
       InputError: a file in the way, a non-empty directory that is not an rfworld corpus, a corpus of
@@ -44,7 +45,7 @@ def check_output_dir(out_dir: str | Path, config: dict) -> bool:
             existing = json.loads(manifest.read_text())
         except (OSError, json.JSONDecodeError):
             raise InputError(f"--out {out}: unreadable {MANIFEST_NAME}") from None
-        if existing.get("config") != config:
+        if {**(defaults or {}), **existing.get("config", {})} != config:
             raise InputError(
                 f"--out {out}: holds an rfworld corpus made with another config; "
                 "use a new directory or the same flags"
@@ -58,10 +59,17 @@ def check_output_dir(out_dir: str | Path, config: dict) -> bool:
     return False
 
 
-def write_entry(out: str | Path, seq: SequenceData, subjects: list[int], room_index: int) -> dict:
-    """Writes one sequence file into corpus ``out`` (atomically) and returns its manifest entry."""
+def write_entry(
+    out: str | Path,
+    seq: SequenceData,
+    subjects: list[int],
+    room_index: int,
+    storage: str = "float32",
+) -> dict:
+    """Writes one sequence file into corpus ``out`` (atomically, heatmaps as ``storage``) and
+    returns its manifest entry."""
     rel = f"{SEQUENCES_DIR}/{seq.sequence_id}.h5"
-    digest = write_sequence(Path(out) / rel, seq)
+    digest = write_sequence(Path(out) / rel, seq, storage)
     return {
         "id": seq.sequence_id,
         "file": rel,

@@ -37,6 +37,7 @@ from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write, atomic_write_json
 from rfworld.datasets.schema import GridSpec, read_manifest, read_split
+from rfworld.datasets.sequence import read_power
 from rfworld.errors import InputError
 
 
@@ -321,7 +322,11 @@ def _track_one(root: Path, entry: dict, grids: dict, cfg: TrackerConfig, out: Pa
     """Tracks one sequence and writes its boxes atomically; returns its id."""
     with h5py.File(root / entry["file"], "r") as f:
         tr = track_sequence(
-            f["radar/horizontal"][()], f["radar/vertical"][()], grids, entry["fps"], cfg
+            read_power(f["radar/horizontal"]),
+            read_power(f["radar/vertical"]),
+            grids,
+            entry["fps"],
+            cfg,
         )
 
     def write(tmp: str) -> None:

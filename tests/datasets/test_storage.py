@@ -1,0 +1,57 @@
+"""float16 log-power storage: the error it adds against float32 power stays within the stated bound,
+and a corpus stored so reads back as power through every reader."""
+
+import h5py
+import numpy as np
+import pytest
+
+from rfworld.datasets.reader import RadarClipDataset
+from rfworld.datasets.schema import FLOAT16_DB_ERROR, FLOAT16_MIN_POWER_W, read_manifest
+from rfworld.datasets.sequence import encode_power, read_power
+from rfworld.datasets.validate import validate_corpus
+from rfworld.errors import InputError
+from rfworld.pipeline import CorpusConfig, generate_corpus
+
+
+def test_float16_log_power_error_is_within_the_bound(tmp_path):
+    rng = np.random.default_rng(0)
+    power = 10 ** rng.uniform(np.log10(FLOAT16_MIN_POWER_W), 0, 200_000)  # -250 .. 0 dB
+    power = np.concatenate([power, [0.0, FLOAT16_MIN_POWER_W, 1.0]])
+    with h5py.File(tmp_path / "x.h5", "w") as f:
+        ds = f.create_dataset("p", data=encode_power(power, "float16"))
+        ds.attrs["storage"] = "float16"
+        back = read_power(f["p"])
+    assert back.dtype == np.float32
+    assert back[-3] == 0.0  # no power stays no power
+    err_db = np.abs(10 * np.log10(back[:-3] / power[:-3]))
+    assert err_db.max() <= FLOAT16_DB_ERROR * 1.001  # float32 decoding adds ~1e-6 dB
+    assert err_db.max() > FLOAT16_DB_ERROR / 2  # and the bound is tight, not loose
+
+
+def test_float16_corpus_reads_back_as_power(tmp_path):
+    base = dict(rooms=2, subjects=2, duration_s=2.0, max_people=1)
+    full = generate_corpus(tmp_path / "f32", CorpusConfig(**base), progress=False)
+    half = generate_corpus(
+        tmp_path / "f16", CorpusConfig(**base, storage="float16"), progress=False
+    )
+    assert validate_corpus(half).ok
+    entry = read_manifest(half)["sequences"][0]
+    with h5py.File(half / entry["file"]) as f:
+        assert f["radar/horizontal"].dtype == np.float16
+    a = RadarClipDataset(full, split="train", clip_len=20)[0]["horizontal"].numpy()
+    b = RadarClipDataset(half, split="train", clip_len=20)[0]["horizontal"].numpy()
+    assert b.dtype == np.float32
+    lit = a >= FLOAT16_MIN_POWER_W
+    assert np.abs(10 * np.log10(b[lit] / a[lit])).max() <= FLOAT16_DB_ERROR * 1.001
+    assert (b[a == 0] == 0).all()
+    size = {
+        k: sum(p.stat().st_size for p in (tmp_path / k / "sequences").iterdir())
+        for k in ("f32", "f16")
+    }
+    assert size["f16"] < 0.75 * size["f32"]
+
+
+def test_unknown_storage_is_an_input_error(tmp_path):
+    with pytest.raises(InputError, match="--storage"):
+        generate_corpus(tmp_path / "x", CorpusConfig(storage="int8"), progress=False)
+    assert not (tmp_path / "x").exists()
