@@ -55,3 +55,16 @@ def test_unknown_storage_is_an_input_error(tmp_path):
     with pytest.raises(InputError, match="--storage"):
         generate_corpus(tmp_path / "x", CorpusConfig(storage="int8"), progress=False)
     assert not (tmp_path / "x").exists()
+
+
+def test_a_corpus_from_before_the_storage_field_still_resumes(tmp_path):
+    import json
+
+    cfg = CorpusConfig(rooms=2, subjects=2, duration_s=1.0, rays_azimuth=16, rays_elevation=8)
+    out = generate_corpus(tmp_path / "c", cfg, progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    del manifest["config"]["storage"]  # as written before the field existed
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    generate_corpus(out, cfg, progress=False, resume=True)  # same config: resumes
+    with pytest.raises(InputError, match="another config"):
+        generate_corpus(out, CorpusConfig(**{**cfg.__dict__, "storage": "float16"}), progress=False)
