@@ -410,3 +410,23 @@ def test_learnability_oracle_maps_put_every_spot_on_a_keypoint(tiny_corpus, tmp_
     for view in ("horizontal", "vertical"):
         assert align[view]["peak_to_nearest_keypoint_median_px"] < 0.75
         assert align[view]["peak_within_2px_of_a_keypoint_share"] == 1.0
+
+
+def test_generation_profile_accounts_for_every_stage(tmp_path):
+    generation = _load("generation")
+    from rfworld.pipeline import CorpusConfig
+
+    cfg = CorpusConfig(rooms=2, subjects=2, duration_s=1.0, rays_azimuth=16, rays_elevation=8)
+    prof = generation.profile_stages(cfg, "cpu", 2, tmp_path)
+    assert prof["frames"] == 60 and prof["sequences"] == 2
+    stages = prof["stages"]
+    assert {"timeline", "bodies", "render", "write_float32", "write_float16"} <= set(stages)
+    assert sum(s["share"] for k, s in stages.items() if k != "write_float16") == pytest.approx(
+        1.0, abs=1e-3
+    )
+    assert prof["bytes_per_frame"]["float16"] < prof["bytes_per_frame"]["float32"]
+    run = generation.end_to_end(cfg, "cpu", 1, None, tmp_path / "corpus")
+    assert run["frames"] == 4 * 30 and run["gpu_busy_share"] is None
+    assert run["ten_hour_corpus_s"] == pytest.approx(
+        36000 * 30 / run["end_to_end_frames_per_s"], rel=1e-3
+    )
