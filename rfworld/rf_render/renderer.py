@@ -306,6 +306,15 @@ class _Segment:
     first_row: int
 
 
+def free_space_mesh(pose: RadarPose) -> TriangleMesh:
+    """The stand-in for an empty room (free space): one triangle of zero area 1 m behind the
+    radar, which no ray can hit, so the tracer's structures keep their shapes and only the bodies
+    return."""
+    behind = np.asarray(pose.position) - np.asarray(pose.rotation)[:, 1]  # against boresight
+    at = np.repeat(behind.astype(np.float32)[None], 3, axis=0)
+    return TriangleMesh(at, np.array([[0, 1, 2]], np.int32), np.zeros(1, np.int32))
+
+
 def ray_cell_rad(radar: RadarConfig, config: RenderConfig) -> tuple[float, float]:
     """[rad] azimuth and elevation sides of a primary ray's cell over the field of view."""
     return (
@@ -383,7 +392,7 @@ class Renderer:
     Args:
       radar: the radar configuration.
       room: static room mesh (world frame) with material ids from ``materials``, or a sequence of
-        them (each in its own world frame).
+        them (each in its own world frame); a mesh without faces is free space.
       pose: the radar's pose in the world, or one per room.
       config: ray budget and options.
       materials: material table the mesh ids refer to.
@@ -411,6 +420,11 @@ class Renderer:
         self.materials = materials or MaterialTable()
         rooms = [room] if isinstance(room, TriangleMesh) else list(room)
         poses = [pose] if isinstance(pose, RadarPose) else list(pose)
+        if len(rooms) == len(poses):
+            rooms = [
+                free_space_mesh(p) if len(m.faces) == 0 else m
+                for m, p in zip(rooms, poses, strict=True)
+            ]
         if not rooms or len(rooms) != len(poses):
             raise InputError(
                 f"renderer: {len(rooms)} rooms and {len(poses)} radar poses; give one pose per room"

@@ -11,7 +11,7 @@ from rfworld.errors import InputError
 
 @dataclass(frozen=True)
 class TriangleMesh:
-    """A static triangle mesh.
+    """A static triangle mesh; one with no faces is free space (nothing but the bodies returns).
 
     Attributes:
       vertices: [num_vertices, 3] float32 positions [m], world frame.

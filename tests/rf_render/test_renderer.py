@@ -550,3 +550,26 @@ def test_mesh_parts_are_the_connected_pieces_labelled_once_per_topology():
     assert [sorted(p) for p in parts] == [list(range(8)), list(range(8, 16)), [16, 17, 18]]
     again = _mesh_parts(faces.copy(), 20)
     assert again[0] is order and again[1] is starts
+
+
+def test_free_space_returns_only_the_body():
+    """An empty room mesh is free space: without bodies no power at all (noise off); with a person
+    the strongest pixel is at the person."""
+    table = MaterialTable()
+    empty = TriangleMesh(
+        np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32), np.zeros(0, np.int32)
+    )
+    pose = RadarPose(np.array([0.0, 0.0, 1.0]), np.eye(3))
+    radar = radar_preset("lowres")
+    renderer = Renderer(radar, empty, pose, RenderConfig(add_noise=False), table, "cpu", seed=1)
+    nothing = renderer.render(None, num_frames=1)
+    assert nothing.horizontal.max() == 0 and nothing.vertical.max() == 0
+    body = Humanoid(1.75)
+    posed = body.pose(np.array([0.4, 3.0]), -np.pi / 2, {})
+    skin = np.full(len(body.faces), table.index("skin"), np.int32)
+    maps = renderer.render(BodySequence(posed.vertices[None], body.faces, skin))
+    torso = pose.to_radar(posed.keypoints[[2, 5, 8, 11]].mean(0))
+    col, row = radar.grids.horizontal.project(torso[None])[0]
+    peak = np.unravel_index(maps.horizontal[0].argmax(), maps.horizontal[0].shape)
+    assert abs(peak[0] - row) * radar.grids.horizontal.depth.step_m < RANGE_TOLERANCE_M
+    assert abs(peak[1] - col) <= 3
