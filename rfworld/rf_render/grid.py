@@ -51,7 +51,12 @@ class Axis:
 
 @dataclass(frozen=True)
 class ViewGrid:
-    """One view's grid: rows along ``depth``, columns along ``cross`` (azimuth or elevation)."""
+    """One view's grid: rows along ``depth``, columns along ``cross`` (azimuth or elevation).
+
+    ``depth`` is the distance within the view's plane, not the range: a point (x, y, z) sits at
+    depth sqrt(y^2 + z^2) in the horizontal view and sqrt(x^2 + y^2) in the vertical one, while its
+    range is sqrt(x^2 + y^2 + z^2). :class:`PolarGrid` has range rows.
+    """
 
     view: str
     depth: Axis
@@ -195,9 +200,9 @@ class PolarGrid:
         }
 
 
-def polar_grid(grid: ViewGrid, angle_max_rad: float) -> PolarGrid:
+def polar_grid(grid: ViewGrid, angle_max_rad: float, range_bins: int = 0) -> PolarGrid:
     """The polar grid matching a Cartesian view grid: range over [0, the grid's farthest depth], the
-    angle over the field of view +-``angle_max_rad``, with the same pixel counts."""
-    return PolarGrid(
-        grid.view, 0.0, grid.depth.stop_m, grid.depth.num, angle_max_rad, grid.cross.num
-    )
+    angle over the field of view +-``angle_max_rad``, with the same pixel counts (``range_bins``
+    rows instead, when given)."""
+    rows = range_bins or grid.depth.num
+    return PolarGrid(grid.view, 0.0, grid.depth.stop_m, rows, angle_max_rad, grid.cross.num)

@@ -148,6 +148,8 @@ class RenderConfig:
       doppler: also output range-angle-Doppler power (radars with several chirps per frame).
       doppler_window: taper over the chirps of a frame (``heatmap.WINDOWS``).
       polar: also output heatmaps on polar (range x angle) grids.
+      polar_range_bins: rows (range bins) of the polar grids (0: as many as the Cartesian
+        grid has depth rows).
       deterministic: make the float atomics of binned synthesis run-to-run deterministic on CUDA
         (Warp's ``DeterministicMode.RUN_TO_RUN`` for the tracer module, for every renderer of the
         process from then on; slower). The CPU backend is single-threaded and always deterministic;
@@ -185,6 +187,7 @@ class RenderConfig:
     doppler: bool = False
     doppler_window: str = "hann"
     polar: bool = False
+    polar_range_bins: int = 0
     deterministic: bool = False
     fused_math: bool = False
     reuse_static: bool = True
@@ -199,6 +202,8 @@ class RenderConfig:
                 f"body_rays_azimuth and body_rays_elevation must both be 0 or both >= 1 (got "
                 f"{body[0]} and {body[1]})"
             )
+        if self.polar_range_bins != 0 and self.polar_range_bins < 2:
+            raise InputError(f"polar_range_bins must be 0 or >= 2 (got {self.polar_range_bins})")
         if not 1 <= self.bounces <= 4:
             raise InputError(f"bounces must be 1 to 4 (got {self.bounces})")
         if self.synthesis not in SYNTHESES:
@@ -240,6 +245,7 @@ class RenderConfig:
             "doppler": self.doppler,
             "doppler_window": self.doppler_window,
             "polar": self.polar,
+            "polar_range_bins": self.polar_range_bins,
             "deterministic": self.deterministic,
             "fused_math": self.fused_math,
             "reuse_static": self.reuse_static,
@@ -589,8 +595,8 @@ class Renderer:
         self.polar_grids = None
         if cfg.polar:
             self.polar_grids = (
-                polar_grid(radar.grids.horizontal, radar.fov_azimuth_rad),
-                polar_grid(radar.grids.vertical, radar.fov_elevation_rad),
+                polar_grid(radar.grids.horizontal, radar.fov_azimuth_rad, cfg.polar_range_bins),
+                polar_grid(radar.grids.vertical, radar.fov_elevation_rad, cfg.polar_range_bins),
             )
             for g in self.polar_grids:
                 tables["polar", g.view] = self.beamformer.tables_for(g.pixel_points_m(), g.view)

@@ -121,6 +121,18 @@ def test_polar_heatmap_peaks_at_the_target_range_and_angle():
     assert abs(grid.ranges_m()[i] - front) <= radar.range_resolution_m / 2 + grid.range_step_m
     res = radar.angular_resolution_rad("horizontal")
     assert abs(grid.angles_rad()[j] - angle) <= res / 2 + grid.angle_step_rad
+    # Its own range bins: twice as many rows over the same span.
+    fine = RenderConfig(
+        256, 48, add_noise=False, bounces=1, polar=True, polar_range_bins=2 * grid.shape[0]
+    )
+    finer = Renderer(radar, _far_floor(), POSE, fine, TABLE, "cpu", seed=1).render(body)
+    assert finer.polar_grids[0].shape == (2 * grid.shape[0], grid.shape[1])
+    k, m = np.unravel_index(np.argmax(finer.polar_horizontal[0]), finer.polar_grids[0].shape)
+    assert (
+        m == j and abs(finer.polar_grids[0].ranges_m()[k] - grid.ranges_m()[i]) <= grid.range_step_m
+    )
+    with pytest.raises(InputError, match="polar_range_bins"):
+        RenderConfig(polar_range_bins=1)
     # The grid's projection sends the sphere's front to that pixel.
     col, row = grid.project(np.array([front * np.sin(angle), front * np.cos(angle), 0.0]))
     assert abs(col - (j + 0.5)) <= res / 2 / grid.angle_step_rad + 1
