@@ -137,6 +137,11 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         "0.0625 dB; readers return float32 power)",
     )
     p.add_argument(
+        "--complex-field",
+        action="store_true",
+        help="also store each view's beamformed complex field (radar/field_*, complex64)",
+    )
+    p.add_argument(
         "--rays-azimuth",
         type=_int_at_least(0),
         default=0,
@@ -205,6 +210,7 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             max_people=a.max_people,
             through_wall=a.through_wall,
             storage=a.storage,
+            complex_field=a.complex_field,
             rays_azimuth=a.rays_azimuth,
             rays_elevation=a.rays_elevation,
             body_rays_azimuth=a.body_rays_azimuth,

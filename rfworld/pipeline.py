@@ -80,6 +80,7 @@ class CorpusConfig:
       max_people: most people in one sequence (1 to 3).
       storage: how heatmaps are stored (``rfworld.datasets.schema.STORAGES``): ``float32`` power,
         or ``float16`` log power (half the size; readers return float32 power either way).
+      complex_field: also store each view's beamformed complex field (``radar/field_*``).
     """
 
     rooms: int = 2
@@ -96,6 +97,7 @@ class CorpusConfig:
     minutes_per_subject: float = 0.0
     through_wall: float = 0.0
     storage: str = "float32"
+    complex_field: bool = False
 
     @property
     def sessions_per_subject(self) -> int:
@@ -147,6 +149,7 @@ class CorpusConfig:
             rays_elevation=self.rays_elevation or default[1],
             body_rays_azimuth=self.body_rays_azimuth,
             body_rays_elevation=self.body_rays_elevation,
+            complex_field=self.complex_field,
         )
 
 
@@ -265,6 +268,8 @@ def render_episode(
         room=episode.room.name,
         seed=seed,
         vitals=_vital_labels(people),
+        field_horizontal=maps.field_horizontal,
+        field_vertical=maps.field_vertical,
     )
 
 

@@ -88,7 +88,9 @@ class RadarClipDataset(Dataset):
     - ``person_ids`` [P] int64 (-1 for padding); ``actions`` [T, P] int64 class id per frame (-1: none)
     - ``sequence`` (int, index into ``self.sequence_ids``) and ``start`` (int, first frame)
     - where the corpus has them, the vital signs ``breathing_rate_bpm``, ``heart_rate_bpm``,
-      ``chest_displacement_m`` [T, P] float32 and ``breathing_event`` [T, P] int8 (0 padding)
+      ``chest_displacement_m`` [T, P] float32 and ``breathing_event`` [T, P] int8 (0 padding),
+      and (with the heatmaps) the complex fields ``field_horizontal`` [T, depth, azimuth] and
+      ``field_vertical`` complex64 [sqrt(W)]
 
     (:meth:`without_heatmaps`: the same items without the two heatmaps.)
 
@@ -222,6 +224,11 @@ class RadarClipDataset(Dataset):
             {
                 "horizontal": torch.from_numpy(read_power(f["radar/horizontal"], s)),
                 "vertical": torch.from_numpy(read_power(f["radar/vertical"], s)),
+                **{
+                    name: torch.from_numpy(f["radar"][name][s])
+                    for name in ("field_horizontal", "field_vertical")
+                    if name in f["radar"]
+                },
             }
             if self.heatmaps
             else {}

@@ -55,6 +55,8 @@ class SequenceData:
       vitals: per person-frame vital signs by name, each [T, P] (``VITAL_LABELS``: breathing
         and heart rate [1/min], chest-wall displacement [m], breathing event); empty for a
         corpus without them.
+      field_horizontal: [T, depth, azimuth] complex64 beamformed field [sqrt(W)], or None.
+      field_vertical: [T, depth, elevation] complex64, or None.
     """
 
     sequence_id: str
@@ -72,6 +74,8 @@ class SequenceData:
     room: str
     seed: int
     vitals: dict[str, np.ndarray] = field(default_factory=dict)
+    field_horizontal: np.ndarray | None = None
+    field_vertical: np.ndarray | None = None
 
     @property
     def num_frames(self) -> int:
@@ -127,6 +131,16 @@ def write_sequence(path: str | Path, seq: SequenceData, storage: str = "float32"
                     # float32 files carry no storage attribute (their bytes are unchanged)
                     **({"storage": storage} if storage != "float32" else {}),
                 )
+            for view, dims in (("horizontal", "azimuth"), ("vertical", "elevation")):
+                z = getattr(seq, f"field_{view}")
+                if z is not None:
+                    _dataset(
+                        radar,
+                        f"field_{view}",
+                        np.asarray(z, np.complex64),
+                        units="sqrt(W) (beamformed complex field; |field|^2 is the power)",
+                        dims=f"time, depth, {dims}",
+                    )
             _dataset(radar, "fov_horizontal", seq.fov_horizontal.astype(bool))
             _dataset(radar, "fov_vertical", seq.fov_vertical.astype(bool))
             labels = f.create_group("labels", track_order=True)

@@ -66,6 +66,14 @@ def _check_sequence(path: Path, entry: dict, manifest: dict, report: ValidationR
                 report.faults.append(f"{sid}: radar/{view} has NaN or Inf")
             if (x < 0).any():
                 report.faults.append(f"{sid}: radar/{view} has negative power")
+        for view in ("horizontal", "vertical"):
+            name = f"radar/field_{view}"
+            if name in f:
+                z = f[name]
+                if z.shape != (t, *grids[view]["shape"]) or z.dtype != np.complex64:
+                    report.faults.append(f"{sid}: {name} must be complex64 like radar/{view}")
+                elif not np.isfinite(z[()]).all():
+                    report.faults.append(f"{sid}: {name} has NaN or Inf")
         p = f["labels/person_ids"].shape[0]
         kp = f["labels/keypoints"][()]
         if kp.shape != (t, p, 14, 3) or not np.isfinite(kp).all():

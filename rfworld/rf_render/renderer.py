@@ -150,6 +150,8 @@ class RenderConfig:
       polar: also output heatmaps on polar (range x angle) grids.
       polar_range_bins: rows (range bins) of the polar grids (0: as many as the Cartesian
         grid has depth rows).
+      complex_field: also output each view's beamformed complex field (the phase that
+        vital-sign and Doppler methods read).
       deterministic: make the float atomics of binned synthesis run-to-run deterministic on CUDA
         (Warp's ``DeterministicMode.RUN_TO_RUN`` for the tracer module, for every renderer of the
         process from then on; slower). The CPU backend is single-threaded and always deterministic;
@@ -188,6 +190,7 @@ class RenderConfig:
     doppler_window: str = "hann"
     polar: bool = False
     polar_range_bins: int = 0
+    complex_field: bool = False
     deterministic: bool = False
     fused_math: bool = False
     reuse_static: bool = True
@@ -246,6 +249,7 @@ class RenderConfig:
             "doppler_window": self.doppler_window,
             "polar": self.polar,
             "polar_range_bins": self.polar_range_bins,
+            "complex_field": self.complex_field,
             "deterministic": self.deterministic,
             "fused_math": self.fused_math,
             "reuse_static": self.reuse_static,
@@ -269,6 +273,10 @@ class Heatmaps:
         None unless ``RenderConfig.polar``.
       polar_vertical: [num_frames, range, elevation angle] on ``polar_grids[1]``.
       polar_grids: (horizontal, vertical) polar grids, or None.
+      field_horizontal: [num_frames, depth, azimuth] complex64 beamformed field [sqrt(W)], the
+        mean over the frame's chirps (|field|^2 is power: equal to ``horizontal`` for one chirp,
+        at most it for several); None unless ``RenderConfig.complex_field``.
+      field_vertical: [num_frames, depth, elevation] likewise.
 
     With several chirps per frame, ``horizontal`` and ``vertical`` are the mean power over them.
     """
@@ -282,6 +290,8 @@ class Heatmaps:
     polar_horizontal: np.ndarray | None = None
     polar_vertical: np.ndarray | None = None
     polar_grids: tuple[PolarGrid, PolarGrid] | None = None
+    field_horizontal: np.ndarray | None = None
+    field_vertical: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -1008,7 +1018,8 @@ class Renderer:
           InputError: an empty job list, a room index out of range, or a job with neither bodies
             nor a positive frame count.
         """
-        out = [{key: [] for key in ("cartesian", "doppler", "polar")} for _ in jobs]
+        out = [{key: [] for key in ("cartesian", "doppler", "polar", "field")} for _ in jobs]
+        fields = self.config.doppler or self.config.complex_field
         chirps = self._chirps
         taper = window(self.config.doppler_window, chirps)[None, :, None, None]
         kinds = ("cartesian", "polar") if self.config.polar else ("cartesian",)
@@ -1023,15 +1034,19 @@ class Renderer:
                 for v in VIEWS:
                     shape = self._tables[kind, v].shape
                     maps[v] = staged[kind, v][: count // chirps].reshape(-1, *shape).copy()
-                    if kind == "cartesian" and self.config.doppler:
+                    if kind == "cartesian" and fields:
                         f = _complex(staged["field", v][:count]).reshape(-1, chirps, *shape)
+                    if kind == "cartesian" and self.config.doppler:
                         spectrum = np.fft.fftshift(np.fft.fft(f * taper, axis=1), axes=1)
                         maps["doppler", v] = _power(spectrum / taper.sum())
+                    if kind == "cartesian" and self.config.complex_field:
+                        maps["field", v] = f.mean(axis=1).astype(np.complex64)
                 for g in segments:
                     frames = slice(g.lo // chirps, g.hi // chirps)
                     out[g.job][kind].append({v: maps[v][frames] for v in VIEWS})
-                    if ("doppler", "horizontal") in maps:
-                        out[g.job]["doppler"].append({v: maps["doppler", v][frames] for v in VIEWS})
+                    for extra in ("doppler", "field"):
+                        if (extra, "horizontal") in maps:
+                            out[g.job][extra].append({v: maps[extra, v][frames] for v in VIEWS})
 
         # Each launch's heatmaps are copied to the host behind its kernels and read one launch
         # later, after the next launch's work is queued, so the card need not wait for the host's
@@ -1054,7 +1069,7 @@ class Renderer:
                         device=self.device,
                     )
                     staged[kind, v] = self._stage(index, (kind, v), power)
-                    if kind == "cartesian" and self.config.doppler:
+                    if kind == "cartesian" and fields:
                         staged["field", v] = self._stage(index, ("field", v), field)
             event = self.device.stream.record_event() if self.device.is_cuda else None
             if pending is not None:
@@ -1078,6 +1093,8 @@ class Renderer:
                 polar_horizontal=joined(k, "polar", "horizontal"),
                 polar_vertical=joined(k, "polar", "vertical"),
                 polar_grids=self.polar_grids,
+                field_horizontal=joined(k, "field", "horizontal"),
+                field_vertical=joined(k, "field", "vertical"),
             )
             for k in range(len(jobs))
         ]

@@ -68,3 +68,20 @@ def test_a_corpus_from_before_the_storage_field_still_resumes(tmp_path):
     generate_corpus(out, cfg, progress=False, resume=True)  # same config: resumes
     with pytest.raises(InputError, match="another config"):
         generate_corpus(out, CorpusConfig(**{**cfg.__dict__, "storage": "float16"}), progress=False)
+
+
+def test_complex_field_corpus_stores_the_phase_beside_the_power(tmp_path):
+    cfg = CorpusConfig(
+        rooms=2, subjects=2, duration_s=1.0, rays_azimuth=16, rays_elevation=8, complex_field=True
+    )
+    out = generate_corpus(tmp_path / "c", cfg, progress=False)
+    assert validate_corpus(out).ok
+    item = RadarClipDataset(out, split="train", clip_len=10)[0]
+    z, power = item["field_horizontal"].numpy(), item["horizontal"].numpy()
+    assert z.dtype == np.complex64 and z.shape == power.shape
+    np.testing.assert_allclose(np.abs(z) ** 2, power, rtol=1e-4, atol=1e-20)
+    assert np.ptp(np.angle(z[:, power[0] > 0])) > 1.0  # phases, not a constant
+    plain = generate_corpus(
+        tmp_path / "p", CorpusConfig(**{**cfg.__dict__, "complex_field": False}), progress=False
+    )
+    assert "field_horizontal" not in RadarClipDataset(plain, split="train", clip_len=10)[0]

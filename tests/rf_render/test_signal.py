@@ -186,3 +186,24 @@ def test_fixed_seed_gives_identical_heatmaps_on_cpu_also_in_deterministic_mode()
     for m in maps[1:]:
         assert np.array_equal(m.horizontal, maps[0].horizontal)
         assert np.array_equal(m.vertical, maps[0].vertical)
+
+
+def test_complex_field_carries_the_phase_of_range():
+    """|field|^2 is the power map (one chirp per frame), and a sphere stepping delta farther
+    turns the peak pixel's phase by 4 pi delta / lambda."""
+    radar = radar_preset("lowres")
+    step = radar.wavelength_m / 16
+    fps = radar.frame_rate_hz
+    body = _moving_sphere([0.0, 3.0, 0.0], [0.0, step * fps, 0.0], 4, fps)
+    cfg = RenderConfig(64, 32, add_noise=False, bounces=1, complex_field=True)
+    maps = Renderer(radar, _far_floor(), POSE, cfg, TABLE, "cpu", seed=1).render(body)
+    field = maps.field_horizontal
+    assert field.dtype == np.complex64 and field.shape == maps.horizontal.shape
+    np.testing.assert_allclose(np.abs(field) ** 2, maps.horizontal, rtol=1e-4, atol=1e-20)
+    row, col = np.unravel_index(maps.horizontal[0].argmax(), maps.horizontal[0].shape)
+    turns = np.angle(field[1:, row, col] / field[:-1, row, col])
+    assert np.abs(turns) == pytest.approx(
+        np.full(3, 4 * np.pi * step / radar.wavelength_m), rel=0.1
+    )
+    plain = Renderer(radar, _far_floor(), POSE, RenderConfig(64, 32), TABLE, "cpu").render(body)
+    assert plain.field_horizontal is None
