@@ -232,6 +232,18 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
             render_workers=a.render_workers or None,
         )
         print(f"corpus written to {out}")
+        from rfworld.datasets.schema import read_manifest
+        from rfworld.datasets.splits import too_small_splits
+
+        m = read_manifest(out)
+        empty = too_small_splits(m["sequences"], cfg.subjects, cfg.rooms, cfg.seed)
+        if empty:
+            print(
+                f"warning: split(s) {', '.join(empty)} empty: {cfg.subjects} subject(s) in "
+                f"{cfg.rooms} room(s) are too few for them (more --subjects, --rooms or "
+                "--sequences-per-subject fill them); validate_dataset reports them as warnings",
+                file=sys.stderr,
+            )
 
     return _run(p.prog, body)
 

@@ -206,3 +206,24 @@ def test_bad_toml_config_is_one_line_exit_2(tiny_corpus, tmp_path, capsys, text,
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and needle in err[0] and not out.exists()
+
+
+def test_a_tiny_corpus_warns_of_its_empty_splits_and_validates(tmp_path, capsys):
+    from rfworld.cli import generate_dataset_main, validate_dataset_main
+
+    out = tmp_path / "one"
+    args = ["--rooms", "1", "--subjects", "1", "--duration", "1", "--rays-azimuth", "16"]
+    args += ["--rays-elevation", "8", "--no-progress", "--out", str(out)]
+    assert generate_dataset_main(args) == 0
+    assert "warning: split(s) reid_gallery empty" in capsys.readouterr().err
+    assert validate_dataset_main([str(out / "manifest.json")]) == 0  # the manifest's path works
+    text = capsys.readouterr().out
+    assert "OK" in text and "WARN splits/reid_gallery.json is empty" in text
+
+
+def test_a_manifest_path_where_a_corpus_is_wanted_says_so(tiny_corpus, capsys):
+    from rfworld.cli import track_main
+
+    assert track_main([str(tiny_corpus / "manifest.json")]) == 2
+    err = capsys.readouterr().err
+    assert "this is the manifest; give the corpus directory" in err and len(err.splitlines()) == 1

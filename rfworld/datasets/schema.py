@@ -152,6 +152,10 @@ def read_manifest(corpus_dir: str | Path) -> dict:
       InputError: no corpus there, unreadable manifest, or another schema version.
     """
     path = Path(corpus_dir) / MANIFEST_NAME
+    if Path(corpus_dir).name == MANIFEST_NAME and Path(corpus_dir).is_file():
+        raise InputError(
+            f"{corpus_dir}: this is the manifest; give the corpus directory ({Path(corpus_dir).parent})"
+        )
     if not path.is_file():
         raise InputError(f"{corpus_dir}: not an rfworld corpus (no {MANIFEST_NAME})")
     try:

@@ -122,6 +122,15 @@ def make_splits(sequences: list[dict], subjects: int, rooms: int, seed: int) -> 
     return out
 
 
+def too_small_splits(sequences: list[dict], subjects: int, rooms: int, seed: int) -> list[str]:
+    """Splits that :func:`make_splits` leaves empty for these sequences (too few identities,
+    rooms or sessions per identity for them)."""
+    if not sequences or subjects < 1 or rooms < 1:
+        return []
+    made = make_splits(sequences, subjects, rooms, seed)
+    return [name for name in SPLIT_NAMES if not made.get(name, {}).get("sequences")]
+
+
 def check_splits(splits: dict[str, dict], sequences: dict[str, dict], subjects: int) -> list[str]:
     """Faults in a corpus's splits (empty when consistent).
 

@@ -9,19 +9,26 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from rfworld.datasets.schema import SPLITS_DIR, VITAL_LABELS, read_manifest, read_split
+from rfworld.datasets.schema import (
+    MANIFEST_NAME,
+    SPLITS_DIR,
+    VITAL_LABELS,
+    read_manifest,
+    read_split,
+)
 from rfworld.datasets.sequence import file_sha256, read_power
-from rfworld.datasets.splits import SPLIT_NAMES, check_splits
+from rfworld.datasets.splits import SPLIT_NAMES, check_splits, too_small_splits
 from rfworld.errors import InputError
 
 
 @dataclass
 class ValidationReport:
-    """What was checked and every fault found."""
+    """What was checked, every fault found, and warnings (what a small corpus lacks by design)."""
 
     sequences: int = 0
     frames: int = 0
     faults: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -31,7 +38,7 @@ class ValidationReport:
         head = f"{self.sequences} sequences, {self.frames} frames: " + (
             "OK" if self.ok else f"{len(self.faults)} fault(s)"
         )
-        return [head, *[f"FAULT {f}" for f in self.faults]]
+        return [head, *[f"FAULT {f}" for f in self.faults], *[f"WARN {w}" for w in self.warnings]]
 
 
 def _check_sequence(path: Path, entry: dict, manifest: dict, report: ValidationReport) -> None:
@@ -110,12 +117,15 @@ def _check_sequence(path: Path, entry: dict, manifest: dict, report: ValidationR
 
 
 def validate_corpus(corpus_dir: str | Path) -> ValidationReport:
-    """Checks a whole corpus and returns the report (``report.ok`` is False on any fault).
+    """Checks a whole corpus (its directory or its ``manifest.json``) and returns the report
+    (``report.ok`` is False on any fault).
 
     Raises:
       InputError: no corpus at ``corpus_dir``.
     """
     root = Path(corpus_dir)
+    if root.name == MANIFEST_NAME and root.is_file():
+        root = root.parent
     manifest = read_manifest(root)
     report = ValidationReport()
     if not manifest.get("complete", False):
@@ -144,5 +154,18 @@ def validate_corpus(corpus_dir: str | Path) -> ValidationReport:
             continue
         splits[split] = json.loads((root / SPLITS_DIR / f"{split}.json").read_text())
     by_id = {e["id"]: e for e in manifest["sequences"]}
-    report.faults.extend(check_splits(splits, by_id, len(manifest["identities"])))
+    faults = check_splits(splits, by_id, len(manifest["identities"]))
+    # A split the corpus's size leaves empty (too few identities, rooms or sessions) is what the
+    # generator makes and warns of: a warning here, not a fault.
+    cfg = manifest.get("config", {})
+    small = set(
+        too_small_splits(
+            manifest["sequences"], cfg.get("subjects", 0), cfg.get("rooms", 0), manifest["seed"]
+        )
+    )
+    for f in faults:
+        name = f.removeprefix("splits/").removesuffix(".json is empty")
+        (report.warnings if name in small else report.faults).append(
+            f"{f}: the corpus is too small for it" if name in small else f
+        )
     return report
