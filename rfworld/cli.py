@@ -75,14 +75,27 @@ _positive_float = _float_above(0.0, inclusive=False)
 _nonneg_float = _float_above(0.0, inclusive=True)
 
 
-def _run(prog: str, body: Callable[[], int | None]) -> int:
+def _one_line(exc: InputError) -> str:
+    """The error's message; raised in a DataLoader worker, torch wraps it with the worker's
+    traceback, whose last line is the message."""
+    text = str(exc).strip()
+    if "Original Traceback" in text:
+        text = text.splitlines()[-1].split("InputError: ", 1)[-1]
+    return text
+
+
+def _run(
+    prog: str,
+    body: Callable[[], int | None],
+    on_interrupt: str = "rerun the same command to resume",
+) -> int:
     try:
         return int(body() or 0)
     except InputError as exc:
-        sys.stderr.write(f"{prog}: error: {exc}\n")
+        sys.stderr.write(f"{prog}: error: {_one_line(exc)}\n")
         return EXIT_USAGE
     except KeyboardInterrupt:
-        sys.stderr.write(f"{prog}: interrupted; rerun the same command to resume\n")
+        sys.stderr.write(f"{prog}: interrupted; {on_interrupt}\n")
         return 130
 
 
@@ -358,7 +371,9 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="run directory (new or empty; or --resume)")
     p.add_argument("--config", default=None, help="TOML file of training settings (flags win)")
     p.add_argument(
-        "--init", default=None, help="pretraining checkpoint for --task (default: random)"
+        "--init",
+        default=None,
+        help="pretraining checkpoint for --task, or 'random' (the default: random init)",
     )
     p.add_argument("--setting", default="fixed", help="for --task: fixed or finetune")
     p.add_argument(
@@ -407,11 +422,21 @@ def train_main(argv: Sequence[str] | None = None) -> int:
             from rfworld.learning.tasks import train_task
 
             run = train_pose if a.task == "pose" else functools.partial(train_task, a.task)
+            init = None if a.init in (None, "random") else a.init
+            if init is not None and a.width is not None:
+                from rfworld.learning.checkpoint import load_checkpoint
+
+                width = load_checkpoint(init).get("model_config", {}).get("width")
+                if width is not None and int(width) != a.width:
+                    raise InputError(
+                        f"--width {a.width}: the --init checkpoint has width {width}; drop "
+                        f"--width or pass --width {width}"
+                    )
             metrics = run(
                 a.data,
                 a.out,
                 cfg,
-                init=a.init,
+                init=init,
                 setting=a.setting,
                 device=a.device,
                 resume=a.resume,
@@ -423,7 +448,7 @@ def train_main(argv: Sequence[str] | None = None) -> int:
                 f"metrics {a.out}/metrics.json"
             )
 
-    return _run(p.prog, body)
+    return _run(p.prog, body, f"rerun the same command with --resume to continue from {a.out}")
 
 
 def report_main(argv: Sequence[str] | None = None) -> int:

@@ -227,3 +227,89 @@ def test_a_manifest_path_where_a_corpus_is_wanted_says_so(tiny_corpus, capsys):
     assert track_main([str(tiny_corpus / "manifest.json")]) == 2
     err = capsys.readouterr().err
     assert "this is the manifest; give the corpus directory" in err and len(err.splitlines()) == 1
+
+
+TINY_POSE = ["--task", "pose", "--clip-len", "20", "--stride", "10", "--batch-size", "4"]
+TINY_POSE += ["--width", "4", "--no-progress", "--num-workers", "1"]
+
+
+def test_a_damaged_sequence_names_its_file_and_its_failed_run_does_not_block(tiny_corpus, tmp_path):
+    import shutil
+
+    corpus = tmp_path / "corpus"
+    shutil.copytree(tiny_corpus, corpus)
+    files = sorted((corpus / "sequences").iterdir())
+    originals = {p: p.read_bytes() for p in files}
+    for p, data in originals.items():  # flip the bytes of the middle third: the heatmap chunks
+        n = len(data)
+        p.write_bytes(
+            data[: n // 3] + bytes(b ^ 0xFF for b in data[n // 3 : 2 * n // 3]) + data[2 * n // 3 :]
+        )
+    out = tmp_path / "run"
+    bad = run("train", *TINY_POSE, "--data", corpus, "--out", out, "--epochs", "1")
+    assert bad.returncode == 2, bad.stderr
+    (line,) = bad.stderr.strip().splitlines()
+    assert "unreadable sequence" in line and "sequences/" in line and "validate_dataset" in line
+    for p, data in originals.items():
+        p.write_bytes(data)
+    good = run("train", *TINY_POSE, "--data", corpus, "--out", out, "--epochs", "1")
+    assert good.returncode == 0, good.stderr  # the same command, once the corpus is whole
+
+
+def test_interrupted_training_says_resume_and_resumes(tiny_corpus, tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    args = [*BIN["train"], *TINY_POSE, "--data", str(tiny_corpus), "--out", str(out)]
+    proc = subprocess.Popen([*args, "--epochs", "500"], stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while not (out / "last.pt").is_file() and time.monotonic() - t0 < 240:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "rerun the same command with --resume" in err
+    again = run(
+        "train", *TINY_POSE, "--data", tiny_corpus, "--out", out, "--epochs", "2", "--resume"
+    )
+    assert again.returncode == 0, again.stderr
+
+
+def test_init_random_is_the_random_baseline_and_a_width_clash_is_refused(tiny_corpus, tmp_path):
+    ok = run(
+        "train",
+        *TINY_POSE,
+        "--data",
+        tiny_corpus,
+        "--out",
+        tmp_path / "r",
+        "--epochs",
+        "1",
+        "--init",
+        "random",
+    )
+    assert ok.returncode == 0, ok.stderr
+    pre = tmp_path / "pre"
+    args = ["--method", "inpaint_tgul", "--clip-len", "20", "--batch-size", "4", "--width", "4"]
+    assert (
+        run(
+            "train", *args, "--data", tiny_corpus, "--out", pre, "--epochs", "1", "--no-progress"
+        ).returncode
+        == 0
+    )
+    clash = [a if a != "4" else "8" for a in TINY_POSE]  # --width 8 (batch size stays 4)
+    clash[clash.index("--batch-size") + 1] = "4"
+    bad = run(
+        "train",
+        *clash,
+        "--data",
+        tiny_corpus,
+        "--out",
+        tmp_path / "w",
+        "--epochs",
+        "1",
+        "--init",
+        pre / "last.pt",
+    )
+    assert bad.returncode == 2 and "--width 8: the --init checkpoint has width 4" in bad.stderr
+    assert not (tmp_path / "w").exists()

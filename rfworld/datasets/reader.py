@@ -14,7 +14,7 @@ import torch
 from torch.utils.data import Dataset
 
 from rfworld.datasets.schema import VITAL_LABELS, GridSpec, read_manifest, read_split
-from rfworld.datasets.sequence import read_power
+from rfworld.datasets.sequence import damaged_file_error, open_sequence, read_power
 from rfworld.errors import InputError
 
 
@@ -138,8 +138,10 @@ class RadarClipDataset(Dataset):
             for start in range(0, e["frames"] - self.clip_len + 1, self.stride):
                 self.clips.append(ClipIndex(sid, e["file"], start, self.clip_len))
         if not self.clips:
+            longest = max((entries[sid]["frames"] for sid in self.sequence_ids), default=0)
             raise InputError(
-                f"split {split!r}: no sequence has {self.clip_len} frames (lower the clip length)"
+                f"split {split!r}: no sequence has {self.clip_len} frames (the longest has "
+                f"{longest}); lower the clip length (train --clip-len)"
             )
         self.grids = {k: GridSpec.from_dict(v) for k, v in self.manifest["grids"].items()}
         self.boxes_dir = None if boxes_dir is None else Path(boxes_dir)
@@ -167,7 +169,7 @@ class RadarClipDataset(Dataset):
         if os.getpid() != self._pid:
             self._handles, self._pid = {}, os.getpid()
         if rel not in self._handles:
-            self._handles[rel] = h5py.File(self.root / rel, "r")
+            self._handles[rel] = open_sequence(self.root / rel)
         return self._handles[rel]
 
     def _precomputed(self, sequence_id: str, labels: h5py.Group) -> dict[str, np.ndarray]:
@@ -190,6 +192,12 @@ class RadarClipDataset(Dataset):
 
     def __getitem__(self, k: int) -> dict:
         c = self.clips[k]
+        try:
+            return self._item(c)
+        except (OSError, KeyError, ValueError) as exc:  # h5py's errors on a damaged file
+            raise damaged_file_error(self.root / c.file, exc) from None
+
+    def _item(self, c: ClipIndex) -> dict:
         f = self._file(c.file)
         s = slice(c.start, c.start + c.length)
         lab = f["labels"]

@@ -25,9 +25,37 @@ def encode_power(power_w: np.ndarray, storage: str) -> np.ndarray:
         return (10.0 * np.log10(np.asarray(power_w, np.float64))).astype(np.float16)
 
 
+def damaged_file_error(path, exc: Exception) -> InputError:
+    """The one-line error for a sequence file h5py cannot read."""
+    first = str(exc).splitlines()[0][:120] if str(exc) else ""
+    return InputError(
+        f"{path}: unreadable sequence ({type(exc).__name__}: {first}); check the corpus with "
+        "validate_dataset and re-run generate_dataset to rewrite damaged files"
+    )
+
+
+def open_sequence(path: str | Path) -> h5py.File:
+    """A sequence file opened for reading.
+
+    Raises:
+      InputError: a file h5py cannot open (truncated, overwritten), naming it.
+    """
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise damaged_file_error(path, exc) from None
+
+
 def read_power(dataset: h5py.Dataset, selection=()) -> np.ndarray:
-    """float32 power [W] of a stored heatmap (or of ``dataset[selection]``), whatever its storage."""
-    x = dataset[selection]
+    """float32 power [W] of a stored heatmap (or of ``dataset[selection]``), whatever its storage.
+
+    Raises:
+      InputError: the file's data cannot be read (a damaged file), naming the file.
+    """
+    try:
+        x = dataset[selection]
+    except OSError as exc:
+        raise damaged_file_error(dataset.file.filename, exc) from None
     if dataset.attrs.get("storage", "float32") == "float16":
         return np.power(np.float32(10.0), x.astype(np.float32) / np.float32(10.0))
     return x

@@ -144,7 +144,7 @@ def validate_corpus(corpus_dir: str | Path) -> ValidationReport:
             continue
         try:
             _check_sequence(path, entry, manifest, report)
-        except OSError as exc:
+        except (OSError, InputError) as exc:
             report.faults.append(f"{entry['id']}: unreadable HDF5 ({exc})")
     splits = {}
     for split in SPLIT_NAMES:

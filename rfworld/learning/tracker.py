@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write, atomic_write_json
 from rfworld.datasets.schema import GridSpec, read_manifest, read_split
-from rfworld.datasets.sequence import read_power
+from rfworld.datasets.sequence import open_sequence, read_power
 from rfworld.errors import InputError
 
 
@@ -320,7 +320,7 @@ def _truth(f: h5py.File, keypoint_names: list[str]) -> dict:
 
 def _track_one(root: Path, entry: dict, grids: dict, cfg: TrackerConfig, out: Path) -> str:
     """Tracks one sequence and writes its boxes atomically; returns its id."""
-    with h5py.File(root / entry["file"], "r") as f:
+    with open_sequence(root / entry["file"]) as f:
         tr = track_sequence(
             read_power(f["radar/horizontal"]),
             read_power(f["radar/vertical"]),
@@ -400,7 +400,7 @@ def score_corpus(
     tracks, truths = [], []
     for sid in ids:
         tracks.append(load_tracks(folder / f"{sid}.npz"))
-        with h5py.File(root / entries[sid]["file"], "r") as f:
+        with open_sequence(root / entries[sid]["file"]) as f:
             truths.append(_truth(f, manifest["keypoint_names"]))
     all_slots = score_tracks(tracks, truths)
     first = [

@@ -12,6 +12,7 @@ import hashlib
 import itertools
 import json
 import math
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -202,8 +203,15 @@ class TrainConfig:
         )
 
 
+RUN_FILES = ("log.jsonl", "tb", "metrics.json", "best.pt", "eval.json")
+"""What a run writes beside ``last.pt`` (a run stopped before its first checkpoint leaves some)."""
+
+
 def check_run_dir(out_dir: str | Path, resume: bool) -> bool:
     """Checks ``out_dir`` for a run; returns True when a checkpoint there should be resumed.
+
+    A run stopped before its first checkpoint left only ``RUN_FILES``: they are cleared and the
+    run starts again (with or without ``resume``).
 
     Raises:
       InputError: a non-empty directory that is not a run (or a run without ``--resume``).
@@ -213,7 +221,11 @@ def check_run_dir(out_dir: str | Path, resume: bool) -> bool:
         raise InputError(f"--out {out}: exists and is not a directory")
     if out.is_dir() and any(out.iterdir()):
         if not (out / "last.pt").is_file():
-            raise InputError(f"--out {out}: directory is not empty and holds no rfworld run")
+            if not {p.name for p in out.iterdir()} <= set(RUN_FILES):
+                raise InputError(f"--out {out}: directory is not empty and holds no rfworld run")
+            for p in out.iterdir():  # an unfinished run without a checkpoint: start it again
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+            return False
         if not resume:
             raise InputError(
                 f"--out {out}: holds a run; pass --resume to continue it or use a new directory"
