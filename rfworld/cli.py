@@ -9,6 +9,8 @@ import argparse
 import dataclasses
 import functools
 import json
+import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -89,6 +91,8 @@ def _run(
     body: Callable[[], int | None],
     on_interrupt: str = "rerun the same command to resume",
 ) -> int:
+    """Runs a command's body: an input error is one line and exit code 2, an interrupt one line
+    and 130."""
     try:
         return int(body() or 0)
     except InputError as exc:
@@ -373,7 +377,7 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--init",
         default=None,
-        help="pretraining checkpoint for --task, or 'random' (the default: random init)",
+        help="pretraining checkpoint for --task, or random (default: random)",
     )
     p.add_argument("--setting", default="fixed", help="for --task: fixed or finetune")
     p.add_argument(
@@ -448,7 +452,21 @@ def train_main(argv: Sequence[str] | None = None) -> int:
                 f"metrics {a.out}/metrics.json"
             )
 
-    return _run(p.prog, body, f"rerun the same command with --resume to continue from {a.out}")
+    resume = f"rerun the same command with --resume to continue from {a.out}"
+
+    def interrupted(signum, frame):
+        # At once, wherever the signal lands: a KeyboardInterrupt raised inside a finalizer (a
+        # loader's worker shutdown) would be ignored. Checkpoints are written atomically, so
+        # ending here loses nothing but the epoch in progress.
+        sys.stderr.write(f"{p.prog}: interrupted; {resume}\n")
+        sys.stderr.flush()
+        os._exit(130)
+
+    previous = signal.signal(signal.SIGINT, interrupted)
+    try:
+        return _run(p.prog, body, resume)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def report_main(argv: Sequence[str] | None = None) -> int:

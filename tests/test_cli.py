@@ -229,7 +229,7 @@ def test_a_manifest_path_where_a_corpus_is_wanted_says_so(tiny_corpus, capsys):
     assert "this is the manifest; give the corpus directory" in err and len(err.splitlines()) == 1
 
 
-TINY_POSE = ["--task", "pose", "--clip-len", "20", "--stride", "10", "--batch-size", "4"]
+TINY_POSE = ["--task", "pose", "--clip-len", "20", "--stride", "1000", "--batch-size", "4"]
 TINY_POSE += ["--width", "4", "--no-progress", "--num-workers", "1"]
 
 
@@ -261,17 +261,18 @@ def test_interrupted_training_says_resume_and_resumes(tiny_corpus, tmp_path):
     import time
 
     out = tmp_path / "run"
-    args = [*BIN["train"], *TINY_POSE, "--data", str(tiny_corpus), "--out", str(out)]
-    proc = subprocess.Popen([*args, "--epochs", "500"], stderr=subprocess.PIPE, text=True)
+    quick = TINY_POSE  # one clip per sequence: an epoch is a step or two
+    args = [*BIN["train"], *quick, "--data", str(tiny_corpus), "--out", str(out)]
+    # Far more epochs than the test waits for.
+    proc = subprocess.Popen([*args, "--epochs", "3000"], stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()
-    while not (out / "last.pt").is_file() and time.monotonic() - t0 < 240:
+    while not (out / "last.pt").is_file() and time.monotonic() - t0 < 400:
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and "rerun the same command with --resume" in err
-    again = run(
-        "train", *TINY_POSE, "--data", tiny_corpus, "--out", out, "--epochs", "2", "--resume"
-    )
+    assert proc.returncode == 130, err
+    assert "rerun the same command with --resume" in err.splitlines()[0]
+    again = run("train", *quick, "--data", tiny_corpus, "--out", out, "--epochs", "2", "--resume")
     assert again.returncode == 0, again.stderr
 
 
@@ -290,7 +291,8 @@ def test_init_random_is_the_random_baseline_and_a_width_clash_is_refused(tiny_co
     )
     assert ok.returncode == 0, ok.stderr
     pre = tmp_path / "pre"
-    args = ["--method", "inpaint_tgul", "--clip-len", "20", "--batch-size", "4", "--width", "4"]
+    args = ["--method", "inpaint_tgul", "--clip-len", "20", "--stride", "1000", "--batch-size", "4"]
+    args += ["--width", "4"]
     assert (
         run(
             "train", *args, "--data", tiny_corpus, "--out", pre, "--epochs", "1", "--no-progress"
