@@ -269,9 +269,18 @@ def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budg
     params = ActionParams(sit_flexion=flex)
     _walk_to(p, grid, stand_at, budget)
     _step_to(p, stand_at, facing, "lie_down", budget)
-    p.act("sit_down", params, budget - p.num_frames, label="lie_down")
-    if p.num_frames >= budget:
+    # Lying down is only begun with the time to get up again before ``budget``: cut short, the
+    # person would be left lying (pitched, off the floor) where the next step expects them up.
+    n = int(round(LIE_TRANSITION_S * p.fps))
+    moves = sum(
+        max(2, int(round(ACTIONS[a].duration_s / params.speed * p.fps)))
+        for a in ("sit_down", "stand_up")
+    )
+    room_for = budget - p.num_frames - moves - 2 * n
+    if room_for < int(round(LIE_S[0] * p.fps)):
         return
+    lie_frames = min(int(rng.uniform(*LIE_S) * p.fps), room_for)
+    p.act("sit_down", params, budget - p.num_frames, label="lie_down")
     lying_heading = float(np.arctan2(bed.front[1], bed.front[0]))  # head toward the headboard
     turn = float(np.angle(np.exp(1j * (lying_heading - facing))))
     model = p.body.model
@@ -280,7 +289,6 @@ def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budg
     # Upright, the hip joints sit this far [m] below the root; lying, level with it.
     hip_drop = seated[1] - float(p.keypoints[-1][[8, 11], 2].mean())
     lying = (np.asarray(bed.center_xy) + bed.front * 0.1, bed.size[2] + pelvis_r + 0.01)
-    n = int(round(LIE_TRANSITION_S * p.fps))
 
     def pose(
         label: str, hip: float, knee: float, turn_w: float, back_w: float, lift: float
@@ -318,9 +326,7 @@ def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budg
         if p.num_frames >= budget:
             return
         swing(i / n, "lie_down")
-    for _ in range(int(rng.uniform(*LIE_S) * p.fps)):
-        if p.num_frames >= budget:
-            return
+    for _ in range(lie_frames):
         swing(1.0, "lie")
     for i in range(n - 1, -1, -1):
         if p.num_frames >= budget:
