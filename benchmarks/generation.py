@@ -20,7 +20,6 @@ frames at the end-to-end rate (``ten_hour_corpus_extrapolated`` says it was not 
 from __future__ import annotations
 
 import argparse
-import os
 import pickle
 import shlex
 import shutil
@@ -46,6 +45,9 @@ from rfworld.rf_render import radar_preset
 from rfworld.sim import draw_identity
 from rfworld.sim.episode import episode_of
 from rfworld.sim.timeline import simulate_performers
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
+from provenance import card, commit  # noqa: E402
 
 
 class _TimedRenderer:
@@ -177,21 +179,6 @@ def end_to_end(cfg, device: str, workers: int, render_workers: int | None, out: 
     }
 
 
-def _card(device: str) -> str:
-    if device.startswith("cuda"):
-        import torch
-
-        return torch.cuda.get_device_name(0)
-    return f"cpu ({os.cpu_count()} cores)"
-
-
-def _commit() -> str:
-    def git(*a):
-        return subprocess.run(["git", *a], capture_output=True, text=True).stdout.strip()
-
-    return git("rev-parse", "--short", "HEAD") + ("+dirty" if git("status", "--porcelain") else "")
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--radar", default="lowres")
@@ -217,8 +204,8 @@ def main() -> None:
         result = {
             "radar": a.radar,
             "device": a.device,
-            "card": _card(a.device),
-            "commit": _commit(),
+            "card": card(a.device),
+            "commit": commit(),
             "command": "python " + shlex.join(sys.argv),
             "profile": profile_stages(cfg, a.device, a.profile_sequences, scratch),
             **end_to_end(cfg, a.device, a.workers, a.render_workers, scratch / "corpus"),

@@ -31,9 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -50,37 +48,10 @@ from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
 from rfworld.learning.train import TrainConfig, evaluate_pose, train_pose
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
+from provenance import card, commit  # noqa: E402
+
 TASKS = ("pose", "action", "reid")
-
-
-def card(device: str) -> str:
-    """The device's name, as figures are recorded with."""
-    if device.startswith("cuda"):
-        import torch
-
-        return torch.cuda.get_device_name(torch.device(device))
-    return f"cpu ({os.cpu_count()} cores)"
-
-
-def commit() -> str:
-    """The checkout's commit (``+dirty`` when it has changes), or ``unknown``."""
-    root = Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--", "rfworld", "benchmarks"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("+dirty" if dirty else "")
 
 
 def hours_split(corpus: Path, hours: float, seed: int = 0) -> tuple[str, float, list[str]]:

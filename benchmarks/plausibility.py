@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import subprocess
 import sys
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
@@ -23,6 +23,9 @@ from rfworld.sim.episode import episode_of
 from rfworld.sim.plausibility import FurnitureContacts, body_body_penetration_m
 from rfworld.sim.room_generator import ROOM_KINDS, generate_room
 from rfworld.sim.timeline import simulate_performers
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
+from provenance import commit  # noqa: E402
 
 LIMIT_M = 0.02
 """Penetration [m] counted as a violation."""
@@ -99,7 +102,7 @@ def run(episodes: int, seconds: float, max_people: int) -> dict:
     all_f = [d for v in furniture.values() for d in v]
     return {
         "machine": platform.node(),
-        "commit": _commit(),
+        "commit": commit(),
         "command": "python " + " ".join(sys.argv),
         "episodes": episodes,
         "seconds_per_episode": seconds,
@@ -116,11 +119,6 @@ def run(episodes: int, seconds: float, max_people: int) -> dict:
         "lowest_surface_point_m": min(z for _, z in floor),
         "lowest_surface_point_outside_falls_m": min(z for a, z in floor if a != "fall"),
     }
-
-
-def _commit() -> str:
-    run = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    return run.stdout.strip()
 
 
 def main() -> None:

@@ -100,7 +100,6 @@ def _vitals_section(stats: CorpusStats, fps: float) -> list[str]:
     """The card's lines on breathing and heartbeat (none for a corpus without them)."""
     if not stats.vitals:
         return []
-    units = {"breathing_rate_bpm": "1/min", "heart_rate_bpm": "1/min", "chest_displacement_m": "m"}
     ev = stats.breathing_events
     return [
         "## Vital signs",
@@ -110,7 +109,7 @@ def _vitals_section(stats: CorpusStats, fps: float) -> list[str]:
         "| label | min | mean | max |",
         "|---|---|---|---|",
         *(
-            f"| `{n}` [{units[n]}] | {lo:.4g} | {mean:.4g} | {hi:.4g} |"
+            f"| `{n}` [{VITAL_LABELS[n][1]}] | {lo:.4g} | {mean:.4g} | {hi:.4g} |"
             for n, (lo, mean, hi) in stats.vitals.items()
         ),
         "",

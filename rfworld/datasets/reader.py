@@ -194,7 +194,7 @@ class RadarClipDataset(Dataset):
         c = self.clips[k]
         try:
             return self._item(c)
-        except (OSError, KeyError, ValueError) as exc:  # h5py's errors on a damaged file
+        except (OSError, KeyError) as exc:  # h5py's errors on a damaged file
             raise damaged_file_error(self.root / c.file, exc) from None
 
     def _item(self, c: ClipIndex) -> dict:

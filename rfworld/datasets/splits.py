@@ -131,13 +131,20 @@ def too_small_splits(sequences: list[dict], subjects: int, rooms: int, seed: int
     return [name for name in SPLIT_NAMES if not made.get(name, {}).get("sequences")]
 
 
-def check_splits(splits: dict[str, dict], sequences: dict[str, dict], subjects: int) -> list[str]:
+def check_splits(
+    splits: dict[str, dict],
+    sequences: dict[str, dict],
+    subjects: int,
+    may_be_empty: frozenset[str] = frozenset(),
+) -> list[str]:
     """Faults in a corpus's splits (empty when consistent).
 
     Args:
       splits: split name -> its file's content.
       sequences: manifest entries by id (with ``subjects``).
       subjects: identity count of the corpus.
+      may_be_empty: splits whose emptiness is no fault (those the corpus is too small for,
+        :func:`too_small_splits`).
     """
     faults = []
     ids = {name: set(rec.get("sequences", [])) for name, rec in splits.items()}
@@ -148,7 +155,7 @@ def check_splits(splits: dict[str, dict], sequences: dict[str, dict], subjects: 
         unknown = sorted(ids[name] - set(sequences))
         if unknown:
             faults.append(f"splits/{name}.json names unknown sequences {unknown[:3]}")
-        if not ids[name]:
+        if not ids[name] and name not in may_be_empty:
             faults.append(f"splits/{name}.json is empty")
     if faults:
         return faults

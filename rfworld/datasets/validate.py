@@ -154,18 +154,18 @@ def validate_corpus(corpus_dir: str | Path) -> ValidationReport:
             continue
         splits[split] = json.loads((root / SPLITS_DIR / f"{split}.json").read_text())
     by_id = {e["id"]: e for e in manifest["sequences"]}
-    faults = check_splits(splits, by_id, len(manifest["identities"]))
     # A split the corpus's size leaves empty (too few identities, rooms or sessions) is what the
     # generator makes and warns of: a warning here, not a fault.
     cfg = manifest.get("config", {})
-    small = set(
+    small = frozenset(
         too_small_splits(
             manifest["sequences"], cfg.get("subjects", 0), cfg.get("rooms", 0), manifest["seed"]
         )
     )
-    for f in faults:
-        name = f.removeprefix("splits/").removesuffix(".json is empty")
-        (report.warnings if name in small else report.faults).append(
-            f"{f}: the corpus is too small for it" if name in small else f
-        )
+    report.faults.extend(check_splits(splits, by_id, len(manifest["identities"]), small))
+    report.warnings.extend(
+        f"splits/{name}.json is empty: the corpus is too small for it"
+        for name in sorted(small)
+        if name in splits and not splits[name].get("sequences")
+    )
     return report

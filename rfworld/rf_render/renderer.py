@@ -436,15 +436,14 @@ class Renderer:
         self.materials = materials or MaterialTable()
         rooms = [room] if isinstance(room, TriangleMesh) else list(room)
         poses = [pose] if isinstance(pose, RadarPose) else list(pose)
-        if len(rooms) == len(poses):
-            rooms = [
-                free_space_mesh(p) if len(m.faces) == 0 else m
-                for m, p in zip(rooms, poses, strict=True)
-            ]
         if not rooms or len(rooms) != len(poses):
             raise InputError(
                 f"renderer: {len(rooms)} rooms and {len(poses)} radar poses; give one pose per room"
             )
+        rooms = [
+            free_space_mesh(p) if len(m.faces) == 0 else m
+            for m, p in zip(rooms, poses, strict=True)
+        ]
         self.pose = poses[0]
         self.poses = tuple(poses)
         self.device = check_device(device)
