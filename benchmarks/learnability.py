@@ -288,8 +288,8 @@ def run(a: argparse.Namespace) -> list[dict]:
                 key = {
                     "corpus": corpus.name, "radar": radar, "hours": round(got_hours, 3),
                     "context_frames": context, "task": task, "pose_head": a.pose_head,
-                    "pose_crop": a.pose_crop,
-                    "width": a.width, "epochs": epochs,
+                    "pose_crop": a.pose_crop, "augment": a.augment,
+                    "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
                 }  # fmt: skip
                 if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
                     print(f"kept: {key}")
@@ -298,10 +298,12 @@ def run(a: argparse.Namespace) -> list[dict]:
                     epochs=epochs, batch_size=batch, clip_len=context, stride=context,
                     width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
                     pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
-                    pose_crop=a.pose_crop,
+                    pose_crop=a.pose_crop, augment=a.augment, lr_schedule=a.lr_schedule,
                     lr=a.lr,
                 )  # fmt: skip
                 crop = f"_crop{a.pose_crop}" if a.pose_crop else ""
+                crop += "_mirror" if a.augment == "mirror" else ""
+                crop += "_cos" if a.lr_schedule == "cosine" else ""
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{crop}_w{a.width}_e{epochs}"
                 t0 = time.perf_counter()
                 values = _train_and_score(task, corpus, Path(a.runs) / tag, cfg, a.device)
@@ -354,13 +356,20 @@ def plot(a: argparse.Namespace) -> None:
 
         def group(r):
             crop = f" crop {r['pose_crop']}" if r.get("pose_crop") else ""
-            return r["radar"], r["context_frames"], r.get("pose_head", "") + crop
+            crop += " mirror" if r.get("augment") == "mirror" else ""
+            crop += " cosine" if r.get("lr_schedule") == "cosine" else ""
+            return (
+                r["radar"],
+                r.get("corpus", ""),
+                r["context_frames"],
+                r.get("pose_head", "") + crop,
+            )
 
         groups = sorted({group(r) for r in sel})
         for g in groups:
             pts = sorted((r["hours"], r["value"], r["floor"]) for r in sel if group(r) == g)
             h, v, f = (np.array(x) for x in zip(*pts, strict=True))
-            line = ax.plot(h, v, "o-", label=f"{g[0]}, {g[1]} frames {g[2]}".strip())[0]
+            line = ax.plot(h, v, "o-", label=f"{g[0]} {g[1]}, {g[2]} frames {g[3]}".strip())[0]
             ax.plot(h, f, "x--", color=line.get_color(), alpha=0.5)
         ax.set_xscale("log")
         ax.set_xlabel("training data [h]")
@@ -389,6 +398,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--pose-head", default="frame", choices=("frame", "temporal"))
     r.add_argument("--pose-pool", type=int, default=2)
     r.add_argument("--pose-crop", type=int, default=0, help="input crop the head reads [pixels]")
+    r.add_argument("--augment", default="none", choices=("none", "mirror"))
+    r.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--num-workers", type=int, default=4)
     r.add_argument("--device", default="cpu")

@@ -292,6 +292,12 @@ _TRAIN_FIELDS = {
         "pose head: side of the input heatmap crop it also reads [pixels]; 0 = none",
     ),
     "pose_head": (str, "pose head: frame (each frame alone) or temporal (the clip and box track)"),
+    "augment": (
+        str,
+        "none, or mirror (each clip mirrored left-right with probability 1/2: maps, boxes and "
+        "labels; exact for the radar's symmetric arrays; not with --setting fixed)",
+    ),
+    "lr_schedule": (str, "constant, or cosine (the rate falls from --lr to 0 over the run)"),
     "temperature": (_positive_float, "contrastive InfoNCE temperature"),
     "queue_size": (_int_at_least(1), "MoCo queue length [keys]"),
     "momentum": (_nonneg_float, "MoCo key EMA / BYOL starting tau"),

@@ -1,7 +1,9 @@
 # The learnability sweep on one GPU machine (benchmarks/learnability.py), resumable across calls.
 #   PHASE=gen    generate_dataset GEN_ARGS into CORPUS (the kit's wheels unpacked first), timed, its
 #                floors and label alignment; with ORACLE=DIR also its oracle copy (maps from labels)
-#   PHASE=train  every spec of SPECS ("HOURS:CONTEXT:TASK:HEAD[:CORPUS]", e.g. "1:100:pose:temporal"), PAR
+#   PHASE=train  every spec of SPECS ("HOURS:CONTEXT:TASK:HEAD[:CORPUS[:ARGS]]", e.g.
+#                "1:100:pose:temporal", or "1:100:pose:frame::--augment,mirror": ARGS are more
+#                flags of learnability.py run, commas for spaces, on top of RUN_ARGS), PAR
 #                at a time on the card, until BUDGET seconds pass (a spec cut short resumes from
 #                its last epoch in the next call); rows merged into $OUT/learnability.json with
 #                the plot, and each run's log
@@ -23,12 +25,13 @@ if [ "${PHASE:-train}" = gen ]; then
   [ -n "${ORACLE:-}" ] && python benchmarks/learnability.py oracle "$CORPUS" "$ORACLE"
   exit 0
 fi
-one() {  # HOURS:CONTEXT:TASK:HEAD[:CORPUS]
-  IFS=: read -r h c t head corpus <<< "$1"
-  corpus=${corpus:-$CORPUS}; tag="$(basename "$corpus")_${h}_${c}_${t}_${head:-frame}"
+one() {  # HOURS:CONTEXT:TASK:HEAD[:CORPUS[:ARGS]]
+  IFS=: read -r h c t head corpus args <<< "$1"
+  corpus=${corpus:-$CORPUS}; args=${args//,/ }
+  tag="$(basename "$corpus")_${h}_${c}_${t}_${head:-frame}$(tr -cd 'a-z0-9' <<< "$args")"
   python benchmarks/learnability.py run --corpus "$corpus" --hours "$h" --contexts "$c" \
     --tasks "$t" --pose-head "${head:-frame}" --device "$DEVICE" --runs "$RUNS" \
-    --num-workers ${NW:-3} ${RUN_ARGS:-} --out "$RUNS/rows_$tag.json" > "$RUNS/log_$tag.txt" 2>&1
+    --num-workers ${NW:-3} ${RUN_ARGS:-} $args --out "$RUNS/rows_$tag.json" > "$RUNS/log_$tag.txt" 2>&1
 }
 export -f one; export CORPUS RUNS DEVICE NW RUN_ARGS
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(( $(nproc) / ${PAR:-4} > 0 ? $(nproc) / ${PAR:-4} : 1 ))}

@@ -28,6 +28,7 @@ from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.reader import RadarClipDataset, person_keypoints
 from rfworld.datasets.schema import KEYPOINT_NAMES, GridSpec, read_manifest, read_split
 from rfworld.errors import InputError
+from rfworld.learning.augment import AUGMENTATIONS, mirror_clips
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from rfworld.learning.contrastive import ContrastiveConfig
 from rfworld.learning.features import FeatureCache, frozen_features
@@ -60,10 +61,18 @@ from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
-_LEGACY_CONFIG = {"box_gate_m": 0.0, "pose_pool": 2, "pose_crop": 0, "pose_head": "frame"}
+_LEGACY_CONFIG = {
+    "box_gate_m": 0.0,
+    "pose_pool": 2,
+    "pose_crop": 0,
+    "pose_head": "frame",
+    "augment": "none",
+    "lr_schedule": "constant",
+}
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
 CUDNN_ALGORITHMS = ("heuristic", "search")
+LR_SCHEDULES = ("constant", "cosine")
 TASKS = ("pose", "action", "reid")
 
 
@@ -74,7 +83,10 @@ class TrainConfig:
     Attributes:
       epochs: passes over the training split.
       batch_size: clips per step.
-      lr: Adam learning rate.
+      lr: Adam learning rate (the peak of a schedule).
+      lr_schedule: ``constant``, or ``cosine``: the rate falls from ``lr`` to 0 over the run's
+        steps as half a cosine (set from the step count at every step, so a resumed run follows
+        the same curve; a resume with more epochs stretches the rest of it).
       weight_decay: Adam weight decay.
       clip_len: frames per clip T.
       stride: frames between clip starts (0: clip_len).
@@ -96,6 +108,10 @@ class TrainConfig:
         setting too, since the head needs the heatmaps).
       pose_head: ``frame`` or ``temporal`` (``ModelConfig.pose_head``: keypoints from each frame
         alone, or from dilated temporal convolutions over the clip and its box track).
+      augment: ``none``, or ``mirror``: each training clip mirrored left-right with probability
+        one half, maps, boxes and labels together (exact for the radar's symmetric arrays;
+        ``rfworld.learning.augment``). Needs the heatmaps at every step: not with the fixed
+        setting's feature cache.
       temperature, queue_size, momentum, positive_window, cpc_horizon: contrastive settings
         (``rfworld.learning.contrastive.ContrastiveConfig``; the horizon in frames).
       split: the split trained on (``train``; ``train_10pct`` etc. for labelled fractions or
@@ -128,6 +144,8 @@ class TrainConfig:
     pose_pool: int = 2
     pose_crop: int = 0
     pose_head: str = "frame"
+    augment: str = "none"
+    lr_schedule: str = "constant"
     temperature: float = 0.1
     queue_size: int = 1024
     momentum: float = 0.99
@@ -153,6 +171,15 @@ class TrainConfig:
             raise InputError(
                 f"--pose-head: unknown {self.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}"
             )
+        for name, value, allowed in (
+            ("augment", self.augment, AUGMENTATIONS),
+            ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
+        ):
+            if value not in allowed:
+                raise InputError(
+                    f"--{name.replace('_', '-')}: unknown {value!r}; choose one of: "
+                    f"{', '.join(allowed)}"
+                )
         if self.stride < 0 or self.num_workers < 0 or not self.box_gate_m >= 0:
             raise InputError("--stride, --num-workers and --box-gate-m must be >= 0")
         if not (self.lr > 0 and self.weight_decay >= 0):
@@ -447,6 +474,13 @@ def _tensorboard(out: Path):
     return SummaryWriter(str(out / "tb"))
 
 
+def cosine_lr(peak: float, step: int, total_steps: int) -> float:
+    """The learning rate of step ``step`` (0-based) of ``total_steps``: ``peak`` falling to 0 as
+    half a cosine (``peak`` at step 0; steps past the end keep 0)."""
+    frac = min(step / max(total_steps, 1), 1.0)
+    return peak * 0.5 * (1.0 + math.cos(math.pi * frac))
+
+
 def _fit(
     kind: str,
     name: str,
@@ -498,6 +532,11 @@ def _fit(
     from torch.utils.data.distributed import DistributedSampler
 
     cfg = cfg.validated()
+    if cfg.augment != "none" and feature_cache is not None:
+        raise InputError(
+            f"--augment {cfg.augment}: changes the encoder's inputs, which the fixed setting "
+            "caches as features; use --setting finetune or --augment none"
+        )
     dev = _device(device)
     place = _distributed(dev)
     if dev.type == "cuda" and place.world > 1:
@@ -609,6 +648,12 @@ def _fit(
         try:
             for batch in bar:
                 x = {} if heatmap_free else normalizer(batch, dev)
+                if cfg.augment == "mirror":
+                    flip = torch.rand(len(batch["keypoints"]), generator=gen) < 0.5
+                    x, batch = mirror_clips(x, batch, flip)
+                if cfg.lr_schedule == "cosine":
+                    for group in opt.param_groups:
+                        group["lr"] = cosine_lr(cfg.lr, step, total_steps)
                 with autocast():
                     losses = stepper(x, batch, dev, gen)
                 opt.zero_grad(set_to_none=True)
@@ -625,6 +670,7 @@ def _fit(
                 if log is not None:
                     elapsed_s = round(time.perf_counter() - t0, 4)
                     line = {"epoch": epoch, "step": step, "elapsed_s": elapsed_s, **vals}
+                    line["lr"] = opt.param_groups[0]["lr"]
                     log.write(json.dumps(line) + "\n")
                 if board is not None:
                     for k, v in vals.items():

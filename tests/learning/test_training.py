@@ -234,3 +234,32 @@ def test_pose_model_scores_every_person_with_one_encoder_pass():
     assert abs(float(_keypoint_loss(pred, batch, cpu, anchor, gate_m=0.0)) - kept) < 1e-5
     assert abs(float(_keypoint_loss(pred, batch, cpu, anchor, gate_m=0.75)) - expected) < 1e-6
     assert abs(float(_keypoint_loss(pred, batch, cpu, anchor, gate_m=2.5)) - kept) < 1e-5
+
+
+def test_mirrored_pose_runs_resume_exactly_and_the_cosine_rate_falls_to_zero(tiny_corpus, tmp_path):
+    """With ``augment="mirror"`` a run cut after one epoch and resumed gives the whole run's
+    losses (the flips come from the checkpointed generator); with ``lr_schedule="cosine"`` the
+    logged rate starts at ``lr`` and falls as half a cosine over the run's steps."""
+    from rfworld.errors import InputError
+    from rfworld.learning.train import cosine_lr, train_pose
+
+    base = dict(batch_size=4, clip_len=20, stride=10, width=4, lr=2e-3)
+    base |= dict(augment="mirror", box_gate_m=0.0)
+    tune = dict(setting="finetune", progress=False)
+    whole = train_pose(tiny_corpus, tmp_path / "whole", TrainConfig(epochs=2, **base), **tune)
+    train_pose(tiny_corpus, tmp_path / "cut", TrainConfig(epochs=1, **base), **tune)
+    resumed = train_pose(
+        tiny_corpus, tmp_path / "cut", TrainConfig(epochs=2, **base), resume=True, **tune
+    )
+    assert [e["loss"] for e in resumed["epochs"]] == [e["loss"] for e in whole["epochs"]]
+    cos = TrainConfig(epochs=2, lr_schedule="cosine", **base)
+    train_pose(tiny_corpus, tmp_path / "cos", cos, **tune)
+    lines = [json.loads(s) for s in (tmp_path / "cos" / "log.jsonl").read_text().splitlines()]
+    assert lines[0]["lr"] == pytest.approx(2e-3)
+    for line in lines:
+        assert line["lr"] == pytest.approx(cosine_lr(2e-3, line["step"] - 1, len(lines)))
+    assert len(lines) >= 3 and all(
+        a["lr"] > b["lr"] for a, b in zip(lines[:-1], lines[1:], strict=True)
+    )
+    with pytest.raises(InputError, match="--augment mirror"):
+        train_pose(tiny_corpus, tmp_path / "fixed", TrainConfig(epochs=1, **base), progress=False)
