@@ -163,7 +163,7 @@ def measure(module_name: str, arch: int = 90, ptxas: str | None = None) -> dict[
 def trace_options(spec: str) -> tuple[dict, int | None]:
     """``trace_paths``' own CUDA options, and the threads per block to launch its module in (None:
     Warp's 256), from ``spec``'s words: "nogs" (no grid-stride loop: one thread per item, the
-    default since session 32), "gs" (Warp's grid-stride loop, the default before), "smem"
+    default), "gs" (Warp's grid-stride loop, the default before), "smem"
     (ptxas may spill registers to shared memory), "lbT/B" (launch bounds: T threads per block, at
     least B blocks per SM, so at most 65536 / (T B) registers a thread)."""
     options, block = {}, None

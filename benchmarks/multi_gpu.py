@@ -1,4 +1,4 @@
-"""Issue 8's figures from the runs of ``benchmarks/gpu/multi_gpu.sh``: corpus generation and DDP
+"""The multi-GPU figures from the runs of ``benchmarks/gpu/multi_gpu.sh``: corpus generation and DDP
 pretraining on 1, 2, 4, 8 GPUs of one host.
 
     python benchmarks/multi_gpu.py --runs $HOME/mg --card "NVIDIA H100 80GB HBM3" --out mg.json

@@ -488,9 +488,9 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     floors = _floors(scene, renderer, device, launch, ("floor", "paths"))
     floor_ms = 1e3 * floors["floor"][0]
     paths_s, paths_per_ray = floors["paths"]
-    # The tracer's kernels, together: trace_paths (sessions 26 to 34; two passes before), then
+    # The tracer's kernels, together: trace_paths (two passes before), then
     # trace_first and trace_sequences (renderer.TRACE_STEPS "wavefront"); Warp's CUDA timing
-    # names them "forward kernel NAME_HASH" (so until session 35 none matched and this was NaN).
+    # names them "forward kernel NAME_HASH" (a pattern on the old names matched none and gave NaN).
     passes = [v for k, v in top.items() if k.split()[-1].startswith("trace_")]
     trace_ms = sum(passes) if passes else float("nan")
     per_query = trace_ms / (hits * renderer.radar.chirps_per_frame)

@@ -334,7 +334,7 @@ def test_ncu_stalls_sums_the_line_rows_of_a_source_page(tmp_path):
 
 
 def test_multi_gpu_summary_scales_against_the_fewest_gpus(tmp_path, capsys):
-    """Issue 8's figures from runs laid out as ``gpu/multi_gpu.sh`` leaves them, by hand: 2 GPUs
+    """The multi-GPU figures from runs laid out as ``gpu/multi_gpu.sh`` leaves them, by hand: 2 GPUs
     at 1.8x one GPU's frames/s are 90 % efficient, and the loss curve's largest relative step
     away from one GPU's is read off."""
     mg = _load("multi_gpu")

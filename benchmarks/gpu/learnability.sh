@@ -1,6 +1,7 @@
 # The learnability sweep on one GPU machine (benchmarks/learnability.py), resumable across calls.
 #   PHASE=gen    generate_dataset GEN_ARGS into CORPUS (the kit's wheels unpacked first), timed, its
-#                floors and label alignment; with ORACLE=DIR also its oracle copy (maps from labels)
+#                floors and label alignment (NO_ALIGN=1: not the alignment); with ORACLE=DIR also
+#                its oracle copy (maps from labels)
 #   PHASE=train  every spec of SPECS ("HOURS:CONTEXT:TASK:HEAD[:CORPUS[:ARGS]]", e.g.
 #                "1:100:pose:temporal", or "1:100:pose:frame::--augment,mirror": ARGS are more
 #                flags of learnability.py run, commas for spaces, on top of RUN_ARGS), PAR
@@ -21,7 +22,7 @@ if [ "${PHASE:-train}" = gen ]; then
   echo "generate seconds: $(( $(date +%s) - START ))"
   du -sh "$CORPUS"; df -h "$HOME" | tail -1
   python benchmarks/learnability.py floors "$CORPUS" --out "$OUT/floors_$(basename "$CORPUS").json"
-  python benchmarks/learnability.py align "$CORPUS" --out "$OUT/align_$(basename "$CORPUS").json"
+  [ -z "${NO_ALIGN:-}" ] && python benchmarks/learnability.py align "$CORPUS" --out "$OUT/align_$(basename "$CORPUS").json"
   [ -n "${ORACLE:-}" ] && python benchmarks/learnability.py oracle "$CORPUS" "$ORACLE"
   exit 0
 fi

@@ -1,19 +1,19 @@
 # A/B of renderer variants on one card in one call: VARIANTS="name=dir ..." (dir holds an rfworld
 # package; "." is the working tree; "dir@CONSTRUCTOR[/LEAF]" builds every mesh's BVH so, e.g.
 # "lbvh=.@lbvh sah=.@sah sah2=.@sah/2 cubql=.@cubql"; a "+unfused" tail compiles the tracer without
-# fused multiply-adds, RenderConfig(fused_math=False) (the default from session 29), and a "+fused"
+# fused multiply-adds, RenderConfig(fused_math=False) (the default), and a "+fused"
 # tail with them, e.g. "sahf=.@sah+fused"; a "+bdN" tail launches
 # the tracer's kernels in blocks of N threads instead of Warp's 256 (1024 for trace_paths, its
-# launch bounds since session 34, 512 in session 33, so N <= 1024 unless "+lb" changes them),
+# launch bounds, so N <= 1024 unless "+lb" changes them),
 # e.g. "bd128=.+bd128";
 # "@CONSTRUCTOR" without LEAF takes Warp's default leaf size (4 for SAH; the renderer's is 1); a
 # "+full" tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
 # tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"; a "+rayorder" tail
 # traces a launch's rays again in ray order, renderer.ITEM_ORDER = "ray"; a "+perray" tail traces
-# them a thread per ray, renderer.TRACE_STEPS = "ray" (the default before session 35); "+lbT/B" compiles
+# them a thread per ray, renderer.TRACE_STEPS = "ray" (the former default); "+lbT/B" compiles
 # trace_paths with CUDA launch bounds instead of its own (1024, 1) (T threads per block, at least B
 # blocks per SM: at most 65536 / (T B) registers) and launches it in blocks of T, "+nogs" without
-# Warp's grid-stride loop (the default since session 32), "+gs" with it (the default before), "+nogsall" every kernel of
+# Warp's grid-stride loop (the default), "+gs" with it (the default before), "+nogsall" every kernel of
 # the tracer's module without it,
 # "+smem" with ptxas's register spills in shared memory, the "+lb" tail last, e.g.
 # "lb2=.+nogs+lb256/2"), each timed with

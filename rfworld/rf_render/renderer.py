@@ -171,7 +171,7 @@ class RenderConfig:
       fused_math: let the compiler fuse multiplies and adds into FMA instructions (Warp's
         ``fuse_fp``). The CUDA compiler does so and Warp's CPU backend does not, so CUDA heatmaps
         then differ from CPU ones in the last bits of every float32 step, which the phases carry
-        to 3.6e-4 relative L2 in a frame (rfpose, an H200, session 29). Off by default, so CUDA
+        to 3.6e-4 relative L2 in a frame (rfpose, an H200). Off by default, so CUDA
         follows the CPU's arithmetic (5.8e-6 there) for 5-6 % of the frame rate. The tracer module
         is compiled as the last renderer made asks (every renderer of the process shares it).
     """
@@ -789,7 +789,7 @@ class Renderer:
             grid = cfg.num_grid_rays
             every = 2 ** (2 ** (cfg.bounces - 1)) - 1  # every choice sequence
             # Every ray of the new slots, listed on the device (listing 786k on the host took 10
-            # to 20 ms on the dev VM, the card idle). The launch's own list is written after this
+            # to 20 ms on a 2-core CPU, the card idle). The launch's own list is written after this
             # trace in the stream's order, so its array can hold them.
             items = self._items[: len(new) * grid]
             slots = wp.array(np.array(new, np.int32), dtype=wp.int32, device=dev)

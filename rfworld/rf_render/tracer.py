@@ -13,7 +13,7 @@ the sequence whose later bits are all 0, so every distinct path prefix is counte
 per ray finds the first vertex, which every sequence shares, and follows the sequences in turn,
 querying the BVH wherever a step needs it (Warp inlines each query site, the visibility loop's
 unrolled). On an H200 this tracer rendered 18-22 % more frames per second than a state machine
-with one query site, in one pass or in two (``benchmarks/RESULTS.md``, session 26), with bitwise
+with one query site, in one pass or in two (``benchmarks/RESULTS.md``), with bitwise
 the same heatmaps.
 
 Scattering toward the receiver at a vertex, distance s along the path from the transmitter (the
@@ -75,7 +75,7 @@ wp.config.log_level = wp.LOG_WARNING  # no start-up banner or per-module load li
 # machine (the renderer never differentiates). One thread per item, without Warp's grid-stride loop
 # around each kernel's body: on an H100 `trace_paths` spills 160 B instead of 288 B at the same 255
 # registers and traces in 1.03 instead of 1.37 ms per frame, and `flag_rays` takes 0.065 instead of
-# 0.085 ms (benchmarks/RESULTS.md, session 32). The CPU backend ignores the option.
+# 0.085 ms (benchmarks/RESULTS.md). The CPU backend ignores the option.
 wp.set_module_options({"enable_backward": False, "default_grid_stride": False})
 
 PI = wp.constant(3.141592653589793)
@@ -107,12 +107,12 @@ FIELD_CORNERS = (VERTEX_CORNERS, LATTICE_CORNERS)
 # Every mesh's BVH (built once per mesh, refitted per frame): top-down surface-area-heuristic
 # splits ("sah", built on the host) on every device. None is Warp's choice per device, "sah" on the
 # CPU and a bottom-up LBVH ("lbvh", built on the card) on CUDA. On an H200 SAH trees traced 10-12 %
-# faster (session 29, ``benchmarks/gpu/render_ab.sh`` with VARIANTS="new=. sah=.@sah"); their
+# faster (``benchmarks/gpu/render_ab.sh`` with VARIANTS="new=. sah=.@sah"); their
 # build costs milliseconds of host time per mesh, paid once per renderer and launch row since the
 # renderer keeps its body meshes between calls. One triangle per leaf (Warp's default for SAH is 4):
 # the ray-triangle test costs more than a box test, so on an H100 the trace took 0.652 instead of
-# 0.748 ms per frame at issue 4's budget (2 per leaf 0.678, 8 per leaf 0.917), and the floor 0.105
-# instead of 0.109 ms (session 33).
+# 0.748 ms per frame at the render benchmark's budget (2 per leaf 0.678, 8 per leaf 0.917), and
+# the floor 0.105 instead of 0.109 ms.
 BVH_CONSTRUCTOR = "sah"
 BVH_LEAF_SIZE = 1  # None: Warp's default for the constructor
 
@@ -160,9 +160,9 @@ class Scene:
     # Loop counts read from memory: the CUDA compiler unrolled loops of two and of three or four
     # trips whose counts it could bound, and a copy of Warp's BVH traversal or of a sine per trip
     # made trace_paths' code larger, which its warps wait on instruction fetch for (Nsight Compute's
-    # first stall, session 33). With one traversal in closest_hit and one sine and cosine in
+    # first stall). With one traversal in closest_hit and one sine and cosine in
     # surface_phasor its code went from 206 to 129 KB and an H100 traced a frame in 0.545 instead of
-    # 0.654 ms (benchmarks/RESULTS.md, session 34).
+    # 0.654 ms (benchmarks/RESULTS.md).
     row_meshes: wp.array(dtype=wp.int32)  # [rows] meshes queried: 1 the room, 2 then its bodies
     field_corners: wp.array(dtype=wp.int32)  # [2] FIELD_CORNERS: 3 a face's vertices, 4 a cell's
 
@@ -675,11 +675,11 @@ def _meets_parts(
 # registers a thread, 32 warps per SM of an H100 instead of 8 at 255. Nsight Compute found the
 # trace latency bound (1.2-1.6 active and 0.3 eligible warps per scheduler). Once the visibility
 # loop above stopped doubling the kernel's code, blocks of 512 at 128 registers paid for the 528 B
-# they spill (0.745 instead of 0.961 ms per frame on an H100 at issue 4's budget; two blocks of
-# 256 0.776 ms, presumably as an SM then traces one run of neighbouring sorted rays), and once
-# closest_hit held one BVH traversal (Scene), blocks of 1024 at 64 registers (784 B spilled) paid
-# too: 0.494-0.497 instead of 0.551 ms (benchmarks/RESULTS.md, sessions 33 and 34). Split in two
-# steps (session 35), trace_sequences spills 528 B at 64 registers in 85 KB of code, and the two
+# they spill (0.745 instead of 0.961 ms per frame on an H100 at the render benchmark's budget;
+# two blocks of 256 0.776 ms, presumably as an SM then traces one run of neighbouring sorted
+# rays), and once closest_hit held one BVH traversal (Scene), blocks of 1024 at 64 registers
+# (784 B spilled) paid too: 0.494-0.497 instead of 0.551 ms (benchmarks/RESULTS.md). Split in
+# two steps, trace_sequences spills 528 B at 64 registers in 85 KB of code, and the two
 # took 0.418 ms. The CPU ignores both.
 TRACE_BLOCK = 1024
 
@@ -1520,7 +1520,7 @@ def flag_rays(
     ``grid_rays`` (the rays of a row's block are neighbours in a warp, and the rows of a
     block follow each other, so a ray's legs come from memory once, not once per row: a thread
     per (row, ray) swept the whole room trace's legs per row, with 19 % L2 hits on an H100, and
-    took 0.065 instead of 0.055 ms per frame at issue 4's budget; session 33):
+    took 0.065 instead of 0.055 ms per frame at the render benchmark's budget):
     flags[row * rays + ray] = 1
     where the row's trace with bodies may differ from its trace without them (``leg_*`` of row
     ``row_cache[row]``, :func:`trace_paths`), 0 elsewhere, and ``sequences`` the bits of the

@@ -112,7 +112,7 @@ def _brute_force(n, offset, cell, centre, m=200):
 def test_a_cell_on_one_face_gives_the_cells_integral_whatever_the_jitter():
     """A flat face 3 m from the radar at 0, 25 and 40 deg incidence, a 2 x 1.5 mrad cell: for 12
     jitters the weight times the phase of the shifted vertex's path equals the brute-force mean of
-    exp(j k L) over the cell within 1 % (0.05-0.13 % on the dev VM), and the vertex stays on the
+    exp(j k L) over the cell within 1 % (0.05-0.13 % on a 2-core CPU), and the vertex stays on the
     face; the jittered ray's own phase is off by more than 20 % at 40 deg (67 %)."""
     rng = np.random.default_rng(3)
     jitters = rng.random((12, 2))
