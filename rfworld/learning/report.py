@@ -202,7 +202,7 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
 def _init_labels(results: list[dict]) -> list[str]:
     """Each result's row: its init's pretraining method (``random`` for random init), or, where
     runs start from more than one checkpoint of a method (e.g. pretraining seeds), the method and
-    the checkpoint's run directory, ``inpaint_tgul (inpaint_tgul_s1)`` (its whole path where two
+    the checkpoint's run directory, ``inpaint_tgul (inpaint_tgul_seed1)`` (its whole path where two
     share a name), so that each pretraining run is compared with random init on its own.
     Checkpoints are told apart by path (the evaluation's ``init``; in evaluations before it, the
     pose metrics' ``init``)."""

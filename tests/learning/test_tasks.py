@@ -197,7 +197,7 @@ def test_report_keeps_pretraining_runs_of_one_method_apart(tmp_path):
     runs = {
         "random": (None, (500.0, 520.0)),
         "a": ("runs/inpaint_tgul/last.pt", (490.0, 500.0)),
-        "b": ("runs/inpaint_tgul_s1/last.pt", (510.0, 530.0)),
+        "b": ("runs/inpaint_tgul_seed1/last.pt", (510.0, 530.0)),
     }
     for name, (init, errors) in runs.items():
         for seed, error in enumerate(errors):
@@ -209,16 +209,16 @@ def test_report_keeps_pretraining_runs_of_one_method_apart(tmp_path):
             (tmp_path / f"{name}_{seed}.json").write_text(json.dumps(doc))
     text = build_report(tmp_path).read_text()
     assert "| inpaint_tgul (inpaint_tgul) | 2 | 495.0 |" in text
-    assert "| inpaint_tgul (inpaint_tgul_s1) | 2 | 520.0 |" in text
+    assert "| inpaint_tgul (inpaint_tgul_seed1) | 2 | 520.0 |" in text
     assert "| inpaint_tgul (inpaint_tgul) | pose error [mm] | 2 | 2 | -15.00 |" in text
-    assert "| inpaint_tgul (inpaint_tgul_s1) | pose error [mm] | 2 | 0 | +10.00 |" in text
-    # Another inpaint_tgul_s1 elsewhere: both named by their whole path.
+    assert "| inpaint_tgul (inpaint_tgul_seed1) | pose error [mm] | 2 | 0 | +10.00 |" in text
+    # Another inpaint_tgul_seed1 elsewhere: both named by their whole path.
     doc = json.loads((tmp_path / "b_0.json").read_text())
-    doc["init"] = "other/inpaint_tgul_s1/last.pt"
+    doc["init"] = "other/inpaint_tgul_seed1/last.pt"
     (tmp_path / "c_0.json").write_text(json.dumps(doc))
     text = build_report(tmp_path).read_text()
-    assert "| inpaint_tgul (runs/inpaint_tgul_s1) | 2 |" in text
-    assert "| inpaint_tgul (other/inpaint_tgul_s1) | 1 |" in text
+    assert "| inpaint_tgul (runs/inpaint_tgul_seed1) | 2 |" in text
+    assert "| inpaint_tgul (other/inpaint_tgul_seed1) | 1 |" in text
     for f in [*tmp_path.glob("b_*.json"), *tmp_path.glob("c_*.json")]:
         f.unlink()
     assert "| inpaint_tgul | 2 | 495.0 |" in build_report(tmp_path).read_text()
