@@ -145,7 +145,19 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         default=3,
         help="most people in one sequence, 1 to 3 [count]",
     )
-    p.add_argument("--radar", choices=sorted(PRESETS), default="lowres", help="radar preset")
+    p.add_argument(
+        "--radar",
+        default="lowres",
+        help=f"radar preset ({', '.join(PRESETS)}) or radar file FILE.toml (every radar field, "
+        "units in the key names; see --print-radar)",
+    )
+    p.add_argument(
+        "--print-radar",
+        metavar="NAME",
+        default=None,
+        help="write the radar file of preset NAME (or of a radar file) to stdout, a starting "
+        "point for another board, and exit",
+    )
     p.add_argument(
         "--storage",
         choices=("float32", "float16"),
@@ -210,11 +222,18 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="continue a killed run (re-running the same command does the same)",
     )
-    p.add_argument("--out", required=True, help="corpus directory (new, empty, or to resume)")
+    p.add_argument("--out", help="corpus directory (new, empty, or to resume); required")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     a = p.parse_args(argv)
+    if a.print_radar is None and not a.out:
+        p.error("the following arguments are required: --out")
 
     def body():
+        if a.print_radar is not None:
+            from rfworld.rf_render.radar import radar_file_text
+
+            print(radar_file_text(a.print_radar), end="")
+            return
         from rfworld.pipeline import CorpusConfig, generate_corpus
 
         cfg = CorpusConfig(

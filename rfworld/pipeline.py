@@ -23,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 import rfworld
-from rfworld.datasets.schema import KEYPOINT_NAMES, SKELETON_EDGES, STORAGES
+from rfworld.datasets.schema import KEYPOINT_NAMES, SKELETON_EDGES, STORAGES, read_manifest
 from rfworld.datasets.sequence import SequenceData
 from rfworld.datasets.splits import make_splits, subject_groups
 from rfworld.datasets.writer import CorpusWriter, check_output_dir, write_entry
@@ -36,6 +36,7 @@ from rfworld.rf_render import (
     Renderer,
     TriangleMesh,
     ViewGrid,
+    load_radar,
     radar_preset,
 )
 from rfworld.rf_render.renderer import check_device
@@ -70,7 +71,7 @@ class CorpusConfig:
         0.3-1.0 m behind the radar wall, seeing through it [0..1].
       minutes_per_subject: when > 0, sets the sequences per identity to
         ceil(60 minutes_per_subject / duration_s) (at least 2 with 2 rooms or more) [min].
-      radar: radar preset name.
+      radar: a radar preset's name or a radar file's path (``rfworld.rf_render.radar``).
       rays_azimuth: primary rays across azimuth (0: the preset's default).
       rays_elevation: primary rays across elevation (0: the preset's default).
       body_rays_azimuth, body_rays_elevation: more primary rays over the people's angular box in
@@ -139,11 +140,14 @@ class CorpusConfig:
             )
         if self.storage not in STORAGES:
             raise InputError(f"--storage {self.storage}: choose one of: {', '.join(STORAGES)}")
-        radar_preset(self.radar)
+        try:
+            radar_preset(self.radar)
+        except InputError as exc:
+            raise InputError(f"--radar: {exc}") from None
         return self
 
     def render_config(self) -> RenderConfig:
-        default = DEFAULT_RAYS[self.radar]
+        default = load_radar(self.radar).rays
         return RenderConfig(
             rays_azimuth=self.rays_azimuth or default[0],
             rays_elevation=self.rays_elevation or default[1],
@@ -151,10 +155,6 @@ class CorpusConfig:
             body_rays_elevation=self.body_rays_elevation,
             complex_field=self.complex_field,
         )
-
-
-DEFAULT_RAYS = {"lowres": (96, 64), "rfpose": (512, 384), "ti77": (512, 384), "hires": (768, 576)}
-"""Default primary rays (azimuth, elevation) per radar preset."""
 
 
 @dataclass(frozen=True)
@@ -544,6 +544,12 @@ def generate_corpus(
     if resume and not existing:
         raise InputError(f"--resume: {out_dir} holds no rfworld corpus to resume")
     radar = radar_preset(cfg.radar)
+    made_with, now = (read_manifest(out_dir)["radar"] if existing else {}), radar.to_dict()
+    if any(now.get(k) != v for k, v in made_with.items() if k != "derived"):
+        raise InputError(
+            f"--radar {cfg.radar}: differs from the radar {out_dir} was made with (a radar file "
+            "edited since?); resume with the radar it was made with, or write to a new --out"
+        )
     render_cfg = cfg.render_config()
     check_device(device)
     devices = render_devices(device, render_workers)

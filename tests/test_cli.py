@@ -315,3 +315,23 @@ def test_init_random_is_the_random_baseline_and_a_width_clash_is_refused(tiny_co
     )
     assert bad.returncode == 2 and "--width 8: the --init checkpoint has width 4" in bad.stderr
     assert not (tmp_path / "w").exists()
+
+
+def test_a_radar_file_from_print_radar_makes_a_corpus_and_an_edit_is_refused_on_resume(tmp_path):
+    """`--print-radar NAME` writes a preset's file; edited, it is `--radar FILE.toml`'s radar (the
+    manifest records it); editing it again refuses to resume the corpus, which stays as it was."""
+    printed = run("generate_dataset", "--print-radar", "lowres")
+    assert printed.returncode == 0 and printed.stdout.startswith("# ")
+    board = tmp_path / "board.toml"
+    board.write_text(printed.stdout.replace('name = "lowres"', 'name = "board"'))
+    out = tmp_path / "c"
+    args = ["--rooms", "1", "--subjects", "1", "--sequences-per-subject", "1", "--duration", "1"]
+    made = run("generate_dataset", *args, "--radar", board, "--out", out, "--no-progress")
+    assert made.returncode == 0, made.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["radar"]["name"] == "board" and manifest["render"]["rays_azimuth"] == 96
+    before = _snapshot(out)
+    board.write_text(board.read_text().replace("noise_figure_db = 10.0", "noise_figure_db = 13.0"))
+    again = run("generate_dataset", *args, "--radar", board, "--out", out, "--no-progress")
+    assert again.returncode == 2 and "differs from the radar" in again.stderr
+    assert len(again.stderr.strip().splitlines()) == 1 and _snapshot(out) == before

@@ -2,7 +2,15 @@
 
 from rfworld.rf_render.grid import Axis, HeatmapGrids, ViewGrid, make_grids
 from rfworld.rf_render.materials import DEFAULT_MATERIALS, Material, MaterialTable
-from rfworld.rf_render.radar import PRESETS, RadarConfig, radar_preset, validate_radar
+from rfworld.rf_render.radar import (
+    PRESETS,
+    RadarConfig,
+    RadarSpec,
+    load_radar,
+    radar_preset,
+    radar_toml,
+    validate_radar,
+)
 from rfworld.rf_render.renderer import (
     Heatmaps,
     RenderConfig,
@@ -15,6 +23,9 @@ from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 __all__ = [
     "DEFAULT_MATERIALS",
     "PRESETS",
+    "RadarSpec",
+    "load_radar",
+    "radar_toml",
     "Axis",
     "BodySequence",
     "HeatmapGrids",

@@ -1,4 +1,10 @@
-"""The FMCW radar: waveform, antennas, field of view, output grids, and named presets.
+"""The FMCW radar: waveform, antennas, field of view, output grids, and radar files.
+
+A radar is a TOML file of every :class:`RadarConfig` field, units in the key names, with its
+heatmap grids (``[grids]``) and the renderer's default primary rays for it (``[render]``). The
+presets are such files (``rfworld/rf_render/presets/NAME.toml``); ``generate_dataset
+--print-radar NAME`` writes one out as a starting point for another board, and ``--radar
+FILE.toml`` reads it back.
 
 Conventions: two arrays, a horizontal one along the radar's x axis and a vertical one along its z
 axis (the T-shaped layout of the RF-Pose line, or two perpendicular MIMO boards as in HIBER and MMVR).
@@ -13,7 +19,10 @@ of a path of delay tau [s] is ``exp(j 2 pi (f0 tau + S tau t - S tau^2 / 2))`` w
 from __future__ import annotations
 
 import dataclasses
+import json
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -210,16 +219,6 @@ class RadarConfig:
         }
 
 
-def _ula(num: int, spacing_m: float, axis: int) -> tuple[tuple[float, float, float], ...]:
-    offsets = (np.arange(num) - (num - 1) / 2) * spacing_m
-    out = []
-    for o in offsets:
-        p = [0.0, 0.0, 0.0]
-        p[axis] = float(o)
-        out.append(tuple(p))
-    return tuple(out)
-
-
 def validate_radar(cfg: RadarConfig) -> RadarConfig:
     """Checks a configuration; returns it unchanged.
 
@@ -302,106 +301,225 @@ def validate_radar(cfg: RadarConfig) -> RadarConfig:
     return cfg
 
 
-def _t_array_radar(
-    name: str,
-    bandwidth_hz: float,
-    chirp_duration_s: float,
-    num_samples: int,
-    elements: int,
-    grid_shapes: tuple[tuple[int, int], tuple[int, int]],
-    approximate: bool,
-) -> RadarConfig:
-    """A 5.4 GHz-start radar with one transmitter and two ``elements``-long arrays in a T, spaced to
-    avoid grating lobes over +-60 deg at the top of the band; 30 frames/s, 1 mW, 10 dBi, NF 10 dB."""
-    fov = float(np.radians(60))
-    lam_min = SPEED_OF_LIGHT_MPS / (5.4e9 + bandwidth_hz)
-    spacing = lam_min / (1 + np.sin(fov)) * 0.999
-    return RadarConfig(
-        name=name,
-        start_frequency_hz=5.4e9,
-        bandwidth_hz=bandwidth_hz,
-        chirp_duration_s=chirp_duration_s,
-        num_samples=num_samples,
-        sample_rate_hz=num_samples / chirp_duration_s,
-        chirps_per_frame=1,
-        frame_rate_hz=30.0,
-        tx_power_w=1e-3,
-        antenna_gain_dbi=10.0,
-        pattern_exponent=1.0,
-        noise_figure_db=10.0,
-        tx_position_m=(0.0, 0.0, 0.0),
-        horizontal_rx_m=_ula(elements, spacing, 0),
-        vertical_rx_m=_ula(elements, spacing, 2),
-        fov_azimuth_rad=fov,
-        fov_elevation_rad=fov,
-        grids=make_grids((0.0, 8.0), (-4.0, 4.0), (-1.6, 2.0), *grid_shapes),
-        approximate=approximate,
-    )
+PRESET_DIR = Path(__file__).resolve().parent / "presets"
+"""Where the preset radar files live (package data)."""
+
+PRESETS: tuple[str, ...] = tuple(sorted(p.stem for p in PRESET_DIR.glob("*.toml")))
+"""Names of the preset radars, one file each in ``PRESET_DIR``."""
+
+DEFAULT_FILE_RAYS = (512, 384)
+"""Primary rays (azimuth, elevation) of a radar file without a ``[render]`` table."""
 
 
-def _rfpose() -> RadarConfig:
-    # RF-Pose line: 5.4-7.2 GHz sweep and ~12-element arrays from the papers; chirp timing and
-    # sampling are not published and chosen here.
-    return _t_array_radar("rfpose", 1.8e9, 1.0e-3, 128, 12, ((96, 96), (96, 48)), True)
+@dataclass(frozen=True)
+class RadarSpec:
+    """A radar as a file gives it: the radar and the renderer's default primary rays for it.
+
+    Attributes:
+      radar: the validated radar.
+      rays: (azimuth, elevation) primary rays per frame the renderer uses unless told otherwise.
+      source: the preset name or the file it was read from.
+    """
+
+    radar: RadarConfig
+    rays: tuple[int, int]
+    source: str
 
 
-def _hires() -> RadarConfig:
-    # An upper bound for learnability studies, not a product: the RF-Pose band's start with 4 GHz
-    # swept (3.7 cm range bins) and 48 + 48 elements (about 4x rfpose's angular resolution), on
-    # 5 cm x 6.25 cm grids. What a model learns here and not on rfpose, the radar cannot show.
-    return _t_array_radar("hires", 4.0e9, 1.0e-3, 256, 48, ((160, 128), (160, 64)), True)
+_POINTS = ("tx_position_m",)
+_POINT_LISTS = ("horizontal_rx_m", "vertical_rx_m", "horizontal_tx_m", "vertical_tx_m")
+_GRID_KEYS = {
+    "depth_m": "range [start, stop] of both views [m]",
+    "azimuth_m": "horizontal view's x extent [start, stop] [m]",
+    "elevation_m": "vertical view's z extent [start, stop] [m]",
+    "horizontal_shape": "[depth pixels, azimuth pixels]",
+    "vertical_shape": "[depth pixels, elevation pixels]",
+}
+_RENDER_KEYS = ("rays_azimuth", "rays_elevation")
 
 
-def _lowres() -> RadarConfig:
-    # Cheap and coarse for tests: 1 GHz (15 cm range bins), 8 + 8 elements (~14.5 deg).
-    return _t_array_radar("lowres", 1.0e9, 100e-6, 64, 8, ((48, 48), (48, 24)), False)
+def _fields() -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(RadarConfig) if f.name != "grids"}
 
 
-def _ti77() -> RadarConfig:
-    # HIBER-like chirp (77 GHz start, 38.5 MHz/us over a 40 us ramp, 256 complex samples at 8 Msps:
-    # 1.23 GHz sampled, 12.2 cm bins, 31 m unambiguous range, 20 frames/s). The arrays are simplified
-    # to two perpendicular 3 TX x 4 RX boards (TI IWR1843-class) whose virtual arrays are 12-element
-    # half-wavelength ULAs, one along x and one along z, both centred on the phase centre; the
-    # grids are HIBER's 5 cm Cartesian planes (8 x 10 m horizontal, 8 x 4 m vertical).
-    fov = float(np.radians(60))
-    start, slope, ramp = 77e9, 38.5e12, 40e-6
-    lam_min = SPEED_OF_LIGHT_MPS / (start + slope * ramp)
-    spacing = lam_min / (1 + np.sin(fov)) * 0.999
-    return RadarConfig(
-        name="ti77",
-        start_frequency_hz=start,
-        bandwidth_hz=slope * ramp,
-        chirp_duration_s=ramp,
-        num_samples=256,
-        sample_rate_hz=8e6,
-        chirps_per_frame=1,
-        frame_rate_hz=20.0,
-        tx_power_w=10 ** (12 / 10) * 1e-3,
-        antenna_gain_dbi=10.0,
-        pattern_exponent=1.0,
-        noise_figure_db=14.0,
-        tx_position_m=(0.0, 0.0, 0.0),
-        horizontal_rx_m=_ula(4, spacing, 0),
-        vertical_rx_m=_ula(4, spacing, 2),
-        fov_azimuth_rad=fov,
-        fov_elevation_rad=fov,
-        grids=make_grids((0.0, 8.0), (-5.0, 5.0), (-1.6, 2.4), (160, 200), (160, 80)),
-        approximate=True,
-        horizontal_tx_m=_ula(3, 4 * spacing, 0),
-        vertical_tx_m=_ula(3, 4 * spacing, 2),
-    )
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
 
 
-PRESETS = {"lowres": _lowres, "rfpose": _rfpose, "ti77": _ti77, "hires": _hires}
-"""Preset factories by name."""
+def radar_toml(spec: RadarSpec, notes: tuple[str, ...] = ()) -> str:
+    """The radar file of ``spec``: every field, the grids and the default rays, exactly (floats
+    as Python's shortest round-trip repr), so reading it back gives the same radar; ``notes``
+    become comment lines at the top (where the figures come from)."""
+    r = spec.radar
+    g = r.grids
+    lines = [f"# {n}" for n in notes] + ["#"] * bool(notes)
+    lines += [
+        f"# rfworld radar {r.name!r}: every RadarConfig field, units in the key names (radar frame:",
+        "# x right, y boresight, z up). Edit and pass as generate_dataset --radar FILE.toml.",
+    ]
+    for name in _fields():
+        lines.append(f"{name} = {_toml_value(getattr(r, name))}")
+    grids = {
+        "depth_m": (g.horizontal.depth.start_m, g.horizontal.depth.stop_m),
+        "azimuth_m": (g.horizontal.cross.start_m, g.horizontal.cross.stop_m),
+        "elevation_m": (g.vertical.cross.start_m, g.vertical.cross.stop_m),
+        "horizontal_shape": (g.horizontal.depth.num, g.horizontal.cross.num),
+        "vertical_shape": (g.vertical.depth.num, g.vertical.cross.num),
+    }
+    lines += ["", "# Heatmap grids:", *(f"#   {k}: {v}" for k, v in _GRID_KEYS.items()), "[grids]"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in grids.items()]
+    lines += ["", "[render]  # the renderer's default primary rays per frame"]
+    lines += [f"{k} = {v}" for k, v in zip(_RENDER_KEYS, spec.rays, strict=True)]
+    return "\n".join(lines) + "\n"
+
+
+def _number(where: str, v, integer: bool = False):
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, int | float)
+        or (integer and not isinstance(v, int))
+    ):
+        kind = "an integer" if integer else "a number"
+        raise InputError(f"{where}: must be {kind} (got {v!r})")
+    return int(v) if integer else float(v)
+
+
+def _pair(where: str, v, integer: bool = False) -> tuple:
+    if not isinstance(v, list) or len(v) != 2:
+        raise InputError(f"{where}: must be a list of 2 {'integers' if integer else 'numbers'}")
+    return tuple(_number(where, x, integer) for x in v)
+
+
+def _point(where: str, v) -> tuple[float, float, float]:
+    if not isinstance(v, list) or len(v) != 3:
+        raise InputError(f"{where}: must be a point [x, y, z] [m] (got {v!r})")
+    return tuple(_number(where, x) for x in v)
+
+
+def _known(where: str, table: dict, allowed) -> None:
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise InputError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(allowed)}")
+
+
+def radar_from_toml(text: str, source: str) -> RadarSpec:
+    """Reads a radar file's text (``source`` names it in errors).
+
+    Raises:
+      InputError: not TOML, an unknown, missing or mistyped key (named), or a radar that
+        :func:`validate_radar` refuses.
+    """
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"radar file {source}: not valid TOML ({exc})") from None
+    fields = _fields()
+    _known(f"radar file {source}", doc, [*fields, "grids", "render"])
+    values: dict = {}
+    for name, f in fields.items():
+        where = f"radar file {source}: {name}"
+        if name not in doc:
+            if f.default is dataclasses.MISSING:
+                raise InputError(f"radar file {source}: missing key {name!r}")
+            continue
+        v = doc[name]
+        if name in _POINTS:
+            values[name] = _point(where, v)
+        elif name in _POINT_LISTS:
+            if not isinstance(v, list):
+                raise InputError(f"{where}: must be a list of points [[x, y, z], ...] [m]")
+            values[name] = tuple(_point(where, p) for p in v)
+        elif f.type in ("str", str):
+            if not isinstance(v, str) or not v:
+                raise InputError(f"{where}: must be a non-empty string (got {v!r})")
+            values[name] = v
+        elif f.type in ("bool", bool):
+            if not isinstance(v, bool):
+                raise InputError(f"{where}: must be true or false (got {v!r})")
+            values[name] = v
+        else:
+            values[name] = _number(where, v, integer=f.type in ("int", int))
+    grids = doc.get("grids")
+    if not isinstance(grids, dict):
+        raise InputError(f"radar file {source}: missing table [grids] ({', '.join(_GRID_KEYS)})")
+    _known(f"radar file {source}: [grids]", grids, list(_GRID_KEYS))
+    for k in _GRID_KEYS:
+        if k not in grids:
+            raise InputError(f"radar file {source}: [grids] missing key {k!r}")
+    g = {
+        k: _pair(f"radar file {source}: [grids] {k}", grids[k], k.endswith("shape")) for k in grids
+    }
+    render = doc.get("render", {})
+    if not isinstance(render, dict):
+        raise InputError(f"radar file {source}: render must be a table [render]")
+    _known(f"radar file {source}: [render]", render, list(_RENDER_KEYS))
+    rays = []
+    for k, default in zip(_RENDER_KEYS, DEFAULT_FILE_RAYS, strict=True):
+        v = _number(f"radar file {source}: [render] {k}", render.get(k, default), integer=True)
+        if not 8 <= v <= 8192:
+            raise InputError(f"radar file {source}: [render] {k} must be in [8, 8192] (got {v})")
+        rays.append(v)
+    try:
+        made = make_grids(
+            g["depth_m"],
+            g["azimuth_m"],
+            g["elevation_m"],
+            g["horizontal_shape"],
+            g["vertical_shape"],
+        )
+    except InputError as exc:
+        raise InputError(f"radar file {source}: [grids] {exc}") from None
+    try:
+        radar = validate_radar(RadarConfig(**values, grids=made))
+    except InputError as exc:
+        raise InputError(f"radar file {source}: {exc}") from None
+    return RadarSpec(radar=radar, rays=(rays[0], rays[1]), source=source)
+
+
+def load_radar(spec: str) -> RadarSpec:
+    """The radar named by ``spec``: a preset name, or the path of a radar file (``.toml``).
+
+    Raises:
+      InputError: neither a preset nor a readable radar file, or a bad file.
+    """
+    if spec in PRESETS:
+        path, source = PRESET_DIR / f"{spec}.toml", spec
+    elif str(spec).endswith(".toml"):
+        path, source = Path(spec), str(spec)
+    else:
+        raise InputError(
+            f"unknown radar {spec!r}; choose a preset ({', '.join(PRESETS)}) or a radar file "
+            "FILE.toml (generate_dataset --print-radar NAME writes one to start from)"
+        )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"radar file {source}: cannot read ({exc.strerror})") from None
+    return radar_from_toml(text, source)
+
+
+def radar_file_text(spec: str) -> str:
+    """The text of the radar file that ``spec`` names (a preset's file, notes included), after
+    checking that it reads as a radar.
+
+    Raises:
+      InputError: as :func:`load_radar`.
+    """
+    load_radar(spec)
+    path = PRESET_DIR / f"{spec}.toml" if spec in PRESETS else Path(spec)
+    return path.read_text(encoding="utf-8")
 
 
 def radar_preset(name: str) -> RadarConfig:
-    """A validated preset.
+    """A validated radar: a preset by name, or a radar file by path (:func:`load_radar`).
 
     Raises:
-      InputError: unknown preset.
+      InputError: unknown preset, or a bad radar file.
     """
-    if name not in PRESETS:
-        raise InputError(f"unknown radar preset {name!r}; choose one of: {', '.join(PRESETS)}")
-    return validate_radar(PRESETS[name]())
+    return load_radar(name).radar
