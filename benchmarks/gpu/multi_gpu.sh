@@ -1,4 +1,4 @@
-# Issue 8 on one host with several GPUs, in one call after the kit: for each GPU count n of NS
+# Generation and DDP training on one host with several GPUs, in one call after the kit: for each GPU count n of NS
 # (default "1 2 4 8", those the host has), generate_dataset of ROOMS x SUBJECTS (default 4 x 8)
 # with DURATION s sequences (default 20) on the first n GPUs, one render process per GPU and
 # WORKERS simulation processes (default 15), timed after a tiny corpus has compiled the kernels;

@@ -1,5 +1,5 @@
 # Nsight Compute on one render launch of the saved scene (.benchdata/scene.npz): rfpose (PRESET) at
-# RAYS (default 1024x1024+256x256, issue 4's budget), LAUNCH frames (16) in one launch, after two
+# RAYS (default 1024x1024+256x256, the render benchmark's budget), LAUNCH frames (16) in one launch, after two
 # warm-up renders (compilation, the traces without bodies, allocation), then the floor kernels of
 # render.py on the same rays. ncu's SET (default "full"; SECTIONS, e.g. "WarpStateStats Occupancy",
 # names sections instead) for the kernels matching KERNELS (a
