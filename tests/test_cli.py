@@ -335,3 +335,19 @@ def test_a_radar_file_from_print_radar_makes_a_corpus_and_an_edit_is_refused_on_
     again = run("generate_dataset", *args, "--radar", board, "--out", out, "--no-progress")
     assert again.returncode == 2 and "differs from the radar" in again.stderr
     assert len(again.stderr.strip().splitlines()) == 1 and _snapshot(out) == before
+
+
+def test_train_tells_the_run_s_steps_and_shows_one_bar_for_the_whole_run(tiny_corpus, tmp_path):
+    out = run(
+        "train", "--method", "inpaint_tgul", "--data", tiny_corpus, "--out", tmp_path / "r",
+        "--epochs", "2", "--clip-len", "20", "--stride", "10", "--batch-size", "4", "--width", "4",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    plan = [line for line in out.stderr.splitlines() if "steps an epoch" in line]
+    assert len(plan) == 1
+    import re
+
+    per_epoch, steps = map(int, re.search(r"(\d+) steps an epoch, (\d+) for", plan[0]).groups())
+    assert steps == 2 * per_epoch and "for epochs 1-2" in plan[0]
+    bars = out.stderr.replace("\r", "\n")
+    assert f"{2 * per_epoch}/{2 * per_epoch}" in bars and "epoch 2/2" in bars

@@ -13,6 +13,7 @@ import itertools
 import json
 import math
 import shutil
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -474,6 +475,32 @@ def _tensorboard(out: Path):
     return SummaryWriter(str(out / "tb"))
 
 
+COST_WARMUP_STEPS = 1
+"""Steps a CPU run takes before its time per step is measured (the first pays for start-up)."""
+
+COST_TIMED_STEPS = 2
+"""Steps over which a CPU run's time per step is measured for its cost warning."""
+
+CPU_WARN_S = 1800.0
+"""[s] a CPU run expected to take longer than this is told so, with a small setting to try."""
+
+CPU_TRY_FLAGS = "--epochs 2 --batch-size 8 --width 8 --clip-len 30"
+"""A setting that trains in minutes on a 2-core CPU (README, "Trying it on a CPU")."""
+
+
+def cpu_cost_warning(seconds_per_step: float, steps_left: int) -> str | None:
+    """The warning for a CPU run whose remaining ``steps_left`` steps at ``seconds_per_step``
+    [s] take longer than ``CPU_WARN_S``; None when they do not."""
+    total_s = seconds_per_step * steps_left
+    if total_s <= CPU_WARN_S:
+        return None
+    return (
+        f"warning: about {total_s / 3600:.1f} h for the {steps_left} steps left at "
+        f"{seconds_per_step:.2f} s a step on the CPU; to try things first: {CPU_TRY_FLAGS} "
+        "(README: Trying it on a CPU)"
+    )
+
+
 def cosine_lr(peak: float, step: int, total_steps: int) -> float:
     """The learning rate of step ``step`` (0-based) of ``total_steps``: ``peak`` falling to 0 as
     half a cosine (``peak`` at step 0; steps past the end keep 0)."""
@@ -631,22 +658,27 @@ def _fit(
     clips_seen = 0
     epoch_seconds: list[dict] = []
     heatmap_free = False  # the loader has switched to items without heatmaps
+    show = progress and place.main
+    steps_left = (cfg.epochs - start_epoch) * per_epoch
+    if show:
+        print(
+            f"{name}: {len(ds)} clips of {cfg.clip_len} frames, batch {cfg.batch_size}: "
+            f"{per_epoch} steps an epoch, {steps_left} for epochs {start_epoch + 1}-{cfg.epochs}",
+            file=sys.stderr,
+        )
+    # One bar for the whole run: its rate and ETA are the run's, not an epoch's.
+    bar = tqdm(total=steps_left, desc=name, unit="step", disable=not show)
+    warned, timed_from = dev.type != "cpu", None
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         epoch_t0 = time.perf_counter()
         sums: dict[str, float] = {}
         batches = 0
-        bar = tqdm(
-            itertools.islice(batch_iter, per_epoch),
-            total=per_epoch,
-            desc=f"{name} epoch {epoch + 1}/{cfg.epochs}",
-            unit="batch",
-            disable=not (progress and place.main),
-        )
+        bar.set_description(f"{name} epoch {epoch + 1}/{cfg.epochs}")
         # Line-buffered: a killed run keeps every step it logged, and the log can be followed.
         log = open(out / "log.jsonl", "a", buffering=1) if place.main else None  # noqa: SIM115
         try:
-            for batch in bar:
+            for batch in itertools.islice(batch_iter, per_epoch):
                 x = {} if heatmap_free else normalizer(batch, dev)
                 if cfg.augment == "mirror":
                     flip = torch.rand(len(batch["keypoints"]), generator=gen) < 0.5
@@ -675,7 +707,16 @@ def _fit(
                 if board is not None:
                     for k, v in vals.items():
                         board.add_scalar(f"{name}/{k}", v, step)
+                bar.update(1)
                 bar.set_postfix(loss=f"{vals['loss']:.4f}")
+                if not warned and bar.n == COST_WARMUP_STEPS:
+                    timed_from = time.perf_counter()
+                elif not warned and timed_from and bar.n == COST_WARMUP_STEPS + COST_TIMED_STEPS:
+                    per_step = (time.perf_counter() - timed_from) / COST_TIMED_STEPS
+                    note = cpu_cost_warning(per_step, steps_left - bar.n)
+                    if note and show:
+                        tqdm.write(note, file=sys.stderr)
+                    warned = True
         finally:
             if log is not None:
                 log.close()
@@ -716,6 +757,7 @@ def _fit(
             rest = RunBatches(sampler, cfg.batch_size, epoch + 1, cfg.epochs)
             light = _loader(ds.without_heatmaps(), cfg, rest, dev.type == "cuda", torch.Generator())
             batch_iter, heatmap_free = iter(light), True
+    bar.close()
     elapsed = time.perf_counter() - t0
     if board is not None:
         board.close()

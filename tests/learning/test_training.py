@@ -263,3 +263,12 @@ def test_mirrored_pose_runs_resume_exactly_and_the_cosine_rate_falls_to_zero(tin
     )
     with pytest.raises(InputError, match="--augment mirror"):
         train_pose(tiny_corpus, tmp_path / "fixed", TrainConfig(epochs=1, **base), progress=False)
+
+
+def test_a_long_cpu_run_is_told_its_cost_and_a_small_setting():
+    from rfworld.learning.train import CPU_TRY_FLAGS, CPU_WARN_S, cpu_cost_warning
+
+    assert cpu_cost_warning(0.5, int(CPU_WARN_S / 0.5)) is None
+    note = cpu_cost_warning(2.0, 5400)
+    assert note.startswith("warning: about 3.0 h for the 5400 steps left at 2.00 s a step")
+    assert CPU_TRY_FLAGS in note
