@@ -288,7 +288,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                 key = {
                     "corpus": corpus.name, "radar": radar, "hours": round(got_hours, 3),
                     "context_frames": context, "task": task, "pose_head": a.pose_head,
-                    "pose_crop": a.pose_crop, "augment": a.augment,
+                    "pose_crop": a.pose_crop, "pose_pool": a.pose_pool, "augment": a.augment,
                     "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
                 }  # fmt: skip
                 if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
@@ -302,6 +302,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     lr=a.lr,
                 )  # fmt: skip
                 crop = f"_crop{a.pose_crop}" if a.pose_crop else ""
+                crop += f"_pool{a.pose_pool}" if a.pose_pool != 2 else ""
                 crop += "_mirror" if a.augment == "mirror" else ""
                 crop += "_cos" if a.lr_schedule == "cosine" else ""
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{crop}_w{a.width}_e{epochs}"
