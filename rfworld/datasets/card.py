@@ -51,6 +51,13 @@ class CorpusStats:
     breathing_events: dict[int, int] = field(default_factory=dict)
 
 
+def _span(groups: dict) -> str:
+    """ "2" or "2 to 3": the fewest and most members of ``groups`` {key: collection}."""
+    sizes = [len(v) for v in groups.values()]
+    lo, hi = min(sizes, default=0), max(sizes, default=0)
+    return f"{lo}" if lo == hi else f"{lo} to {hi}"
+
+
 def corpus_stats(root: Path, manifest: dict) -> CorpusStats:
     """Reads every sequence's labels (not its heatmaps) and counts."""
     n_cls = len(manifest["action_classes"])
@@ -197,15 +204,18 @@ def write_card(root: str | Path, manifest: dict) -> Path:
             f"{r['name']} ({r['kind']}, {r['size_m'][0]:.1f} x {r['size_m'][1]:.1f} m)"
             for r in manifest["rooms"]
         ),
-        f"- {len(ids)} identities, each in "
-        f"{min(len(v) for v in stats.identity_rooms.values())} to "
-        f"{max(len(v) for v in stats.identity_rooms.values())} rooms",
+        f"- {len(ids)} identities, each in {_span(stats.identity_rooms)} rooms",
         f"- radar `{radar['name']}`{' (approximated from papers)' if radar['approximate'] else ''}"
         f": {radar['start_frequency_hz'] / 1e9:g} GHz start, "
         f"{radar['bandwidth_hz'] / 1e9:g} GHz bandwidth, "
         f"{radar['derived']['range_resolution_m'] * 100:.1f} cm range bins",
         f"- heatmaps: horizontal {manifest['grids']['horizontal']['shape']} (depth x azimuth), "
-        f"vertical {manifest['grids']['vertical']['shape']} (depth x elevation), float32 power [W]",
+        f"vertical {manifest['grids']['vertical']['shape']} (depth x elevation), "
+        + (
+            "float16 10 log10(P / 1 W) [dB] (readers return float32 power [W])"
+            if manifest.get("config", {}).get("storage") == "float16"
+            else "float32 power [W]"
+        ),
         "",
         "## Actions",
         "",
