@@ -582,13 +582,15 @@ def preview_main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
 
     def body():
-        from rfworld.datasets.preview import write_mcap, write_png
+        from rfworld.datasets.preview import png_frame, write_mcap, write_png
 
         if a.out is None and a.png is None:
             raise InputError("give --out FILE.mcap and/or --png FILE.png")
         for flag, path in (("--out", a.out), ("--png", a.png)):
             if path is not None and not Path(path).resolve().parent.is_dir():
                 raise InputError(f"{flag} {path}: directory does not exist")
+        if a.png is not None:
+            png_frame(a.corpus, a.sequence, a.frame)  # a bad --frame before anything is written
         if a.out is not None:
             n = write_mcap(a.corpus, a.sequence, a.out)
             print(f"wrote {a.out} ({n} messages)")

@@ -65,6 +65,12 @@ BAD = [
         "no such file",
     ),
     ("preview", ["{corpus}", "--sequence", "nope", "--out", "{tmp}/x.mcap"], "--sequence"),
+    (
+        "preview",
+        ["{corpus}", "--sequence", "s000_r00_00", "--out", "{tmp}/x.mcap", "--png", "{tmp}/x.png"]
+        + ["--frame", "999"],
+        "--frame 999",
+    ),
     ("validate_dataset", ["{tmp}/missing"], "not an rfworld corpus"),
 ]
 

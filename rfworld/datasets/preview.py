@@ -249,6 +249,20 @@ def _tile(rows: list[list[np.ndarray]], gap: int = 8) -> np.ndarray:
     return canvas
 
 
+def png_frame(corpus_dir: str | Path, sequence: str, frame: int | None = None) -> int:
+    """The frame a summary PNG of ``sequence`` shows: ``frame``, or the middle one.
+
+    Raises:
+      InputError: no such corpus or sequence, or ``frame`` outside the sequence.
+    """
+    _, entry, _ = _open_sequence(corpus_dir, sequence)
+    n = int(entry["frames"])
+    t = n // 2 if frame is None else frame
+    if not 0 <= t < n:
+        raise InputError(f"--frame {frame}: must be in [0, {n - 1}]")
+    return t
+
+
 def write_png(
     corpus_dir: str | Path, sequence: str, out_path: str | Path, frame: int | None = None
 ) -> int:
@@ -256,11 +270,8 @@ def write_png(
     both views with the projected skeleton. Returns the frame shown."""
     manifest, _, path = _open_sequence(corpus_dir, sequence)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    t = png_frame(corpus_dir, sequence, frame)
     with h5py.File(path, "r") as f:
-        n = f["radar/horizontal"].shape[0]
-        t = n // 2 if frame is None else frame
-        if not 0 <= t < n:
-            raise InputError(f"--frame {frame}: must be in [0, {n - 1}]")
         kp, present = f["labels/keypoints"][t], f["labels/present"][t]
         panels = []
         for v in ("horizontal", "vertical"):
