@@ -267,7 +267,9 @@ def test_interrupted_training_says_resume_and_resumes(tiny_corpus, tmp_path):
     import time
 
     out = tmp_path / "run"
-    quick = TINY_POSE  # one clip per sequence: an epoch is a step or two
+    # One clip per sequence: an epoch is a step or two. No loader workers: an orphaned worker
+    # would hold the stderr pipe open after the interrupted process has exited.
+    quick = [*TINY_POSE, "--num-workers", "0"]
     args = [*BIN["train"], *quick, "--data", str(tiny_corpus), "--out", str(out)]
     # Far more epochs than the test waits for.
     proc = subprocess.Popen([*args, "--epochs", "3000"], stderr=subprocess.PIPE, text=True)
