@@ -482,11 +482,11 @@ def radar_from_toml(text: str, source: str) -> RadarSpec:
     return RadarSpec(radar=radar, rays=(rays[0], rays[1]), source=source)
 
 
-def load_radar(spec: str) -> RadarSpec:
-    """The radar named by ``spec``: a preset name, or the path of a radar file (``.toml``).
+def _radar_file(spec: str) -> tuple[str, str]:
+    """(text, source) of the radar file that ``spec`` names: a preset's file, or a ``.toml`` path.
 
     Raises:
-      InputError: neither a preset nor a readable radar file, or a bad file.
+      InputError: neither a preset nor a radar file, or a file that cannot be read.
     """
     if spec in PRESETS:
         path, source = PRESET_DIR / f"{spec}.toml", spec
@@ -498,10 +498,18 @@ def load_radar(spec: str) -> RadarSpec:
             "FILE.toml (generate_dataset --print-radar NAME writes one to start from)"
         )
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8"), source
     except OSError as exc:
         raise InputError(f"radar file {source}: cannot read ({exc.strerror})") from None
-    return radar_from_toml(text, source)
+
+
+def load_radar(spec: str) -> RadarSpec:
+    """The radar named by ``spec``: a preset name, or the path of a radar file (``.toml``).
+
+    Raises:
+      InputError: neither a preset nor a readable radar file, or a bad file.
+    """
+    return radar_from_toml(*_radar_file(spec))
 
 
 def radar_file_text(spec: str) -> str:
@@ -511,9 +519,9 @@ def radar_file_text(spec: str) -> str:
     Raises:
       InputError: as :func:`load_radar`.
     """
-    load_radar(spec)
-    path = PRESET_DIR / f"{spec}.toml" if spec in PRESETS else Path(spec)
-    return path.read_text(encoding="utf-8")
+    text, source = _radar_file(spec)
+    radar_from_toml(text, source)
+    return text
 
 
 def radar_preset(name: str) -> RadarConfig:
