@@ -255,7 +255,11 @@ def png_frame(corpus_dir: str | Path, sequence: str, frame: int | None = None) -
     Raises:
       InputError: no such corpus or sequence, or ``frame`` outside the sequence.
     """
-    _, entry, _ = _open_sequence(corpus_dir, sequence)
+    return _frame_of(_open_sequence(corpus_dir, sequence)[1], frame)
+
+
+def _frame_of(entry: dict, frame: int | None) -> int:
+    """``frame``, or the middle frame, of the sequence of manifest entry ``entry``."""
     n = int(entry["frames"])
     t = n // 2 if frame is None else frame
     if not 0 <= t < n:
@@ -268,9 +272,9 @@ def write_png(
 ) -> int:
     """Writes a summary PNG of one frame: raw (top) and background-subtracted (bottom) heatmaps of
     both views with the projected skeleton. Returns the frame shown."""
-    manifest, _, path = _open_sequence(corpus_dir, sequence)
+    manifest, entry, path = _open_sequence(corpus_dir, sequence)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
-    t = png_frame(corpus_dir, sequence, frame)
+    t = _frame_of(entry, frame)
     with h5py.File(path, "r") as f:
         kp, present = f["labels/keypoints"][t], f["labels/present"][t]
         panels = []

@@ -668,7 +668,7 @@ def _fit(
         )
     # One bar for the whole run: its rate and ETA are the run's, not an epoch's.
     bar = tqdm(total=steps_left, desc=name, unit="step", disable=not show)
-    warned, timed_from = dev.type != "cpu", None
+    cost_check, first_step, timed_from = show and dev.type == "cpu", step, 0.0
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         epoch_t0 = time.perf_counter()
@@ -709,14 +709,15 @@ def _fit(
                         board.add_scalar(f"{name}/{k}", v, step)
                 bar.update(1)
                 bar.set_postfix(loss=f"{vals['loss']:.4f}")
-                if not warned and bar.n == COST_WARMUP_STEPS:
+                done = step - first_step
+                if cost_check and done == COST_WARMUP_STEPS:
                     timed_from = time.perf_counter()
-                elif not warned and timed_from and bar.n == COST_WARMUP_STEPS + COST_TIMED_STEPS:
+                elif cost_check and done == COST_WARMUP_STEPS + COST_TIMED_STEPS:
                     per_step = (time.perf_counter() - timed_from) / COST_TIMED_STEPS
-                    note = cpu_cost_warning(per_step, steps_left - bar.n)
-                    if note and show:
+                    note = cpu_cost_warning(per_step, steps_left - done)
+                    if note:
                         tqdm.write(note, file=sys.stderr)
-                    warned = True
+                    cost_check = False
         finally:
             if log is not None:
                 log.close()
