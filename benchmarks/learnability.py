@@ -43,15 +43,32 @@ from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.reader import person_keypoints
 from rfworld.datasets.schema import SPLITS_DIR, GridSpec, read_manifest, read_split
 from rfworld.datasets.sequence import encode_power, read_power
+from rfworld.learning.augment import AUGMENTATIONS
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
-from rfworld.learning.train import TrainConfig, evaluate_pose, train_pose
+from rfworld.learning.train import LR_SCHEDULES, TrainConfig, evaluate_pose, train_pose
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
 from provenance import card, commit  # noqa: E402
 
 TASKS = ("pose", "action", "reid")
+
+VARIANT_DEFAULTS = {"pose_crop": 0, "pose_pool": 2, "augment": "none", "lr_schedule": "constant"}
+"""Run settings beside hours, context, task, head and width, at their defaults: a run or row
+that differs in any is another variant (its run directory and its line in the plot)."""
+
+
+def variant(settings: dict) -> list[str]:
+    """Words naming the settings of ``settings`` (a row, or a run's arguments) that differ from
+    ``VARIANT_DEFAULTS``, e.g. ``["crop16", "mirror", "cosine"]``; a row without a setting has
+    its default."""
+    words = []
+    for k, default in VARIANT_DEFAULTS.items():
+        v = settings.get(k, default)
+        if v != default:
+            words.append(f"{k.split('_')[-1]}{v}" if isinstance(v, int) else str(v))
+    return words
 
 
 def hours_split(corpus: Path, hours: float, seed: int = 0) -> tuple[str, float, list[str]]:
@@ -301,11 +318,8 @@ def run(a: argparse.Namespace) -> list[dict]:
                     pose_crop=a.pose_crop, augment=a.augment, lr_schedule=a.lr_schedule,
                     lr=a.lr,
                 )  # fmt: skip
-                crop = f"_crop{a.pose_crop}" if a.pose_crop else ""
-                crop += f"_pool{a.pose_pool}" if a.pose_pool != 2 else ""
-                crop += "_mirror" if a.augment == "mirror" else ""
-                crop += "_cos" if a.lr_schedule == "cosine" else ""
-                tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{crop}_w{a.width}_e{epochs}"
+                extra = "".join(f"_{w}" for w in variant(key))
+                tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
                 t0 = time.perf_counter()
                 values = _train_and_score(task, corpus, Path(a.runs) / tag, cfg, a.device)
                 seconds = time.perf_counter() - t0
@@ -356,15 +370,8 @@ def plot(a: argparse.Namespace) -> None:
         sel = [r for r in rows if r["task"] == task and r["metric"] == metric]
 
         def group(r):
-            crop = f" crop {r['pose_crop']}" if r.get("pose_crop") else ""
-            crop += " mirror" if r.get("augment") == "mirror" else ""
-            crop += " cosine" if r.get("lr_schedule") == "cosine" else ""
-            return (
-                r["radar"],
-                r.get("corpus", ""),
-                r["context_frames"],
-                r.get("pose_head", "") + crop,
-            )
+            head = " ".join([r.get("pose_head", ""), *variant(r)])
+            return r["radar"], r.get("corpus", ""), r["context_frames"], head
 
         groups = sorted({group(r) for r in sel})
         for g in groups:
@@ -399,8 +406,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--pose-head", default="frame", choices=("frame", "temporal"))
     r.add_argument("--pose-pool", type=int, default=2)
     r.add_argument("--pose-crop", type=int, default=0, help="input crop the head reads [pixels]")
-    r.add_argument("--augment", default="none", choices=("none", "mirror"))
-    r.add_argument("--lr-schedule", default="constant", choices=("constant", "cosine"))
+    r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
+    r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--num-workers", type=int, default=4)
     r.add_argument("--device", default="cpu")
