@@ -46,6 +46,7 @@ from rfworld.datasets.sequence import encode_power, read_power
 from rfworld.learning.augment import AUGMENTATIONS
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.metrics import mean_pose_error_mm
+from rfworld.learning.model import POSE_HEADS
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
 from rfworld.learning.train import LR_SCHEDULES, TrainConfig, evaluate_pose, train_pose
 
@@ -403,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--batch-frames", type=int, default=3200, help="frames per batch [count]")
     r.add_argument("--width", type=int, default=16)
     r.add_argument("--lr", type=float, default=1e-3)
-    r.add_argument("--pose-head", default="frame", choices=("frame", "temporal"))
+    r.add_argument("--pose-head", default="frame", choices=POSE_HEADS)
     r.add_argument("--pose-pool", type=int, default=2)
     r.add_argument("--pose-crop", type=int, default=0, help="input crop the head reads [pixels]")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)

@@ -310,7 +310,11 @@ _TRAIN_FIELDS = {
         _int_at_least(0),
         "pose head: side of the input heatmap crop it also reads [pixels]; 0 = none",
     ),
-    "pose_head": (str, "pose head: frame (each frame alone) or temporal (the clip and box track)"),
+    "pose_head": (
+        str,
+        "pose head: frame (each frame's pooled features), temporal (the clip and box track) or "
+        "heatmap (per-view keypoint heatmaps at the input's resolution, soft-argmax)",
+    ),
     "augment": (
         str,
         "none, or mirror (each clip mirrored left-right with probability 1/2: maps, boxes and "

@@ -52,6 +52,9 @@ VITAL_LABELS = {
 }
 """Per person-frame vital-sign labels under ``labels/`` ([T, P] each)."""
 
+VIEWS = ("horizontal", "vertical")
+"""The two heatmap views, in the corpus's order: depth x azimuth and depth x elevation."""
+
 KEYPOINT_NAMES: tuple[str, ...] = (
     "head",
     "neck",

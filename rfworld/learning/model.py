@@ -11,9 +11,9 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from rfworld.datasets.schema import VIEWS
+from rfworld.learning.heatmap_head import HeatmapPoseHead
 from rfworld.learning.roi_align import roi_align
-
-VIEWS = ("horizontal", "vertical")
 
 
 @dataclass(frozen=True)
@@ -32,10 +32,11 @@ class ModelConfig:
         box (ROI Align on the normalised input, before the encoder's 4x downsampling: a person
         spans only a few input pixels, about one feature pixel on lowres), through a small
         convolutional network per view.
-      pose_head: ``frame`` (each frame's keypoints from its own ROI features) or ``temporal``
+      pose_head: ``frame`` (each frame's keypoints from its own ROI features), ``temporal``
         (dilated temporal convolutions over the whole clip's ROI features and the box track, so
         a frame's keypoints can use seconds of context: which way the person walked, what the
-        limbs did; see ``TemporalPoseHead``).
+        limbs did; see ``TemporalPoseHead``) or ``heatmap`` (per-view keypoint heatmaps at the
+        input's resolution read out by soft-argmax; ``rfworld.learning.heatmap_head``).
     """
 
     width: int = 16
@@ -52,6 +53,11 @@ class ModelConfig:
         """Frames on each side that one output frame of the encoder sees: the stem's 3-frame
         convolution (1) and two 3-frame convolutions per residual block (2 each)."""
         return 1 + 2 * self.encoder_blocks
+
+    @property
+    def pose_reads_input(self) -> bool:
+        """Whether the pose head reads the input heatmaps besides the encoder's features."""
+        return self.pose_crop > 0 or self.pose_head == "heatmap"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -275,7 +281,7 @@ class InputCropNet(nn.Module):
         return self.net(x).flatten(1)
 
 
-POSE_HEADS = ("frame", "temporal")
+POSE_HEADS = ("frame", "temporal", "heatmap")
 
 TEMPORAL_DILATIONS = (1, 2, 4, 8, 16)
 """Dilations of the temporal head's 3-tap convolutions: 2 * (1 + 2 + 4 + 8 + 16) = 62 frames of
@@ -334,14 +340,18 @@ def box_track(anchor_m: torch.Tensor, boxed: torch.Tensor) -> torch.Tensor:
     return torch.cat([rel, step, w], -1)
 
 
-def pose_head(cfg: ModelConfig, in_channels: int) -> PoseHead:
-    """The pose head ``cfg.pose_head`` names.
+def pose_head(cfg: ModelConfig, in_channels: int, grids: dict | None = None) -> nn.Module:
+    """The pose head ``cfg.pose_head`` names (``heatmap`` needs the views' ``GridSpec`` grids).
 
     Raises:
-      ValueError: an unknown head.
+      ValueError: an unknown head, or ``heatmap`` without grids.
     """
     if cfg.pose_head not in POSE_HEADS:
         raise ValueError(
             f"pose head: unknown {cfg.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}"
         )
+    if cfg.pose_head == "heatmap":
+        if grids is None:
+            raise ValueError("the heatmap pose head needs the views' grids")
+        return HeatmapPoseHead(in_channels, grids)
     return (TemporalPoseHead if cfg.pose_head == "temporal" else PoseHead)(cfg, in_channels)

@@ -107,8 +107,9 @@ class TrainConfig:
       pose_crop: 0, or the side [pixels] of the crop of each view's input heatmap the pose head
         also reads (``ModelConfig.pose_crop``; the encoder then runs at every step of the fixed
         setting too, since the head needs the heatmaps).
-      pose_head: ``frame`` or ``temporal`` (``ModelConfig.pose_head``: keypoints from each frame
-        alone, or from dilated temporal convolutions over the clip and its box track).
+      pose_head: ``frame``, ``temporal`` or ``heatmap`` (``ModelConfig.pose_head``: keypoints
+        from each frame's pooled features alone, from dilated temporal convolutions over the clip
+        and its box track, or from per-view heatmaps at the input's resolution).
       augment: ``none``, or ``mirror``: each training clip mirrored left-right with probability
         one half, maps, boxes and labels together (exact for the radar's symmetric arrays;
         ``rfworld.learning.augment``). Needs the heatmaps at every step: not with the fixed
@@ -398,7 +399,7 @@ class PoseModel(nn.Module):
         self.cfg = cfg
         self.grids = grids
         self.encoder = RadarEncoder(cfg)
-        self.head = pose_head(cfg, self.encoder.out_channels)
+        self.head = pose_head(cfg, self.encoder.out_channels, grids)
 
     def forward(
         self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor], feats: dict | None = None
@@ -407,6 +408,8 @@ class PoseModel(nn.Module):
         boxes {view: [B, T, P, 4]} (P people, one encoder pass) -> [B, T, P, 14, 3]. ``feats``:
         the encoder's output for x when already known (a frozen encoder's, cached)."""
         feats = self.encoder(x) if feats is None else feats
+        if self.cfg.pose_head == "heatmap":
+            return self._heatmap_keypoints(x, feats, boxes)
 
         def one(box):
             b, t = box["horizontal"].shape[:2]
@@ -423,6 +426,20 @@ class PoseModel(nn.Module):
                 crops = {v: crop_rois(x[v][:, None], box[v], n, 1.0).flatten(0, 1) for v in VIEWS}
             offsets = self.head(rois, box_track(anchor, has_box(box)), crops).view(b, t, -1, 3)
             return anchor[:, :, None, :] + offsets
+
+        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
+
+    def _heatmap_keypoints(self, x, feats, boxes) -> torch.Tensor:
+        """The heatmap head's keypoints (``forward``'s shapes): every frame's maps and features
+        flattened to [B * T, ...] once, then one head pass per person."""
+        b, t = x["horizontal"].shape[:2]
+        maps = {v: x[v].reshape(b * t, 1, *x[v].shape[2:]) for v in VIEWS}
+        flat = {v: feats[v].transpose(1, 2).flatten(0, 1) for v in VIEWS}
+
+        def one(box):
+            return self.head(maps, flat, {v: box[v].reshape(b * t, 4) for v in VIEWS}).view(
+                b, t, -1, 3
+            )
 
         return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
 
@@ -911,8 +928,8 @@ def train_pose(
         extra["start_offset_m"] = offset.tolist()
         return prepare_encoder(model, init_state, setting)
 
-    # A head that reads the input crops needs the heatmaps at every step: no feature cache.
-    cached = setting == "fixed" and cfg.pose_crop == 0
+    # A head that reads the input maps needs them at every step: no feature cache.
+    cached = setting == "fixed" and not cfg.model_config().pose_reads_input
     cache = FeatureCache() if cached else None
     val_cache = FeatureCache() if cached else None
 
