@@ -6,6 +6,7 @@ floors on the same cross-subject test split.
     python benchmarks/learnability.py floors corpus/            # labels only: the pose floors
     python benchmarks/learnability.py align corpus/             # labels on the maps' returns
     python benchmarks/learnability.py oracle corpus/ oracle/    # maps drawn from the labels
+    python benchmarks/learnability.py identity corpus/          # re-ID without learning
     python benchmarks/learnability.py plot benchmarks/results/learnability.json --out curve.png
     python benchmarks/learnability.py merge runs/learn/rows_*.json --out all.json  # parallel jobs
 
@@ -239,6 +240,91 @@ def oracle_corpus(src: Path, dst: Path) -> Path:
     return dst
 
 
+BONES = ((0, 1), (1, 2), (2, 3), (3, 4), (1, 5), (5, 6), (6, 7), (1, 8), (8, 9), (9, 10),
+         (1, 11), (11, 12), (12, 13))  # fmt: skip
+"""Keypoint pairs whose distances are the 13 bone lengths of the 14-keypoint skeleton."""
+
+IDENTITY_WINDOW = (2.4, 16)
+"""([m] side, samples per side) of the map window around each box the identity probe reads."""
+
+
+def _identity_items(corpus: Path, split: str, clip: int) -> dict[str, np.ndarray]:
+    """Per clip of ``clip`` frames and person present in at least half of it: the clip means of
+    the 13 bone lengths and the height span [m] (labels), and of each view's map window at the
+    box, raw and with each pixel's median over the sequence removed (log power)."""
+    import torch
+
+    from rfworld.learning.heatmap_head import window_boxes
+    from rfworld.learning.roi_align import roi_align
+
+    manifest = read_manifest(corpus)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    entries = {e["id"]: e for e in manifest["sequences"]}
+    side, n = IDENTITY_WINDOW
+    out: dict[str, list] = {
+        k: [] for k in ("bones", "height", "raw", "static_removed", "id", "seq")
+    }
+    for sid in read_split(corpus, split):
+        with h5py.File(corpus / entries[sid]["file"], "r") as f:
+            kp, here = f["labels/keypoints"][()], f["labels/present"][()]
+            pid = f["labels/person_ids"][()]
+            boxes = {v: f[f"labels/boxes_{v}"][()] for v in grids}
+            maps = {v: np.log10(read_power(f[f"radar/{v}"]) + 1e-18) for v in grids}
+        removed = {v: maps[v] - np.median(maps[v], 0, keepdims=True) for v in grids}
+        for s in range(0, kp.shape[0] - clip + 1, clip):
+            for person in range(kp.shape[1]):
+                h = here[s : s + clip, person]
+                if h.sum() < clip // 2:
+                    continue
+                k = kp[s : s + clip, person][h]
+                out["bones"].append(
+                    [np.linalg.norm(k[:, a] - k[:, b], axis=-1).mean() for a, b in BONES]
+                )
+                out["height"].append((k[..., 2].max(-1) - k[..., 2].min(-1)).mean())
+                for name, src in (("raw", maps), ("static_removed", removed)):
+                    parts = []
+                    for v in grids:
+                        x = src[v][s : s + clip][h]
+                        box = torch.tensor(boxes[v][s : s + clip, person][h], dtype=torch.float32)
+                        roi = window_boxes(box, grids[v], side)
+                        crop = roi_align(torch.tensor(x, dtype=torch.float32)[:, None], roi, (n, n))
+                        parts.append(crop.mean(0).flatten().numpy())
+                    d = np.concatenate(parts)
+                    out[name].append(d - d.mean())
+                out["id"].append(int(pid[person]))
+                out["seq"].append(sid)
+    return {k: np.asarray(v, dtype=object if k == "seq" else float) for k, v in out.items()}
+
+
+def identity_probe(corpus: Path, clip: int = 30) -> dict:
+    """Re-ID with no learning on the ``reid_query`` / ``reid_gallery`` split: nearest neighbours
+    (cosine, ``metrics.reid_scores``) on the labels' bone lengths, on the height span alone, and on
+    each view's map window at the box (raw, and static-removed), beside random embeddings. What
+    separates identities in the scenes, and how much of it the maps show without training."""
+    from rfworld.learning.floors import reid_chance
+    from rfworld.learning.metrics import reid_scores
+
+    q = _identity_items(corpus, "reid_query", clip)
+    g = _identity_items(corpus, "reid_gallery", clip)
+    chance = reid_chance(q["id"], q["seq"], g["id"], g["seq"])
+    result = {
+        "corpus": corpus.name, "clip_frames": clip, "queries": len(q["id"]),
+        "gallery_items": len(g["id"]), "query_identities": len(set(q["id"].astype(int))),
+        "chance_cmc_1": chance.cmc_1, "chance_map": chance.mean_ap, "commit": commit(),
+    }  # fmt: skip
+    for name in ("bones", "height", "raw", "static_removed"):
+        qa, ga = q[name], g[name]
+        if name in ("bones", "height"):  # in units of the gallery's spread
+            qa, ga = qa.reshape(len(qa), -1), ga.reshape(len(ga), -1)
+            mu, sd = ga.mean(0), ga.std(0) + 1e-9
+            qa, ga = (qa - mu) / sd, (ga - mu) / sd
+            if name == "height":  # one number: on a circle, so cosine distance orders by it
+                qa, ga = np.c_[np.cos(qa), np.sin(qa)], np.c_[np.cos(ga), np.sin(ga)]
+        score = reid_scores(qa, q["id"], q["seq"], ga, g["id"], g["seq"])
+        result[name] = {"cmc_1": score.cmc[1], "cmc_5": score.cmc[5], "map": score.mean_ap}
+    return result
+
+
 def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
     """(metric, value, floor, extra) of one evaluation."""
     if task == "pose":
@@ -421,6 +507,9 @@ def main(argv: list[str] | None = None) -> int:
     al.add_argument("corpus")
     al.add_argument("--split", default="test")
     al.add_argument("--out", default="")
+    i = sub.add_parser("identity", help="re-ID by nearest neighbours on labels and raw maps")
+    i.add_argument("corpus")
+    i.add_argument("--out", default="")
     o = sub.add_parser("oracle", help="a copy of a corpus with maps drawn from its labels")
     o.add_argument("corpus")
     o.add_argument("out")
@@ -437,12 +526,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"oracle corpus in {oracle_corpus(Path(a.corpus), Path(a.out))}")
     elif a.cmd == "merge":
         print(f"{len(merge(a.files, a.out))} rows in {a.out}")
-    elif a.cmd in ("floors", "align"):
-        res = (
-            pose_floors(Path(a.corpus))
-            if a.cmd == "floors"
-            else label_alignment(Path(a.corpus), a.split)
-        )
+    elif a.cmd in ("floors", "align", "identity"):
+        if a.cmd == "floors":
+            res = pose_floors(Path(a.corpus))
+        elif a.cmd == "align":
+            res = label_alignment(Path(a.corpus), a.split)
+        else:
+            res = identity_probe(Path(a.corpus))
         print(json.dumps(res, indent=2))
         if a.out:
             atomic_write_json(a.out, res)

@@ -4,6 +4,7 @@ collision detection), feet below the floor, per action; joint and root speeds ag
 fall); the share of still frames (stand, sit, lie) whose chest wall moves.
 
 python benchmarks/plausibility.py --episodes 30 --seconds 30 --out benchmarks/results/plausibility.json
+python benchmarks/plausibility.py --corpus 10 30 --out benchmarks/results/plausibility_corpus.json
 """
 
 from __future__ import annotations
@@ -69,17 +70,41 @@ def _speed_summary(speeds: np.ndarray, limit: float) -> dict:
     }
 
 
-def run(episodes: int, seconds: float, max_people: int) -> dict:
+def episode_jobs(episodes: int, seconds: float, max_people: int) -> list[tuple]:
+    """(room, identities, seconds, seed) of ``episodes`` timelines in generated rooms."""
+    jobs = []
+    for k in range(episodes):
+        room = generate_room(f"p{k}", list(ROOM_KINDS)[k % len(ROOM_KINDS)], k)
+        people = 1 + k % max_people
+        jobs.append((room, [draw_identity(3 * k + i, 0) for i in range(people)], seconds, k))
+    return jobs
+
+
+def corpus_jobs(rooms: int, subjects: int) -> list[tuple]:
+    """(room, identities, seconds, seed) of every sequence ``generate_dataset --rooms R
+    --subjects S`` simulates (its defaults otherwise): the same rooms, people and seeds."""
+    from rfworld.pipeline import CorpusConfig, make_room, plan_sequences
+
+    cfg = CorpusConfig(rooms=rooms, subjects=subjects)
+    made = {}
+    jobs = []
+    for item in plan_sequences(cfg):
+        if item.room not in made:
+            made[item.room] = make_room(cfg, item.room)
+        people = [draw_identity(i, cfg.seed) for i in item.subjects]
+        jobs.append((made[item.room], people, cfg.duration_s, item.seed))
+    return jobs
+
+
+def run(jobs: list[tuple], max_people: int) -> dict:
     furniture = defaultdict(list)
     body_body = defaultdict(list)
     floor = []
     joint, root, still, still_moving = [], [], 0, 0
-    for k in range(episodes):
-        room = generate_room(f"p{k}", list(ROOM_KINDS)[k % len(ROOM_KINDS)], k)
-        people = 1 + k % max_people
-        ids = [draw_identity(3 * k + i, 0) for i in range(people)]
-        performers = simulate_performers(room, ids, seconds, 30.0, seed=k)
-        for p, person in zip(performers, episode_of(room, performers, k).people, strict=True):
+    for room, ids, seconds, seed in jobs:
+        people = len(ids)
+        performers = simulate_performers(room, ids, seconds, 30.0, seed=seed)
+        for p, person in zip(performers, episode_of(room, performers, seed).people, strict=True):
             speeds = _speeds(p, 30.0)
             joint.append(speeds["joint"])
             root.append(speeds["root"])
@@ -104,8 +129,8 @@ def run(episodes: int, seconds: float, max_people: int) -> dict:
         "machine": platform.node(),
         "commit": commit(),
         "command": "python " + " ".join(sys.argv),
-        "episodes": episodes,
-        "seconds_per_episode": seconds,
+        "episodes": len(jobs),
+        "seconds_per_episode": sorted({j[2] for j in jobs}),
         "max_people": max_people,
         "body_furniture": {"all": _summary(all_f)}
         | {a: _summary(v) for a, v in sorted(furniture.items())},
@@ -126,9 +151,14 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seconds", type=float, default=30.0, help="length of each episode [s]")
     p.add_argument("--max-people", type=int, default=3)
+    p.add_argument(
+        "--corpus", nargs=2, type=int, metavar=("ROOMS", "SUBJECTS"),
+        help="instead: every sequence generate_dataset --rooms ROOMS --subjects SUBJECTS simulates",
+    )  # fmt: skip
     p.add_argument("--out", default=None)
     a = p.parse_args()
-    result = run(a.episodes, a.seconds, a.max_people)
+    jobs = corpus_jobs(*a.corpus) if a.corpus else episode_jobs(a.episodes, a.seconds, a.max_people)
+    result = run(jobs, a.max_people)
     print(json.dumps(result, indent=1))
     if a.out:
         atomic_write_json(a.out, result)

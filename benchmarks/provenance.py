@@ -16,8 +16,16 @@ def card(device: str) -> str:
     return f"cpu ({os.cpu_count()} cores)"
 
 
+COMMIT_ENV = "RFWORLD_COMMIT"
+"""Names the commit where the checkout's git history is not the tree's (a copy of a working tree
+sent to another machine keeps an older ``.git``): ``RFWORLD_COMMIT=ed28567 bash ...``."""
+
+
 def commit() -> str:
-    """The checkout's commit (``+dirty`` when it has changes), or ``unknown``."""
+    """``$RFWORLD_COMMIT`` if set, else the checkout's commit (``+dirty`` when it has changes),
+    or ``unknown``."""
+    if os.environ.get(COMMIT_ENV):
+        return os.environ[COMMIT_ENV]
     root = Path(__file__).resolve().parents[1]
     try:
         head = subprocess.run(

@@ -186,9 +186,13 @@ def test_sim_benchmark_runs_and_reports():
 
 
 def test_plausibility_benchmark_runs_and_reports():
-    result = _load("plausibility").run(episodes=2, seconds=3.0, max_people=2)
+    bench = _load("plausibility")
+    result = bench.run(bench.episode_jobs(2, 3.0, 2), max_people=2)
     assert result["body_furniture"]["all"]["frames"] == 3 * 90  # one person, then two
     assert "all" in result["body_body"]
+    # The corpus mode simulates what generate_dataset plans: rooms 2, subjects 2, 2 sessions each.
+    jobs = bench.corpus_jobs(2, 2)
+    assert len(jobs) == 4 and {j[2] for j in jobs} == {60.0}
 
 
 def test_reader_benchmark_runs_and_reports(tiny_corpus):
@@ -410,6 +414,11 @@ def test_learnability_oracle_maps_put_every_spot_on_a_keypoint(tiny_corpus, tmp_
     for view in ("horizontal", "vertical"):
         assert align[view]["peak_to_nearest_keypoint_median_px"] < 0.75
         assert align[view]["peak_within_2px_of_a_keypoint_share"] == 1.0
+    # Identity without learning: every query is an item of the query split, scored or skipped.
+    probe = learn.identity_probe(tiny_corpus, clip=10)
+    assert probe["queries"] > 0 and probe["gallery_items"] > 0
+    for name in ("bones", "height", "raw", "static_removed"):
+        assert 0.0 <= probe[name]["cmc_1"] <= probe[name]["cmc_5"] <= 1.0
 
 
 def test_generation_profile_accounts_for_every_stage(tmp_path):

@@ -612,7 +612,7 @@ def _fit(
     if state is not None:
         # Settings added since a run was made read as what they did then; ones that do not
         # change this kind of run are not compared.
-        ignored = {"epochs", "memory_format", "cudnn_algorithms"} | (
+        ignored = {"epochs", "memory_format", "cudnn_algorithms", "num_workers"} | (
             {"box_gate_m", "pose_pool", "pose_crop", "pose_head"} if kind != "pose" else set()
         )
         old = {**_LEGACY_CONFIG, **state["config"]}

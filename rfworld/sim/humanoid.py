@@ -355,6 +355,7 @@ class Humanoid:
         root_dz: float = 0.0,
         pitch: float = 0.0,
         root_z: float | None = None,
+        min_root_z: float | None = None,
     ) -> PosedBody:
         """Poses the body with its lowest foot point on the floor (z = 0), plus ``root_dz``.
 
@@ -366,6 +367,7 @@ class Humanoid:
           pitch: rotation [rad] of the whole body about its left axis (-pi/2: lying on the back,
             head toward -heading).
           root_z: absolute root height [m] instead of the foot-on-floor rule (e.g. lying on a bed).
+          min_root_z: the root at least this high [m], the feet then off the floor (a flight).
         """
         qpos = self.data.qpos
         qpos[:] = 0.0
@@ -380,6 +382,8 @@ class Humanoid:
             dz = float(root_z)
         else:
             dz = root_dz - float(vertices[self._foot_vertex, 2].min())
+            if min_root_z is not None:
+                dz = max(dz, float(min_root_z))
         vertices[:, 2] += dz
         keypoints = self.data.site_xpos[self._site_ids].copy()
         keypoints[:, 2] += dz

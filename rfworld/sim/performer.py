@@ -11,6 +11,7 @@ from rfworld.sim.humanoid import Humanoid
 from rfworld.sim.identity import Identity
 from rfworld.sim.idle import STILLNESS, IdleMotion
 from rfworld.sim.motions import ACTIONS, ActionParams, smooth
+from rfworld.sim.run import flight_rise_m, run_frame, run_hip_amplitude
 from rfworld.sim.walk import (
     WALK,
     Gait,
@@ -25,6 +26,13 @@ BLEND_S = 0.4
 
 BLEND_RATE_RAD_PER_S = 2.5
 """Mean joint speed [rad/s] a blend stays under: larger gaps between poses blend for longer."""
+
+CONTACT_SLACK_M = 0.002
+"""[m] a foot named as the one on the floor that is this much higher than the other is in the air:
+the lower foot holds the body instead (a running gait's first and last steps)."""
+
+FLIGHT_CLEARANCE_M = 0.02
+"""[m] least height of the lower foot over the floor at mid-flight in a running gait."""
 
 STILLNESS_TIME_CONSTANT_S = 0.5
 """Time constant [s] with which idle motion fades in and out as actions change."""
@@ -65,6 +73,7 @@ class Performer:
         self.root = np.asarray(root_xy, dtype=float).copy()
         self.heading = float(heading)
         self._planted: tuple[int, np.ndarray] | None = None
+        self._takeoff_z: float | None = None  # [m] root height where a running flight began
         self._blend: tuple[dict[str, float], int, int] | None = None  # offsets, start, frames
         self._new_motion = False
         idle_seed = identity.identity_id if seed is None else seed
@@ -159,8 +168,14 @@ class Performer:
         lock_feet: bool = True,
         pitch: float = 0.0,
         root_z: float | None = None,
+        contact: int | None = None,
+        min_root_z: float | None = None,
     ) -> None:
-        """Poses and records one frame; the root goes to ``root_xy`` (default: where it is)."""
+        """Poses and records one frame; the root goes to ``root_xy`` (default: where it is).
+
+        ``contact``: the foot on the floor in this frame, 0 (left) or 1 (right), -1 for none (a
+        running flight: nothing is locked, and the next foot down is planted where it lands);
+        default the lower foot."""
         guess = self.root if root_xy is None else np.asarray(root_xy, dtype=float)
         if heading is not None:
             self.heading = float(heading)
@@ -172,10 +187,16 @@ class Performer:
             root_dz=root_dz,
             pitch=pitch,
             root_z=root_z,
+            min_root_z=min_root_z,
         )
         kp, verts = posed.keypoints.copy(), posed.vertices
+        lowest = int(np.argmin(posed.foot_low_z))
+        low = posed.foot_low_z
+        if contact is not None and contact >= 0 and low[contact] > low[lowest] + CONTACT_SLACK_M:
+            contact = lowest  # the named foot is in the air (a gait ramping up): the lower holds
         delta = np.zeros(2)
-        if lock_feet and self._planted is not None:
+        lock = lock_feet and self._planted is not None and contact != -1
+        if lock and (contact is None or contact == self._planted[0]):
             delta = self._planted[1] - self.body.foot_centers_xy(verts)[self._planted[0]]
             kp[:, :2] += delta
             verts[:, :2] += delta
@@ -183,8 +204,11 @@ class Performer:
         q = self.body.data.qpos.copy()
         q[0:2] = self.root
         self.qpos.append(q)
-        contact = int(np.argmin(posed.foot_low_z))
-        self._planted = (contact, self.body.foot_centers_xy(verts)[contact].copy())
+        if contact == -1:
+            self._planted = None
+        else:
+            down = lowest if contact is None else contact
+            self._planted = (down, self.body.foot_centers_xy(verts)[down].copy())
         self.keypoints.append(kp)
         self.vertices.append(verts)
         self.labels.append(label)
@@ -192,8 +216,11 @@ class Performer:
     def gait_calibration(self, gait: Gait) -> tuple[float, float]:
         """(hip amplitude [rad], speed [m/s]) at which this body's stance foot stays still."""
         if gait.name not in self._gaits:
-            hip = hip_amplitude_for_speed(self.body, self.identity, gait)
-            self._gaits[gait.name] = (hip, leg_speed_mps(self.body, self.identity, hip, gait))
+            if gait.runs:
+                self._gaits[gait.name] = run_hip_amplitude(self.body, self.identity, gait)
+            else:
+                hip = hip_amplitude_for_speed(self.body, self.identity, gait)
+                self._gaits[gait.name] = (hip, leg_speed_mps(self.body, self.identity, hip, gait))
         return self._gaits[gait.name]
 
     def walk(self, path: np.ndarray, max_frames: int, gait: Gait = WALK) -> None:
@@ -202,13 +229,45 @@ class Performer:
         cadence = self.identity.cadence_steps_per_s * gait.cadence_factor
         walker = PathFollower(path, speed, cadence / 2, self.fps)
         walker.heading = self.heading
+        self._takeoff_z = None
         self.begin_motion()
         for _ in range(max_frames):
             if walker.done:
                 break
             guess = walker.advance(self.root)
+            if gait.runs:
+                self._run_frame(gait, walker, hip, cadence, guess)
+                continue
             joints = gait_joints(walker.phase, walker.envelope, self.identity, hip, gait)
             self.frame(gait.name, joints, root_xy=guess, heading=walker.heading)
+
+    def _run_frame(self, gait: Gait, walker: PathFollower, hip: float, cadence: float, guess):
+        """One frame of a running gait: the stance foot held where it landed; in a flight no foot
+        is held and the root follows a ballistic arc from its height at toe-off to the height the
+        coming touchdown's pose puts it at, or goes higher where that would leave a foot less
+        than ``FLIGHT_CLEARANCE_M`` (eased in and out over the flight) above the floor."""
+        run = run_frame(walker.phase, walker.envelope, self.identity, hip, gait)
+        if run.stance is not None:
+            self._takeoff_z = None  # the next flight leaves from this stance's last height
+            self.frame(
+                gait.name, run.joints, root_xy=guess, heading=walker.heading, contact=run.stance
+            )
+            return
+        gap = np.pi * (1 - 2 * gait.stance_fraction)  # [rad] of phase per flight
+        landing = run_frame(
+            walker.phase + (1 - run.flight) * gap + 1e-6, walker.envelope, self.identity, hip, gait
+        )
+        self.body.pose(np.zeros(2), self.heading, landing.joints)
+        land_z = float(self.body.data.qpos[2])
+        if self._takeoff_z is None:
+            self._takeoff_z = float(self.qpos[-1][2]) if self.qpos else land_z
+        w = run.flight
+        arc = np.sin(np.pi * w) * walker.envelope
+        z = (1 - w) * self._takeoff_z + w * land_z + flight_rise_m(gait, cadence) * arc
+        self.frame(
+            gait.name, run.joints, root_dz=FLIGHT_CLEARANCE_M * arc, root_xy=guess,
+            heading=walker.heading, contact=-1, min_root_z=z,
+        )  # fmt: skip
 
     def fall(self, push_mps: np.ndarray, frames: int, room=None) -> None:
         """Falls under MuJoCo physics from the current pose, pushed at ``push_mps`` (3,) [m/s];

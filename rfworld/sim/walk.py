@@ -171,6 +171,8 @@ class Gait:
       knee_swing_rad: peak knee flexion of the swinging leg [rad].
       elbow_rad: elbow flexion [rad].
       lean_rad: extra forward trunk lean [rad].
+      stance_fraction: share of each leg's cycle with its foot on the floor: 0.5 walks (one foot
+        always down), less runs, with flights between steps (``rfworld.sim.run``).
     """
 
     name: str = "walk"
@@ -179,12 +181,26 @@ class Gait:
     knee_swing_rad: float = 1.0
     elbow_rad: float = 0.25
     lean_rad: float = 0.0
+    stance_fraction: float = 0.5
+
+    @property
+    def runs(self) -> bool:
+        """Whether the gait has flights (stance under half a stride)."""
+        return self.stance_fraction < 0.5
 
 
 WALK = Gait()
 JOG = Gait(
-    "jog", cadence_factor=1.35, speed_factor=1.9, knee_swing_rad=1.7, elbow_rad=1.5, lean_rad=0.12
+    "jog",
+    cadence_factor=1.35,
+    speed_factor=1.9,
+    knee_swing_rad=1.7,
+    elbow_rad=1.5,
+    lean_rad=0.12,
+    stance_fraction=0.33,
 )
+"""A jog: 1.9 times the walking speed, stance 38 % of each leg's cycle (Novacheck 1998: about
+40 % at jogging speeds, falling with speed)."""
 
 
 def leg_speed_mps(

@@ -237,8 +237,9 @@ def test_pose_model_scores_every_person_with_one_encoder_pass():
 
 
 def test_mirrored_pose_runs_resume_exactly_and_the_cosine_rate_falls_to_zero(tiny_corpus, tmp_path):
-    """With ``augment="mirror"`` a run cut after one epoch and resumed gives the whole run's
-    losses (the flips come from the checkpointed generator); with ``lr_schedule="cosine"`` the
+    """With ``augment="mirror"`` a run cut after one epoch and resumed, with another number of
+    loader workers, gives the whole run's losses (the flips come from the checkpointed
+    generator, the clip order from the seeded sampler); with ``lr_schedule="cosine"`` the
     logged rate starts at ``lr`` and falls as half a cosine over the run's steps."""
     from rfworld.errors import InputError
     from rfworld.learning.train import cosine_lr, train_pose
@@ -249,8 +250,9 @@ def test_mirrored_pose_runs_resume_exactly_and_the_cosine_rate_falls_to_zero(tin
     whole = train_pose(tiny_corpus, tmp_path / "whole", TrainConfig(epochs=2, **base), **tune)
     train_pose(tiny_corpus, tmp_path / "cut", TrainConfig(epochs=1, **base), **tune)
     resumed = train_pose(
-        tiny_corpus, tmp_path / "cut", TrainConfig(epochs=2, **base), resume=True, **tune
-    )
+        tiny_corpus, tmp_path / "cut", TrainConfig(epochs=2, num_workers=1, **base), resume=True,
+        **tune,
+    )  # fmt: skip
     assert [e["loss"] for e in resumed["epochs"]] == [e["loss"] for e in whole["epochs"]]
     cos = TrainConfig(epochs=2, lr_schedule="cosine", **base)
     train_pose(tiny_corpus, tmp_path / "cos", cos, **tune)

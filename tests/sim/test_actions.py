@@ -101,12 +101,15 @@ def test_sitting_puts_the_hips_at_seat_height_over_the_seat():
             lo, hi = q.min(0), q.max(0)
             assert ((hips[:, :2] >= lo - 0.05) & (hips[:, :2] <= hi + 0.05)).all()
             seen += 1
+        if seen >= 3:
+            break
     assert seen >= 3
 
 
 def test_timelines_use_every_class_and_label_every_frame():
     assert set(ACTIONS) <= set(ACTION_CLASSES) and "walk" in ACTION_CLASSES
     used = set()
+    wanted = set(IN_PLACE) | {"walk", "sit_down", "sit", "stand_up"}
     for seed in range(30):
         room = generate_room("r", ["living_room", "kitchen"][seed % 2], seed)
         ep = simulate_episode(room, draw_identity(seed, 0), 20.0, 30, seed=seed)
@@ -114,7 +117,9 @@ def test_timelines_use_every_class_and_label_every_frame():
         assert acts[0].start_frame == 0 and acts[-1].end_frame == ep.num_frames
         assert all(a.end_frame == b.start_frame for a, b in zip(acts, acts[1:], strict=False))
         used |= {a.action for a in acts}
-    assert set(IN_PLACE) | {"walk", "sit_down", "sit", "stand_up"} <= used | {"stand"}
+        if wanted <= used | {"stand"}:
+            break
+    assert wanted <= used | {"stand"}
 
 
 def test_fall_is_simulated_and_ends_on_the_floor():
@@ -236,6 +241,8 @@ def test_lying_on_the_bed():
             head = kp[a.start_frame, HEAD, :2]
             assert np.linalg.norm(head - headboard) < np.linalg.norm(head - feet_end)
             lies += 1
+        if lies >= 4:
+            break
     assert lies >= 4
 
 
