@@ -661,9 +661,10 @@ def contact_sheet_main(argv: Sequence[str] | None = None) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")
         from rfworld.datasets.atomic import atomic_write
         from rfworld.datasets.images import encode_png
-        from rfworld.sim.contact_sheet import render_contact_sheet
+        from rfworld.sim.actions import ACTION_CLASSES
+        from rfworld.sim.contact_sheet import label_tiles, render_contact_sheet
 
-        image = render_contact_sheet(a.columns)
+        image = label_tiles(render_contact_sheet(a.columns), ACTION_CLASSES, a.columns)
         atomic_write(a.out, lambda tmp: Path(tmp).write_bytes(encode_png(image)))
         print(f"wrote {a.out} ({image.shape[1]} x {image.shape[0]} pixels)")
 

@@ -21,7 +21,7 @@ import numpy as np
 from mcap.writer import Writer
 
 from rfworld.datasets.atomic import atomic_write
-from rfworld.datasets.images import colorize_db, draw_line, encode_png, upscale
+from rfworld.datasets.images import colorize_db, draw_line, upscale
 from rfworld.datasets.schema import SKELETON_EDGES, VITAL_LABELS, GridSpec, read_manifest
 from rfworld.datasets.sequence import read_power
 from rfworld.errors import InputError
@@ -230,25 +230,6 @@ def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> i
     return count
 
 
-def _tile(rows: list[list[np.ndarray]], gap: int = 8) -> np.ndarray:
-    """Places images on a white canvas in rows, top-aligned, ``gap`` pixels apart."""
-    heights = [max(im.shape[0] for im in row) for row in rows]
-    widths = [max(row[c].shape[1] for row in rows) for c in range(len(rows[0]))]
-    canvas = np.full(
-        (sum(heights) + gap * (len(rows) - 1), sum(widths) + gap * (len(widths) - 1), 3),
-        255,
-        np.uint8,
-    )
-    y = 0
-    for r, row in enumerate(rows):
-        x = 0
-        for c, im in enumerate(row):
-            canvas[y : y + im.shape[0], x : x + im.shape[1]] = im
-            x += widths[c] + gap
-        y += heights[r] + gap
-    return canvas
-
-
 def png_frame(corpus_dir: str | Path, sequence: str, frame: int | None = None) -> int:
     """The frame a summary PNG of ``sequence`` shows: ``frame``, or the middle one.
 
@@ -267,32 +248,84 @@ def _frame_of(entry: dict, frame: int | None) -> int:
     return t
 
 
+DYNAMIC_RANGE_DB = 40.0
+"""[dB] below each panel's peak that the summary PNG's colour scale spans."""
+
+
+def _db_re_peak(power_w: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """[dB] power relative to its peak inside the field of view (``mask``); NaN outside it."""
+    db = 10 * np.log10(np.maximum(power_w, 1e-30))
+    top = db[mask].max() if mask.any() else db.max()
+    return np.where(mask, np.maximum(db - top, -DYNAMIC_RANGE_DB), np.nan)
+
+
+def preview_figure(manifest: dict, f: h5py.File, t: int):
+    """A matplotlib ``Figure`` of frame ``t`` of the open sequence file ``f``: rows the horizontal
+    view (seen from above: azimuth x [m] across, depth up, the radar at the bottom) and the
+    vertical view (seen from the side: depth [m] across, elevation z up, the radar at the left),
+    columns the raw map and the map less each pixel's median over the sequence, every panel in
+    dB below its peak (grey: outside the field of view), the labelled skeletons drawn on in
+    metres, and one colour bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    kp, present = f["labels/keypoints"][t], f["labels/present"][t]
+    (d0, d1), (x0, x1) = grids["horizontal"].extent_m
+    _, (z0, z1) = grids["vertical"].extent_m
+    height = 9.0 * ((d1 - d0) + (z1 - z0)) / (2 * (x1 - x0)) + 0.6  # [in] panels at one scale
+    fig = Figure(figsize=(9.0, height), dpi=100, layout="constrained")
+    axes = fig.subplots(2, 2, gridspec_kw={"height_ratios": [d1 - d0, z1 - z0]}, squeeze=False)
+    cmap = matplotlib.colormaps["magma"].with_extremes(bad="0.25")
+    image = None
+    for row, v in enumerate(("horizontal", "vertical")):
+        maps = read_power(f[f"radar/{v}"])
+        fov = f[f"radar/fov_{v}"][()]
+        moving = np.abs(maps[t] - np.median(maps, axis=0))
+        (r0, r1), (c0, c1) = grids[v].extent_m
+        for col, (title, power) in enumerate((("raw", maps[t]), ("median removed", moving))):
+            ax = axes[row][col]
+            db = _db_re_peak(power, fov)  # [depth, cross]
+            if v == "horizontal":  # depth up, x across
+                image = ax.imshow(db, origin="lower", extent=(c0, c1, r0, r1), cmap=cmap,
+                                  vmin=-DYNAMIC_RANGE_DB, vmax=0.0, interpolation="nearest")  # fmt: skip
+                ax.set(xlabel="azimuth x [m]", ylabel="depth [m]")
+            else:  # depth across, z up
+                image = ax.imshow(db.T, origin="lower", extent=(r0, r1, c0, c1), cmap=cmap,
+                                  vmin=-DYNAMIC_RANGE_DB, vmax=0.0, interpolation="nearest")  # fmt: skip
+                ax.set(xlabel="depth [m]", ylabel="elevation z [m]")
+            for person in np.flatnonzero(present):
+                x, y, z = kp[person].T
+                u, w = (x, np.hypot(y, z)) if v == "horizontal" else (np.hypot(x, y), z)
+                for a, b in SKELETON_EDGES:
+                    ax.plot([u[a], u[b]], [w[a], w[b]], color="#50ff78", lw=1.0)
+            ax.set_title(f"{v}, {title}", fontsize=9)
+            ax.tick_params(labelsize=7)
+            ax.xaxis.label.set_size(8)
+            ax.yaxis.label.set_size(8)
+    bar = fig.colorbar(image, ax=[a for r in axes for a in r], shrink=0.6, pad=0.02)
+    bar.set_label(f"power [dB re the panel's peak, {DYNAMIC_RANGE_DB:g} dB shown]", fontsize=8)
+    fig.suptitle(f"frame {t}", fontsize=10)
+    return fig
+
+
 def write_png(
     corpus_dir: str | Path, sequence: str, out_path: str | Path, frame: int | None = None
 ) -> int:
-    """Writes a summary PNG of one frame: raw (top) and background-subtracted (bottom) heatmaps of
-    both views with the projected skeleton. Returns the frame shown."""
+    """Writes a summary PNG of one frame (``preview_figure``). Returns the frame shown."""
+    import io
+
     manifest, entry, path = _open_sequence(corpus_dir, sequence)
-    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
     t = _frame_of(entry, frame)
     with h5py.File(path, "r") as f:
-        kp, present = f["labels/keypoints"][t], f["labels/present"][t]
-        panels = []
-        for v in ("horizontal", "vertical"):
-            maps = read_power(f[f"radar/{v}"])
-            fov = f[f"radar/fov_{v}"][()]
-            background = np.median(maps, axis=0)
-            moving = np.abs(maps[t] - background)
-            panels.append(
-                [
-                    _view_image(maps[t], fov, grids[v], v, kp, present),
-                    _view_image(moving, fov, grids[v], v, kp, present),
-                ]
-            )
-    image = _tile([[raw for raw, _ in panels], [moving for _, moving in panels]])
+        fig = preview_figure(manifest, f, t)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
 
     def write(tmp: str) -> None:
-        Path(tmp).write_bytes(encode_png(image))
+        Path(tmp).write_bytes(buf.getvalue())
 
     atomic_write(out_path, write)
     return t

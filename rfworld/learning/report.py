@@ -1,10 +1,12 @@
 """``report RUNS_DIR``: markdown tables in the layout of TGUL's tables 1 and 2 from evaluation JSONs.
 
 Every ``*.json`` under the directory whose ``kind`` is ``evaluation`` (written by ``evaluate
---out``) is one cell source. One table per setting (fixed feature, fine-tune) and training split
-(labelled fraction): rows are the pretraining methods the tasks started from (``random`` for
-random init), columns the tasks' metrics, and a second column group gives the relative improvement
-over random init (pose error: lower is better). Where runs of an init and of random init share
+--out``) is one cell source. One table per setting (fixed feature, fine-tune), training split
+(labelled fraction) and training settings (runs of another width or length apart; seeds
+together): rows are the pretraining methods the tasks started from (``random`` for random init),
+columns the tasks' metrics that some run has (the mean, +- its standard error over two or more
+runs), and a second column group gives the relative improvement over random init (pose error:
+lower is better). Where runs of an init and of random init share
 seeds (``config.seed`` of the evaluated checkpoint), a paired table gives, per metric, how many
 seeds the init is ahead in, the mean paired difference and an exact sign-flip test's p-value. One bar
 chart per task compares the methods.
@@ -77,8 +79,34 @@ def paired_comparison(ours: dict[int, float], base: dict[int, float], higher: bo
     return {"n": n, "ahead": ahead, "mean_diff": float(d.mean()), "sem": sem, "p_value": p_value}
 
 
-def _fmt(v) -> str:
-    return "-" if v is None else f"{v:.1f}" if abs(v) >= 10 else f"{v:.3f}"
+def _fmt(v, sem: float | None = None) -> str:
+    """A cell: ``v`` (1 decimal from 10 up, else 3), and ``+- sem`` when given."""
+    if v is None:
+        return "-"
+    digits = 1 if abs(v) >= 10 else 3
+    return f"{v:.{digits}f}" + ("" if sem is None else f" ± {sem:.{digits}f}")
+
+
+def _sem(values: list[float]) -> float | None:
+    """Standard error of the mean of ``values`` (None for fewer than two)."""
+    if len(values) < 2:
+        return None
+    return float(np.std(values, ddof=1) / np.sqrt(len(values)))
+
+
+GROUP_IGNORED = ("seed", "num_workers", "memory_format", "cudnn_algorithms", "split")
+"""Training settings that do not separate runs into tables: the seed (runs of one setting with
+other seeds are averaged), the machine's layout choices, and the split (tables are per split)."""
+
+
+def _config_groups(results: list[dict]) -> list[str]:
+    """Each result's table label: the training settings (``config``) that differ among the
+    results, as ``name value`` pairs (``""`` where none differ), so that runs of another width or
+    length are not averaged as if they were seeds."""
+    configs = [r.get("config") or {} for r in results]
+    keys = sorted({k for c in configs for k in c} - set(GROUP_IGNORED))
+    varying = [k for k in keys if len({json.dumps(c.get(k), sort_keys=True) for c in configs}) > 1]
+    return [", ".join(f"{k} {c.get(k)}" for k in varying) for c in configs]
 
 
 def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
@@ -98,8 +126,9 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     floors: dict[tuple[str, str], list[float]] = {}
     starts: dict[tuple[str, str], list[tuple[float, float, float]]] = {}  # the pose head's start
     labels = _init_labels(results)
-    for r, label in zip(results, labels, strict=True):
-        key = (r.get("setting") or "?", r.get("train_split") or "train")
+    groups = _config_groups(results)
+    for r, label, group in zip(results, labels, groups, strict=True):
+        key = (r.get("setting") or "?", r.get("train_split") or "train", group)
         row = runs.setdefault(key, {}).setdefault(label, {})
         seeded = by_seed.setdefault(key, {}).setdefault(label, {})
         seed = (r.get("config") or {}).get("seed")
@@ -125,6 +154,10 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
         key: {name: {k: float(np.mean(v)) for k, v in row.items()} for name, row in rows.items()}
         for key, rows in runs.items()
     }
+    spread = {
+        key: {name: {k: _sem(v) for k, v in row.items()} for name, row in rows.items()}
+        for key, rows in runs.items()
+    }
     counts = {
         key: {name: max(len(v) for v in row.values()) for name, row in rows.items() if row}
         for key, rows in runs.items()
@@ -135,10 +168,13 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
         f"From {len(results)} evaluation files under `{runs_dir}`.",
         "",
     ]
-    for (setting, split), rows in sorted(tables.items()):
+    for key, rows in sorted(tables.items()):
+        setting, split, group = key
         title = {"fixed": "Fixed feature extractor", "finetune": "Fine-tune"}.get(setting, setting)
-        lines += [f"## {title}, trained on `{split}`", ""]
-        heads = [c[2] for c in COLUMNS]
+        lines += [f"## {title}, trained on `{split}`" + (f", {group}" if group else ""), ""]
+        # Only the metrics some run of this table has.
+        columns = [c for c in COLUMNS if any(c[:2] in vals for vals in rows.values())]
+        heads = [c[2] for c in columns]
         lines.append(
             "| init | runs | "
             + " | ".join(heads)
@@ -146,33 +182,34 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
             + " | ".join(f"vs random: {h}" for h in heads)
             + " |"
         )
-        lines.append("|---" * (2 + 2 * len(COLUMNS)) + "|")
+        lines.append("|---" * (2 + 2 * len(columns)) + "|")
         base = rows.get("random", {})
         order = ["random"] + sorted(k for k in rows if k != "random")
         for name in [n for n in order if n in rows]:
             vals = rows[name]
-            cells = [_fmt(vals.get((t, m))) for t, m, _, _ in COLUMNS]
+            sems = spread[key][name]
+            cells = [_fmt(vals.get((t, m)), sems.get((t, m))) for t, m, _, _ in columns]
             rel = []
-            for t, m, _, higher in COLUMNS:
+            for t, m, _, higher in columns:
                 v, b = vals.get((t, m)), base.get((t, m))
                 if v is None or b is None or b == 0 or name == "random":
                     rel.append("-")
                 else:
                     gain = (v - b) / abs(b) if higher else (b - v) / abs(b)
                     rel.append(f"{100 * gain:+.1f} %")
-            n = counts[(setting, split)].get(name, 0)
+            n = counts[key].get(name, 0)
             lines.append(f"| {name} | {n} | " + " | ".join(cells) + " | " + " | ".join(rel) + " |")
         lines.append("")
-        lines += _paired_lines(by_seed.get((setting, split), {}))
-        if (setting, split) in floors:
-            floor = float(np.mean(floors[(setting, split)]))
+        lines += _paired_lines(by_seed.get(key, {}))
+        if key in floors:
+            floor = float(np.mean(floors[key]))
             lines += [
                 f"Mean training pose (no model), root-relative: {_fmt(floor)} mm; a root-relative "
                 "error at or above it means the body's shape was not learned.",
                 "",
             ]
-        if (setting, split) in starts:
-            error, root, near = np.mean(starts[(setting, split)], axis=0)
+        if key in starts:
+            error, root, near = np.mean(starts[key], axis=0)
             on_person = (
                 ""
                 if np.isnan(near)
@@ -188,7 +225,8 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     lines += [
         "Relative improvement: (metric - random) / random, and (random - error) / random for the "
         "pose errors, so positive is better everywhere. Each cell is the mean over the `runs` "
-        "evaluations of that init (seeds).",
+        "evaluations of that init (seeds), +- its standard error where there are two or more. "
+        "Runs whose training settings differ (other than the seed) are in separate tables.",
         "",
     ]
     for task in sorted({c[0] for c in COLUMNS}):
@@ -259,11 +297,12 @@ def _paired_lines(rows: dict[str, dict]) -> list[str]:
 def _plot(tables, task: str, png: Path) -> bool:
     cols = [c for c in COLUMNS if c[0] == task]
     series = []
-    for (setting, split), rows in sorted(tables.items()):
+    for (setting, split, group), rows in sorted(tables.items()):
         for name, vals in sorted(rows.items()):
             v = vals.get((cols[0][0], cols[0][1]))
             if v is not None:
-                series.append((f"{name}\n{setting}/{split}", v))
+                where = f"{setting}/{split}" + (f"\n{group}" if group else "")
+                series.append((f"{name}\n{where}", v))
     if not series:
         return False
     import io

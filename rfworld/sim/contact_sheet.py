@@ -145,3 +145,26 @@ def render_contact_sheet(columns: int = 6, actions: tuple[str, ...] = ACTION_CLA
         r, c = divmod(i, columns)
         sheet[r * TILE_PX : (r + 1) * TILE_PX, c * TILE_PX : (c + 1) * TILE_PX] = tile
     return sheet
+
+
+def label_tiles(sheet: np.ndarray, actions: tuple[str, ...], columns: int) -> np.ndarray:
+    """``sheet`` [H, W, 3] uint8 (``render_contact_sheet``) with each tile's action name written
+    in its top-left corner (matplotlib's text, on a white box); same shape."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    h, w = sheet.shape[:2]
+    fig = Figure(figsize=(w / 100, h / 100), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.imshow(sheet, interpolation="nearest")
+    ax.set_axis_off()
+    for i, action in enumerate(actions):
+        r, c = divmod(i, columns)
+        ax.text(c * TILE_PX + 6, r * TILE_PX + 6, action.replace("_", " "), fontsize=10,
+                va="top", ha="left", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})  # fmt: skip
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()

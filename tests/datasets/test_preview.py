@@ -1,7 +1,8 @@
+import numpy as np
 from mcap.reader import make_reader
 
 from rfworld.datasets.preview import write_mcap, write_png
-from rfworld.datasets.schema import read_manifest
+from rfworld.datasets.schema import SKELETON_EDGES, read_manifest
 
 
 def test_mcap_has_every_topic_once_per_frame_in_time_order(tiny_corpus, tmp_path):
@@ -31,6 +32,32 @@ def test_png_summary_is_a_png(tiny_corpus, tmp_path):
     frame = write_png(tiny_corpus, entry["id"], out)
     assert frame == entry["frames"] // 2
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_png_summary_has_metric_axes_a_db_colour_bar_and_the_skeleton(tiny_corpus):
+    """The summary's panels span the grids' extents in metres with labelled axes, share one
+    colour bar in dB, and draw each present person's bones where the labels project."""
+    import h5py
+
+    from rfworld.datasets.preview import preview_figure
+
+    manifest = read_manifest(tiny_corpus)
+    entry = manifest["sequences"][0]
+    with h5py.File(tiny_corpus / entry["file"]) as f:
+        fig = preview_figure(manifest, f, 3)
+        kp, present = f["labels/keypoints"][3], f["labels/present"][3]
+    panels, bar = fig.axes[:4], fig.axes[4]
+    (d0, d1), (x0, x1) = manifest["grids"]["horizontal"]["extent_m"]
+    assert panels[0].get_xlabel() == "azimuth x [m]" and panels[0].get_ylabel() == "depth [m]"
+    assert panels[2].get_xlabel() == "depth [m]" and panels[2].get_ylabel() == "elevation z [m]"
+    assert panels[0].images[0].get_extent() == [x0, x1, d0, d1]
+    assert "dB" in bar.get_ylabel()
+    assert all(len(ax.lines) == len(SKELETON_EDGES) * present.sum() > 0 for ax in panels)
+    # The first bone of the first person sits on its keypoints' horizontal projection.
+    x, y, z = kp[np.flatnonzero(present)[0]].T
+    a, b = SKELETON_EDGES[0]
+    np.testing.assert_allclose(panels[0].lines[0].get_xdata(), [x[a], x[b]])
+    np.testing.assert_allclose(panels[0].lines[0].get_ydata(), np.hypot(y, z)[[a, b]])
 
 
 def test_mcap_labels_carry_the_vital_signs(tiny_corpus, tmp_path):

@@ -125,7 +125,7 @@ def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
     write("r1", "random", 600.0, 220.0)
     write("p0", "inpaint_tgul", 450.0, 150.0)
     text = build_report(tmp_path).read_text()
-    assert "| random | 2 | 500.0 | 210.0 |" in text
+    assert "| random | 2 | 500.0 ± 100.0 | 210.0 ± 10.0 |" in text  # mean ± standard error
     # (500 - 450) / 500 = +10 %, (210 - 150) / 210 = +28.6 %
     assert "| inpaint_tgul | 1 | 450.0 | 150.0 |" in text and "+10.0 % | +28.6 %" in text
     assert "root-relative: 180.0 mm" in text
@@ -133,7 +133,8 @@ def test_report_averages_seeds_and_states_the_mean_pose_floor(tmp_path):
         "starting point (the mean training pose at every box, no features): 420.0 mm, root 390.0"
         " mm, on the frames whose box is on the person 310.0 mm" in text
     )
-    assert "| inpaint_tgul | 1 | 450.0 | 150.0 | - | 350.0 |" in text
+    # The root error column no run has is left out.
+    assert "| inpaint_tgul | 1 | 450.0 | 150.0 | 350.0 |" in text and "pose root [mm]" not in text
 
 
 def test_paired_comparison_by_hand():
@@ -208,8 +209,8 @@ def test_report_keeps_pretraining_runs_of_one_method_apart(tmp_path):
                 doc["init"] = init  # the newer layout
             (tmp_path / f"{name}_{seed}.json").write_text(json.dumps(doc))
     text = build_report(tmp_path).read_text()
-    assert "| inpaint_tgul (inpaint_tgul) | 2 | 495.0 |" in text
-    assert "| inpaint_tgul (inpaint_tgul_seed1) | 2 | 520.0 |" in text
+    assert "| inpaint_tgul (inpaint_tgul) | 2 | 495.0 ± 5.0 |" in text
+    assert "| inpaint_tgul (inpaint_tgul_seed1) | 2 | 520.0 ± 10.0 |" in text
     assert "| inpaint_tgul (inpaint_tgul) | pose error [mm] | 2 | 2 | -15.00 |" in text
     assert "| inpaint_tgul (inpaint_tgul_seed1) | pose error [mm] | 2 | 0 | +10.00 |" in text
     # Another inpaint_tgul_seed1 elsewhere: both named by their whole path.
@@ -221,7 +222,24 @@ def test_report_keeps_pretraining_runs_of_one_method_apart(tmp_path):
     assert "| inpaint_tgul (other/inpaint_tgul_seed1) | 1 |" in text
     for f in [*tmp_path.glob("b_*.json"), *tmp_path.glob("c_*.json")]:
         f.unlink()
-    assert "| inpaint_tgul | 2 | 495.0 |" in build_report(tmp_path).read_text()
+    assert "| inpaint_tgul | 2 | 495.0 ± 5.0 |" in build_report(tmp_path).read_text()
+
+
+def test_report_keeps_runs_of_other_settings_in_their_own_tables(tmp_path):
+    """Random-init runs of width 4 and 8 are two tables, not two seeds of one; seeds of one
+    width average in their table."""
+    from rfworld.learning.report import build_report
+
+    for name, width, seed, error in (("a", 4, 0, 500.0), ("b", 4, 1, 520.0), ("c", 8, 0, 400.0)):
+        doc = {"kind": "evaluation", "task": "pose", "setting": "fixed", "train_split": "train",
+               "init_method": "random", "config": {"seed": seed, "width": width, "num_workers": seed},
+               "metrics": {"mean_error_mm": error}}  # fmt: skip
+        (tmp_path / f"{name}.json").write_text(json.dumps(doc))
+    text = build_report(tmp_path).read_text()
+    assert "## Fixed feature extractor, trained on `train`, width 4" in text
+    assert "## Fixed feature extractor, trained on `train`, width 8" in text
+    assert "| random | 2 | 510.0 ± 10.0 |" in text and "| random | 1 | 400.0 |" in text
+    assert "num_workers" not in text
 
 
 def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny_corpus, tmp_path):

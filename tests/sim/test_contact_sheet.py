@@ -15,6 +15,15 @@ tiles = [sheet[:TILE_PX, :TILE_PX], sheet[:TILE_PX, TILE_PX:], sheet[TILE_PX:, :
 assert all(t.std() > 5 for t in tiles), "a tile is empty"
 assert (sheet[TILE_PX:, TILE_PX:] == 255).all(), "the unused tile is not blank"
 assert not np.array_equal(tiles[0], tiles[1])
+from rfworld.sim.contact_sheet import label_tiles
+named = label_tiles(sheet, ("wave", "shake_hands", "fall"), 2)
+assert named.shape == sheet.shape and named.dtype == np.uint8
+corner = (slice(4, 24), slice(4, 60))  # where a tile's name is written
+for r, c in ((0, 0), (0, 1), (1, 0)):
+    y, x = r * TILE_PX, c * TILE_PX
+    got = named[y:y + TILE_PX, x:x + TILE_PX]
+    assert (got[corner] != sheet[y:y + TILE_PX, x:x + TILE_PX][corner]).any(), "no name"
+    assert np.abs(got[TILE_PX // 2:].astype(int) - sheet[y + TILE_PX // 2:y + TILE_PX, x:x + TILE_PX]).mean() < 1
 print("ok")
 """
 
