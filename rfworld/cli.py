@@ -433,7 +433,8 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
 
     def body():
-        from rfworld.learning.train import pretrain, train_pose
+        from rfworld.learning.pose import train_pose
+        from rfworld.learning.train import pretrain
 
         cfg = _train_config(a)
         cfg = dataclasses.replace(cfg, split=_training_split(a, cfg.split))

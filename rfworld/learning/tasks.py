@@ -37,6 +37,7 @@ from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
+from rfworld.learning.encoder_init import load_init, prepare_encoder
 from rfworld.learning.features import FeatureCache, frozen_features
 from rfworld.learning.floors import prior_action_map, reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
@@ -50,6 +51,8 @@ from rfworld.learning.model import (
     crop_rois,
     per_person,
 )
+from rfworld.learning.pose import evaluate_pose
+from rfworld.learning.train import SETTINGS, TrainConfig, _dataset, _device, _file_sha256, _fit
 
 ACTION_THRESHOLDS = (0.1, 0.5)
 REID_DIM = 128
@@ -124,35 +127,6 @@ class ReidModel(nn.Module):
         return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
 
 
-def load_init(init: str | None, cfg):
-    """The pretraining checkpoint ``init`` (None: random init) and ``cfg`` with its width.
-
-    Raises:
-      InputError: not a pretraining checkpoint.
-    """
-    state = load_checkpoint(init) if init else None
-    if state is not None and state.get("kind") != "pretrain":
-        raise InputError(f"--init {init}: not a pretraining checkpoint")
-    if state is not None and state["model_config"]["width"] != cfg.width:
-        cfg = dataclasses.replace(cfg, width=int(state["model_config"]["width"]))
-    return state, cfg
-
-
-def prepare_encoder(model: nn.Module, init_state, setting: str) -> nn.Module:
-    """Loads the pretrained encoder into ``model`` (if any) and freezes it for ``fixed``."""
-    if init_state is not None:
-        enc = {
-            k[len("encoder.") :]: v
-            for k, v in init_state["model"].items()
-            if k.startswith("encoder.")
-        }
-        model.encoder.load_state_dict(enc)
-    if setting == "fixed":
-        for p in model.encoder.parameters():
-            p.requires_grad_(False)
-    return model
-
-
 def train_task(
     task: str,
     data_dir: str | Path,
@@ -164,13 +138,11 @@ def train_task(
     resume: bool = False,
     progress: bool = True,
 ) -> dict | None:
-    """Trains ``action`` or ``reid`` (``pose`` lives in ``rfworld.learning.train``).
+    """Trains ``action`` or ``reid`` (``pose`` lives in ``rfworld.learning.pose``).
 
     Raises:
       InputError: unknown task or setting, bad init checkpoint, config, corpus or run directory.
     """
-    from rfworld.learning.train import SETTINGS, _file_sha256, _fit
-
     if setting not in SETTINGS:
         raise InputError(f"--setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}")
     init_state, cfg = load_init(init, cfg)
@@ -242,8 +214,6 @@ def train_task(
 
 
 def _restore(checkpoint, data_dir, device):
-    from rfworld.learning.train import TrainConfig, _device
-
     state = load_checkpoint(checkpoint)
     dev = _device(device)
     known = {f.name for f in dataclasses.fields(TrainConfig)}
@@ -263,8 +233,6 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
     model.load_state_dict(state["model"])
     model.eval()
     norm = Normalizer(**state["normalizer"])
-    from rfworld.learning.train import _dataset
-
     ds = _dataset(data_dir, split, cfg, max(1, cfg.clip_len // 2), max_people=TASK_PEOPLE)
     entries = {e["id"]: e for e in manifest["sequences"]}
     shape = {s: (entries[s]["frames"], TASK_PEOPLE) for s in ds.sequence_ids}
@@ -346,8 +314,6 @@ def _class_counts(data_dir, sequence_ids: list[str], num_classes: int):
 
 def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
     """Re-ID mAP, CMC-1 and CMC-5 on the saved query / gallery split."""
-    from rfworld.learning.train import _dataset
-
     state, dev, cfg, manifest = _restore(checkpoint, data_dir, device)
     if state.get("kind") != "reid":
         raise InputError(f"--checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)")
@@ -392,8 +358,6 @@ def evaluate_task(task, checkpoint, data_dir, split="test", device="cpu") -> dic
     Raises:
       InputError: unknown task, or a checkpoint of another task.
     """
-    from rfworld.learning.train import _file_sha256, evaluate_pose
-
     if task == "pose":
         values = evaluate_pose(checkpoint, data_dir, split, device)
     elif task == "action":

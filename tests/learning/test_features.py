@@ -6,8 +6,8 @@ import json
 import pytest
 import torch
 
+import rfworld.learning.pose as pose_module
 import rfworld.learning.tasks as tasks_module
-import rfworld.learning.train as train_module
 from rfworld.cli import train_main
 from rfworld.datasets.reader import RadarClipDataset
 from rfworld.learning.features import FeatureCache
@@ -68,7 +68,7 @@ def test_fixed_feature_training_is_the_same_with_the_cache(
     """Once the cache holds every training clip, the later epochs read no heatmaps. (Pose also
     caches its validation split's features in a second cache, and once it holds every clip its
     validations read no heatmaps: the same errors from fewer reads.)"""
-    module = train_module if task == "pose" else tasks_module
+    module = pose_module if task == "pose" else tasks_module
     reads = []
     getitem = RadarClipDataset.__getitem__
 

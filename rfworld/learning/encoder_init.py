@@ -1,0 +1,40 @@
+"""Where a task's encoder starts: random init or a pretraining checkpoint, frozen for the
+fixed-feature setting (TGUL section 6's two settings)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from torch import nn
+
+from rfworld.errors import InputError
+from rfworld.learning.checkpoint import load_checkpoint
+
+
+def load_init(init: str | None, cfg):
+    """The pretraining checkpoint ``init`` (None: random init) and ``cfg`` with its width.
+
+    Raises:
+      InputError: not a pretraining checkpoint.
+    """
+    state = load_checkpoint(init) if init else None
+    if state is not None and state.get("kind") != "pretrain":
+        raise InputError(f"--init {init}: not a pretraining checkpoint")
+    if state is not None and state["model_config"]["width"] != cfg.width:
+        cfg = dataclasses.replace(cfg, width=int(state["model_config"]["width"]))
+    return state, cfg
+
+
+def prepare_encoder(model: nn.Module, init_state, setting: str) -> nn.Module:
+    """Loads the pretrained encoder into ``model`` (if any) and freezes it for ``fixed``."""
+    if init_state is not None:
+        enc = {
+            k[len("encoder.") :]: v
+            for k, v in init_state["model"].items()
+            if k.startswith("encoder.")
+        }
+        model.encoder.load_state_dict(enc)
+    if setting == "fixed":
+        for p in model.encoder.parameters():
+            p.requires_grad_(False)
+    return model

@@ -1,0 +1,387 @@
+"""The pose task (``train --task pose``, ``evaluate --task pose``): the model (encoder, per-frame
+ROI Align at each person's boxes, a pose head), its loss, its training with per-epoch validation
+and its evaluation beside the trivial floors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader
+
+from rfworld.datasets.reader import person_keypoints
+from rfworld.datasets.schema import KEYPOINT_NAMES, VIEWS, GridSpec, read_manifest, read_split
+from rfworld.errors import InputError
+from rfworld.learning.checkpoint import load_checkpoint
+from rfworld.learning.encoder_init import load_init, prepare_encoder
+from rfworld.learning.features import FeatureCache, frozen_features
+from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
+from rfworld.learning.inputs import (
+    TASK_PEOPLE,
+    Normalizer,
+    all_boxes,
+    box_anchor_m,
+    boxed,
+    has_box,
+)
+from rfworld.learning.metrics import ROOT_JOINTS, PoseError, mean_pose_error_mm, pose_error
+from rfworld.learning.model import (
+    FEATURE_STRIDE,
+    ModelConfig,
+    RadarEncoder,
+    box_track,
+    crop_rois,
+    per_person,
+    pose_head,
+)
+from rfworld.learning.train import SETTINGS, TrainConfig, _dataset, _device, _file_sha256, _fit
+
+
+class PoseModel(nn.Module):
+    """Encoder + per-frame ROI Align at the person's boxes + pose head; keypoints [m] radar frame."""
+
+    def __init__(self, cfg: ModelConfig, grids: dict[str, GridSpec]):
+        super().__init__()
+        self.cfg = cfg
+        self.grids = grids
+        self.encoder = RadarEncoder(cfg)
+        self.head = pose_head(cfg, self.encoder.out_channels, grids)
+
+    def forward(
+        self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor], feats: dict | None = None
+    ) -> torch.Tensor:
+        """x {view: [B, T, H, W]}, boxes {view: [B, T, 4]} -> [B, T, 14, 3] keypoints [m], or
+        boxes {view: [B, T, P, 4]} (P people, one encoder pass) -> [B, T, P, 14, 3]. ``feats``:
+        the encoder's output for x when already known (a frozen encoder's, cached)."""
+        feats = self.encoder(x) if feats is None else feats
+        if self.cfg.pose_head == "heatmap":
+            return self._heatmap_keypoints(x, feats, boxes)
+
+        def one(box):
+            b, t = box["horizontal"].shape[:2]
+            rois = {
+                v: crop_rois(feats[v], box[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(
+                    0, 1
+                )
+                for v in VIEWS
+            }
+            anchor = box_anchor_m(box, self.grids)
+            crops = None
+            if self.cfg.pose_crop > 0:
+                n = self.cfg.pose_crop
+                crops = {v: crop_rois(x[v][:, None], box[v], n, 1.0).flatten(0, 1) for v in VIEWS}
+            offsets = self.head(rois, box_track(anchor, has_box(box)), crops).view(b, t, -1, 3)
+            return anchor[:, :, None, :] + offsets
+
+        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
+
+    def _heatmap_keypoints(self, x, feats, boxes) -> torch.Tensor:
+        """The heatmap head's keypoints (``forward``'s shapes): every frame's maps and features
+        flattened to [B * T, ...] once, then one head pass per person."""
+        b, t = x["horizontal"].shape[:2]
+        maps = {v: x[v].reshape(b * t, 1, *x[v].shape[2:]) for v in VIEWS}
+        flat = {v: feats[v].transpose(1, 2).flatten(0, 1) for v in VIEWS}
+
+        def one(box):
+            return self.head(maps, flat, {v: box[v].reshape(b * t, 4) for v in VIEWS}).view(
+                b, t, -1, 3
+            )
+
+        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
+
+
+ON_PERSON_M = TrainConfig.box_gate_m
+"""[m] a box anchor this close to the true root counts as on the person (evaluation's subset when
+the run trained without a gate): the default gate."""
+
+
+def _within_gate(anchor_m: torch.Tensor, keypoints: torch.Tensor, gate_m: float) -> torch.Tensor:
+    """[...] bool: the box anchor [..., 3] [m] lies within ``gate_m`` [m] of the root of the
+    keypoints [..., 14, 3] (every frame when ``gate_m`` is 0)."""
+    if gate_m <= 0:
+        return torch.ones(anchor_m.shape[:-1], dtype=torch.bool, device=anchor_m.device)
+    root = keypoints[..., list(ROOT_JOINTS), :].mean(-2)
+    return torch.linalg.norm(anchor_m - root, dim=-1) <= gate_m
+
+
+def mean_keypoint_offset(
+    clips: list[dict], grids: dict[str, GridSpec], gate_m: float = 0.0
+) -> torch.Tensor:
+    """[14, 3] mean offset [m] of the keypoints from their box anchor over boxed person-frames
+    (with ``gate_m`` > 0, only those whose anchor lies within that of the root [m])."""
+    offsets = []
+    for c in clips:
+        anchor = box_anchor_m({v: c[f"boxes_{v}"] for v in VIEWS}, grids)  # [T, P, 3]
+        keep = boxed({k: c[k][None] for k in ("present", "boxes_horizontal", "boxes_vertical")})[0]
+        keep &= _within_gate(anchor, c["keypoints"], gate_m)
+        offsets.append((c["keypoints"] - anchor[..., None, :])[keep])
+    offsets = torch.cat(offsets) if offsets else torch.zeros(0, 14, 3)
+    return offsets.mean(0) if len(offsets) else torch.zeros(14, 3)
+
+
+def _keypoint_loss(
+    pred: torch.Tensor, batch: dict, dev, anchor_m: torch.Tensor | None = None, gate_m: float = 0.0
+) -> torch.Tensor:
+    """Pose loss [m] over person-frames that are present and boxed; pred and the labels
+    [B, T, P, 14, 3]: the root's distance plus the mean root-relative keypoint distance.
+
+    Split so that the body's shape is learned even while its place is uncertain: with the plain
+    mean keypoint distance a box that is off by more than the body's size pulls every keypoint the
+    same way, and the head learns little beyond the mean pose. With ``gate_m`` > 0, person-frames
+    whose box anchor (``anchor_m`` [B, T, P, 3] [m]) is farther than that from the true root are
+    left out too.
+    """
+    true = batch["keypoints"].to(dev)
+    roots = list(ROOT_JOINTS)
+    pred_root = pred[..., roots, :].mean(-2, keepdim=True)
+    true_root = true[..., roots, :].mean(-2, keepdim=True)
+    valid = boxed(batch).to(dev)
+    if gate_m > 0:
+        valid &= _within_gate(anchor_m.to(dev), true, gate_m)
+    valid = valid.float()
+    place = torch.linalg.norm(pred_root - true_root, dim=-1)[..., 0]
+    shape = torch.linalg.norm((pred - pred_root) - (true - true_root), dim=-1).mean(-1)
+    return ((place + shape) * valid).sum() / valid.sum().clamp_min(1.0)
+
+
+def train_pose(
+    data_dir: str | Path,
+    out_dir: str | Path,
+    cfg: TrainConfig,
+    init: str | None = None,
+    setting: str = "fixed",
+    device: str = "cpu",
+    resume: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Trains the pose task from random init or a pretraining checkpoint (``init``).
+
+    ``setting="fixed"`` trains only the pose head on a frozen encoder; ``"finetune"`` trains all.
+
+    Raises:
+      InputError: bad setting, init checkpoint, config, corpus or run directory.
+    """
+    if setting not in SETTINGS:
+        raise InputError(f"--setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}")
+    init_state, cfg = load_init(init, cfg)
+    extra: dict = {}
+
+    def build(grids, samples):
+        model = PoseModel(cfg.model_config(), grids)
+        offset = mean_keypoint_offset(samples, grids, cfg.box_gate_m)
+        model.head.init_mean_offset(offset)
+        # Kept in the checkpoint: evaluation scores this starting point as a baseline.
+        extra["start_offset_m"] = offset.tolist()
+        return prepare_encoder(model, init_state, setting)
+
+    # A head that reads the input maps needs them at every step: no feature cache.
+    cached = setting == "fixed" and not cfg.model_config().pose_reads_input
+    cache = FeatureCache() if cached else None
+    val_cache = FeatureCache() if cached else None
+
+    def step_loss(model, x, batch, dev, gen):
+        boxes = all_boxes(batch, dev)
+        pred = model(x, boxes, frozen_features(cache, model, x, batch))
+        anchor = box_anchor_m(boxes, model.grids) if cfg.box_gate_m > 0 else None
+        return {"loss": _keypoint_loss(pred, batch, dev, anchor, cfg.box_gate_m)}
+
+    extra |= {
+        "task": "pose",
+        "setting": setting,
+        "init": str(init) if init else "random",
+        "init_method": init_state["name"] if init_state is not None else "random",
+        "init_sha256": _file_sha256(Path(init)) if init else None,
+    }
+    return _fit(
+        "pose",
+        "pose",
+        data_dir,
+        out_dir,
+        cfg,
+        device,
+        resume,
+        progress,
+        build=build,
+        step_loss=step_loss,
+        trainable=lambda m: m.parameters(),
+        extra_state=extra,
+        normalizer=init_state["normalizer"] if init_state is not None else None,
+        max_people=TASK_PEOPLE,
+        validate=_pose_validation(data_dir, cfg, val_cache),
+        run_stats=lambda: {
+            "feature_cache": cache.stats() if cache is not None else None,
+            "val_feature_cache": val_cache.stats() if val_cache is not None else None,
+        },
+        feature_cache=cache,
+    )
+
+
+def _pose_batches(model, ds, normalizer, dev, batch_size: int = 8, cache=None, labels=None):
+    """(batch, boxes, keypoints [B, T, P, 14, 3] [m]) for the clips of ``ds`` in order, the
+    model in eval mode and without gradients; ``cache`` a FeatureCache for a frozen encoder.
+    ``labels``: the batches without their heatmaps, to use instead of reading ``ds`` when
+    ``cache`` holds every clip's features."""
+    model.eval()
+    # Its own generator: creating the loader's iterator leaves the global RNG (training's) alone.
+    loader = DataLoader(ds, batch_size=batch_size, generator=torch.Generator())
+    with torch.no_grad():
+        for batch in labels if labels is not None else loader:
+            x = {} if labels is not None else normalizer(batch, dev)
+            boxes = all_boxes(batch, dev)
+            yield batch, boxes, model(x, boxes, frozen_features(cache, model, x, batch))
+
+
+def _pose_validation(data_dir, cfg: TrainConfig, cache: FeatureCache | None):
+    """``validate`` for :func:`_fit`: the mean keypoint error [mm] over the present person-frames
+    of the ``val`` split (``val_error``), scored as ``evaluate`` scores a split; ``cache`` holds
+    a frozen encoder's features of the split (None: the encoder runs each time). Once the cache
+    holds every clip, later validations read no heatmaps: the first one's batches are kept
+    without them."""
+    ds = None
+    labels = None
+
+    def validate(model, normalizer, dev) -> dict:
+        nonlocal ds, labels
+        if ds is None:
+            ds = _dataset(data_dir, "val", cfg, cfg.clip_len, max_people=TASK_PEOPLE)
+        preds, trues, present, seen = [], [], [], []
+        for batch, _, pred in _pose_batches(model, ds, normalizer, dev, cache=cache, labels=labels):
+            preds.append(pred.float().cpu().numpy().reshape(-1, 14, 3))
+            trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
+            present.append(batch["present"].numpy().reshape(-1))
+            if labels is None:
+                seen.append({k: v for k, v in batch.items() if k not in VIEWS})
+        if labels is None and cache is not None and all(cache.holds(b) for b in seen):
+            labels = seen
+        err = pose_error(np.concatenate(preds), np.concatenate(trues), np.concatenate(present))
+        return {"val_error": err.mean_mm}
+
+    return validate
+
+
+def sequence_headings(
+    data_dir: str | Path, sequence_ids: list[str], max_people: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per sequence, the [T, max_people] facing yaw [rad] of each person (NaN where absent) and
+    the heading a track alone shows (``floors.track_heading_rad``, past frames only); labels only."""
+    files = {e["id"]: e for e in read_manifest(data_dir)["sequences"]}
+    out = {}
+    for sid in sequence_ids:
+        with h5py.File(Path(data_dir) / files[sid]["file"], "r") as f:
+            k = f["labels/keypoints"][:, :max_people]
+            here = f["labels/present"][:, :max_people]
+        t, p = here.shape
+        true_h = np.full((t, max_people), np.nan)
+        track_h = np.full((t, max_people), np.nan)
+        true_h[:, :p] = np.where(here, heading_rad(k.reshape(-1, 14, 3)).reshape(t, p), np.nan)
+        track_h[:, :p] = track_heading_rad(k, here, float(files[sid]["fps"]))
+        out[sid] = (true_h, track_h)
+    return out
+
+
+def evaluate_pose(
+    checkpoint: str | Path,
+    data_dir: str | Path,
+    split: str = "test",
+    device: str = "cpu",
+    batch_size: int = 8,
+) -> dict:
+    """Mean keypoint error [mm] of a pose checkpoint on a split.
+
+    Raises:
+      InputError: not a pose checkpoint, or a bad corpus or split.
+    """
+    state = load_checkpoint(checkpoint)
+    if state.get("kind") != "pose":
+        raise InputError(f"--checkpoint {checkpoint}: not a pose checkpoint (train --task pose)")
+    dev = _device(device)
+    cfg = TrainConfig(**state["config"])
+    manifest = read_manifest(data_dir)
+    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    ds = _dataset(data_dir, split, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
+    model = PoseModel(ModelConfig(**state["model_config"]), grids).to(dev)
+    model.load_state_dict(state["model"])
+    model.eval()
+    normalizer = Normalizer(**state["normalizer"])
+    start = state.get("start_offset_m")
+    gate_m = cfg.box_gate_m if cfg.box_gate_m > 0 else ON_PERSON_M
+    preds, starts, trues, valid, with_box, on_person = [], [], [], [], [], []
+    headings = sequence_headings(data_dir, ds.sequence_ids, TASK_PEOPLE)
+    known, tracked = [], []
+    for batch, boxes, pred in _pose_batches(model, ds, normalizer, dev, batch_size):
+        preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
+        for seq, first in zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True):
+            true_h, track_h = headings[ds.sequence_ids[seq]]
+            frames = slice(first, first + cfg.clip_len)
+            known.append(true_h[frames].reshape(-1))
+            tracked.append(track_h[frames].reshape(-1))
+        anchor = box_anchor_m(boxes, grids).cpu()  # [B, T, P, 3]
+        if start is not None:  # the head's starting point: the mean offsets at each box
+            starts.append((anchor[..., None, :] + torch.tensor(start)).numpy().reshape(-1, 14, 3))
+        trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
+        valid.append(batch["present"].numpy().reshape(-1))
+        box = boxed(batch)
+        with_box.append(box.numpy().reshape(-1))
+        on_person.append(
+            (_within_gate(anchor, batch["keypoints"], gate_m) & box).numpy().reshape(-1)
+        )
+    # Every present person-frame is scored, also those without a box (a tracker miss).
+    present, with_box = np.concatenate(valid), np.concatenate(with_box)
+    on_person = np.concatenate(on_person) & present
+    trues, preds = np.concatenate(trues), np.concatenate(preds)
+    err: PoseError = pose_error(preds, trues, present)
+    trained_on = read_split(data_dir, cfg.split)
+    train_keypoints = person_keypoints(data_dir, trained_on, TASK_PEOPLE)
+    floor = mean_pose_error_mm(train_keypoints, trues[present])
+    known, tracked = np.concatenate(known)[present], np.concatenate(tracked)[present]
+    floors = {
+        "heading_known_root_relative_error_mm": heading_pose_error_mm(
+            train_keypoints, trues[present], known
+        ),
+        "track_heading_root_relative_error_mm": heading_pose_error_mm(
+            train_keypoints, trues[present], tracked
+        ),
+        "track_heading_frames": int(np.isfinite(tracked).sum()),
+    }
+    baseline = {}
+    if start is not None:
+        starts = np.concatenate(starts)
+        base: PoseError = pose_error(starts, trues, present)
+        baseline = {
+            "box_mean_pose_error_mm": base.mean_mm,
+            "box_mean_pose_root_error_mm": base.root_mm,
+        }
+    # The person-frames whose box is on the person: where features can place the body at all.
+    subset = {"on_person_gate_m": gate_m, "on_person_frames": int(on_person.sum())}
+    if on_person.any():
+        near_err: PoseError = pose_error(preds, trues, on_person)
+        subset |= {
+            "on_person_error_mm": near_err.mean_mm,
+            "on_person_root_error_mm": near_err.root_mm,
+            "on_person_root_relative_error_mm": near_err.root_relative_mm,
+        }
+        if start is not None:
+            subset["on_person_box_mean_pose_error_mm"] = pose_error(
+                starts, trues, on_person
+            ).mean_mm
+    return {
+        "task": "pose",
+        "split": split,
+        "checkpoint": str(checkpoint),
+        "checkpoint_sha256": _file_sha256(Path(checkpoint)),
+        "mean_error_mm": err.mean_mm,
+        "root_relative_error_mm": err.root_relative_mm,
+        "root_error_mm": err.root_mm,
+        "mean_pose_root_relative_error_mm": floor,
+        **floors,
+        **baseline,
+        **subset,
+        "per_joint_error_mm": dict(zip(KEYPOINT_NAMES, err.per_joint_mm, strict=True)),
+        "frames_scored": err.count,
+        "person_frames_without_box": int((present & ~with_box).sum()),
+        "init": state.get("init"),
+        "setting": state.get("setting"),
+    }
