@@ -21,7 +21,8 @@ import numpy as np
 from train import synthetic_corpus
 
 from rfworld.datasets.atomic import atomic_write_json
-from rfworld.learning.train import EpochSampler, RunBatches, TrainConfig, _dataset, _loader
+from rfworld.learning.loading import EpochSampler, RunBatches, _dataset, _loader
+from rfworld.learning.train import TrainConfig
 
 
 def waits(args) -> dict:

@@ -27,6 +27,7 @@ from rfworld.learning.inputs import (
     boxed,
     has_box,
 )
+from rfworld.learning.loading import _dataset
 from rfworld.learning.metrics import ROOT_JOINTS, PoseError, mean_pose_error_mm, pose_error
 from rfworld.learning.model import (
     FEATURE_STRIDE,
@@ -37,7 +38,7 @@ from rfworld.learning.model import (
     per_person,
     pose_head,
 )
-from rfworld.learning.train import SETTINGS, TrainConfig, _dataset, _device, _file_sha256, _fit
+from rfworld.learning.train import SETTINGS, TrainConfig, _device, _file_sha256, _fit
 
 
 class PoseModel(nn.Module):

@@ -41,6 +41,7 @@ from rfworld.learning.encoder_init import load_init, prepare_encoder
 from rfworld.learning.features import FeatureCache, frozen_features
 from rfworld.learning.floors import prior_action_map, reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
+from rfworld.learning.loading import _dataset
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments, reid_scores
 from rfworld.learning.model import (
     FEATURE_STRIDE,
@@ -52,7 +53,7 @@ from rfworld.learning.model import (
     per_person,
 )
 from rfworld.learning.pose import evaluate_pose
-from rfworld.learning.train import SETTINGS, TrainConfig, _dataset, _device, _file_sha256, _fit
+from rfworld.learning.train import SETTINGS, TrainConfig, _device, _file_sha256, _fit
 
 ACTION_THRESHOLDS = (0.1, 0.5)
 REID_DIM = 128

@@ -8,6 +8,7 @@ it. ``RUN/metrics.json`` holds per-epoch losses; ``RUN/log.jsonl`` one line per 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import itertools
@@ -22,12 +23,10 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write_json
-from rfworld.datasets.reader import RadarClipDataset
-from rfworld.datasets.schema import GridSpec, read_manifest, read_split
+from rfworld.datasets.schema import GridSpec, read_manifest
 from rfworld.errors import InputError
 from rfworld.learning.augment import AUGMENTATIONS, mirror_clips
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
@@ -36,6 +35,7 @@ from rfworld.learning.inputs import (
     Normalizer,
     person_boxes,
 )
+from rfworld.learning.loading import EpochSampler, RunBatches, _dataset, _loader
 from rfworld.learning.masking import MASKING_STRATEGIES
 from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.model import (
@@ -43,7 +43,6 @@ from rfworld.learning.model import (
     ModelConfig,
     to_channels_last,
 )
-from rfworld.learning.tracker import ensure_tracks
 
 SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
@@ -275,103 +274,6 @@ def _global_mean(values: dict[str, torch.Tensor], world: int) -> dict[str, float
     return {k: float(v) / world for k, v in zip(values, stacked.cpu(), strict=True)}
 
 
-class EpochSampler(torch.utils.data.Sampler):
-    """A seeded permutation per epoch (``set_epoch``, as ``DistributedSampler``): every epoch's
-    order depends on the seed and epoch only, so a resumed run sees the same batches."""
-
-    def __init__(self, size: int, seed: int):
-        self.size, self.seed, self.epoch = size, seed, 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def __iter__(self):
-        g = torch.Generator().manual_seed(self.seed * 1000 + self.epoch)
-        return iter(torch.randperm(self.size, generator=g).tolist())
-
-    def __len__(self) -> int:
-        return self.size
-
-
-class RunBatches(torch.utils.data.Sampler):
-    """The batches of epochs ``start`` to ``stop`` - 1 back to back, each epoch's order from
-    ``sampler.set_epoch`` (an :class:`EpochSampler` or ``DistributedSampler``) cut into batches of
-    ``batch_size`` (the last one short), so that one loader iterator serves the whole run and its
-    workers load the next epoch's first batches while the current epoch ends."""
-
-    def __init__(self, sampler, batch_size: int, start: int, stop: int):
-        self.sampler, self.batch_size, self.start, self.stop = sampler, batch_size, start, stop
-        self.per_epoch = math.ceil(len(sampler) / batch_size)
-
-    def __iter__(self):
-        for epoch in range(self.start, self.stop):
-            self.sampler.set_epoch(epoch)
-            order = list(self.sampler)
-            for i in range(0, len(order), self.batch_size):
-                yield order[i : i + self.batch_size]
-
-    def __len__(self) -> int:
-        return (self.stop - self.start) * self.per_epoch
-
-
-def _loader(
-    ds: RadarClipDataset,
-    cfg: TrainConfig,
-    batches: RunBatches,
-    pin: bool,
-    generator: torch.Generator | None = None,
-) -> DataLoader:
-    """One loader, iterated once, for the whole run (no stall at epoch starts: the workers keep
-    prefetching across them); batches are page-locked for a GPU (``pin``) so copies run
-    asynchronously. ``generator`` seeds the workers (None: the global RNG)."""
-    workers = cfg.num_workers
-    return DataLoader(
-        ds,
-        batch_sampler=batches,
-        num_workers=workers,
-        pin_memory=pin,
-        prefetch_factor=4 if workers > 0 else None,
-        generator=generator,
-    )
-
-
-def _dataset(
-    data_dir: str | Path,
-    split: str,
-    cfg: TrainConfig,
-    stride: int,
-    progress: bool = False,
-    within: list[str] | None = None,
-    match_people: bool = True,
-    max_people: int = 1,
-) -> RadarClipDataset:
-    """A split's clips (only its sequences in ``within``, when given) with the configured ROI
-    source (tracking and caching what is missing); tracker boxes matched to the labelled people
-    (``match_people``, for supervised tasks) or in the tracker's own slot order (pretraining)."""
-    ids = read_split(data_dir, split)
-    if within is not None:
-        ids = [i for i in ids if i in set(within)]
-        if not ids:
-            raise InputError(f"split {split!r} has no sequence of the task's training split")
-    # Checks the clips first: a bad clip length fails before any tracking is done or cached.
-    ds = RadarClipDataset(
-        data_dir, split, cfg.clip_len, stride, max_people=max_people, sequence_ids=ids
-    )
-    if cfg.boxes == "truth":
-        return ds
-    boxes_dir = ensure_tracks(data_dir, ids, progress=progress)
-    return RadarClipDataset(
-        data_dir,
-        split,
-        cfg.clip_len,
-        stride,
-        max_people=max_people,
-        sequence_ids=ids,
-        boxes_dir=boxes_dir,
-        match_people=match_people,
-    )
-
-
 def _file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -457,6 +359,144 @@ def cosine_lr(peak: float, step: int, total_steps: int) -> float:
     return peak * 0.5 * (1.0 + math.cos(math.pi * frac))
 
 
+def _refuse_other_settings(state: dict, cfg: TrainConfig, kind: str, name: str, out_dir) -> None:
+    """Raises InputError unless the checkpoint ``state`` was made by this method or task with
+    these settings. Settings added since a run was made read as what they did then; ones that do
+    not change this kind of run are not compared."""
+    ignored = {"epochs", "memory_format", "cudnn_algorithms", "num_workers"} | (
+        {"box_gate_m", "pose_pool", "pose_crop", "pose_head"} if kind != "pose" else set()
+    )
+    old = {**_LEGACY_CONFIG, **state["config"]}
+    old = {k: v for k, v in old.items() if k not in ignored}
+    new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}
+    changed = sorted(k for k in new if old.get(k) != new[k])
+    if changed or state.get("name") != name:
+        what = ", ".join(f"--{k.replace('_', '-')}" for k in changed) or "the method or task"
+        raise InputError(f"--resume: the run in {out_dir} was made with other {what}")
+
+
+def _stepper(model: nn.Module, step_loss, place: _Dist, dev: torch.device) -> nn.Module:
+    """The module a step calls: ``model``'s loss, under DistributedDataParallel across processes
+    (batch norm synchronised on CUDA)."""
+    from torch.nn.parallel import DistributedDataParallel
+
+    stepper: nn.Module = _StepModule(model, step_loss)
+    if place.world > 1:
+        if dev.type == "cuda":
+            stepper = nn.SyncBatchNorm.convert_sync_batchnorm(stepper)
+        stepper = DistributedDataParallel(
+            stepper,
+            device_ids=[dev.index] if dev.type == "cuda" else None,
+            find_unused_parameters=True,
+        )
+    return stepper
+
+
+def _train_step(
+    cfg, model, stepper, opt, x, batch, dev, gen, step: int, total_steps: int, autocast
+):
+    """One optimiser step on ``batch`` (inputs ``x``): the augmentation, the rate of the
+    schedule, the loss under autocast, backward, the update and the method's own after-step
+    (MoCo's queue and key EMA, BYOL's target EMA); returns the losses."""
+    if cfg.augment == "mirror":
+        flip = torch.rand(len(batch["keypoints"]), generator=gen) < 0.5
+        x, batch = mirror_clips(x, batch, flip)
+    if cfg.lr_schedule == "cosine":
+        for group in opt.param_groups:
+            group["lr"] = cosine_lr(cfg.lr, step, total_steps)
+    with autocast():
+        losses = stepper(x, batch, dev, gen)
+    opt.zero_grad(set_to_none=True)
+    losses["loss"].float().backward()
+    opt.step()
+    if hasattr(model, "after_step"):
+        model.after_step((step + 1) / max(1, total_steps))
+    return losses
+
+
+class _CostCheck:
+    """Times a CPU run's steps after ``COST_WARMUP_STEPS`` and, after ``COST_TIMED_STEPS`` more,
+    prints ``cpu_cost_warning`` for the steps left of ``steps``."""
+
+    def __init__(self, steps: int):
+        self.steps, self.t0, self.done = steps, 0.0, False
+
+    def stepped(self, done: int) -> None:
+        """Called after each of this run's steps with how many it has made."""
+        if self.done:
+            return
+        if done == COST_WARMUP_STEPS:
+            self.t0 = time.perf_counter()
+        elif done == COST_WARMUP_STEPS + COST_TIMED_STEPS:
+            per_step = (time.perf_counter() - self.t0) / COST_TIMED_STEPS
+            note = cpu_cost_warning(per_step, self.steps - done)
+            if note:
+                tqdm.write(note, file=sys.stderr)
+            self.done = True
+
+
+def _run_dataset(data_dir, cfg: TrainConfig, place: _Dist, progress, within, match, people):
+    """The run's clips (``_dataset``); under several processes rank 0 builds them first (the
+    tracker and its cache), the others after."""
+    import torch.distributed as torch_dist
+
+    if place.world > 1 and not place.main:
+        torch_dist.barrier()
+    ds = _dataset(
+        data_dir, cfg.split, cfg, cfg.stride or cfg.clip_len, progress and place.main, within,
+        match_people=match, max_people=people,
+    )  # fmt: skip
+    if place.world > 1 and place.main:
+        torch_dist.barrier()
+    return ds
+
+
+class _StepRecord:
+    """What a run notes at each step: the epoch's loss sums, a line of ``log.jsonl`` (``out`` set:
+    the writing process), TensorBoard scalars, the progress bar and the CPU cost check (``cost``)."""
+
+    def __init__(self, name: str, out: Path | None, board, bar, t0: float):
+        self.name, self.out, self.board, self.bar, self.t0 = name, out, board, bar, t0
+        self.cost: _CostCheck | None = None
+        self.sums: dict[str, float] = {}
+        self.batches, self.log, self.at_epoch = 0, None, 0
+
+    @contextlib.contextmanager
+    def epoch(self, epoch: int):
+        """Opens the epoch: its sums start at 0 and the log is appended to, line-buffered (a
+        killed run keeps every step it logged, and the log can be followed)."""
+        self.sums, self.batches, self.at_epoch = {}, 0, epoch
+        if self.out is not None:
+            self.log = open(self.out / "log.jsonl", "a", buffering=1)  # noqa: SIM115
+        try:
+            yield self
+        finally:
+            if self.log is not None:
+                self.log.close()
+                self.log = None
+
+    def step(self, step: int, done: int, vals: dict[str, float], lr: float) -> None:
+        """Step ``step`` (``done`` of this process's run) with losses ``vals`` at rate ``lr``."""
+        self.batches += 1
+        for k, v in vals.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+        if self.log is not None:
+            elapsed_s = round(time.perf_counter() - self.t0, 4)
+            line = {"epoch": self.at_epoch, "step": step, "elapsed_s": elapsed_s, **vals, "lr": lr}
+            self.log.write(json.dumps(line) + "\n")
+        if self.board is not None:
+            for k, v in vals.items():
+                self.board.add_scalar(f"{self.name}/{k}", v, step)
+        self.bar.update(1)
+        self.bar.set_postfix(loss=f"{vals['loss']:.4f}")
+        if self.cost is not None:
+            self.cost.stepped(done)
+
+    def means(self) -> dict[str, float]:
+        """The epoch's mean losses."""
+        return {k: v / self.batches for k, v in self.sums.items()}
+
+
 def _fit(
     kind: str,
     name: str,
@@ -501,10 +541,7 @@ def _fit(
     per step, the losses averaged over the processes, so the global batch's) and TensorBoard
     scalars under ``RUN/tb`` when TensorBoard is installed.
     """
-    import contextlib
-
     import torch.distributed as torch_dist
-    from torch.nn.parallel import DistributedDataParallel
     from torch.utils.data.distributed import DistributedSampler
 
     cfg = cfg.validated()
@@ -524,36 +561,12 @@ def _fit(
     )
     manifest = read_manifest(data_dir)
     grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
-    if place.world > 1 and not place.main:
-        torch_dist.barrier()  # rank 0 tracks and caches first
-    ds = _dataset(
-        data_dir,
-        cfg.split,
-        cfg,
-        cfg.stride or cfg.clip_len,
-        progress and place.main,
-        within,
-        match_people=kind != "pretrain",
-        max_people=max_people,
-    )
-    if place.world > 1 and place.main:
-        torch_dist.barrier()
+    ds = _run_dataset(data_dir, cfg, place, progress, within, kind != "pretrain", max_people)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
     state = load_checkpoint(Path(out_dir) / "last.pt") if resuming else None
     if state is not None:
-        # Settings added since a run was made read as what they did then; ones that do not
-        # change this kind of run are not compared.
-        ignored = {"epochs", "memory_format", "cudnn_algorithms", "num_workers"} | (
-            {"box_gate_m", "pose_pool", "pose_crop", "pose_head"} if kind != "pose" else set()
-        )
-        old = {**_LEGACY_CONFIG, **state["config"]}
-        old = {k: v for k, v in old.items() if k not in ignored}
-        new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}
-        changed = sorted(k for k in new if old.get(k) != new[k])
-        if changed or state.get("name") != name:
-            what = ", ".join(f"--{k.replace('_', '-')}" for k in changed) or "the method or task"
-            raise InputError(f"--resume: the run in {out_dir} was made with other {what}")
+        _refuse_other_settings(state, cfg, kind, name, out_dir)
     samples = [ds[i] for i in range(min(len(ds), 8))]
     if state is not None:
         normalizer = Normalizer(**state["normalizer"])
@@ -573,15 +586,7 @@ def _fit(
         opt.load_state_dict(state["optimizer"])
         start_epoch, step, history = state["epoch"], state["step"], list(state["history"])
         set_rng_state(state["rng"])
-    stepper: nn.Module = _StepModule(model, step_loss)
-    if place.world > 1:
-        if dev.type == "cuda":
-            stepper = nn.SyncBatchNorm.convert_sync_batchnorm(stepper)
-        stepper = DistributedDataParallel(
-            stepper,
-            device_ids=[dev.index] if dev.type == "cuda" else None,
-            find_unused_parameters=True,
-        )
+    stepper = _stepper(model, step_loss, place, dev)
     out = Path(out_dir)
     if place.main:
         out.mkdir(parents=True, exist_ok=True)
@@ -617,60 +622,24 @@ def _fit(
         )
     # One bar for the whole run: its rate and ETA are the run's, not an epoch's.
     bar = tqdm(total=steps_left, desc=name, unit="step", disable=not show)
-    cost_check, first_step, timed_from = show and dev.type == "cpu", step, 0.0
+    record = _StepRecord(name, out if place.main else None, board, bar, t0)
+    record.cost = _CostCheck(steps_left) if show and dev.type == "cpu" else None
+    first_step = step
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
         epoch_t0 = time.perf_counter()
-        sums: dict[str, float] = {}
-        batches = 0
         bar.set_description(f"{name} epoch {epoch + 1}/{cfg.epochs}")
-        # Line-buffered: a killed run keeps every step it logged, and the log can be followed.
-        log = open(out / "log.jsonl", "a", buffering=1) if place.main else None  # noqa: SIM115
-        try:
+        with record.epoch(epoch):
             for batch in itertools.islice(batch_iter, per_epoch):
                 x = {} if heatmap_free else normalizer(batch, dev)
-                if cfg.augment == "mirror":
-                    flip = torch.rand(len(batch["keypoints"]), generator=gen) < 0.5
-                    x, batch = mirror_clips(x, batch, flip)
-                if cfg.lr_schedule == "cosine":
-                    for group in opt.param_groups:
-                        group["lr"] = cosine_lr(cfg.lr, step, total_steps)
-                with autocast():
-                    losses = stepper(x, batch, dev, gen)
-                opt.zero_grad(set_to_none=True)
-                losses["loss"].float().backward()
-                opt.step()
-                if hasattr(model, "after_step"):  # MoCo queue and key EMA, BYOL target EMA
-                    model.after_step((step + 1) / max(1, total_steps))
+                losses = _train_step(
+                    cfg, model, stepper, opt, x, batch, dev, gen, step, total_steps, autocast
+                )
                 step += 1
-                batches += 1
                 clips_seen += len(batch["sequence"]) * place.world
                 vals = _global_mean({k: v.detach() for k, v in losses.items()}, place.world)
-                for k, v in vals.items():
-                    sums[k] = sums.get(k, 0.0) + v
-                if log is not None:
-                    elapsed_s = round(time.perf_counter() - t0, 4)
-                    line = {"epoch": epoch, "step": step, "elapsed_s": elapsed_s, **vals}
-                    line["lr"] = opt.param_groups[0]["lr"]
-                    log.write(json.dumps(line) + "\n")
-                if board is not None:
-                    for k, v in vals.items():
-                        board.add_scalar(f"{name}/{k}", v, step)
-                bar.update(1)
-                bar.set_postfix(loss=f"{vals['loss']:.4f}")
-                done = step - first_step
-                if cost_check and done == COST_WARMUP_STEPS:
-                    timed_from = time.perf_counter()
-                elif cost_check and done == COST_WARMUP_STEPS + COST_TIMED_STEPS:
-                    per_step = (time.perf_counter() - timed_from) / COST_TIMED_STEPS
-                    note = cpu_cost_warning(per_step, steps_left - done)
-                    if note:
-                        tqdm.write(note, file=sys.stderr)
-                    cost_check = False
-        finally:
-            if log is not None:
-                log.close()
-        history.append({"epoch": epoch + 1, **{k: v / batches for k, v in sums.items()}})
+                record.step(step, step - first_step, vals, opt.param_groups[0]["lr"])
+        history.append({"epoch": epoch + 1, **record.means()})
         epoch_seconds.append({"epoch": epoch + 1, "train_s": time.perf_counter() - epoch_t0})
         if place.main:
             if validate is not None:
@@ -678,23 +647,13 @@ def _fit(
                 history[-1].update(validate(model, normalizer, dev))
                 epoch_seconds[-1]["val_s"] = time.perf_counter() - val_t0
             state = {
-                "kind": kind,
-                "name": name,
-                "config": dataclasses.asdict(cfg),
-                "model_config": cfg.model_config().to_dict(),
-                "model": model.state_dict(),
-                "optimizer": opt.state_dict(),
-                "scheduler": None,
-                "epoch": epoch + 1,
-                "step": step,
-                "history": history,
-                "rng": rng_state(),
-                "mask_rng": gen.get_state(),
-                "normalizer": normalizer.state(),
-                "grids": manifest["grids"],
-                "world_size": place.world,
-                **extra_state,
-            }
+                "kind": kind, "name": name, "config": dataclasses.asdict(cfg),
+                "model_config": cfg.model_config().to_dict(), "model": model.state_dict(),
+                "optimizer": opt.state_dict(), "scheduler": None, "epoch": epoch + 1,
+                "step": step, "history": history, "rng": rng_state(),
+                "mask_rng": gen.get_state(), "normalizer": normalizer.state(),
+                "grids": manifest["grids"], "world_size": place.world, **extra_state,
+            }  # fmt: skip
             save_checkpoint(out / "last.pt", state)
             if validate is not None and history[-1]["val_error"] <= min(
                 h["val_error"] for h in history
@@ -716,17 +675,11 @@ def _fit(
     if not place.main:
         return None
     metrics = {
-        "kind": kind,
-        "name": name,
-        "config": dataclasses.asdict(cfg),
-        "data": str(data_dir),
-        "epochs": history,
-        "final_loss": history[-1]["loss"] if history else None,
-        "clips_per_s": clips_seen / elapsed if clips_seen else None,
-        "device": str(dev),
-        "world_size": place.world,
-        "epoch_seconds": epoch_seconds,
-    }
+        "kind": kind, "name": name, "config": dataclasses.asdict(cfg), "data": str(data_dir),
+        "epochs": history, "final_loss": history[-1]["loss"] if history else None,
+        "clips_per_s": clips_seen / elapsed if clips_seen else None, "device": str(dev),
+        "world_size": place.world, "epoch_seconds": epoch_seconds,
+    }  # fmt: skip
     if run_stats is not None:
         metrics["run_stats"] = run_stats()
     if validate is not None and history:

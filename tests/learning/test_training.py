@@ -161,7 +161,7 @@ def test_run_batches_are_each_epochs_batches_back_to_back():
     torch's BatchSampler cuts from that epoch's order (the last one short), also under DDP."""
     from torch.utils.data import BatchSampler, DistributedSampler
 
-    from rfworld.learning.train import EpochSampler, RunBatches
+    from rfworld.learning.loading import EpochSampler, RunBatches
 
     for sampler in (EpochSampler(10, seed=3), DistributedSampler(range(10), 2, 1, seed=3)):
         expected = []

@@ -1,0 +1,115 @@
+"""A run's clips and their order: the split's dataset with its ROI source, seeded epoch orders,
+and one loader iterated once for the whole run (its workers are not restarted each epoch).
+
+``cfg`` is the run's ``rfworld.learning.train.TrainConfig`` (read here: ``clip_len``, ``boxes``,
+``batch_size``, ``num_workers``)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import torch
+from torch.utils.data import DataLoader
+
+from rfworld.datasets.reader import RadarClipDataset
+from rfworld.datasets.schema import read_split
+from rfworld.errors import InputError
+from rfworld.learning.tracker import ensure_tracks
+
+
+class EpochSampler(torch.utils.data.Sampler):
+    """A seeded permutation per epoch (``set_epoch``, as ``DistributedSampler``): every epoch's
+    order depends on the seed and epoch only, so a resumed run sees the same batches."""
+
+    def __init__(self, size: int, seed: int):
+        self.size, self.seed, self.epoch = size, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self):
+        g = torch.Generator().manual_seed(self.seed * 1000 + self.epoch)
+        return iter(torch.randperm(self.size, generator=g).tolist())
+
+    def __len__(self) -> int:
+        return self.size
+
+
+class RunBatches(torch.utils.data.Sampler):
+    """The batches of epochs ``start`` to ``stop`` - 1 back to back, each epoch's order from
+    ``sampler.set_epoch`` (an :class:`EpochSampler` or ``DistributedSampler``) cut into batches of
+    ``batch_size`` (the last one short), so that one loader iterator serves the whole run and its
+    workers load the next epoch's first batches while the current epoch ends."""
+
+    def __init__(self, sampler, batch_size: int, start: int, stop: int):
+        self.sampler, self.batch_size, self.start, self.stop = sampler, batch_size, start, stop
+        self.per_epoch = math.ceil(len(sampler) / batch_size)
+
+    def __iter__(self):
+        for epoch in range(self.start, self.stop):
+            self.sampler.set_epoch(epoch)
+            order = list(self.sampler)
+            for i in range(0, len(order), self.batch_size):
+                yield order[i : i + self.batch_size]
+
+    def __len__(self) -> int:
+        return (self.stop - self.start) * self.per_epoch
+
+
+def _loader(
+    ds: RadarClipDataset,
+    cfg,
+    batches: RunBatches,
+    pin: bool,
+    generator: torch.Generator | None = None,
+) -> DataLoader:
+    """One loader, iterated once, for the whole run (no stall at epoch starts: the workers keep
+    prefetching across them); batches are page-locked for a GPU (``pin``) so copies run
+    asynchronously. ``generator`` seeds the workers (None: the global RNG)."""
+    workers = cfg.num_workers
+    return DataLoader(
+        ds,
+        batch_sampler=batches,
+        num_workers=workers,
+        pin_memory=pin,
+        prefetch_factor=4 if workers > 0 else None,
+        generator=generator,
+    )
+
+
+def _dataset(
+    data_dir: str | Path,
+    split: str,
+    cfg,
+    stride: int,
+    progress: bool = False,
+    within: list[str] | None = None,
+    match_people: bool = True,
+    max_people: int = 1,
+) -> RadarClipDataset:
+    """A split's clips (only its sequences in ``within``, when given) with the configured ROI
+    source (tracking and caching what is missing); tracker boxes matched to the labelled people
+    (``match_people``, for supervised tasks) or in the tracker's own slot order (pretraining)."""
+    ids = read_split(data_dir, split)
+    if within is not None:
+        ids = [i for i in ids if i in set(within)]
+        if not ids:
+            raise InputError(f"split {split!r} has no sequence of the task's training split")
+    # Checks the clips first: a bad clip length fails before any tracking is done or cached.
+    ds = RadarClipDataset(
+        data_dir, split, cfg.clip_len, stride, max_people=max_people, sequence_ids=ids
+    )
+    if cfg.boxes == "truth":
+        return ds
+    boxes_dir = ensure_tracks(data_dir, ids, progress=progress)
+    return RadarClipDataset(
+        data_dir,
+        split,
+        cfg.clip_len,
+        stride,
+        max_people=max_people,
+        sequence_ids=ids,
+        boxes_dir=boxes_dir,
+        match_people=match_people,
+    )
