@@ -497,6 +497,30 @@ class _StepRecord:
         return {k: v / self.batches for k, v in self.sums.items()}
 
 
+def _normalizer(state: dict | None, given: dict | None, samples: list[dict]) -> Normalizer:
+    """The input statistics: a resumed run's, else ``given`` (a pretrained encoder's), else
+    fitted to ``samples``."""
+    if state is not None:
+        return Normalizer(**state["normalizer"])
+    return Normalizer(**given) if given is not None else Normalizer.fit(samples)
+
+
+def _sampler(ds, place: _Dist, seed: int):
+    """The epochs' clip order: this process's shard under several processes, else seeded."""
+    from torch.utils.data.distributed import DistributedSampler
+
+    if place.world > 1:
+        return DistributedSampler(ds, place.world, place.rank, shuffle=True, seed=seed)
+    return EpochSampler(len(ds), seed)
+
+
+def _save_epoch(out: Path, state: dict, history: list[dict], validated: bool) -> None:
+    """Writes ``last.pt``, and ``best.pt`` when this epoch's validation error is the run's best."""
+    save_checkpoint(out / "last.pt", state)
+    if validated and history[-1]["val_error"] <= min(h["val_error"] for h in history):
+        save_checkpoint(out / "best.pt", state)
+
+
 def _fit(
     kind: str,
     name: str,
@@ -542,7 +566,6 @@ def _fit(
     scalars under ``RUN/tb`` when TensorBoard is installed.
     """
     import torch.distributed as torch_dist
-    from torch.utils.data.distributed import DistributedSampler
 
     cfg = cfg.validated()
     if cfg.augment != "none" and feature_cache is not None:
@@ -568,12 +591,7 @@ def _fit(
     if state is not None:
         _refuse_other_settings(state, cfg, kind, name, out_dir)
     samples = [ds[i] for i in range(min(len(ds), 8))]
-    if state is not None:
-        normalizer = Normalizer(**state["normalizer"])
-    elif normalizer is not None:
-        normalizer = Normalizer(**normalizer)
-    else:
-        normalizer = Normalizer.fit(samples)
+    normalizer = _normalizer(state, normalizer, samples)
     model = build(grids, samples).to(dev)
     if channels_last_on(cfg.memory_format, dev):
         to_channels_last(model)
@@ -599,11 +617,7 @@ def _fit(
         else contextlib.nullcontext
     )
     board = _tensorboard(out) if place.main else None
-    sampler = (
-        DistributedSampler(ds, place.world, place.rank, shuffle=True, seed=cfg.seed)
-        if place.world > 1
-        else EpochSampler(len(ds), cfg.seed)
-    )
+    sampler = _sampler(ds, place, cfg.seed)
     run_batches = RunBatches(sampler, cfg.batch_size, start_epoch, cfg.epochs)
     batch_iter = iter(_loader(ds, cfg, run_batches, pin=dev.type == "cuda"))
     per_epoch = run_batches.per_epoch
@@ -615,11 +629,9 @@ def _fit(
     show = progress and place.main
     steps_left = (cfg.epochs - start_epoch) * per_epoch
     if show:
-        print(
-            f"{name}: {len(ds)} clips of {cfg.clip_len} frames, batch {cfg.batch_size}: "
-            f"{per_epoch} steps an epoch, {steps_left} for epochs {start_epoch + 1}-{cfg.epochs}",
-            file=sys.stderr,
-        )
+        print(f"{name}: {len(ds)} clips of {cfg.clip_len} frames, batch {cfg.batch_size}: "
+              f"{per_epoch} steps an epoch, {steps_left} for epochs {start_epoch + 1}-"
+              f"{cfg.epochs}", file=sys.stderr)  # fmt: skip
     # One bar for the whole run: its rate and ETA are the run's, not an epoch's.
     bar = tqdm(total=steps_left, desc=name, unit="step", disable=not show)
     record = _StepRecord(name, out if place.main else None, board, bar, t0)
@@ -654,11 +666,7 @@ def _fit(
                 "mask_rng": gen.get_state(), "normalizer": normalizer.state(),
                 "grids": manifest["grids"], "world_size": place.world, **extra_state,
             }  # fmt: skip
-            save_checkpoint(out / "last.pt", state)
-            if validate is not None and history[-1]["val_error"] <= min(
-                h["val_error"] for h in history
-            ):
-                save_checkpoint(out / "best.pt", state)
+            _save_epoch(out, state, history, validate is not None)
         if place.world > 1:
             torch_dist.barrier()
         if feature_cache is not None and not heatmap_free and len(feature_cache) >= len(ds):
@@ -679,9 +687,8 @@ def _fit(
         "epochs": history, "final_loss": history[-1]["loss"] if history else None,
         "clips_per_s": clips_seen / elapsed if clips_seen else None, "device": str(dev),
         "world_size": place.world, "epoch_seconds": epoch_seconds,
+        **({"run_stats": run_stats()} if run_stats is not None else {}),
     }  # fmt: skip
-    if run_stats is not None:
-        metrics["run_stats"] = run_stats()
     if validate is not None and history:
         metrics["best_epoch"] = min(history, key=lambda h: h["val_error"])["epoch"]
     atomic_write_json(out / "metrics.json", metrics)
