@@ -650,20 +650,26 @@ def simulate_performers(
             action = str(rng.choice(["shake_hands", "hand_over"]))
             meetings[0] = (frame, pair[0], pair[1], action)
             meetings[1] = (frame, pair[1], pair[0], action)
-    performers = []
+    starts = []
     for k, (who, zone) in enumerate(zip(people, zones, strict=True)):
         sub = np.random.default_rng([int(seed), 2718, k])
         cells = np.argwhere(zone.free)
         start = (cells[int(sub.integers(len(cells)))] + 0.5) * zone.cell_m
         p = Performer(who, fps, start, float(sub.uniform(-np.pi, np.pi)), seed=hash_seed(seed, k))
-        seats = [f for f in room.furniture if _usable_seat(p, room, zone, f)]
         p.act("stand", ActionParams(), total, duration_s=float(sub.uniform(0.5, 1.0)))
         fall_at = total
         long_enough = total >= 2 * FALL_WINDOW_S[1] * fps
         if allow_fall and long_enough and sub.random() < FALL_PROBABILITY:
             fall_at = total - int(round(sub.uniform(*FALL_WINDOW_S) * fps))
+        starts.append((p, zone, sub, fall_at))
+    # Those who fall are simulated after the others: a fall can leave its zone, and only then
+    # does its guard know where everyone else is (a fall into someone is tried the other ways).
+    done: list[Performer] = []
+    for k in sorted(range(len(people)), key=lambda k: (starts[k][3] < total, k)):
+        p, zone, sub, fall_at = starts[k]
+        seats = [f for f in room.furniture if _usable_seat(p, room, zone, f)]
         beds = [f for f in room.furniture if f.kind == "bed" and _bed_side(p, room, zone, f)]
-        guard = _Guard(p, room, list(performers))
+        guard = _Guard(p, room, list(done))
         _timeline(p, room, zone, seats, beds, pool, sub, total, fall_at, meetings[k], guard)
-        performers.append(p)
-    return performers
+        done.append(p)
+    return [s[0] for s in starts]
