@@ -4,12 +4,12 @@ shorter than half a stride (``Gait.stance_fraction`` < 0.5; ``walk.JOG``).
 A walking body always has a foot on the floor, and locking that foot makes the pelvis go as the
 leg's kinematics push it: with a sinusoidal hip the pelvis surges from about 0.7 to 4.9 m/s within
 a jogging stride, and the swing ankle, riding on the surge, reaches 12 m/s. A runner instead
-touches down for about 35-40 % of each leg's cycle at jogging speeds (Novacheck, Gait & Posture
-1998) and flies between steps, the pelvis passing over the planted foot at a nearly constant
-speed. Here each leg's cycle is a stance, in which the hip extends at a constant rate (the foot,
-planted, moves back relative to the pelvis at a nearly constant speed) with the knee flexing a
-little to absorb the landing, and a swing, in which the hip flexes back smoothly while the knee
-folds and unfolds. Stances of the two legs are half a stride apart; between them the body flies,
+touches down for less than half of each leg's cycle (about 39 % in running, 27 % in sprinting:
+Novacheck, Gait & Posture 1998; 33 % here, ``walk.JOG``) and flies between steps, the pelvis passing over the
+planted foot at a nearly constant speed. Here each leg's cycle is a stance, in which the knee
+gives and recovers and the hip angle is the one that moves the planted foot back relative to the
+pelvis at a constant rate, the sole kept parallel to the floor until the heel rises into toe-off,
+and a swing, in which the hip flexes back smoothly while the knee folds and unfolds. Stances of the two legs are half a stride apart; between them the body flies,
 its root rising on a ballistic arc (``flight_rise_m``).
 
 Phase convention (as ``walk.gait_joints``): one stride is 2 pi; the left stance is centred on
@@ -28,10 +28,11 @@ GRAVITY_MPS2 = 9.81
 """[m/s^2] for the flight arc."""
 
 STANCE_KNEE_RAD = 0.8
-"""Peak knee flexion [rad] of the stance leg at mid-stance (about 25 deg, the landing's give)."""
+"""Peak knee flexion [rad] of the stance leg at mid-stance (about 46 deg, the landing's give;
+runners flex about 40-45 deg)."""
 
 KNEE_FLOOR_RAD = 0.3
-"""Knee flexion [rad] at touchdown and toe-off."""
+"""Knee flexion [rad] at touchdown and toe-off (about 17 deg)."""
 
 STANCE_TOE_OFF_RAD = 0.35
 """Ankle plantarflexion [rad] added over the stance, the heel rising into toe-off (on top of the

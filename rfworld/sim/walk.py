@@ -199,8 +199,8 @@ JOG = Gait(
     lean_rad=0.12,
     stance_fraction=0.33,
 )
-"""A jog: 1.9 times the walking speed, stance 38 % of each leg's cycle (Novacheck 1998: about
-40 % at jogging speeds, falling with speed)."""
+"""A jog: 1.9 times the walking speed, stance 33 % of each leg's cycle (Novacheck 1998: about
+39 % in running, 27 % in sprinting)."""
 
 
 def leg_speed_mps(
