@@ -112,7 +112,7 @@ class HeatmapPoseHead(nn.Module):
 
     Each view's network reads the window's input samples and its encoder features (reduced to
     ``FEATURE_CODE`` channels), runs dilated residual blocks at full sample resolution (receptive
-    field about 1.9 m), and after the first block adds a code of both views' pooled features to
+    field 31 samples, 2.3 m), and after the first block adds a code of both views' pooled features to
     each, so the top view can tell a wrist from a knee by the side view's heights. A learned
     per-keypoint prior (``init_mean_offset``: a bump at the mean offset) is added to the logits.
     """
