@@ -7,6 +7,7 @@ import dataclasses
 
 from torch import nn
 
+from rfworld.datasets.sequence import file_sha256
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
 
@@ -38,3 +39,13 @@ def prepare_encoder(model: nn.Module, init_state, setting: str) -> nn.Module:
         for p in model.encoder.parameters():
             p.requires_grad_(False)
     return model
+
+
+def init_record(init: str | None, init_state: dict | None) -> dict:
+    """What a task's checkpoint keeps of where its encoder started: the checkpoint's path
+    (``random`` for random init), its pretraining method and its sha256."""
+    return {
+        "init": str(init) if init else "random",
+        "init_method": init_state["name"] if init_state is not None else "random",
+        "init_sha256": file_sha256(init) if init else None,
+    }

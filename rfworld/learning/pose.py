@@ -14,9 +14,10 @@ from torch.utils.data import DataLoader
 
 from rfworld.datasets.reader import person_keypoints
 from rfworld.datasets.schema import KEYPOINT_NAMES, VIEWS, GridSpec, read_manifest, read_split
+from rfworld.datasets.sequence import file_sha256
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
-from rfworld.learning.encoder_init import load_init, prepare_encoder
+from rfworld.learning.encoder_init import init_record, load_init, prepare_encoder
 from rfworld.learning.features import FeatureCache, frozen_features
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.inputs import (
@@ -38,7 +39,7 @@ from rfworld.learning.model import (
     per_person,
     pose_head,
 )
-from rfworld.learning.train import SETTINGS, TrainConfig, _device, _file_sha256, _fit
+from rfworld.learning.train import SETTINGS, TrainConfig, _device, _fit
 
 
 class PoseModel(nn.Module):
@@ -192,9 +193,7 @@ def train_pose(
     extra |= {
         "task": "pose",
         "setting": setting,
-        "init": str(init) if init else "random",
-        "init_method": init_state["name"] if init_state is not None else "random",
-        "init_sha256": _file_sha256(Path(init)) if init else None,
+        **init_record(init, init_state),
     }
     return _fit(
         "pose",
@@ -372,7 +371,7 @@ def evaluate_pose(
         "task": "pose",
         "split": split,
         "checkpoint": str(checkpoint),
-        "checkpoint_sha256": _file_sha256(Path(checkpoint)),
+        "checkpoint_sha256": file_sha256(checkpoint),
         "mean_error_mm": err.mean_mm,
         "root_relative_error_mm": err.root_relative_mm,
         "root_error_mm": err.root_mm,

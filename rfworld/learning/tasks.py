@@ -35,9 +35,10 @@ from torch.utils.data import DataLoader
 
 from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
+from rfworld.datasets.sequence import file_sha256
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
-from rfworld.learning.encoder_init import load_init, prepare_encoder
+from rfworld.learning.encoder_init import init_record, load_init, prepare_encoder
 from rfworld.learning.features import FeatureCache, frozen_features
 from rfworld.learning.floors import prior_action_map, reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
@@ -53,7 +54,7 @@ from rfworld.learning.model import (
     per_person,
 )
 from rfworld.learning.pose import evaluate_pose
-from rfworld.learning.train import SETTINGS, TrainConfig, _device, _file_sha256, _fit
+from rfworld.learning.train import SETTINGS, TrainConfig, _device, _fit
 
 ACTION_THRESHOLDS = (0.1, 0.5)
 REID_DIM = 128
@@ -199,9 +200,7 @@ def train_task(
         **extra,
         "task": task,
         "setting": setting,
-        "init": str(init) if init else "random",
-        "init_method": init_state["name"] if init_state is not None else "random",
-        "init_sha256": _file_sha256(Path(init)) if init else None,
+        **init_record(init, init_state),
     }
     return _fit(
         task, task, data_dir, out_dir, cfg, device, resume, progress,
@@ -376,8 +375,8 @@ def evaluate_task(task, checkpoint, data_dir, split="test", device="cpu") -> dic
         "config": config,
         "config_sha256": hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest(),
         "checkpoint": str(checkpoint),
-        "checkpoint_sha256": _file_sha256(Path(checkpoint)),
-        "manifest_sha256": _file_sha256(Path(data_dir) / MANIFEST_NAME),
+        "checkpoint_sha256": file_sha256(checkpoint),
+        "manifest_sha256": file_sha256(Path(data_dir) / MANIFEST_NAME),
         "init_method": state.get(
             "init_method", "random" if state.get("init") in (None, "random") else "unknown"
         ),

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import itertools
 import json
 import math
@@ -272,10 +271,6 @@ def _global_mean(values: dict[str, torch.Tensor], world: int) -> dict[str, float
     stacked = torch.stack([v.float().reshape(()) for v in values.values()])
     dist.all_reduce(stacked)  # the same keys in the same order on every rank
     return {k: float(v) / world for k, v in zip(values, stacked.cpu(), strict=True)}
-
-
-def _file_sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 class _StepModule(nn.Module):
