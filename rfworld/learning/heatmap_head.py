@@ -23,6 +23,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from rfworld.datasets.schema import VIEWS, GridSpec
+from rfworld.learning.inputs import box_centre_m
 from rfworld.learning.roi_align import roi_align
 
 HEATMAP_WINDOW_M = 2.4
@@ -67,16 +68,6 @@ def window_boxes(boxes: torch.Tensor, grid: GridSpec, window_m: float) -> torch.
     row = (boxes[..., 1] + boxes[..., 3]) / 2
     hc, hr = window_m / 2 / dc, window_m / 2 / dr
     return torch.stack([col - hc, row - hr, col + hc, row + hr], -1)
-
-
-def box_centre_m(boxes: torch.Tensor, grid: GridSpec) -> tuple[torch.Tensor, torch.Tensor]:
-    """(row, col) [m] of the centres of boxes [..., 4] [pixels] on ``grid``."""
-    (r0, _), (c0, _) = grid.extent_m
-    dr, dc = grid.pixel_size_m()
-    return (
-        r0 + (boxes[..., 1] + boxes[..., 3]) / 2 * dr,
-        c0 + (boxes[..., 0] + boxes[..., 2]) / 2 * dc,
-    )
 
 
 def soft_argmax(logits: torch.Tensor, window_m: float) -> tuple[torch.Tensor, torch.Tensor]:

@@ -46,24 +46,23 @@ def person_boxes(batch: dict, device: torch.device, person: int = 0) -> dict[str
     }
 
 
+def box_centre_m(boxes: torch.Tensor, grid: GridSpec) -> tuple[torch.Tensor, torch.Tensor]:
+    """(row, col) [m] of the centres of one view's boxes [..., 4] (x0, y0, x1, y1) [pixels]."""
+    (r0, _), (c0, _) = grid.extent_m
+    dr, dc = grid.pixel_size_m()
+    col = (boxes[..., 0] + boxes[..., 2]) / 2
+    row = (boxes[..., 1] + boxes[..., 3]) / 2
+    return r0 + row * dr, c0 + col * dc
+
+
 def box_anchor_m(boxes: dict[str, torch.Tensor], grids: dict[str, GridSpec]) -> torch.Tensor:
     """[..., 3] radar-frame point [m] at the boxes' centres.
 
     The horizontal box centre gives azimuth offset x and horizontal depth sqrt(y^2 + z^2); the vertical
     box centre gives elevation z; so y = sqrt(depth_h^2 - z^2).
     """
-
-    def centre_m(view: str) -> tuple[torch.Tensor, torch.Tensor]:
-        g = grids[view]
-        b = boxes[view]
-        (r0, _), (c0, _) = g.extent_m
-        dr, dc = g.pixel_size_m()
-        col = (b[..., 0] + b[..., 2]) / 2
-        row = (b[..., 1] + b[..., 3]) / 2
-        return r0 + row * dr, c0 + col * dc
-
-    depth_h, x = centre_m("horizontal")
-    _, z = centre_m("vertical")
+    depth_h, x = box_centre_m(boxes["horizontal"], grids["horizontal"])
+    _, z = box_centre_m(boxes["vertical"], grids["vertical"])
     y = torch.sqrt(torch.clamp(depth_h**2 - z**2, min=1e-4))
     return torch.stack([x, y, z], -1)
 
