@@ -19,12 +19,17 @@ _STOPS = np.array(
 """An inferno-like ramp: (position, r, g, b)."""
 
 
+def db_and_peak(power_w: np.ndarray, mask: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """(power [dB re 1 W], its peak [dB] inside ``mask``, or over all pixels without one)."""
+    db = 10 * np.log10(np.maximum(power_w, 1e-30))
+    return db, db[mask].max() if mask is not None and mask.any() else db.max()
+
+
 def colorize_db(
     power_w: np.ndarray, mask: np.ndarray | None = None, dynamic_range_db: float = 40.0
 ) -> np.ndarray:
     """[H, W] power [W] -> [H, W, 3] uint8, log scale over ``dynamic_range_db`` below the peak."""
-    db = 10 * np.log10(np.maximum(power_w, 1e-30))
-    top = db[mask].max() if mask is not None and mask.any() else db.max()
+    db, top = db_and_peak(power_w, mask)
     x = np.clip((db - (top - dynamic_range_db)) / dynamic_range_db, 0.0, 1.0)
     rgb = np.stack([np.interp(x, _STOPS[:, 0], _STOPS[:, c]) for c in (1, 2, 3)], -1)
     if mask is not None:

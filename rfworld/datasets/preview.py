@@ -21,7 +21,7 @@ import numpy as np
 from mcap.writer import Writer
 
 from rfworld.datasets.atomic import atomic_write
-from rfworld.datasets.images import colorize_db, draw_line, upscale
+from rfworld.datasets.images import colorize_db, db_and_peak, draw_line, upscale
 from rfworld.datasets.schema import SKELETON_EDGES, VITAL_LABELS, GridSpec, read_manifest
 from rfworld.datasets.sequence import read_power
 from rfworld.errors import InputError
@@ -254,8 +254,7 @@ DYNAMIC_RANGE_DB = 40.0
 
 def _db_re_peak(power_w: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """[dB] power relative to its peak inside the field of view (``mask``); NaN outside it."""
-    db = 10 * np.log10(np.maximum(power_w, 1e-30))
-    top = db[mask].max() if mask.any() else db.max()
+    db, top = db_and_peak(power_w, mask)
     return np.where(mask, np.maximum(db - top, -DYNAMIC_RANGE_DB), np.nan)
 
 
