@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfworld.sim.identity import Identity
+from rfworld.sim.walk import left_foot_x_m, secant_amplitude
 
 GRAVITY_MPS2 = 9.81
 """[m/s^2] for the flight arc."""
@@ -139,8 +140,7 @@ def stance_travel_m(body, identity: Identity, hip_amplitude_rad: float, gait) ->
     start = np.pi * (1 - beta)
 
     def foot_x(phase: float) -> float:
-        joints = run_frame(phase, 1.0, identity, hip_amplitude_rad, gait).joints
-        return float(body.foot_centers_xy(body.pose(np.zeros(2), 0.0, joints).vertices)[0, 0])
+        return left_foot_x_m(body, run_frame(phase, 1.0, identity, hip_amplitude_rad, gait).joints)
 
     return abs(foot_x(start) - foot_x(start + 2 * np.pi * beta - 1e-6))
 
@@ -157,11 +157,5 @@ def run_hip_amplitude(body, identity: Identity, gait) -> tuple[float, float]:
     def speed(a: float) -> float:
         return stance_travel_m(body, identity, a, gait) / stance_s
 
-    a0, a1 = 0.2, 0.45
-    v0, v1 = speed(a0) - target, speed(a1) - target
-    for _ in range(5):
-        if abs(v1 - v0) < 1e-9:
-            break
-        a0, a1 = a1, float(np.clip(a1 - v1 * (a1 - a0) / (v1 - v0), 0.05, 0.7))
-        v0, v1 = v1, speed(a1) - target
-    return a1, speed(a1)
+    hip = secant_amplitude(lambda a: speed(a) - target, 0.05, 5)
+    return hip, speed(hip)

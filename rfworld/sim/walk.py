@@ -211,11 +211,29 @@ def leg_speed_mps(
     cadence (steps per second)."""
 
     def left_foot_x(phase: float) -> float:
-        joints = gait_joints(phase, 1.0, identity, hip_amplitude_rad, gait)
-        return float(body.foot_centers_xy(body.pose(np.zeros(2), 0.0, joints).vertices)[0, 0])
+        return left_foot_x_m(body, gait_joints(phase, 1.0, identity, hip_amplitude_rad, gait))
 
     cadence = identity.cadence_steps_per_s * gait.cadence_factor
     return abs(left_foot_x(np.pi / 2) - left_foot_x(3 * np.pi / 2)) * cadence
+
+
+def left_foot_x_m(body, joints: dict[str, float]) -> float:
+    """[m] the left foot's centre ahead of the pelvis, ``body`` (``sim.humanoid.Humanoid``) posed
+    with ``joints`` at the origin facing +x."""
+    return float(body.foot_centers_xy(body.pose(np.zeros(2), 0.0, joints).vertices)[0, 0])
+
+
+def secant_amplitude(err, low_rad: float, steps: int) -> float:
+    """[rad] the hip amplitude where ``err(amplitude)`` is zero: ``steps`` secant steps from
+    0.2 and 0.45 rad, each kept in [``low_rad``, 0.7] rad."""
+    a0, a1 = 0.2, 0.45
+    v0, v1 = err(a0), err(a1)
+    for _ in range(steps):
+        if abs(v1 - v0) < 1e-9:
+            break
+        a0, a1 = a1, float(np.clip(a1 - v1 * (a1 - a0) / (v1 - v0), low_rad, 0.7))
+        v0, v1 = v1, err(a1)
+    return a1
 
 
 def hip_amplitude_for_speed(body, identity: Identity, gait: Gait = WALK) -> float:
@@ -225,14 +243,7 @@ def hip_amplitude_for_speed(body, identity: Identity, gait: Gait = WALK) -> floa
     def err(a: float) -> float:
         return leg_speed_mps(body, identity, a, gait) - target
 
-    a0, a1 = 0.2, 0.45
-    v0, v1 = err(a0), err(a1)
-    for _ in range(4):
-        if abs(v1 - v0) < 1e-9:
-            break
-        a0, a1 = a1, float(np.clip(a1 - v1 * (a1 - a0) / (v1 - v0), 0.1, 0.7))
-        v0, v1 = v1, err(a1)
-    return a1
+    return secant_amplitude(err, 0.1, 4)
 
 
 def gait_joints(
