@@ -190,8 +190,8 @@ class Performer:
             min_root_z=min_root_z,
         )
         kp, verts = posed.keypoints.copy(), posed.vertices
-        lowest = int(np.argmin(posed.foot_low_z))
         low = posed.foot_low_z
+        lowest = int(np.argmin(low))
         if contact is not None and contact >= 0 and low[contact] > low[lowest] + CONTACT_SLACK_M:
             contact = lowest  # the named foot is in the air (a gait ramping up): the lower holds
         delta = np.zeros(2)
