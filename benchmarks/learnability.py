@@ -42,7 +42,13 @@ import numpy as np
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.reader import person_keypoints
-from rfworld.datasets.schema import SPLITS_DIR, GridSpec, read_manifest, read_split
+from rfworld.datasets.schema import (
+    SKELETON_EDGES,
+    SPLITS_DIR,
+    GridSpec,
+    read_manifest,
+    read_split,
+)
 from rfworld.datasets.sequence import encode_power, read_power
 from rfworld.learning.augment import AUGMENTATIONS
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
@@ -241,9 +247,9 @@ def oracle_corpus(src: Path, dst: Path) -> Path:
     return dst
 
 
-BONES = ((0, 1), (1, 2), (2, 3), (3, 4), (1, 5), (5, 6), (6, 7), (1, 8), (8, 9), (9, 10),
-         (1, 11), (11, 12), (12, 13))  # fmt: skip
-"""Keypoint pairs whose distances are the 13 bone lengths of the 14-keypoint skeleton."""
+BONES = tuple(edge for edge in SKELETON_EDGES if edge != (8, 11))
+"""Keypoint pairs whose distances are the 13 bone lengths of the 14-keypoint skeleton (its drawn
+edges less the hip-to-hip line)."""
 
 IDENTITY_WINDOW = (2.4, 16)
 """([m] side, samples per side) of the map window around each box the identity probe reads."""
