@@ -63,9 +63,20 @@ from provenance import card, commit  # noqa: E402
 
 TASKS = ("pose", "action", "reid")
 
-VARIANT_DEFAULTS = {"pose_crop": 0, "pose_pool": 2, "augment": "none", "lr_schedule": "constant"}
+VARIANT_DEFAULTS = {
+    "pose_crop": 0,
+    "pose_pool": 2,
+    "augment": "none",
+    "lr_schedule": "constant",
+    "roi_window_m": 0.0,
+    "task_pool": 1,
+}
 """Run settings beside hours, context, task, head and width, at their defaults: a run or row
 that differs in any is another variant (its run directory and its line in the plot)."""
+
+VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
+                 "task_pool": "taskpool"}  # fmt: skip
+"""The word before a numeric setting's value in a variant's name."""
 
 
 def variant(settings: dict) -> list[str]:
@@ -76,7 +87,7 @@ def variant(settings: dict) -> list[str]:
     for k, default in VARIANT_DEFAULTS.items():
         v = settings.get(k, default)
         if v != default:
-            words.append(f"{k.split('_')[-1]}{v}" if isinstance(v, int) else str(v))
+            words.append(f"{VARIANT_WORDS[k]}{v:g}" if k in VARIANT_WORDS else str(v))
     return words
 
 
@@ -261,7 +272,7 @@ def _identity_items(corpus: Path, split: str, clip: int) -> dict[str, np.ndarray
     box, raw and with each pixel's median over the sequence removed (log power)."""
     import torch
 
-    from rfworld.learning.heatmap_head import window_boxes
+    from rfworld.learning.inputs import window_boxes
     from rfworld.learning.roi_align import roi_align
 
     manifest = read_manifest(corpus)
@@ -401,6 +412,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     "context_frames": context, "task": task, "pose_head": a.pose_head,
                     "pose_crop": a.pose_crop, "pose_pool": a.pose_pool, "augment": a.augment,
                     "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
+                    "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
                 }  # fmt: skip
                 if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
                     print(f"kept: {key}")
@@ -410,7 +422,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
                     pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
                     pose_crop=a.pose_crop, augment=a.augment, lr_schedule=a.lr_schedule,
-                    lr=a.lr,
+                    lr=a.lr, roi_window_m=a.roi_window_m, task_pool=a.task_pool,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
@@ -500,6 +512,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--pose-head", default="frame", choices=POSE_HEADS)
     r.add_argument("--pose-pool", type=int, default=2)
     r.add_argument("--pose-crop", type=int, default=0, help="input crop the head reads [pixels]")
+    r.add_argument("--roi-window-m", type=float, default=0.0, help="fixed ROI window [m]; 0: box")
+    r.add_argument("--task-pool", type=int, default=1, help="action/re-ID ROI bins per axis")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
     r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)
     r.add_argument("--seed", type=int, default=0)

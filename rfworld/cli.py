@@ -315,6 +315,15 @@ _TRAIN_FIELDS = {
         "pose head: frame (each frame's pooled features), temporal (the clip and box track) or "
         "heatmap (per-view keypoint heatmaps at the input's resolution, soft-argmax)",
     ),
+    "roi_window_m": (
+        _nonneg_float,
+        "the heads' ROIs: 0 = each person's box; or the side of a fixed square window around "
+        "it [m] (the body's size stays visible)",
+    ),
+    "task_pool": (
+        _int_at_least(1),
+        "action and re-ID heads: ROI bins per axis kept (1 = the mean; up to 6)",
+    ),
     "augment": (
         str,
         "none, or mirror (each clip mirrored left-right with probability 1/2: maps, boxes and "

@@ -47,7 +47,13 @@ import numpy as np
 from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write, atomic_write_json
-from rfworld.datasets.schema import COCO17_FROM_OURS, GridSpec, read_manifest, read_split
+from rfworld.datasets.schema import (
+    COCO17_FROM_OURS,
+    GridSpec,
+    manifest_grids,
+    read_manifest,
+    read_split,
+)
 from rfworld.datasets.sequence import read_power
 from rfworld.datasets.silhouette import skeleton_masks
 from rfworld.errors import InputError
@@ -223,7 +229,7 @@ def export_corpus(
     root, out = Path(corpus_dir), Path(out_dir)
     manifest = read_manifest(root)
     _check_out(out, fmt)
-    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    grids = manifest_grids(manifest)
     split_of = {}
     for split in ("train", "val", "test"):
         for sid in read_split(root, split):

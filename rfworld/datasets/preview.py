@@ -22,7 +22,13 @@ from mcap.writer import Writer
 
 from rfworld.datasets.atomic import atomic_write
 from rfworld.datasets.images import colorize_db, db_and_peak, draw_line, upscale
-from rfworld.datasets.schema import SKELETON_EDGES, VITAL_LABELS, GridSpec, read_manifest
+from rfworld.datasets.schema import (
+    SKELETON_EDGES,
+    VITAL_LABELS,
+    GridSpec,
+    manifest_grids,
+    read_manifest,
+)
 from rfworld.datasets.sequence import read_power
 from rfworld.errors import InputError
 
@@ -101,7 +107,7 @@ def _open_sequence(corpus_dir: str | Path, sequence: str) -> tuple[dict, dict, P
 def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> int:
     """Writes the MCAP preview of one sequence atomically; returns the number of messages."""
     manifest, entry, path = _open_sequence(corpus_dir, sequence)
-    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    grids = manifest_grids(manifest)
     classes = manifest["action_classes"]
     count = 0
 
@@ -270,7 +276,7 @@ def preview_figure(manifest: dict, f: h5py.File, t: int):
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    grids = manifest_grids(manifest)
     kp, present = f["labels/keypoints"][t], f["labels/present"][t]
     (d0, d1), (x0, x1) = grids["horizontal"].extent_m
     _, (z0, z1) = grids["vertical"].extent_m

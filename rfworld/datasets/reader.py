@@ -13,7 +13,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from rfworld.datasets.schema import VITAL_LABELS, GridSpec, read_manifest, read_split
+from rfworld.datasets.schema import (
+    VITAL_LABELS,
+    manifest_grids,
+    read_manifest,
+    read_split,
+)
 from rfworld.datasets.sequence import damaged_file_error, open_sequence, read_power
 from rfworld.errors import InputError
 
@@ -143,7 +148,7 @@ class RadarClipDataset(Dataset):
                 f"split {split!r}: no sequence has {self.clip_len} frames (the longest has "
                 f"{longest}); lower the clip length (train --clip-len)"
             )
-        self.grids = {k: GridSpec.from_dict(v) for k, v in self.manifest["grids"].items()}
+        self.grids = manifest_grids(self.manifest)
         self.boxes_dir = None if boxes_dir is None else Path(boxes_dir)
         if self.boxes_dir is not None:
             missing = [s for s in self.sequence_ids if not (self.boxes_dir / f"{s}.npz").is_file()]

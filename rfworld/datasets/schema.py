@@ -148,6 +148,11 @@ class GridSpec:
         return (np.asarray(row_m) - r0) / dr, (np.asarray(col_m) - c0) / dc
 
 
+def manifest_grids(manifest: dict) -> dict[str, GridSpec]:
+    """{view: GridSpec} of a parsed manifest."""
+    return {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+
+
 def read_manifest(corpus_dir: str | Path) -> dict:
     """The parsed manifest of a corpus.
 

@@ -23,7 +23,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from rfworld.datasets.schema import VIEWS, GridSpec
-from rfworld.learning.inputs import box_centre_m
+from rfworld.learning.inputs import box_centre_m, window_boxes
 from rfworld.learning.roi_align import roi_align
 
 HEATMAP_WINDOW_M = 2.4
@@ -58,16 +58,6 @@ class _DilatedBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.relu(self.body(x) + x)
-
-
-def window_boxes(boxes: torch.Tensor, grid: GridSpec, window_m: float) -> torch.Tensor:
-    """[..., 4] ROI (x0, y0, x1, y1) [pixels] of the ``window_m`` square centred on each box
-    (x0, y0, x1, y1) [pixels] of a view on ``grid``."""
-    dr, dc = grid.pixel_size_m()
-    col = (boxes[..., 0] + boxes[..., 2]) / 2
-    row = (boxes[..., 1] + boxes[..., 3]) / 2
-    hc, hr = window_m / 2 / dc, window_m / 2 / dr
-    return torch.stack([col - hc, row - hr, col + hc, row + hr], -1)
 
 
 def soft_argmax(logits: torch.Tensor, window_m: float) -> tuple[torch.Tensor, torch.Tensor]:

@@ -55,6 +55,16 @@ def box_centre_m(boxes: torch.Tensor, grid: GridSpec) -> tuple[torch.Tensor, tor
     return r0 + row * dr, c0 + col * dc
 
 
+def window_boxes(boxes: torch.Tensor, grid: GridSpec, window_m: float) -> torch.Tensor:
+    """[..., 4] ROI (x0, y0, x1, y1) [pixels] of the ``window_m`` square centred on each box
+    (x0, y0, x1, y1) [pixels] of a view on ``grid``."""
+    dr, dc = grid.pixel_size_m()
+    col = (boxes[..., 0] + boxes[..., 2]) / 2
+    row = (boxes[..., 1] + boxes[..., 3]) / 2
+    hc, hr = window_m / 2 / dc, window_m / 2 / dr
+    return torch.stack([col - hc, row - hr, col + hc, row + hr], -1)
+
+
 def box_anchor_m(boxes: dict[str, torch.Tensor], grids: dict[str, GridSpec]) -> torch.Tensor:
     """[..., 3] radar-frame point [m] at the boxes' centres.
 

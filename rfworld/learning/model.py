@@ -11,8 +11,9 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from rfworld.datasets.schema import VIEWS
+from rfworld.datasets.schema import VIEWS, GridSpec
 from rfworld.learning.heatmap_head import HeatmapPoseHead
+from rfworld.learning.inputs import window_boxes
 from rfworld.learning.roi_align import roi_align
 
 
@@ -37,6 +38,12 @@ class ModelConfig:
         a frame's keypoints can use seconds of context: which way the person walked, what the
         limbs did; see ``TemporalPoseHead``) or ``heatmap`` (per-view keypoint heatmaps at the
         input's resolution read out by soft-argmax; ``rfworld.learning.heatmap_head``).
+      roi_window_m: 0 (each ROI is the person's box, resampled to ``roi_size`` bins: the body's
+        size and shape normalised away), or the side [m] of a square window centred on the box
+        in each view that every ROI covers instead (a fixed metric scale: the body's height,
+        width and place in the window stay visible to the heads).
+      task_pool: ROI bins per axis the action and re-ID heads keep of each view's features (1:
+        the mean over the ROI; more keep where in it the features lie: standing or lying).
     """
 
     width: int = 16
@@ -47,6 +54,8 @@ class ModelConfig:
     pose_pool: int = 2
     pose_crop: int = 0
     pose_head: str = "frame"
+    roi_window_m: float = 0.0
+    task_pool: int = 1
 
     @property
     def temporal_reach(self) -> int:
@@ -173,6 +182,22 @@ def crop_rois(
     flat = features.permute(0, 2, 1, 3, 4).reshape(b * t, c, h, w)
     out = roi_align(flat, boxes.reshape(b * t, 4), (size, size), spatial_scale)
     return out.reshape(b, t, c, size, size)
+
+
+def roi_boxes(
+    boxes: dict[str, torch.Tensor], grids: dict[str, GridSpec] | None, window_m: float
+) -> dict[str, torch.Tensor]:
+    """The ROIs {view: [..., 4]} [pixels] the heads read at boxes {view: [..., 4]}: the boxes
+    themselves (``window_m`` 0) or the ``window_m`` squares [m] centred on them.
+
+    Raises:
+      ValueError: a window without the views' grids.
+    """
+    if window_m <= 0:
+        return boxes
+    if grids is None:
+        raise ValueError("a fixed ROI window needs the views' grids")
+    return {v: window_boxes(b, grids[v], window_m) for v, b in boxes.items()}
 
 
 def per_person(boxes: dict[str, torch.Tensor], one_person) -> torch.Tensor:

@@ -13,7 +13,14 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from rfworld.datasets.reader import person_keypoints
-from rfworld.datasets.schema import KEYPOINT_NAMES, VIEWS, GridSpec, read_manifest, read_split
+from rfworld.datasets.schema import (
+    KEYPOINT_NAMES,
+    VIEWS,
+    GridSpec,
+    manifest_grids,
+    read_manifest,
+    read_split,
+)
 from rfworld.datasets.sequence import file_sha256
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
@@ -38,6 +45,7 @@ from rfworld.learning.model import (
     crop_rois,
     per_person,
     pose_head,
+    roi_boxes,
 )
 from rfworld.learning.train import SETTINGS, TrainConfig, _device, _fit
 
@@ -64,10 +72,9 @@ class PoseModel(nn.Module):
 
         def one(box):
             b, t = box["horizontal"].shape[:2]
+            at = roi_boxes(box, self.grids, self.cfg.roi_window_m)
             rois = {
-                v: crop_rois(feats[v], box[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(
-                    0, 1
-                )
+                v: crop_rois(feats[v], at[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(0, 1)
                 for v in VIEWS
             }
             anchor = box_anchor_m(box, self.grids)
@@ -300,7 +307,7 @@ def evaluate_pose(
     dev = _device(device)
     cfg = TrainConfig(**state["config"])
     manifest = read_manifest(data_dir)
-    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    grids = manifest_grids(manifest)
     ds = _dataset(data_dir, split, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
     model = PoseModel(ModelConfig(**state["model_config"]), grids).to(dev)
     model.load_state_dict(state["model"])

@@ -34,7 +34,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from rfworld.datasets.reader import RadarClipDataset
-from rfworld.datasets.schema import MANIFEST_NAME, read_manifest, read_split
+from rfworld.datasets.schema import MANIFEST_NAME, manifest_grids, read_manifest, read_split
 from rfworld.datasets.sequence import file_sha256
 from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
@@ -52,6 +52,7 @@ from rfworld.learning.model import (
     ResBlock2d,
     crop_rois,
     per_person,
+    roi_boxes,
 )
 from rfworld.learning.pose import evaluate_pose
 from rfworld.learning.train import SETTINGS, TrainConfig, _device, _fit
@@ -61,35 +62,46 @@ REID_DIM = 128
 
 
 class _FrameFeatures(nn.Module):
-    """Per-frame ROI features of both views pooled to one vector: [B, T, 2 C]."""
+    """Per-frame ROI features of both views (``ModelConfig.roi_window_m``: at the boxes or in a
+    fixed window around them), pooled to ``task_pool`` x ``task_pool`` bins per view and
+    flattened: [B, T, F] with F = ``size(cfg, C)``."""
 
-    def __init__(self, cfg: ModelConfig, channels: int):
+    def __init__(self, cfg: ModelConfig, channels: int, grids: dict | None = None):
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.grids = cfg, grids
         self.blocks = nn.ModuleDict({v: ResBlock2d(channels) for v in VIEWS})
+        self.pool = nn.AdaptiveAvgPool2d(cfg.task_pool)
+        roi_boxes({}, grids, cfg.roi_window_m)  # a window without grids fails here, not later
+
+    @staticmethod
+    def size(cfg: ModelConfig, channels: int) -> int:
+        return 2 * channels * cfg.task_pool**2
 
     def forward(
         self, feats: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor]
     ) -> torch.Tensor:
         b, t = boxes["horizontal"].shape[:2]
+        at = roi_boxes(boxes, self.grids, self.cfg.roi_window_m)
         parts = []
         for v in VIEWS:
-            rois = crop_rois(feats[v], boxes[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE)
-            parts.append(self.blocks[v](rois.flatten(0, 1)).mean(dim=(2, 3)).view(b, t, -1))
+            rois = crop_rois(feats[v], at[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE)
+            parts.append(self.pool(self.blocks[v](rois.flatten(0, 1))).view(b, t, -1))
         return torch.cat(parts, -1)
 
 
 class ActionModel(nn.Module):
     """Encoder + per-frame ROI features + temporal convolutions -> class logits [B, T, classes]
-    for boxes {view: [B, T, 4]}, or [B, T, P, classes] for P people (one encoder pass)."""
+    for boxes {view: [B, T, 4]}, or [B, T, P, classes] for P people (one encoder pass);
+    ``grids`` (the views' ``GridSpec``) are needed for a fixed ROI window."""
 
-    def __init__(self, cfg: ModelConfig, num_classes: int):
+    def __init__(self, cfg: ModelConfig, num_classes: int, grids: dict | None = None):
         super().__init__()
         self.encoder = RadarEncoder(cfg)
         c = self.encoder.out_channels
-        self.frames = _FrameFeatures(cfg, c)
+        self.frames = _FrameFeatures(cfg, c, grids)
+        f = _FrameFeatures.size(cfg, c)
         self.temporal = nn.Sequential(
-            nn.Conv1d(2 * c, 2 * c, 5, padding=2),
+            nn.Conv1d(f, 2 * c, 5, padding=2),
             nn.ReLU(inplace=True),
             nn.Conv1d(2 * c, num_classes, 1),
         )
@@ -98,7 +110,7 @@ class ActionModel(nn.Module):
         feats = self.encoder(x) if feats is None else feats
 
         def one(box):
-            f = self.frames(feats, box)  # [B, T, 2C]
+            f = self.frames(feats, box)  # [B, T, F]
             return self.temporal(f.transpose(1, 2)).transpose(1, 2)
 
         return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
@@ -107,21 +119,21 @@ class ActionModel(nn.Module):
 class ReidModel(nn.Module):
     """Encoder + ROI features averaged over the clip's boxed frames (all frames if none) ->
     embedding [B, D] for boxes {view: [B, T, 4]}, or [B, P, D] for P people; a classifier for
-    training."""
+    training. ``grids`` (the views' ``GridSpec``) are needed for a fixed ROI window."""
 
-    def __init__(self, cfg: ModelConfig, num_identities: int):
+    def __init__(self, cfg: ModelConfig, num_identities: int, grids: dict | None = None):
         super().__init__()
         self.encoder = RadarEncoder(cfg)
         c = self.encoder.out_channels
-        self.frames = _FrameFeatures(cfg, c)
-        self.embed = nn.Linear(2 * c, REID_DIM)
+        self.frames = _FrameFeatures(cfg, c, grids)
+        self.embed = nn.Linear(_FrameFeatures.size(cfg, c), REID_DIM)
         self.classify = nn.Linear(REID_DIM, max(1, num_identities))
 
     def forward(self, x, boxes, feats=None):
         feats = self.encoder(x) if feats is None else feats
 
         def one(box):
-            f = self.frames(feats, box)  # [B, T, 2C]
+            f = self.frames(feats, box)  # [B, T, F]
             w = has_box(box).float()
             w = torch.where(w.sum(1, keepdim=True) > 0, w, torch.ones_like(w))
             return self.embed((f * w[..., None]).sum(1) / w.sum(1)[:, None])
@@ -155,7 +167,9 @@ def train_task(
         classes = len(manifest["action_classes"])
 
         def build(grids, samples):
-            return prepare_encoder(ActionModel(cfg.model_config(), classes), init_state, setting)
+            return prepare_encoder(
+                ActionModel(cfg.model_config(), classes, grids), init_state, setting
+            )
 
         def step_loss(model, x, batch, dev, gen):
             feats = frozen_features(cache, model, x, batch)
@@ -178,7 +192,7 @@ def train_task(
 
         def build(grids, samples):
             return prepare_encoder(
-                ReidModel(cfg.model_config(), len(train_ids)), init_state, setting
+                ReidModel(cfg.model_config(), len(train_ids), grids), init_state, setting
             )
 
         def step_loss(model, x, batch, dev, gen):
@@ -229,7 +243,9 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
         raise InputError(
             f"--checkpoint {checkpoint}: not an action checkpoint (train --task action)"
         )
-    model = ActionModel(ModelConfig(**state["model_config"]), state["num_classes"]).to(dev)
+    model = ActionModel(
+        ModelConfig(**state["model_config"]), state["num_classes"], manifest_grids(manifest)
+    ).to(dev)
     model.load_state_dict(state["model"])
     model.eval()
     norm = Normalizer(**state["normalizer"])
@@ -317,7 +333,9 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
     state, dev, cfg, manifest = _restore(checkpoint, data_dir, device)
     if state.get("kind") != "reid":
         raise InputError(f"--checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)")
-    model = ReidModel(ModelConfig(**state["model_config"]), len(state["identities"])).to(dev)
+    model = ReidModel(
+        ModelConfig(**state["model_config"]), len(state["identities"]), manifest_grids(manifest)
+    ).to(dev)
     model.load_state_dict(state["model"])
     model.eval()
     norm = Normalizer(**state["normalizer"])

@@ -36,7 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write, atomic_write_json
-from rfworld.datasets.schema import GridSpec, read_manifest, read_split
+from rfworld.datasets.schema import GridSpec, manifest_grids, read_manifest, read_split
 from rfworld.datasets.sequence import open_sequence, read_power
 from rfworld.errors import InputError
 
@@ -353,7 +353,7 @@ def ensure_tracks(
     cfg = (config or TrackerConfig()).validated()
     root = Path(corpus_dir)
     manifest = read_manifest(root)
-    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    grids = manifest_grids(manifest)
     out = cache_dir(root, cfg)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "config.json", cfg.to_dict())

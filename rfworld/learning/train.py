@@ -25,7 +25,7 @@ from torch import nn
 from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write_json
-from rfworld.datasets.schema import GridSpec, read_manifest
+from rfworld.datasets.schema import manifest_grids, read_manifest
 from rfworld.errors import InputError
 from rfworld.learning.augment import AUGMENTATIONS, mirror_clips
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
@@ -52,12 +52,16 @@ _LEGACY_CONFIG = {
     "pose_head": "frame",
     "augment": "none",
     "lr_schedule": "constant",
+    "roi_window_m": 0.0,
+    "task_pool": 1,
 }
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
 CUDNN_ALGORITHMS = ("heuristic", "search")
 LR_SCHEDULES = ("constant", "cosine")
 TASKS = ("pose", "action", "reid")
+MAX_ROI_WINDOW_M = 8.0
+"""[m] the largest fixed ROI window (a room's size)."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +97,10 @@ class TrainConfig:
       pose_head: ``frame``, ``temporal`` or ``heatmap`` (``ModelConfig.pose_head``: keypoints
         from each frame's pooled features alone, from dilated temporal convolutions over the clip
         and its box track, or from per-view heatmaps at the input's resolution).
+      roi_window_m: 0 (the heads read ROIs at the boxes), or the side [m] of the fixed square
+        window around each box that the ROIs cover (``ModelConfig.roi_window_m``).
+      task_pool: the action and re-ID heads' ROI bins per axis (``ModelConfig.task_pool``; 1 to
+        the ROI's 6).
       augment: ``none``, or ``mirror``: each training clip mirrored left-right with probability
         one half, maps, boxes and labels together (exact for the radar's symmetric arrays;
         ``rfworld.learning.augment``). Needs the heatmaps at every step: not with the fixed
@@ -129,6 +137,8 @@ class TrainConfig:
     pose_pool: int = 2
     pose_crop: int = 0
     pose_head: str = "frame"
+    roi_window_m: float = 0.0
+    task_pool: int = 1
     augment: str = "none"
     lr_schedule: str = "constant"
     temperature: float = 0.1
@@ -149,6 +159,14 @@ class TrainConfig:
         if not isinstance(self.pose_pool, int) or not 1 <= self.pose_pool <= roi:
             raise InputError(
                 f"--pose-pool: must be an integer from 1 to {roi} (got {self.pose_pool})"
+            )
+        if not isinstance(self.task_pool, int) or not 1 <= self.task_pool <= roi:
+            raise InputError(
+                f"--task-pool: must be an integer from 1 to {roi} (got {self.task_pool})"
+            )
+        if not 0 <= self.roi_window_m <= MAX_ROI_WINDOW_M:
+            raise InputError(
+                f"--roi-window-m: must be from 0 to {MAX_ROI_WINDOW_M} [m] (got {self.roi_window_m})"
             )
         if not isinstance(self.pose_crop, int) or not 0 <= self.pose_crop <= 64:
             raise InputError(f"--pose-crop: must be an integer from 0 to 64 (got {self.pose_crop})")
@@ -203,6 +221,8 @@ class TrainConfig:
             pose_pool=self.pose_pool,
             pose_crop=self.pose_crop,
             pose_head=self.pose_head,
+            roi_window_m=self.roi_window_m,
+            task_pool=self.task_pool,
         )
 
     def contrastive_config(self) -> ContrastiveConfig:
@@ -359,8 +379,10 @@ def _refuse_other_settings(state: dict, cfg: TrainConfig, kind: str, name: str, 
     these settings. Settings added since a run was made read as what they did then; ones that do
     not change this kind of run are not compared."""
     ignored = {"epochs", "memory_format", "cudnn_algorithms", "num_workers"} | (
-        {"box_gate_m", "pose_pool", "pose_crop", "pose_head"} if kind != "pose" else set()
+        {"box_gate_m", "pose_pool", "pose_crop", "pose_head"} if kind != "pose" else {"task_pool"}
     )
+    if kind not in TASKS:
+        ignored |= {"roi_window_m", "task_pool"}
     old = {**_LEGACY_CONFIG, **state["config"]}
     old = {k: v for k, v in old.items() if k not in ignored}
     new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}
@@ -578,7 +600,7 @@ def _fit(
         check_run_dir(out_dir, resume) if place.main else (Path(out_dir) / "last.pt").is_file()
     )
     manifest = read_manifest(data_dir)
-    grids = {k: GridSpec.from_dict(v) for k, v in manifest["grids"].items()}
+    grids = manifest_grids(manifest)
     ds = _run_dataset(data_dir, cfg, place, progress, within, kind != "pretrain", max_people)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)  # noqa: NPY002 - seeds code that uses the global RNG
