@@ -7,7 +7,7 @@
 #                flags of learnability.py run, commas for spaces, on top of RUN_ARGS), PAR
 #                at a time on the card, until BUDGET seconds pass (a spec cut short resumes from
 #                its last epoch in the next call); rows merged into $OUT/learnability.json with
-#                the plot, and each run's log
+#                the plot, each run's log and its training curve (log.jsonl)
 # Figures are recorded with the card's name and the commit.
 set -uo pipefail
 CORPUS=${CORPUS:-$HOME/learn}
@@ -41,4 +41,4 @@ nvidia-smi --query-gpu=name,memory.used --format=csv,noheader 2>/dev/null
 python benchmarks/learnability.py merge "$RUNS"/rows_*.json --out "$OUT/learnability.json"
 python benchmarks/learnability.py plot "$OUT/learnability.json" --out "$OUT/learnability.png" || true
 tail -n 3 "$RUNS"/log_*.txt | grep -v "^$" | tail -40
-tar -czf "$OUT/logs.tgz" -C "$RUNS" $(cd "$RUNS" && ls log_*.txt) 2>/dev/null || true
+tar -czf "$OUT/logs.tgz" -C "$RUNS" $(cd "$RUNS" && ls log_*.txt */log.jsonl 2>/dev/null) || true
