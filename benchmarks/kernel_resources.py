@@ -30,7 +30,13 @@ import sys
 import tempfile
 from pathlib import Path
 
-MODULES = ("rfworld.rf_render.tracer", "rfworld.rf_render.imaging")
+MODULES = (
+    "rfworld.rf_render.kernels.geometry",
+    "rfworld.rf_render.kernels.paths",
+    "rfworld.rf_render.kernels.synthesis",
+    "rfworld.rf_render.kernels.reuse",
+    "rfworld.rf_render.imaging",
+)
 _EIATTR_FRAME_SIZE = 0x11
 _EIATTR_REGCOUNT = 0x2F
 _EIFMT_SVAL = 4
@@ -183,34 +189,34 @@ def trace_options(spec: str) -> tuple[dict, int | None]:
 
 
 def apply_trace_options(spec: str) -> None:
-    """Sets :func:`trace_options` ``spec`` on the imported tracer, before its module is loaded
-    (kernel options are part of the module's hash, so a changed kernel compiles afresh)."""
+    """Sets :func:`trace_options` ``spec`` on the imported ``trace_paths``, before its module is
+    loaded (kernel options are part of the module's hash, so a changed kernel compiles afresh)."""
     import warp as wp
 
-    from rfworld.rf_render import tracer
+    from rfworld.rf_render.kernels import paths
 
     options, block = trace_options(spec)
-    tracer.trace_paths.options.update(options)
+    paths.trace_paths.options.update(options)
     if block is not None:
-        wp.set_module_options({"block_dim": block}, module=tracer)
-        launch_in_blocks(block, kernels=(tracer.trace_paths,))
+        wp.set_module_options({"block_dim": block}, module=paths)
+        launch_in_blocks(block, kernels=(paths.trace_paths,))
 
 
 def launch_in_blocks(block: int, kernels=None) -> None:
-    """Makes every later ``wp.launch`` of ``kernels`` (default: every kernel of the tracer's module)
+    """Makes every later ``wp.launch`` of ``kernels`` (default: every kernel of the tracing module)
     run in blocks of ``block`` threads, also where the caller names its own block size (the
-    renderer launches ``trace_paths`` in blocks of ``tracer.TRACE_BLOCK``). ``wp.launch`` takes 256
+    renderer launches ``trace_paths`` in blocks of ``kernels.paths.TRACE_BLOCK``). ``wp.launch`` takes 256
     whatever the module's ``block_dim`` option, and a kernel compiled with launch bounds of T
     threads fails to launch in blocks of more than T."""
     import warp as wp
 
-    from rfworld.rf_render import tracer
+    from rfworld.rf_render.kernels import paths
 
     inner = wp.launch
 
     def launch(kernel, *args, **kwargs):
         if kernels is None:
-            chosen = kernel.module.name == tracer.__name__
+            chosen = kernel.module.name == paths.__name__
         else:
             chosen = any(kernel is k for k in kernels)
         if chosen:

@@ -41,10 +41,18 @@ from rfworld.rf_render import (
     RenderJob,
     TriangleMesh,
     radar_preset,
-    tracer,
 )
 from rfworld.rf_render.renderer import check_device, ray_directions
-from rfworld.rf_render.tracer import build_mesh
+
+try:  # the tracer's kernels by concern
+    from rfworld.rf_render.kernels import geometry
+    from rfworld.rf_render.kernels.paths import Tracing, body_ray
+    from rfworld.rf_render.kernels.queries import meets_parts
+except ImportError:  # a package from before they were split (gpu/render_ab.sh renders old commits)
+    from rfworld.rf_render import tracer as geometry
+
+    Tracing, body_ray, meets_parts = geometry.Tracing, geometry.body_ray, geometry._meets_parts
+Scene, build_mesh = geometry.Scene, geometry.build_mesh
 
 # The floor kernels compiled as the tracer's are (forward only, one thread per item, without Warp's
 # grid-stride loop), so the ratio sets like against like.
@@ -179,8 +187,8 @@ def _bare_paths(
 
 @wp.kernel
 def _bare_listed(
-    scene: tracer.Scene,
-    t: tracer.Tracing,
+    scene: Scene,
+    t: Tracing,
     items: wp.array(dtype=wp.vec3i),
     paths: int,
     seen: wp.array(dtype=float),
@@ -197,11 +205,11 @@ def _bare_listed(
     if r < t.grid_rays:
         d = t.directions[room, r]
     else:
-        ray = tracer.body_ray(
+        ray = body_ray(
             t.body_box, t.body_grid, t.body_jitter, t.radar_rotations[room], row, r - t.grid_rays
         )
         d = ray.direction
-        meets = tracer._meets_parts(
+        meets = meets_parts(
             t.origins[room], d, t.max_distance, t.part_count, t.part_lo, t.part_hi, row
         )
         if ray.found == 0 or not meets:  # rays the tracer drops before their first query
@@ -546,7 +554,7 @@ def _changed_floors(renderer: Renderer, last: dict, device: str) -> dict:
         "changed_two_bounce_floor_queries_per_item": nan,
     }
     total = int(getattr(renderer, "_traced_rays", 0) or 0)
-    if not last or not total or not hasattr(tracer, "Tracing"):
+    if not last or not total or Tracing is None:
         return out
     dev = check_device(device)
     scene, _, tracing = last["inputs"][:3]
@@ -566,7 +574,7 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def agreement(
-    scene, preset, rays, bvh: str | None = tracer.BVH_CONSTRUCTOR, fused_math: bool = False
+    scene, preset, rays, bvh: str | None = geometry.BVH_CONSTRUCTOR, fused_math: bool = False
 ) -> list[dict]:
     """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays; every mesh's BVH
     built by ``bvh`` (by default the renderer's, SAH, the same tree on both; None: Warp's default
@@ -574,7 +582,7 @@ def agreement(
     multiply-adds (by default without, as the renderer)."""
     out = []
     bodies = _bodies(scene, 4)
-    with tracer.bvh_constructor(bvh):
+    with geometry.bvh_constructor(bvh):
         for synthesis in ("exact", "binned"):
             maps = {}
             for device in ("cpu", "cuda"):
@@ -611,7 +619,7 @@ def bvh_sensitivity(scene, preset, rays, a: str = "sah", b: str = "median") -> l
     out, maps = [], {}
     bodies = _bodies(scene, 4)
     for ctor in (a, b):
-        with tracer.bvh_constructor(ctor):  # the body meshes are built at render time
+        with geometry.bvh_constructor(ctor):  # the body meshes are built at render time
             r = _renderer(scene, preset, "cpu", rays, 4, add_noise=False, synthesis="exact")
             maps[ctor] = r.render(bodies, seed=1)
     for view in ("horizontal", "vertical"):

@@ -115,15 +115,16 @@ def test_kernel_resources_reads_registers_and_stack_from_warps_cubin(tmp_path):
     module, each at most 255 registers and a stack no smaller than its PTX's local depot (the BVH
     traversal stack makes trace_paths' depot nonzero); ptxas's report is parsed as written."""
     kr = _load("kernel_resources")
-    tracer = kr.measure("rfworld.rf_render.tracer")
-    assert {"trace_paths", "trace_first", "trace_sequences", "bin_delays"} <= set(tracer)
+    tracer = kr.measure("rfworld.rf_render.kernels.paths")
+    assert {"trace_paths", "trace_first", "trace_sequences"} <= set(tracer)
+    assert "bin_delays" in kr.measure("rfworld.rf_render.kernels.synthesis")
     for r in tracer.values():
         assert 0 < r["registers"] <= 255 and r["code_bytes"] > 0
         assert r["stack_bytes"] >= r["local_depot_bytes"] >= 0
         assert r["spilled_bytes"] == r["stack_bytes"] - r["local_depot_bytes"]
     assert tracer["trace_paths"]["local_depot_bytes"] > 0
     # The tracers' launch bounds hold: a block of TRACE_BLOCK threads fits one H100 SM's registers.
-    from rfworld.rf_render.tracer import TRACE_BLOCK
+    from rfworld.rf_render.kernels.paths import TRACE_BLOCK
 
     for kernel in ("trace_paths", "trace_sequences"):
         assert tracer[kernel]["registers"] <= 65536 // TRACE_BLOCK
@@ -168,15 +169,15 @@ def test_launch_in_blocks_sets_the_block_size_of_the_chosen_kernels_only(monkeyp
     called."""
     import warp as wp
 
-    from rfworld.rf_render import tracer
+    from rfworld.rf_render.kernels import geometry, paths, reuse
 
     kr = _load("kernel_resources")
     seen = []
     monkeypatch.setattr(wp, "launch", lambda kernel, *a, **kw: seen.append((kernel, kw)))
-    kr.launch_in_blocks(64, kernels=(tracer.trace_paths,))
-    wp.launch(tracer.trace_paths, dim=8, block_dim=tracer.TRACE_BLOCK)
-    wp.launch(tracer.every_ray, dim=8, block_dim=128)
-    wp.launch(tracer.face_areas, dim=8)
+    kr.launch_in_blocks(64, kernels=(paths.trace_paths,))
+    wp.launch(paths.trace_paths, dim=8, block_dim=paths.TRACE_BLOCK)
+    wp.launch(reuse.every_ray, dim=8, block_dim=128)
+    wp.launch(geometry.face_areas, dim=8)
     assert [kw.get("block_dim") for _, kw in seen] == [64, 128, None]
 
 

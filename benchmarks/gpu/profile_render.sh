@@ -5,7 +5,7 @@
 # names sections instead) for the kernels matching KERNELS (a
 # regular expression over Warp's kernel names), clocks left alone (--clock-control none), every
 # kernel compiled with line information, so the source page ties stalls to the lines of
-# tracer.py and of Warp's headers. VARIANT (default ".") is the directory holding the rfworld
+# rfworld/rf_render/kernels/ and of Warp's headers. VARIANT (default ".") is the directory holding the rfworld
 # package. In $OUT: profile.ncu-rep, details.txt (every section of every kernel), and per kernel of
 # SOURCE (default trace_paths; its launch SOURCE_SKIP + 1, default the second: the first traces the
 # room without bodies) source_<kernel>_sass.csv.xz, the counters per instruction (warp stall

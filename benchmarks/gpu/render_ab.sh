@@ -47,14 +47,19 @@ import json, os, sys
 sys.path[:0] = [os.path.abspath(sys.argv[2]), "benchmarks"]  # ahead of the working directory
 import numpy as np
 import render
-from rfworld.rf_render import tracer
+try:  # the kernel modules (an older package: its one tracer module)
+    from rfworld.rf_render.kernels import KERNEL_MODULES, geometry
+except ImportError:
+    from rfworld.rf_render import tracer as geometry
+    KERNEL_MODULES = (geometry,)
 name = sys.argv[1]
 if sys.argv[3]:  # "CONSTRUCTOR" or "CONSTRUCTOR/LEAF": the BVH of every mesh, floor's included
     ctor, _, leaf = sys.argv[3].partition("/")
-    tracer.BVH_CONSTRUCTOR, tracer.BVH_LEAF_SIZE = ctor, int(leaf) if leaf else None
+    geometry.BVH_CONSTRUCTOR, geometry.BVH_LEAF_SIZE = ctor, int(leaf) if leaf else None
 if sys.argv[4] == "0":  # what RenderConfig(fused_math=False) sets (an older package: by hand)
     import warp as wp
-    wp.set_module_options({"fuse_fp": False}, module=tracer)
+    for module in KERNEL_MODULES:
+        wp.set_module_options({"fuse_fp": False}, module=module)
     render.RENDER_OPTIONS["fused_math"] = False
 if sys.argv[4] == "2":
     render.RENDER_OPTIONS["fused_math"] = True
@@ -73,9 +78,10 @@ import kernel_resources  # trace_paths' own CUDA options ("nogs lb256/2"), befor
 if sys.argv[5] != "0":  # threads per block of the tracer's kernels (wp.launch's block_dim)
     kernel_resources.launch_in_blocks(int(sys.argv[5]))
 kernel_resources.apply_trace_options(sys.argv[7])
-if sys.argv[9] == "1":  # every kernel of the tracer's module without the grid-stride loop
+if sys.argv[9] == "1":  # every kernel of the tracer's modules without the grid-stride loop
     import warp as wp
-    wp.set_module_options({"default_grid_stride": False}, module=tracer)
+    for module in KERNEL_MODULES:
+        wp.set_module_options({"default_grid_stride": False}, module=module)
 scene = dict(np.load(".benchdata/scene.npz"))
 DEV = os.environ.get("DEVICE", "cuda")
 if sys.argv[8] == "compile":  # every kernel a render launches, on a tiny one (the cache keeps them)

@@ -22,7 +22,7 @@ import numpy as np
 import warp as wp
 
 from rfworld.rf_render.heatmap import Beamformer, _ViewTables
-from rfworld.rf_render.tracer import _cmul
+from rfworld.rf_render.kernels.synthesis import cmul
 
 
 def fft_block_dim(size: int) -> int:
@@ -103,9 +103,9 @@ def beamform(
     for e in range(antennas.shape[0]):
         row = r * num_channels + antennas[e]
         b = bin0[p, e]
-        lo = _cmul(spectra[row, b], ramp[b])
-        hi = _cmul(spectra[row, b + 1], ramp[b + 1])
-        acc = acc + _cmul(lo + frac[p, e] * (hi - lo), steer[p, e])
+        lo = cmul(spectra[row, b], ramp[b])
+        hi = cmul(spectra[row, b + 1], ramp[b + 1])
+        acc = acc + cmul(lo + frac[p, e] * (hi - lo), steer[p, e])
     field[r, p] = acc
 
 

@@ -24,7 +24,6 @@ import numpy as np
 import warp as wp
 
 from rfworld.errors import InputError
-from rfworld.rf_render import tracer
 from rfworld.rf_render.grid import PolarGrid, polar_grid
 from rfworld.rf_render.heatmap import WINDOWS, Beamformer, window
 from rfworld.rf_render.imaging import (
@@ -35,38 +34,45 @@ from rfworld.rf_render.imaging import (
     take_samples,
     upload_tables,
 )
-from rfworld.rf_render.materials import MaterialTable
-from rfworld.rf_render.radar import RadarConfig
-from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
-from rfworld.rf_render.tracer import (
+from rfworld.rf_render.kernels import set_kernel_options
+from rfworld.rf_render.kernels.geometry import (
     FIELD_CORNERS,
-    FLAG_BLOCK,
     MAX_BODY_BOXES,
-    TRACE_BLOCK,
     Materials,
+    Scene,
+    build_mesh,
+    face_areas,
+)
+from rfworld.rf_render.kernels.paths import (
+    TRACE_BLOCK,
     PathHead,
     PathSlots,
-    Scene,
     Tracing,
-    bin_delays,
-    bin_listed,
-    build_mesh,
-    copy_static_bins,
-    delay_binning,
+    list_pairs,
+    trace_first,
+    trace_paths,
+    trace_sequences,
+)
+from rfworld.rf_render.kernels.reuse import (
+    FLAG_BLOCK,
     every_ray,
-    face_areas,
     flag_body_rays,
     flag_rays,
     gather_items,
     item_kinds,
     list_flagged,
-    list_pairs,
+)
+from rfworld.rf_render.kernels.synthesis import (
+    bin_delays,
+    bin_listed,
+    copy_static_bins,
+    delay_binning,
     synthesize_if,
     synthesize_if_by_antenna,
-    trace_first,
-    trace_paths,
-    trace_sequences,
 )
+from rfworld.rf_render.materials import MaterialTable
+from rfworld.rf_render.radar import RadarConfig
+from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 
 SYNTHESES = ("binned", "exact")
 """IF synthesis: ``exact`` sums every vertex into every IF sample of every channel; ``binned``
@@ -103,9 +109,9 @@ heatmaps, each ray's paths binned in another order)."""
 
 TRACE_STEPS: str | None = None
 """How a launch traces the rays its bodies may change (``RenderConfig.reuse_static``): "ray" (a
-thread per ray follows its choice sequences one after another, ``tracer.trace_paths``),
+thread per ray follows its choice sequences one after another, ``kernels.paths.trace_paths``),
 "wavefront" (a thread per ray to its first vertex, then a thread per sequence to follow,
-``tracer.trace_first`` and ``tracer.trace_sequences``: the same heatmaps, bit for bit) or None,
+``kernels.paths.trace_first`` and ``kernels.paths.trace_sequences``: the same heatmaps, bit for bit) or None,
 the wavefront on CUDA (it fills warps that a thread per ray left two-thirds idle) and a thread per
 ray on the CPU (one thread: 100 lowres frames took 0.46 instead of 0.43 s as a wavefront)."""
 
@@ -131,7 +137,7 @@ class RenderConfig:
       rays_elevation: primary rays across the elevation field of view.
       body_rays_azimuth, body_rays_elevation: more primary rays, body_rays_azimuth x
         body_rays_elevation of them over the bodies in each frame (0: none): over the angular
-        boxes of the groups of bodies apart in azimuth (up to ``tracer.MAX_BODY_BOXES``; one box
+        boxes of the groups of bodies apart in azimuth (up to ``kernels.geometry.MAX_BODY_BOXES``; one box
         for one person), spread at one density, each box's grid shaped like the box. Paths that
         start on a body are counted from these rays, all others from the field of view's. The
         bodies' returns, which vary over the smallest scales, converge as these grow, at a
@@ -153,7 +159,7 @@ class RenderConfig:
       complex_field: also output each view's beamformed complex field (the phase that
         vital-sign and Doppler methods read).
       deterministic: make the float atomics of binned synthesis run-to-run deterministic on CUDA
-        (Warp's ``DeterministicMode.RUN_TO_RUN`` for the tracer module, for every renderer of the
+        (Warp's ``DeterministicMode.RUN_TO_RUN`` for the kernel modules, for every renderer of the
         process from then on; slower). The CPU backend is single-threaded and always deterministic;
         without this option CUDA results vary in the last bits between runs (the sum order of the
         atomics), and ``synthesis="exact"`` is deterministic on both.
@@ -172,8 +178,8 @@ class RenderConfig:
         ``fuse_fp``). The CUDA compiler does so and Warp's CPU backend does not, so CUDA heatmaps
         then differ from CPU ones in the last bits of every float32 step, which the phases carry
         to 3.6e-4 relative L2 in a frame (rfpose, an H200). Off by default, so CUDA
-        follows the CPU's arithmetic (5.8e-6 there) for 5-6 % of the frame rate. The tracer module
-        is compiled as the last renderer made asks (every renderer of the process shares it).
+        follows the CPU's arithmetic (5.8e-6 there) for 5-6 % of the frame rate. The kernel modules
+        are compiled as the last renderer made asks (every renderer of the process shares them).
     """
 
     rays_azimuth: int = 96
@@ -348,7 +354,7 @@ def ray_directions(
     Returns:
       directions [num_rays, 3] unit vectors in the radar frame; the solid angle [num_rays] [sr] of
       each ray's cell; and the way from each ray to its cell's centre [num_rays, 2] in cells
-      (azimuth, elevation; each in [-0.5, 0.5]), for the cell integral of ``tracer.cell_sample``.
+      (azimuth, elevation; each in [-0.5, 0.5]), for the cell integral of ``kernels.scattering.cell_sample``.
     """
     rng = np.random.default_rng([int(seed), 4099])
     na, ne = config.rays_azimuth, config.rays_elevation
@@ -464,16 +470,13 @@ class Renderer:
         if radar.phase_noise_linewidth_hz > 0 and cfg.synthesis != "exact":
             raise InputError("phase noise needs synthesis 'exact' (binned synthesis has none)")
         dev = self.device
-        module = wp.get_module(tracer.__name__)
-        if module.options.get("fuse_fp", True) != cfg.fused_math:  # a change recompiles
-            wp.set_module_options({"fuse_fp": cfg.fused_math}, module=tracer)
+        set_kernel_options({"fuse_fp": cfg.fused_math})  # a change recompiles
         if cfg.deterministic:
-            wp.set_module_options(
+            set_kernel_options(
                 {
                     "deterministic": wp.DeterministicMode.RUN_TO_RUN,
                     "deterministic_max_records": max(1, radar.num_channels("horizontal") * 2),
-                },
-                module=tracer,
+                }
             )
         self._rooms = [
             build_mesh(
@@ -837,7 +840,7 @@ class Renderer:
         self, inputs: list, count: int, row_room, part_count, part_lo, part_hi, body_rays
     ):
         """Traces, in the launch's first ``count`` rows, the rays their bodies may change
-        (``tracer.flag_rays`` and ``tracer.flag_body_rays``; ``body_rays`` its rows' boxes of
+        (``kernels.reuse.flag_rays`` and ``kernels.reuse.flag_body_rays``; ``body_rays`` its rows' boxes of
         bodies, ray grids and the rays' jitter), into ray after ray of the compact slots."""
         cfg, dev, st = self.config, self.device, self._static
         rays = cfg.num_rays
@@ -901,8 +904,8 @@ class Renderer:
 
     def _trace_wavefront(self, inputs: list, total: int) -> None:
         """Traces the ``total`` listed rays in two steps (TRACE_STEPS, "wavefront"): each ray to
-        its first vertex (``tracer.trace_first``), then each of its choice sequences to follow in
-        a thread of its own (``tracer.list_pairs``, ``tracer.trace_sequences``), in arrays that
+        its first vertex (``kernels.paths.trace_first``), then each of its choice sequences to follow in
+        a thread of its own (``kernels.paths.list_pairs``, ``kernels.paths.trace_sequences``), in arrays that
         grow as launches need (with a quarter to spare)."""
         dev = self.device
         codes = 2 ** (self.config.bounces - 1)
@@ -943,8 +946,8 @@ class Renderer:
         )
 
     def _sort_items(self, total: int) -> wp.array:
-        """The first ``total`` items of the launch (``tracer.list_flagged``'s) sorted stably by
-        their kind (``tracer.item_kinds``), in arrays that grow as launches need (with a quarter
+        """The first ``total`` items of the launch (``kernels.reuse.list_flagged``'s) sorted stably by
+        their kind (``kernels.reuse.item_kinds``), in arrays that grow as launches need (with a quarter
         to spare, since the count varies from launch to launch)."""
         dev = self.device
         if self._sort is None or len(self._sort[2]) < total:
@@ -1424,7 +1427,7 @@ class Renderer:
 
     def _trace_inputs(self, scene: Scene, row_box, row_grid, row_parts, row_salt) -> list:
         """The inputs of the tracer's kernels up to the rays to trace: the scene, the materials
-        and a ``tracer.Tracing`` of the rows' boxes of bodies, grids, parts and diffuse salts."""
+        and a ``kernels.paths.Tracing`` of the rows' boxes of bodies, grids, parts and diffuse salts."""
         cfg, radar = self.config, self.radar
         t = Tracing()
         t.origins, t.boresights = self._origins, self._boresights
@@ -1445,7 +1448,7 @@ class Renderer:
         return [scene, self._materials, t]
 
     def _slots(self, point, length, amplitude, queries, legs=None, mask=None) -> PathSlots:
-        """A ``tracer.PathSlots`` over these arrays (no legs: not logged)."""
+        """A ``kernels.paths.PathSlots`` over these arrays (no legs: not logged)."""
         out = PathSlots()
         out.vertex_point, out.vertex_length, out.vertex_amplitude = point, length, amplitude
         out.queries = queries

@@ -87,13 +87,13 @@ def test_if_kernels_agree_with_float64_theory_for_mimo_channels():
     phase centre see the first vertex from where they are."""
     import warp as wp
 
-    from rfworld.rf_render.renderer import BIN_OVERSAMPLING
-    from rfworld.rf_render.tracer import (
+    from rfworld.rf_render.kernels.synthesis import (
         bin_delays,
         delay_binning,
         synthesize_if,
         synthesize_if_by_antenna,
     )
+    from rfworld.rf_render.renderer import BIN_OVERSAMPLING
 
     rng = np.random.default_rng(4)
     frames, rays, channels = 2, 150, 5
@@ -280,27 +280,30 @@ def test_body_rays_leave_an_empty_room_alone_and_find_the_person():
 
 
 def test_fused_math_switches_the_tracers_fma_and_renders_the_same_scene():
-    """By default Warp's ``fuse_fp`` is off for the tracer module (what makes CUDA follow the
+    """By default Warp's ``fuse_fp`` is off for every kernel module (what makes CUDA follow the
     CPU's float32 steps) and ``fused_math=True`` turns it on for the next renderer; on the CPU
     backend, which emits no fused multiply-adds, the heatmaps stay within float32 rounding of the
     default build's."""
     import warp as wp
 
-    from rfworld.rf_render import tracer
+    from rfworld.rf_render.kernels import KERNEL_MODULES
+
+    def fused_in_every_module():
+        (value,) = {wp.get_module(m.__name__).options["fuse_fp"] for m in KERNEL_MODULES}
+        return value
 
     _, mesh, pose, table = _scene()
     radar = radar_preset("lowres")
-    module = wp.get_module(tracer.__name__)
     cfg = RenderConfig(rays_azimuth=32, rays_elevation=24, add_noise=False)
     unfused = Renderer(radar, mesh, pose, cfg, table, "cpu", seed=3).render(None, num_frames=1)
-    assert module.options["fuse_fp"] is False
+    assert fused_in_every_module() is False
     try:
         r = Renderer(radar, mesh, pose, replace(cfg, fused_math=True), table, "cpu", seed=3)
-        assert module.options["fuse_fp"] is True
+        assert fused_in_every_module() is True
         fused = r.render(None, num_frames=1)
     finally:
         Renderer(radar, mesh, pose, cfg, table, "cpu", seed=3)
-    assert module.options["fuse_fp"] is False
+    assert fused_in_every_module() is False
     for view in ("horizontal", "vertical"):
         a, b = getattr(fused, view), getattr(unfused, view)
         assert np.linalg.norm(a - b) <= 1e-5 * np.linalg.norm(a), view
@@ -311,7 +314,7 @@ def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
     """The same furnished room and person traced through SAH and median BVHs (a CPU and a CUDA
     build pick different trees): identical heatmaps, so no return hangs on the order in which a
     tree offers two faces at one distance (touching boxes leave an air gap instead)."""
-    from rfworld.rf_render import tracer
+    from rfworld.rf_render.kernels import geometry
 
     _, mesh, pose, table = _scene()
     radar = radar_preset("rfpose")
@@ -322,7 +325,7 @@ def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
     cfg = RenderConfig(rays_azimuth=256, rays_elevation=192, add_noise=False, synthesis="exact")
     maps = []
     for ctor in ("sah", "median"):
-        with tracer.bvh_constructor(ctor):  # the room's mesh and, at render time, the body's
+        with geometry.bvh_constructor(ctor):  # the room's mesh and, at render time, the body's
             renderer = Renderer(radar, mesh, pose, cfg, table, "cpu", seed=1)
             maps.append(renderer.render(bodies, seed=1))
     np.testing.assert_array_equal(maps[0].horizontal, maps[1].horizontal)
@@ -451,7 +454,7 @@ def test_reusing_the_rooms_trace_changes_only_the_rounding_of_the_sums(bounces):
 def test_rays_traced_again_past_a_body_they_miss_leave_the_rooms_heatmaps_bit_for_bit():
     """A body no ray can hit (one triangle of zero area whose box is a metre across, so that
     many legs meet the box) has rays traced again, every vertex of which comes back as the trace
-    without it gave it, so ``tracer.bin_listed`` adds and takes away none of them: the heatmaps
+    without it gave it, so ``kernels.synthesis.bin_listed`` adds and takes away none of them: the heatmaps
     are the empty room's bit for bit (adding a vertex and taking the same one away would leave
     the rounding of the two sums)."""
     table = MaterialTable()
@@ -492,8 +495,8 @@ def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monke
 @pytest.mark.parametrize("bounces", [1, 2, 3])
 def test_wavefront_trace_renders_what_a_thread_per_ray_renders(monkeypatch, bounces):
     """``renderer.TRACE_STEPS`` "wavefront" (a thread per ray to its first vertex, then one per
-    choice sequence, ``tracer.trace_first`` and ``tracer.trace_sequences``) against "ray" (a
-    thread per ray following its sequences in turn, ``tracer.trace_paths``): the same heatmaps
+    choice sequence, ``kernels.paths.trace_first`` and ``kernels.paths.trace_sequences``) against "ray" (a
+    thread per ray following its sequences in turn, ``kernels.paths.trace_paths``): the same heatmaps
     and closest-hit queries bit for bit, for a person walking past furniture over two launches,
     with the rays over the bodies' boxes, at 1 to 3 bounces (1, 2 and 4 sequences per ray)."""
     from rfworld.rf_render import renderer as renderer_module

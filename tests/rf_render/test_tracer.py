@@ -4,15 +4,10 @@ geometry's trig against float64, and its segment-box test against a distance min
 import numpy as np
 import warp as wp
 
+from rfworld.rf_render.kernels.geometry import asin64, atan2_64, cos64, sin64
+from rfworld.rf_render.kernels.queries import leg_meets_boxes
+from rfworld.rf_render.kernels.scattering import cell_sample
 from rfworld.rf_render.renderer import check_device
-from rfworld.rf_render.tracer import (
-    _asin,
-    _atan2,
-    _cos,
-    _leg_meets_boxes,
-    _sin,
-    cell_sample,
-)
 
 WAVELENGTH_M = 0.05
 K = 2 * np.pi / WAVELENGTH_M  # [rad/m]
@@ -157,10 +152,10 @@ def test_a_cell_of_many_phase_cycles_keeps_its_jittered_point_and_the_taper():
 @wp.kernel
 def _trig(x: wp.array(dtype=float), y: wp.array(dtype=float), out: wp.array2d(dtype=float)):
     i = wp.tid()
-    out[i, 0] = _sin(x[i])
-    out[i, 1] = _cos(x[i])
-    out[i, 2] = _atan2(y[i], x[i])
-    out[i, 3] = _asin(wp.clamp(y[i], -1.0, 1.0))
+    out[i, 0] = sin64(x[i])
+    out[i, 1] = cos64(x[i])
+    out[i, 2] = atan2_64(y[i], x[i])
+    out[i, 3] = asin64(wp.clamp(y[i], -1.0, 1.0))
 
 
 def test_ray_geometry_trig_is_the_float64_result_rounded_to_float32():
@@ -191,7 +186,7 @@ def _legs_meet(
     out: wp.array(dtype=wp.int32),
 ):
     i = wp.tid()
-    out[i] = wp.where(_leg_meets_boxes(a[i], b[i], lo, hi, i, lo.shape[1]), 1, 0)
+    out[i] = wp.where(leg_meets_boxes(a[i], b[i], lo, hi, i, lo.shape[1]), 1, 0)
 
 
 def _segment_box_distance(a, b, lo, hi):
