@@ -41,8 +41,9 @@ from rfworld.rf_render import (
     RenderJob,
     TriangleMesh,
     radar_preset,
+    ray_directions,
 )
-from rfworld.rf_render.renderer import check_device, ray_directions
+from rfworld.rf_render.renderer import check_device
 
 try:  # the tracer's kernels by concern
     from rfworld.rf_render.kernels import geometry

@@ -107,7 +107,8 @@ def _device_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="compute device: cpu, cuda or cuda:N")
 
 
-def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
+def _generate_parser() -> _Parser:
+    """The flags of ``generate_dataset``."""
     from rfworld.rf_render.radar import PRESETS
 
     p = _Parser(
@@ -224,64 +225,70 @@ def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--out", help="corpus directory (new, empty, or to resume); required")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return p
+
+
+def _generate(a: argparse.Namespace) -> None:
+    """Writes the corpus the parsed flags ``a`` ask for (or the radar file of --print-radar)."""
+    if a.print_radar is not None:
+        from rfworld.rf_render.radar import radar_file_text
+
+        print(radar_file_text(a.print_radar), end="")
+        return
+    from rfworld.pipeline import CorpusConfig, generate_corpus
+
+    cfg = CorpusConfig(
+        rooms=a.rooms,
+        subjects=a.subjects,
+        sequences_per_subject=a.sequences_per_subject,
+        minutes_per_subject=a.minutes_per_subject,
+        duration_s=a.duration,
+        radar=a.radar,
+        max_people=a.max_people,
+        through_wall=a.through_wall,
+        storage=a.storage,
+        complex_field=a.complex_field,
+        rays_azimuth=a.rays_azimuth,
+        rays_elevation=a.rays_elevation,
+        body_rays_azimuth=a.body_rays_azimuth,
+        body_rays_elevation=a.body_rays_elevation,
+        seed=a.seed,
+    )
+    from rfworld.pipeline import default_workers
+
+    workers = a.workers or default_workers()
+    out = generate_corpus(
+        a.out,
+        cfg,
+        device=a.device,
+        progress=not a.no_progress,
+        workers=workers,
+        resume=a.resume,
+        executor=a.executor,
+        address=a.address,
+        render_workers=a.render_workers or None,
+    )
+    print(f"corpus written to {out}")
+    from rfworld.datasets.schema import read_manifest
+    from rfworld.datasets.splits import too_small_splits
+
+    m = read_manifest(out)
+    empty = too_small_splits(m["sequences"], cfg.subjects, cfg.rooms, cfg.seed)
+    if empty:
+        print(
+            f"warning: split(s) {', '.join(empty)} empty: {cfg.subjects} subject(s) in "
+            f"{cfg.rooms} room(s) are too few for them (more --subjects, --rooms or "
+            "--sequences-per-subject fill them); validate_dataset reports them as warnings",
+            file=sys.stderr,
+        )
+
+
+def generate_dataset_main(argv: Sequence[str] | None = None) -> int:
+    p = _generate_parser()
     a = p.parse_args(argv)
     if a.print_radar is None and not a.out:
         p.error("the following arguments are required: --out")
-
-    def body():
-        if a.print_radar is not None:
-            from rfworld.rf_render.radar import radar_file_text
-
-            print(radar_file_text(a.print_radar), end="")
-            return
-        from rfworld.pipeline import CorpusConfig, generate_corpus
-
-        cfg = CorpusConfig(
-            rooms=a.rooms,
-            subjects=a.subjects,
-            sequences_per_subject=a.sequences_per_subject,
-            minutes_per_subject=a.minutes_per_subject,
-            duration_s=a.duration,
-            radar=a.radar,
-            max_people=a.max_people,
-            through_wall=a.through_wall,
-            storage=a.storage,
-            complex_field=a.complex_field,
-            rays_azimuth=a.rays_azimuth,
-            rays_elevation=a.rays_elevation,
-            body_rays_azimuth=a.body_rays_azimuth,
-            body_rays_elevation=a.body_rays_elevation,
-            seed=a.seed,
-        )
-        from rfworld.pipeline import default_workers
-
-        workers = a.workers or default_workers()
-        out = generate_corpus(
-            a.out,
-            cfg,
-            device=a.device,
-            progress=not a.no_progress,
-            workers=workers,
-            resume=a.resume,
-            executor=a.executor,
-            address=a.address,
-            render_workers=a.render_workers or None,
-        )
-        print(f"corpus written to {out}")
-        from rfworld.datasets.schema import read_manifest
-        from rfworld.datasets.splits import too_small_splits
-
-        m = read_manifest(out)
-        empty = too_small_splits(m["sequences"], cfg.subjects, cfg.rooms, cfg.seed)
-        if empty:
-            print(
-                f"warning: split(s) {', '.join(empty)} empty: {cfg.subjects} subject(s) in "
-                f"{cfg.rooms} room(s) are too few for them (more --subjects, --rooms or "
-                "--sequences-per-subject fill them); validate_dataset reports them as warnings",
-                file=sys.stderr,
-            )
-
-    return _run(p.prog, body)
+    return _run(p.prog, lambda: _generate(a))
 
 
 # Flags of `train` that set TrainConfig fields: (flag type, help). Defaults come from TrainConfig,

@@ -8,9 +8,9 @@
 # e.g. "bd128=.+bd128";
 # "@CONSTRUCTOR" without LEAF takes Warp's default leaf size (4 for SAH; the renderer's is 1); a
 # "+full" tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
-# tail builds the body trees afresh per launch, renderer.BODY_TREES = "rebuild"; a "+rayorder" tail
-# traces a launch's rays again in ray order, renderer.ITEM_ORDER = "ray"; a "+perray" tail traces
-# them a thread per ray, renderer.TRACE_STEPS = "ray" (the former default); "+lbT/B" compiles
+# tail builds the body trees afresh per launch, body_meshes.BODY_TREES = "rebuild"; a "+rayorder" tail
+# traces a launch's rays again in ray order, static_reuse.ITEM_ORDER = "ray"; a "+perray" tail traces
+# them a thread per ray, static_reuse.TRACE_STEPS = "ray" (the former default); "+lbT/B" compiles
 # trace_paths with CUDA launch bounds instead of its own (1024, 1) (T threads per block, at least B
 # blocks per SM: at most 65536 / (T B) registers) and launches it in blocks of T, "+nogs" without
 # Warp's grid-stride loop (the default), "+gs" with it (the default before), "+nogsall" every kernel of
@@ -66,14 +66,23 @@ if sys.argv[4] == "2":
 if sys.argv[6] == "1":  # every ray of every frame
     render.RENDER_OPTIONS["reuse_static"] = False
 if sys.argv[6] == "2":  # body trees built afresh per launch
-    from rfworld.rf_render import renderer
-    renderer.BODY_TREES = "rebuild"
+    try:  # its module (an older package: the renderer's)
+        from rfworld.rf_render import body_meshes as switches
+    except ImportError:
+        from rfworld.rf_render import renderer as switches
+    switches.BODY_TREES = "rebuild"
 if sys.argv[6] == "3":  # the rays traced again in ray order
-    from rfworld.rf_render import renderer
-    renderer.ITEM_ORDER = "ray"
+    try:  # its module (an older package: the renderer's)
+        from rfworld.rf_render import static_reuse as switches
+    except ImportError:
+        from rfworld.rf_render import renderer as switches
+    switches.ITEM_ORDER = "ray"
 if sys.argv[6] == "4":  # the rays traced again a thread per ray
-    from rfworld.rf_render import renderer
-    renderer.TRACE_STEPS = "ray"
+    try:  # its module (an older package: the renderer's)
+        from rfworld.rf_render import static_reuse as switches
+    except ImportError:
+        from rfworld.rf_render import renderer as switches
+    switches.TRACE_STEPS = "ray"
 import kernel_resources  # trace_paths' own CUDA options ("nogs lb256/2"), before it compiles
 if sys.argv[5] != "0":  # threads per block of the tracer's kernels (wp.launch's block_dim)
     kernel_resources.launch_in_blocks(int(sys.argv[5]))

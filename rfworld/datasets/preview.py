@@ -104,6 +104,41 @@ def _open_sequence(corpus_dir: str | Path, sequence: str) -> tuple[dict, dict, P
     return manifest, entries[sequence], Path(corpus_dir) / entries[sequence]["file"]
 
 
+def _skeleton_entity(stamp: dict, identity: int, pts: list[dict], fps: float) -> dict:
+    """A Foxglove SceneEntity drawing one person's skeleton as line segments ``pts`` [m], radar
+    frame, alive for two frames."""
+    return {
+        "timestamp": stamp,
+        "frame_id": "radar",
+        "id": f"person_{identity}",
+        "lifetime": {"sec": 0, "nsec": int(2e9 / fps)},
+        "frame_locked": False,
+        "metadata": [],
+        "arrows": [],
+        "cubes": [],
+        "spheres": [],
+        "cylinders": [],
+        "triangles": [],
+        "texts": [],
+        "models": [],
+        "lines": [
+            {
+                "type": 2,
+                "pose": {
+                    "position": {"x": 0, "y": 0, "z": 0},
+                    "orientation": {"x": 0, "y": 0, "z": 0, "w": 1},
+                },
+                "thickness": 0.03,
+                "scale_invariant": False,
+                "points": pts,
+                "color": {"r": 0.3, "g": 1.0, "b": 0.5, "a": 1.0},
+                "colors": [],
+                "indices": [],
+            }
+        ],
+    }
+
+
 def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> int:
     """Writes the MCAP preview of one sequence atomically; returns the number of messages."""
     manifest, entry, path = _open_sequence(corpus_dir, sequence)
@@ -184,38 +219,7 @@ def write_mcap(corpus_dir: str | Path, sequence: str, out_path: str | Path) -> i
                         for e in SKELETON_EDGES
                         for a, b, c in (kp[t, p, e[0]], kp[t, p, e[1]])
                     ]
-                    entities.append(
-                        {
-                            "timestamp": stamp,
-                            "frame_id": "radar",
-                            "id": f"person_{int(ids[p])}",
-                            "lifetime": {"sec": 0, "nsec": int(2e9 / fps)},
-                            "frame_locked": False,
-                            "metadata": [],
-                            "arrows": [],
-                            "cubes": [],
-                            "spheres": [],
-                            "cylinders": [],
-                            "triangles": [],
-                            "texts": [],
-                            "models": [],
-                            "lines": [
-                                {
-                                    "type": 2,
-                                    "pose": {
-                                        "position": {"x": 0, "y": 0, "z": 0},
-                                        "orientation": {"x": 0, "y": 0, "z": 0, "w": 1},
-                                    },
-                                    "thickness": 0.03,
-                                    "scale_invariant": False,
-                                    "points": pts,
-                                    "color": {"r": 0.3, "g": 1.0, "b": 0.5, "a": 1.0},
-                                    "colors": [],
-                                    "indices": [],
-                                }
-                            ],
-                        }
-                    )
+                    entities.append(_skeleton_entity(stamp, int(ids[p]), pts, fps))
                 emit("skeleton", t, {"deletions": [], "entities": entities})
                 people = []
                 for p in range(kp.shape[1]):

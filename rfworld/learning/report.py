@@ -119,6 +119,46 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     if not results:
         raise InputError(f"{runs_dir}: no evaluation JSON (write them with evaluate --out)")
     path = Path(out) if out else Path(runs_dir) / "report.md"
+    runs, by_seed, floors, starts = _gather(results)
+    tables = {
+        key: {name: {k: float(np.mean(v)) for k, v in row.items()} for name, row in rows.items()}
+        for key, rows in runs.items()
+    }
+    spread = {
+        key: {name: {k: _sem(v) for k, v in row.items()} for name, row in rows.items()}
+        for key, rows in runs.items()
+    }
+    counts = {
+        key: {name: max(len(v) for v in row.values()) for name, row in rows.items() if row}
+        for key, rows in runs.items()
+    }
+    lines = [
+        "# Downstream results",
+        "",
+        f"From {len(results)} evaluation files under `{runs_dir}`.",
+        "",
+    ]
+    for key, rows in sorted(tables.items()):
+        lines += _table_lines(key, rows, spread, counts, by_seed, floors, starts)
+    lines += [
+        "Relative improvement: (metric - random) / random, and (random - error) / random for the "
+        "pose errors, so positive is better everywhere. Each cell is the mean over the `runs` "
+        "evaluations of that init (seeds), +- its standard error where there are two or more. "
+        "Runs whose training settings differ (other than the seed) are in separate tables.",
+        "",
+    ]
+    for task in sorted({c[0] for c in COLUMNS}):
+        png = path.with_name(f"report_{task}.png")
+        if _plot(tables, task, png):
+            lines.append(f"![{task}]({png.name})")
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def _gather(results: list[dict]) -> tuple[dict, dict, dict, dict]:
+    """The evaluations by table key (setting, split, config group) and init label: every run's
+    values per (task, metric), the same per seed, the mean-pose floors and the pose head's
+    starting points."""
     # (setting, split) -> init -> (task, metric) -> values of every run (seeds average)
     runs: dict[tuple[str, str], dict[str, dict]] = {}
     # (setting, split) -> init -> (task, metric) -> seed -> values
@@ -150,91 +190,67 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
                     r["metrics"].get("on_person_box_mean_pose_error_mm", np.nan),
                 )
             )
-    tables = {
-        key: {name: {k: float(np.mean(v)) for k, v in row.items()} for name, row in rows.items()}
-        for key, rows in runs.items()
-    }
-    spread = {
-        key: {name: {k: _sem(v) for k, v in row.items()} for name, row in rows.items()}
-        for key, rows in runs.items()
-    }
-    counts = {
-        key: {name: max(len(v) for v in row.values()) for name, row in rows.items() if row}
-        for key, rows in runs.items()
-    }
-    lines = [
-        "# Downstream results",
-        "",
-        f"From {len(results)} evaluation files under `{runs_dir}`.",
-        "",
-    ]
-    for key, rows in sorted(tables.items()):
-        setting, split, group = key
-        title = {"fixed": "Fixed feature extractor", "finetune": "Fine-tune"}.get(setting, setting)
-        lines += [f"## {title}, trained on `{split}`" + (f", {group}" if group else ""), ""]
-        # Only the metrics some run of this table has.
-        columns = [c for c in COLUMNS if any(c[:2] in vals for vals in rows.values())]
-        heads = [c[2] for c in columns]
-        lines.append(
-            "| init | runs | "
-            + " | ".join(heads)
-            + " | "
-            + " | ".join(f"vs random: {h}" for h in heads)
-            + " |"
+    return runs, by_seed, floors, starts
+
+
+def _table_lines(key, rows, spread, counts, by_seed, floors, starts) -> list[str]:
+    """The Markdown lines of one table (``key`` = setting, split, config group): a row per
+    init with the gains against random init, the paired-seed lines and the floors under it."""
+    lines: list[str] = []
+    setting, split, group = key
+    title = {"fixed": "Fixed feature extractor", "finetune": "Fine-tune"}.get(setting, setting)
+    lines += [f"## {title}, trained on `{split}`" + (f", {group}" if group else ""), ""]
+    # Only the metrics some run of this table has.
+    columns = [c for c in COLUMNS if any(c[:2] in vals for vals in rows.values())]
+    heads = [c[2] for c in columns]
+    lines.append(
+        "| init | runs | "
+        + " | ".join(heads)
+        + " | "
+        + " | ".join(f"vs random: {h}" for h in heads)
+        + " |"
+    )
+    lines.append("|---" * (2 + 2 * len(columns)) + "|")
+    base = rows.get("random", {})
+    order = ["random"] + sorted(k for k in rows if k != "random")
+    for name in [n for n in order if n in rows]:
+        vals = rows[name]
+        sems = spread[key][name]
+        cells = [_fmt(vals.get((t, m)), sems.get((t, m))) for t, m, _, _ in columns]
+        rel = []
+        for t, m, _, higher in columns:
+            v, b = vals.get((t, m)), base.get((t, m))
+            if v is None or b is None or b == 0 or name == "random":
+                rel.append("-")
+            else:
+                gain = (v - b) / abs(b) if higher else (b - v) / abs(b)
+                rel.append(f"{100 * gain:+.1f} %")
+        n = counts[key].get(name, 0)
+        lines.append(f"| {name} | {n} | " + " | ".join(cells) + " | " + " | ".join(rel) + " |")
+    lines.append("")
+    lines += _paired_lines(by_seed.get(key, {}))
+    if key in floors:
+        floor = float(np.mean(floors[key]))
+        lines += [
+            f"Mean training pose (no model), root-relative: {_fmt(floor)} mm; a root-relative "
+            "error at or above it means the body's shape was not learned.",
+            "",
+        ]
+    if key in starts:
+        error, root, near = np.mean(starts[key], axis=0)
+        on_person = (
+            ""
+            if np.isnan(near)
+            else f", on the frames whose box is on the person {_fmt(float(near))} mm"
         )
-        lines.append("|---" * (2 + 2 * len(columns)) + "|")
-        base = rows.get("random", {})
-        order = ["random"] + sorted(k for k in rows if k != "random")
-        for name in [n for n in order if n in rows]:
-            vals = rows[name]
-            sems = spread[key][name]
-            cells = [_fmt(vals.get((t, m)), sems.get((t, m))) for t, m, _, _ in columns]
-            rel = []
-            for t, m, _, higher in columns:
-                v, b = vals.get((t, m)), base.get((t, m))
-                if v is None or b is None or b == 0 or name == "random":
-                    rel.append("-")
-                else:
-                    gain = (v - b) / abs(b) if higher else (b - v) / abs(b)
-                    rel.append(f"{100 * gain:+.1f} %")
-            n = counts[key].get(name, 0)
-            lines.append(f"| {name} | {n} | " + " | ".join(cells) + " | " + " | ".join(rel) + " |")
-        lines.append("")
-        lines += _paired_lines(by_seed.get(key, {}))
-        if key in floors:
-            floor = float(np.mean(floors[key]))
-            lines += [
-                f"Mean training pose (no model), root-relative: {_fmt(floor)} mm; a root-relative "
-                "error at or above it means the body's shape was not learned.",
-                "",
-            ]
-        if key in starts:
-            error, root, near = np.mean(starts[key], axis=0)
-            on_person = (
-                ""
-                if np.isnan(near)
-                else f", on the frames whose box is on the person {_fmt(float(near))} mm"
-            )
-            lines += [
-                f"The pose head's starting point (the mean training pose at every box, no "
-                f"features): {_fmt(float(error))} mm, root {_fmt(float(root))} mm{on_person}; a "
-                "pose error at or above it means the head did not learn where the body is in its "
-                "box.",
-                "",
-            ]
-    lines += [
-        "Relative improvement: (metric - random) / random, and (random - error) / random for the "
-        "pose errors, so positive is better everywhere. Each cell is the mean over the `runs` "
-        "evaluations of that init (seeds), +- its standard error where there are two or more. "
-        "Runs whose training settings differ (other than the seed) are in separate tables.",
-        "",
-    ]
-    for task in sorted({c[0] for c in COLUMNS}):
-        png = path.with_name(f"report_{task}.png")
-        if _plot(tables, task, png):
-            lines.append(f"![{task}]({png.name})")
-    atomic_write_text(path, "\n".join(lines) + "\n")
-    return path
+        lines += [
+            f"The pose head's starting point (the mean training pose at every box, no "
+            f"features): {_fmt(float(error))} mm, root {_fmt(float(root))} mm{on_person}; a "
+            "pose error at or above it means the head did not learn where the body is in its "
+            "box.",
+            "",
+        ]
+    return lines
 
 
 def _init_labels(results: list[dict]) -> list[str]:

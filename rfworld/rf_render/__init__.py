@@ -11,12 +11,12 @@ from rfworld.rf_render.radar import (
     radar_toml,
     validate_radar,
 )
+from rfworld.rf_render.rays import ray_directions
 from rfworld.rf_render.renderer import (
     Heatmaps,
     RenderConfig,
     Renderer,
     RenderJob,
-    ray_directions,
 )
 from rfworld.rf_render.scene import BodySequence, RadarPose, TriangleMesh
 

@@ -476,17 +476,17 @@ def test_rays_traced_again_past_a_body_they_miss_leave_the_rooms_heatmaps_bit_fo
 
 
 def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monkeypatch):
-    """``renderer.BODY_TREES = "rebuild"`` (the body BVH built afresh per launch, a benchmark
+    """``body_meshes.BODY_TREES = "rebuild"`` (the body BVH built afresh per launch, a benchmark
     variant) against the default refit of the tree built over the first frame: identical heatmaps
     for a person walking past furniture over two launches."""
-    from rfworld.rf_render import renderer as renderer_module
+    from rfworld.rf_render import body_meshes
 
     table = MaterialTable()
     room, pose, walk = _furnished_walk(table, frames=4)
     cfg = RenderConfig(32, 24, 8, 8, add_noise=False, frames_per_launch=2)
     maps = []
     for trees in ("refit", "rebuild"):
-        monkeypatch.setattr(renderer_module, "BODY_TREES", trees)
+        monkeypatch.setattr(body_meshes, "BODY_TREES", trees)
         maps.append(Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4).render(walk))
     for view in VIEWS:
         np.testing.assert_array_equal(getattr(maps[0], view), getattr(maps[1], view))
@@ -494,19 +494,19 @@ def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monke
 
 @pytest.mark.parametrize("bounces", [1, 2, 3])
 def test_wavefront_trace_renders_what_a_thread_per_ray_renders(monkeypatch, bounces):
-    """``renderer.TRACE_STEPS`` "wavefront" (a thread per ray to its first vertex, then one per
+    """``static_reuse.TRACE_STEPS`` "wavefront" (a thread per ray to its first vertex, then one per
     choice sequence, ``kernels.paths.trace_first`` and ``kernels.paths.trace_sequences``) against "ray" (a
     thread per ray following its sequences in turn, ``kernels.paths.trace_paths``): the same heatmaps
     and closest-hit queries bit for bit, for a person walking past furniture over two launches,
     with the rays over the bodies' boxes, at 1 to 3 bounces (1, 2 and 4 sequences per ray)."""
-    from rfworld.rf_render import renderer as renderer_module
+    from rfworld.rf_render import static_reuse
 
     table = MaterialTable()
     room, pose, walk = _furnished_walk(table, frames=4)
     cfg = RenderConfig(32, 24, 8, 8, bounces=bounces, add_noise=False, frames_per_launch=2)
     maps, queries = [], []
     for steps in ("ray", "wavefront"):
-        monkeypatch.setattr(renderer_module, "TRACE_STEPS", steps)
+        monkeypatch.setattr(static_reuse, "TRACE_STEPS", steps)
         ren = Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4)
         maps.append(ren.render(walk))
         queries.append(ren.last_launch_queries())
@@ -538,21 +538,6 @@ def test_body_trees_are_kept_between_calls_and_render_what_fresh_trees_render():
     fewer = BodySequence(walk.vertices, walk.faces[:-2], walk.material_ids[:-2])
     kept.render(fewer)
     assert len(kept._trees) == 2
-
-
-def test_mesh_parts_are_the_connected_pieces_labelled_once_per_topology():
-    """Two boxes and a lone triangle: three parts, each listing its own vertices; the labelling
-    is done once per topology (the same faces again give the same arrays back)."""
-    from rfworld.rf_render.renderer import _mesh_parts
-
-    v0, f0 = box_mesh(np.zeros(3), np.ones(3))
-    v1, f1 = box_mesh(np.full(3, 5.0), np.ones(3))
-    faces = np.concatenate([f0, f1 + len(v0), [[16, 17, 18]]])
-    order, starts = _mesh_parts(faces, 20)  # vertex 19 belongs to no face
-    parts = np.split(order, starts[1:])
-    assert [sorted(p) for p in parts] == [list(range(8)), list(range(8, 16)), [16, 17, 18]]
-    again = _mesh_parts(faces.copy(), 20)
-    assert again[0] is order and again[1] is starts
 
 
 def test_free_space_returns_only_the_body():
