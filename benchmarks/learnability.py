@@ -54,8 +54,8 @@ from rfworld.learning.augment import AUGMENTATIONS
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.model import POSE_HEADS
-from rfworld.learning.pose import evaluate_pose, train_pose
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
+from rfworld.learning.tasks.pose import evaluate_pose, train_pose
 from rfworld.learning.train import LR_SCHEDULES, TrainConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import platform
 import time
@@ -498,7 +499,7 @@ def kernel_breakdown(scene, preset, device, rays, frames, launch) -> dict:
     floor_ms = 1e3 * floors["floor"][0]
     paths_s, paths_per_ray = floors["paths"]
     # The tracer's kernels, together: trace_paths (two passes before), then
-    # trace_first and trace_sequences (renderer.TRACE_STEPS "wavefront"); Warp's CUDA timing
+    # trace_first and trace_sequences (RenderConfig.trace_steps "wavefront"); Warp's CUDA timing
     # names them "forward kernel NAME_HASH" (a pattern on the old names matched none and gave NaN).
     passes = [v for k, v in top.items() if k.split()[-1].startswith("trace_")]
     trace_ms = sum(passes) if passes else float("nan")
@@ -574,16 +575,23 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-def agreement(
-    scene, preset, rays, bvh: str | None = geometry.BVH_CONSTRUCTOR, fused_math: bool = False
-) -> list[dict]:
+def _bvh(constructor: str) -> tuple[dict, contextlib.AbstractContextManager]:
+    """The RenderConfig options that build every mesh's BVH with ``constructor`` ("warp": Warp's
+    choice per device), and the context to render in (an older package: its module's switch)."""
+    if "bvh_constructor" in {f.name for f in dataclasses.fields(RenderConfig)}:
+        return {"bvh_constructor": constructor}, contextlib.nullcontext()
+    return {}, geometry.bvh_constructor(None if constructor == "warp" else constructor)
+
+
+def agreement(scene, preset, rays, bvh: str = "sah", fused_math: bool = False) -> list[dict]:
     """Heatmaps rendered on CPU and CUDA from the same scene, seeds and rays; every mesh's BVH
     built by ``bvh`` (by default the renderer's, SAH, the same tree on both; None: Warp's default
     per device, SAH on the CPU and LBVH on CUDA), the tracer compiled with or without fused
     multiply-adds (by default without, as the renderer)."""
     out = []
     bodies = _bodies(scene, 4)
-    with geometry.bvh_constructor(bvh):
+    options, built = _bvh(bvh)
+    with built:
         for synthesis in ("exact", "binned"):
             maps = {}
             for device in ("cpu", "cuda"):
@@ -596,6 +604,7 @@ def agreement(
                     add_noise=False,
                     synthesis=synthesis,
                     fused_math=fused_math,
+                    **options,
                 )
                 maps[device] = r.render(bodies, seed=1)
             for view in ("horizontal", "vertical"):
@@ -604,7 +613,7 @@ def agreement(
                     {
                         "preset": preset,
                         "rays": "x".join(map(str, rays)),
-                        "bvh": bvh or "warp default",
+                        "bvh": "warp default" if bvh == "warp" else bvh,
                         "fused_math": fused_math,
                         "view": view,
                         "synthesis": synthesis,
@@ -620,8 +629,11 @@ def bvh_sensitivity(scene, preset, rays, a: str = "sah", b: str = "median") -> l
     out, maps = [], {}
     bodies = _bodies(scene, 4)
     for ctor in (a, b):
-        with geometry.bvh_constructor(ctor):  # the body meshes are built at render time
-            r = _renderer(scene, preset, "cpu", rays, 4, add_noise=False, synthesis="exact")
+        options, built = _bvh(ctor)
+        with built:  # the body meshes are built at render time
+            r = _renderer(
+                scene, preset, "cpu", rays, 4, add_noise=False, synthesis="exact", **options
+            )
             maps[ctor] = r.render(bodies, seed=1)
     for view in ("horizontal", "vertical"):
         rel = _relative(getattr(maps[b], view), getattr(maps[a], view))
@@ -797,7 +809,7 @@ def run(args) -> dict:
             agreement(scene, "lowres", (96, 64))
             + agreement(scene, "rfpose", (256, 192))
             + agreement(scene, "rfpose", body_rays)
-            + agreement(scene, "rfpose", body_rays, bvh=None)
+            + agreement(scene, "rfpose", body_rays, bvh="warp")
             + agreement(scene, "rfpose", body_rays, fused_math=True)
         )
         print(json.dumps(result["agreement"]))

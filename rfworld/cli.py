@@ -449,7 +449,7 @@ def train_main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
 
     def body():
-        from rfworld.learning.pose import train_pose
+        from rfworld.learning.tasks.pose import train_pose
         from rfworld.learning.train import pretrain
 
         cfg = _train_config(a)

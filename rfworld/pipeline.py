@@ -39,7 +39,7 @@ from rfworld.rf_render import (
     load_radar,
     radar_preset,
 )
-from rfworld.rf_render.renderer import check_device
+from rfworld.rf_render.device import check_device
 from rfworld.sim import (
     ACTION_CLASSES,
     Episode,

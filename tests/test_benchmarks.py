@@ -437,6 +437,7 @@ def test_generation_profile_accounts_for_every_stage(tmp_path):
     assert prof["bytes_per_frame"]["float16"] < prof["bytes_per_frame"]["float32"]
     run = generation.end_to_end(cfg, "cpu", 1, None, tmp_path / "corpus")
     assert run["frames"] == 4 * 30 and run["gpu_busy_share"] is None
+    rate = run["end_to_end_frames_per_s"]  # rounded to 0.1 frames/s: within that of the rate
     assert run["ten_hour_corpus_s"] == pytest.approx(
-        36000 * 30 / run["end_to_end_frames_per_s"], rel=1e-3
+        36000 * 30 / rate, abs=36000 * 30 * 0.05 / rate**2 + 0.1
     )

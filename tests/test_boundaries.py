@@ -76,4 +76,4 @@ def test_no_module_imports_itself_back():
         if m not in state:
             cycle = visit(m)
             assert cycle is None, " -> ".join(cycle)
-    assert len(graph) > 50 and graph["rfworld.learning.pose"] >= {"rfworld.learning.train"}
+    assert len(graph) > 50 and graph["rfworld.learning.tasks.pose"] >= {"rfworld.learning.train"}

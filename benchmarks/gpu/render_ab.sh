@@ -7,10 +7,9 @@
 # launch bounds, so N <= 1024 unless "+lb" changes them),
 # e.g. "bd128=.+bd128";
 # "@CONSTRUCTOR" without LEAF takes Warp's default leaf size (4 for SAH; the renderer's is 1); a
-# "+full" tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a "+rebuild"
-# tail builds the body trees afresh per launch, body_meshes.BODY_TREES = "rebuild"; a "+rayorder" tail
-# traces a launch's rays again in ray order, static_reuse.ITEM_ORDER = "ray"; a "+perray" tail traces
-# them a thread per ray, static_reuse.TRACE_STEPS = "ray" (the former default); "+lbT/B" compiles
+# "+full" tail traces every ray of every frame, RenderConfig(reuse_static=False), e.g. "full=.+full"; a
+# "+perray" tail traces the rays traced again a thread per ray, RenderConfig(trace_steps="ray");
+# "+lbT/B" compiles
 # trace_paths with CUDA launch bounds instead of its own (1024, 1) (T threads per block, at least B
 # blocks per SM: at most 65536 / (T B) registers) and launches it in blocks of T, "+nogs" without
 # Warp's grid-stride loop (the default), "+gs" with it (the default before), "+nogsall" every kernel of
@@ -34,9 +33,7 @@ variant() {  # variant NAME=DIR[TAILS] MODE: MODE "compile" (a tiny render) or "
   case $dir in *+nogs*) kopts="$kopts nogs"; dir=${dir/+nogs/};; esac
   case $dir in *+gs*) kopts="$kopts gs"; dir=${dir/+gs/};; esac
   case $dir in *+lb*) lb=${dir##*+lb}; kopts="$kopts lb$lb"; dir=${dir%+lb*};; esac
-  case $dir in *+rayorder) full=3; dir=${dir%+rayorder};; esac
   case $dir in *+perray) full=4; dir=${dir%+perray};; esac
-  case $dir in *+rebuild) full=2; dir=${dir%+rebuild};; esac
   case $dir in *+full) full=1; dir=${dir%+full};; esac
   case $dir in *+bd*) block=${dir##*+bd}; dir=${dir%+bd*};; esac
   case $dir in *+unfused) fused=0; dir=${dir%+unfused};; esac
@@ -53,9 +50,13 @@ except ImportError:
     from rfworld.rf_render import tracer as geometry
     KERNEL_MODULES = (geometry,)
 name = sys.argv[1]
-if sys.argv[3]:  # "CONSTRUCTOR" or "CONSTRUCTOR/LEAF": the BVH of every mesh, floor's included
+if sys.argv[3]:  # "CONSTRUCTOR" or "CONSTRUCTOR/LEAF": the BVH of every mesh
     ctor, _, leaf = sys.argv[3].partition("/")
-    geometry.BVH_CONSTRUCTOR, geometry.BVH_LEAF_SIZE = ctor, int(leaf) if leaf else None
+    geometry.BVH_LEAF_SIZE = int(leaf) if leaf else None
+    if hasattr(geometry, "BVH_CONSTRUCTORS"):  # a RenderConfig field
+        render.RENDER_OPTIONS["bvh_constructor"] = ctor
+    else:  # an older package: its module's switch (the floors' meshes too)
+        geometry.BVH_CONSTRUCTOR = ctor
 if sys.argv[4] == "0":  # what RenderConfig(fused_math=False) sets (an older package: by hand)
     import warp as wp
     for module in KERNEL_MODULES:
@@ -65,24 +66,12 @@ if sys.argv[4] == "2":
     render.RENDER_OPTIONS["fused_math"] = True
 if sys.argv[6] == "1":  # every ray of every frame
     render.RENDER_OPTIONS["reuse_static"] = False
-if sys.argv[6] == "2":  # body trees built afresh per launch
-    try:  # its module (an older package: the renderer's)
-        from rfworld.rf_render import body_meshes as switches
-    except ImportError:
-        from rfworld.rf_render import renderer as switches
-    switches.BODY_TREES = "rebuild"
-if sys.argv[6] == "3":  # the rays traced again in ray order
-    try:  # its module (an older package: the renderer's)
-        from rfworld.rf_render import static_reuse as switches
-    except ImportError:
-        from rfworld.rf_render import renderer as switches
-    switches.ITEM_ORDER = "ray"
 if sys.argv[6] == "4":  # the rays traced again a thread per ray
-    try:  # its module (an older package: the renderer's)
-        from rfworld.rf_render import static_reuse as switches
-    except ImportError:
-        from rfworld.rf_render import renderer as switches
-    switches.TRACE_STEPS = "ray"
+    if hasattr(render.RenderConfig(), "trace_steps"):
+        render.RENDER_OPTIONS["trace_steps"] = "ray"
+    else:  # an older package: its module's switch
+        from rfworld.rf_render import renderer
+        renderer.TRACE_STEPS = "ray"
 import kernel_resources  # trace_paths' own CUDA options ("nogs lb256/2"), before it compiles
 if sys.argv[5] != "0":  # threads per block of the tracer's kernels (wp.launch's block_dim)
     kernel_resources.launch_in_blocks(int(sys.argv[5]))

@@ -7,8 +7,8 @@ from rfworld.learning.masking import MASKING_STRATEGIES, frame_mask
 from rfworld.learning.methods import METHODS, MaskConfig, PredictiveTGUL, roi_reconstruction_loss
 from rfworld.learning.metrics import PoseError, pose_error
 from rfworld.learning.model import ModelConfig, PoseHead, RadarEncoder, RoiDecoder
-from rfworld.learning.pose import PoseModel, evaluate_pose, train_pose
 from rfworld.learning.roi_align import roi_align
+from rfworld.learning.tasks.pose import PoseModel, evaluate_pose, train_pose
 from rfworld.learning.train import SETTINGS, TASKS, TrainConfig, pretrain
 
 __all__ = [

@@ -36,6 +36,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from rfworld.errors import InputError
+from rfworld.learning.method_base import PretrainingMethod
 from rfworld.learning.model import (
     FEATURE_STRIDE,
     VIEWS,
@@ -174,7 +175,7 @@ def _pick(z: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
     return z[torch.arange(len(z), device=z.device), frames.to(z.device)]
 
 
-class SimCLRTGUL(nn.Module):
+class SimCLRTGUL(PretrainingMethod):
     """SimCLR over ROI embeddings: two box augmentations, frames within the window."""
 
     def __init__(self, cfg: ModelConfig, ccfg: ContrastiveConfig):
@@ -195,7 +196,7 @@ class SimCLRTGUL(nn.Module):
         return {"loss": loss, "negatives": torch.tensor(float(2 * len(a) - 2))}
 
 
-class MoCoTGUL(nn.Module):
+class MoCoTGUL(PretrainingMethod):
     """MoCo v2 style: momentum key network and a queue of keys."""
 
     def __init__(self, cfg: ModelConfig, ccfg: ContrastiveConfig):
@@ -249,7 +250,7 @@ class MoCoTGUL(nn.Module):
             self._pending = None
 
 
-class BYOLTGUL(nn.Module):
+class BYOLTGUL(PretrainingMethod):
     """BYOL: online projector + predictor against an EMA target network."""
 
     def __init__(self, cfg: ModelConfig, ccfg: ContrastiveConfig):
@@ -292,7 +293,7 @@ class BYOLTGUL(nn.Module):
         self.tau.fill_(1 - (1 - tau0) * (math.cos(math.pi * min(progress, 1.0)) + 1) / 2)
 
 
-class CPCTGUL(nn.Module):
+class CPCTGUL(PretrainingMethod):
     """CPC: a GRU context over per-frame ROI embeddings predicts the embedding ``cpc_horizon``
     frames ahead."""
 

@@ -11,6 +11,7 @@ from torch import nn
 
 from rfworld.learning.contrastive import CONTRASTIVE, ContrastiveConfig
 from rfworld.learning.masking import frame_mask
+from rfworld.learning.method_base import PretrainingMethod
 from rfworld.learning.model import (
     FEATURE_STRIDE,
     VIEWS,
@@ -54,7 +55,7 @@ def _encode_masked(encoder, mask: MaskConfig, x: dict[str, torch.Tensor], gen: t
     return m, encoder({v: x[v] * (~m)[:, :, None, None] for v in VIEWS})
 
 
-class PredictiveTGUL(nn.Module):
+class PredictiveTGUL(PretrainingMethod):
     """Autoencoding or inpainting with the loss inside the trajectory ROI (TGUL section 5.2).
 
     The masked clip goes through the encoder; ROI Align crops each frame's features at its box; the
@@ -112,7 +113,7 @@ class MapDecoder(nn.Module):
         return F.interpolate(y, size=size, mode="bilinear", align_corners=False)
 
 
-class WholeMapPredictive(nn.Module):
+class WholeMapPredictive(PretrainingMethod):
     """Autoencoding or inpainting without TGUL: the loss over the whole heatmap of every frame
     (the paper's baselines), no ROI."""
 

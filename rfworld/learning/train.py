@@ -1,6 +1,6 @@
 """Training: the loop every run shares (``_fit``: loader, DDP, bf16, checkpoints, resume, logs),
 its settings (``TrainConfig``) and TGUL pretraining (``train --method``); the tasks that use it
-are in ``rfworld.learning.pose`` and ``rfworld.learning.tasks``.
+are in ``rfworld.learning.tasks``.
 
 Every epoch writes a full-state checkpoint ``RUN/last.pt`` atomically; ``resume=True`` continues from
 it. ``RUN/metrics.json`` holds per-epoch losses; ``RUN/log.jsonl`` one line per step.
@@ -11,18 +11,16 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import itertools
-import json
 import math
 import shutil
-import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
-from tqdm import tqdm
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.schema import manifest_grids, read_manifest
@@ -36,12 +34,14 @@ from rfworld.learning.inputs import (
 )
 from rfworld.learning.loading import EpochSampler, RunBatches, _dataset, _loader
 from rfworld.learning.masking import MASKING_STRATEGIES
+from rfworld.learning.method_base import PretrainingMethod
 from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.model import (
     POSE_HEADS,
     ModelConfig,
     to_channels_last,
 )
+from rfworld.learning.run_log import run_record, tensorboard
 
 SETTINGS = ("fixed", "finetune")
 # TrainConfig fields added after runs were made, with the value that reproduces those runs.
@@ -332,41 +332,6 @@ def _distributed(dev: torch.device) -> _Dist:
     return _Dist(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", "0")))
 
 
-def _tensorboard(out: Path):
-    """A SummaryWriter under ``RUN/tb``, or None where TensorBoard is not installed."""
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:
-        return None
-    return SummaryWriter(str(out / "tb"))
-
-
-COST_WARMUP_STEPS = 1
-"""Steps a CPU run takes before its time per step is measured (the first pays for start-up)."""
-
-COST_TIMED_STEPS = 2
-"""Steps over which a CPU run's time per step is measured for its cost warning."""
-
-CPU_WARN_S = 1800.0
-"""[s] a CPU run expected to take longer than this is told so, with a small setting to try."""
-
-CPU_TRY_FLAGS = "--epochs 2 --batch-size 8 --width 8 --clip-len 30"
-"""A setting that trains in minutes on a 2-core CPU (README, "Trying it on a CPU")."""
-
-
-def cpu_cost_warning(seconds_per_step: float, steps_left: int) -> str | None:
-    """The warning for a CPU run whose remaining ``steps_left`` steps at ``seconds_per_step``
-    [s] take longer than ``CPU_WARN_S``; None when they do not."""
-    total_s = seconds_per_step * steps_left
-    if total_s <= CPU_WARN_S:
-        return None
-    return (
-        f"warning: about {total_s / 3600:.1f} h for the {steps_left} steps left at "
-        f"{seconds_per_step:.2f} s a step on the CPU; to try things first: {CPU_TRY_FLAGS} "
-        "(README: Trying it on a CPU)"
-    )
-
-
 def cosine_lr(peak: float, step: int, total_steps: int) -> float:
     """The learning rate of step ``step`` (0-based) of ``total_steps``: ``peak`` falling to 0 as
     half a cosine (``peak`` at step 0; steps past the end keep 0)."""
@@ -426,30 +391,9 @@ def _train_step(
     opt.zero_grad(set_to_none=True)
     losses["loss"].float().backward()
     opt.step()
-    if hasattr(model, "after_step"):
+    if isinstance(model, PretrainingMethod):
         model.after_step((step + 1) / max(1, total_steps))
     return losses
-
-
-class _CostCheck:
-    """Times a CPU run's steps after ``COST_WARMUP_STEPS`` and, after ``COST_TIMED_STEPS`` more,
-    prints ``cpu_cost_warning`` for the steps left of ``steps``."""
-
-    def __init__(self, steps: int):
-        self.steps, self.t0, self.done = steps, 0.0, False
-
-    def stepped(self, done: int) -> None:
-        """Called after each of this run's steps with how many it has made."""
-        if self.done:
-            return
-        if done == COST_WARMUP_STEPS:
-            self.t0 = time.perf_counter()
-        elif done == COST_WARMUP_STEPS + COST_TIMED_STEPS:
-            per_step = (time.perf_counter() - self.t0) / COST_TIMED_STEPS
-            note = cpu_cost_warning(per_step, self.steps - done)
-            if note:
-                tqdm.write(note, file=sys.stderr)
-            self.done = True
 
 
 def _run_dataset(data_dir, cfg: TrainConfig, place: _Dist, progress, within, match, people):
@@ -466,52 +410,6 @@ def _run_dataset(data_dir, cfg: TrainConfig, place: _Dist, progress, within, mat
     if place.world > 1 and place.main:
         torch_dist.barrier()
     return ds
-
-
-class _StepRecord:
-    """What a run notes at each step: the epoch's loss sums, a line of ``log.jsonl`` (``out`` set:
-    the writing process), TensorBoard scalars, the progress bar and the CPU cost check (``cost``)."""
-
-    def __init__(self, name: str, out: Path | None, board, bar, t0: float):
-        self.name, self.out, self.board, self.bar, self.t0 = name, out, board, bar, t0
-        self.cost: _CostCheck | None = None
-        self.sums: dict[str, float] = {}
-        self.batches, self.log, self.at_epoch = 0, None, 0
-
-    @contextlib.contextmanager
-    def epoch(self, epoch: int):
-        """Opens the epoch: its sums start at 0 and the log is appended to, line-buffered (a
-        killed run keeps every step it logged, and the log can be followed)."""
-        self.sums, self.batches, self.at_epoch = {}, 0, epoch
-        if self.out is not None:
-            self.log = open(self.out / "log.jsonl", "a", buffering=1)  # noqa: SIM115
-        try:
-            yield self
-        finally:
-            if self.log is not None:
-                self.log.close()
-                self.log = None
-
-    def step(self, step: int, done: int, vals: dict[str, float], lr: float) -> None:
-        """Step ``step`` (``done`` of this process's run) with losses ``vals`` at rate ``lr``."""
-        self.batches += 1
-        for k, v in vals.items():
-            self.sums[k] = self.sums.get(k, 0.0) + v
-        if self.log is not None:
-            elapsed_s = round(time.perf_counter() - self.t0, 4)
-            line = {"epoch": self.at_epoch, "step": step, "elapsed_s": elapsed_s, **vals, "lr": lr}
-            self.log.write(json.dumps(line) + "\n")
-        if self.board is not None:
-            for k, v in vals.items():
-                self.board.add_scalar(f"{self.name}/{k}", v, step)
-        self.bar.update(1)
-        self.bar.set_postfix(loss=f"{vals['loss']:.4f}")
-        if self.cost is not None:
-            self.cost.stepped(done)
-
-    def means(self) -> dict[str, float]:
-        """The epoch's mean losses."""
-        return {k: v / self.batches for k, v in self.sums.items()}
 
 
 def _normalizer(state: dict | None, given: dict | None, samples: list[dict]) -> Normalizer:
@@ -538,6 +436,36 @@ def _save_epoch(out: Path, state: dict, history: list[dict], validated: bool) ->
         save_checkpoint(out / "best.pt", state)
 
 
+@dataclass(frozen=True)
+class RunHooks:
+    """What a run of :func:`_fit` trains.
+
+    Attributes:
+      build: ``build(grids, samples)``: the model, from the views' grids and a few clips.
+      step_loss: ``step_loss(model, x, batch, dev, gen)``: the step's losses {name: tensor},
+        ``"loss"`` the one minimised.
+      trainable: ``trainable(model)``: the parameters to train (those that require gradients).
+      extra_state: kept in every checkpoint.
+      validate: None, or ``validate(model, normalizer, dev)``: the model's scores after each epoch
+        ({"val_error": lower is better, ...}, kept in the epoch's history); the checkpoint of the
+        best epoch so far is also written as ``RUN/best.pt``.
+      run_stats: None, or ``run_stats()``: a dict added to the metrics under ``"run_stats"`` (e.g.
+        a feature cache's counters).
+      feature_cache: None, or the frozen encoder's ``FeatureCache`` that ``step_loss`` reads: once
+        it holds the features of every training clip after an epoch, the later epochs read the
+        clips without their heatmaps (the same batches in the same order; ``step_loss`` gets
+        ``x = {}``).
+    """
+
+    build: Callable
+    step_loss: Callable
+    trainable: Callable = nn.Module.parameters
+    extra_state: dict = dataclasses.field(default_factory=dict)
+    validate: Callable | None = None
+    run_stats: Callable | None = None
+    feature_cache: object | None = None
+
+
 def _fit(
     kind: str,
     name: str,
@@ -547,32 +475,16 @@ def _fit(
     device: str,
     resume: bool,
     progress: bool,
-    build,
-    step_loss,
-    trainable,
-    extra_state: dict,
+    hooks: RunHooks,
     within: list[str] | None = None,
     normalizer: dict | None = None,
     max_people: int = 1,
-    validate=None,
-    run_stats=None,
-    feature_cache=None,
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
 
-    ``validate(model, normalizer, device)``, when given, scores the model after each epoch
-    ({"val_error": lower is better, ...}, kept in the epoch's history); the checkpoint of the best
-    epoch so far is also written as ``RUN/best.pt``.
-
-    ``feature_cache``, a frozen encoder's :class:`FeatureCache` that ``step_loss`` reads: once it
-    holds the features of every training clip after an epoch, the later epochs read the clips
-    without their heatmaps (the same batches in the same order; ``step_loss`` gets ``x = {}``).
-
-    ``run_stats()``, when given, returns a dict added to the metrics under ``"run_stats"`` (e.g. a
-    feature cache's counters). The metrics also hold each epoch's training and validation seconds
-    in this process (``epoch_seconds``).
-
-    ``normalizer`` is the input statistics to use instead of fitting them (a pretrained encoder's:
+    ``hooks`` say what is trained (:class:`RunHooks`). The metrics (``RUN/metrics.json``) hold each
+    epoch's losses and scores and its training and validation seconds in this process
+    (``epoch_seconds``). ``normalizer`` is the input statistics to use instead of fitting them (a pretrained encoder's:
     frozen features are only meaningful on the inputs they were trained on).
 
     Under ``torchrun --nproc-per-node N`` every process trains on its shard of the clips (batch
@@ -585,17 +497,8 @@ def _fit(
     import torch.distributed as torch_dist
 
     cfg = cfg.validated()
-    if cfg.augment != "none" and feature_cache is not None:
-        raise InputError(
-            f"--augment {cfg.augment}: changes the encoder's inputs, which the fixed setting "
-            "caches as features; use --setting finetune or --augment none"
-        )
-    dev = _device(device)
-    place = _distributed(dev)
-    if dev.type == "cuda" and place.world > 1:
-        dev = torch.device("cuda", place.local_rank)
-    if dev.type == "cuda":
-        torch.backends.cudnn.benchmark = cfg.cudnn_algorithms == "search"
+    _refuse_augmented_cache(cfg, hooks.feature_cache)
+    dev, place = _run_device(device, cfg)
     resuming = (
         check_run_dir(out_dir, resume) if place.main else (Path(out_dir) / "last.pt").is_file()
     )
@@ -609,31 +512,17 @@ def _fit(
         _refuse_other_settings(state, cfg, kind, name, out_dir)
     samples = [ds[i] for i in range(min(len(ds), 8))]
     normalizer = _normalizer(state, normalizer, samples)
-    model = build(grids, samples).to(dev)
-    if channels_last_on(cfg.memory_format, dev):
-        to_channels_last(model)
-    params = [p for p in trainable(model) if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    history: list[dict] = []
-    start_epoch, step = 0, 0
-    if state is not None:
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        start_epoch, step, history = state["epoch"], state["step"], list(state["history"])
-        set_rng_state(state["rng"])
-    stepper = _stepper(model, step_loss, place, dev)
+    model, opt = _model_and_optimizer(hooks.build(grids, samples), hooks.trainable, cfg, dev)
+    start_epoch, step, history = _restore(state, model, opt)
+    stepper = _stepper(model, hooks.step_loss, place, dev)
     out = Path(out_dir)
     if place.main:
         out.mkdir(parents=True, exist_ok=True)
     gen = torch.Generator().manual_seed(cfg.seed + 7 + 1000 * place.rank)
     if state is not None and place.main:
         gen.set_state(state["mask_rng"])
-    autocast = (
-        (lambda: torch.autocast("cuda", dtype=torch.bfloat16))
-        if dev.type == "cuda"
-        else contextlib.nullcontext
-    )
-    board = _tensorboard(out) if place.main else None
+    autocast = _autocast(dev)
+    board = tensorboard(out) if place.main else None
     sampler = _sampler(ds, place, cfg.seed)
     run_batches = RunBatches(sampler, cfg.batch_size, start_epoch, cfg.epochs)
     batch_iter = iter(_loader(ds, cfg, run_batches, pin=dev.type == "cuda"))
@@ -643,16 +532,10 @@ def _fit(
     clips_seen = 0
     epoch_seconds: list[dict] = []
     heatmap_free = False  # the loader has switched to items without heatmaps
-    show = progress and place.main
-    steps_left = (cfg.epochs - start_epoch) * per_epoch
-    if show:
-        print(f"{name}: {len(ds)} clips of {cfg.clip_len} frames, batch {cfg.batch_size}: "
-              f"{per_epoch} steps an epoch, {steps_left} for epochs {start_epoch + 1}-"
-              f"{cfg.epochs}", file=sys.stderr)  # fmt: skip
-    # One bar for the whole run: its rate and ETA are the run's, not an epoch's.
-    bar = tqdm(total=steps_left, desc=name, unit="step", disable=not show)
-    record = _StepRecord(name, out if place.main else None, board, bar, t0)
-    record.cost = _CostCheck(steps_left) if show and dev.type == "cpu" else None
+    record = run_record(
+        name, len(ds), cfg, per_epoch, start_epoch, progress, place, dev, out, board
+    )
+    bar = record.bar
     first_step = step
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
@@ -671,26 +554,22 @@ def _fit(
         history.append({"epoch": epoch + 1, **record.means()})
         epoch_seconds.append({"epoch": epoch + 1, "train_s": time.perf_counter() - epoch_t0})
         if place.main:
-            if validate is not None:
+            if hooks.validate is not None:
                 val_t0 = time.perf_counter()
-                history[-1].update(validate(model, normalizer, dev))
+                history[-1].update(hooks.validate(model, normalizer, dev))
                 epoch_seconds[-1]["val_s"] = time.perf_counter() - val_t0
-            state = {
-                "kind": kind, "name": name, "config": dataclasses.asdict(cfg),
-                "model_config": cfg.model_config().to_dict(), "model": model.state_dict(),
-                "optimizer": opt.state_dict(), "scheduler": None, "epoch": epoch + 1,
-                "step": step, "history": history, "rng": rng_state(),
-                "mask_rng": gen.get_state(), "normalizer": normalizer.state(),
-                "grids": manifest["grids"], "world_size": place.world, **extra_state,
-            }  # fmt: skip
-            _save_epoch(out, state, history, validate is not None)
+            state = _checkpoint_state(kind, name, cfg, model, opt, epoch + 1, step, history, gen)
+            state |= {"normalizer": normalizer.state(), "grids": manifest["grids"],
+                      "world_size": place.world, **hooks.extra_state}  # fmt: skip
+            _save_epoch(out, state, history, hooks.validate is not None)
         if place.world > 1:
             torch_dist.barrier()
-        if feature_cache is not None and not heatmap_free and len(feature_cache) >= len(ds):
-            # Its own generator: a new iterator leaves the global RNG (training's) alone.
-            rest = RunBatches(sampler, cfg.batch_size, epoch + 1, cfg.epochs)
-            light = _loader(ds.without_heatmaps(), cfg, rest, dev.type == "cuda", torch.Generator())
-            batch_iter, heatmap_free = iter(light), True
+        if (
+            hooks.feature_cache is not None
+            and not heatmap_free
+            and len(hooks.feature_cache) >= len(ds)
+        ):
+            batch_iter, heatmap_free = _without_heatmaps(ds, cfg, sampler, epoch + 1, dev), True
     bar.close()
     elapsed = time.perf_counter() - t0
     if board is not None:
@@ -704,12 +583,84 @@ def _fit(
         "epochs": history, "final_loss": history[-1]["loss"] if history else None,
         "clips_per_s": clips_seen / elapsed if clips_seen else None, "device": str(dev),
         "world_size": place.world, "epoch_seconds": epoch_seconds,
-        **({"run_stats": run_stats()} if run_stats is not None else {}),
+        **({"run_stats": hooks.run_stats()} if hooks.run_stats is not None else {}),
     }  # fmt: skip
-    if validate is not None and history:
-        metrics["best_epoch"] = min(history, key=lambda h: h["val_error"])["epoch"]
+    return _write_metrics(out, metrics, validated=hooks.validate is not None)
+
+
+def _checkpoint_state(kind, name, cfg, model, opt, epoch, step, history, gen) -> dict:
+    """The run's state after ``epoch`` epochs (``step`` steps): what a checkpoint resumes from."""
+    return {
+        "kind": kind, "name": name, "config": dataclasses.asdict(cfg),
+        "model_config": cfg.model_config().to_dict(), "model": model.state_dict(),
+        "optimizer": opt.state_dict(), "scheduler": None, "epoch": epoch, "step": step,
+        "history": history, "rng": rng_state(), "mask_rng": gen.get_state(),
+    }  # fmt: skip
+
+
+def _write_metrics(out: Path, metrics: dict, validated: bool) -> dict:
+    """``metrics`` (with the best epoch where epochs were validated) as ``out/metrics.json``."""
+    if validated and metrics["epochs"]:
+        metrics["best_epoch"] = min(metrics["epochs"], key=lambda h: h["val_error"])["epoch"]
     atomic_write_json(out / "metrics.json", metrics)
     return metrics
+
+
+def _refuse_augmented_cache(cfg: TrainConfig, feature_cache) -> None:
+    """Raises InputError for an augmentation under a frozen encoder's feature cache."""
+    if cfg.augment != "none" and feature_cache is not None:
+        raise InputError(
+            f"--augment {cfg.augment}: changes the encoder's inputs, which the fixed setting "
+            "caches as features; use --setting finetune or --augment none"
+        )
+
+
+def _autocast(dev: torch.device):
+    """The context a step runs in: bf16 autocast on CUDA, none elsewhere."""
+    if dev.type == "cuda":
+        return lambda: torch.autocast("cuda", dtype=torch.bfloat16)
+    return contextlib.nullcontext
+
+
+def _without_heatmaps(ds, cfg: TrainConfig, sampler, first_epoch: int, dev: torch.device):
+    """An iterator over the batches of epochs ``first_epoch`` on, read without their heatmaps
+    (a frozen encoder's cache holds every clip's features). Its own generator: a new iterator
+    leaves the global RNG (training's) alone."""
+    rest = RunBatches(sampler, cfg.batch_size, first_epoch, cfg.epochs)
+    return iter(_loader(ds.without_heatmaps(), cfg, rest, dev.type == "cuda", torch.Generator()))
+
+
+def _run_device(device: str, cfg: TrainConfig) -> tuple[torch.device, _Dist]:
+    """The run's device (under torchrun, this process's card) and its place among the
+    processes; cuDNN's algorithm search as ``cfg`` asks."""
+    dev = _device(device)
+    place = _distributed(dev)
+    if dev.type == "cuda" and place.world > 1:
+        dev = torch.device("cuda", place.local_rank)
+    if dev.type == "cuda":
+        torch.backends.cudnn.benchmark = cfg.cudnn_algorithms == "search"
+    return dev, place
+
+
+def _model_and_optimizer(model: nn.Module, trainable, cfg: TrainConfig, dev: torch.device):
+    """``model`` on ``dev`` (channels-last where ``cfg`` asks) and Adam over its trainable
+    parameters that require gradients."""
+    model = model.to(dev)
+    if channels_last_on(cfg.memory_format, dev):
+        to_channels_last(model)
+    params = [p for p in trainable(model) if p.requires_grad]
+    return model, torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+
+
+def _restore(state: dict | None, model: nn.Module, opt) -> tuple[int, int, list[dict]]:
+    """(first epoch, step, history) of a run: a checkpoint's ``state`` loaded into the model, the
+    optimiser and the global RNGs, or a fresh start."""
+    if state is None:
+        return 0, 0, []
+    model.load_state_dict(state["model"])
+    opt.load_state_dict(state["optimizer"])
+    set_rng_state(state["rng"])
+    return state["epoch"], state["step"], list(state["history"])
 
 
 def pretrain(
@@ -742,10 +693,10 @@ def pretrain(
         device,
         resume,
         progress,
-        build=lambda grids, samples: METHODS[method](
-            cfg.validated().model_config(), mask, cfg.contrastive_config()
+        RunHooks(
+            build=lambda grids, samples: METHODS[method](
+                cfg.validated().model_config(), mask, cfg.contrastive_config()
+            ),
+            step_loss=step_loss,
         ),
-        step_loss=step_loss,
-        trainable=lambda m: m.parameters(),
-        extra_state={},
     )

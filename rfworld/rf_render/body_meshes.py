@@ -23,11 +23,6 @@ BODY_BOX_GAP_RAD = 0.05
 """[rad] a gap in azimuth between body vertices at least this wide splits the bodies' box in two
 (more than twice the margin, so boxes never overlap; a body's own triangles span far less)."""
 
-BODY_TREES = "refit"
-"""How each launch row's body BVH follows the bodies: "refit" (built over a sequence's first
-frame, refitted per row) or "rebuild" (built afresh per launch; the same heatmaps, since no return
-depends on the tree)."""
-
 BODY_TOPOLOGIES = 4
 """Body topologies (faces and vertex count) whose launch rows' meshes a renderer keeps between
 calls; the least recently rendered is dropped beyond this."""
@@ -127,7 +122,7 @@ class BodyMeshes:
     def _place_bodies(
         self, segments: list[_Segment], jobs, jb: _JobBodies, vertices: dict, scene: Scene
     ) -> np.ndarray:
-        """Each launch row's body mesh refitted (or rebuilt) to its ``vertices`` (by segment) and
+        """Each launch row's body mesh refitted to its ``vertices`` (by segment) and
         its faces' areas in ``scene.body_area``; returns the rows' mesh ids [rows] (0: none)."""
         dev = self.device
         mesh_ids = np.zeros(self._rows, np.uint64)
@@ -139,17 +134,15 @@ class BodyMeshes:
             # A slot's mesh is built once over a body of the topology (the points it starts
             # with), then refitted to each row it holds (no return depends on the tree).
             meshes = d["meshes"]
-            rebuild = BODY_TREES == "rebuild"
-            if rebuild:
-                d["points"][g.lo : g.hi].assign(vertices[g])
             for slot in range(g.lo, g.hi):
-                if slot not in meshes or rebuild:
-                    meshes[slot] = build_mesh(d["points"][slot], d["indices"])
+                if slot not in meshes:
+                    meshes[slot] = build_mesh(
+                        d["points"][slot], d["indices"], self.config.bvh_constructor
+                    )
                 mesh_ids[slot] = meshes[slot].id
-            if not rebuild:
-                d["points"][g.lo : g.hi].assign(vertices[g])
-                for slot in range(g.lo, g.hi):
-                    meshes[slot].refit()
+            d["points"][g.lo : g.hi].assign(vertices[g])
+            for slot in range(g.lo, g.hi):
+                meshes[slot].refit()
             wp.launch(
                 face_areas,
                 dim=(g.hi - g.lo, len(job.bodies.faces)),

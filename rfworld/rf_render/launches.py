@@ -17,7 +17,7 @@ from rfworld.rf_render.kernels.geometry import MAX_BODY_BOXES, Scene
 from rfworld.rf_render.kernels.paths import TRACE_BLOCK, PathSlots, Tracing, trace_paths
 
 if TYPE_CHECKING:
-    from rfworld.rf_render.renderer import RenderJob
+    from rfworld.rf_render.render_config import RenderJob
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import numpy as np
 from rfworld.rf_render.radar import RadarConfig
 
 if TYPE_CHECKING:
-    from rfworld.rf_render.renderer import RenderConfig
+    from rfworld.rf_render.render_config import RenderConfig
 
 
 def ray_cell_rad(radar: RadarConfig, config: RenderConfig) -> tuple[float, float]:

@@ -27,20 +27,6 @@ from rfworld.rf_render.kernels.reuse import (
 )
 from rfworld.rf_render.kernels.synthesis import bin_delays
 
-ITEM_ORDER = "kind"
-"""The order of the rays a launch traces again (``RenderConfig.reuse_static``): "ray" (row after
-row, ray after ray) or "kind" (stably sorted by the choice sequences each follows and by whether
-it is a ray over the bodies' boxes, so a warp's threads take the same branches; the same
-heatmaps, each ray's paths binned in another order)."""
-
-TRACE_STEPS: str | None = None
-"""How a launch traces the rays its bodies may change (``RenderConfig.reuse_static``): "ray" (a
-thread per ray follows its choice sequences one after another, ``kernels.paths.trace_paths``),
-"wavefront" (a thread per ray to its first vertex, then a thread per sequence to follow,
-``kernels.paths.trace_first`` and ``kernels.paths.trace_sequences``: the same heatmaps, bit for bit) or None,
-the wavefront on CUDA (it fills warps that a thread per ray left two-thirds idle) and a thread per
-ray on the CPU (one thread: 100 lowres frames took 0.46 instead of 0.43 s as a wavefront)."""
-
 
 class StaticReuse:
     """The renderer's reuse of each room's trace without bodies; mixed into ``Renderer``, whose
@@ -212,9 +198,11 @@ class StaticReuse:
         self._queries.zero_()
         self._traced_rays = total
         self._listed = self._items
-        if total and ITEM_ORDER == "kind":
+        if total:  # sorted by kind, so a warp's threads take the same branches
             self._listed = self._sort_items(total)
-        steps = TRACE_STEPS or ("wavefront" if dev.is_cuda else "ray")
+        steps = self.config.trace_steps
+        if steps == "auto":
+            steps = "wavefront" if dev.is_cuda else "ray"
         if total and steps == "wavefront":
             self._trace_wavefront(inputs, total)
         elif total:
@@ -228,7 +216,7 @@ class StaticReuse:
             )
 
     def _trace_wavefront(self, inputs: list, total: int) -> None:
-        """Traces the ``total`` listed rays in two steps (TRACE_STEPS, "wavefront"): each ray to
+        """Traces the ``total`` listed rays in two steps (``RenderConfig.trace_steps`` "wavefront"): each ray to
         its first vertex (``kernels.paths.trace_first``), then each of its choice sequences to follow in
         a thread of its own (``kernels.paths.list_pairs``, ``kernels.paths.trace_sequences``), in arrays that
         grow as launches need (with a quarter to spare)."""

@@ -9,8 +9,8 @@ from rfworld.learning.augment import MIRROR_KEYPOINTS, mirror_boxes, mirror_clip
 from rfworld.learning.inputs import box_anchor_m
 from rfworld.rf_render import RadarPose
 from rfworld.rf_render.heatmap import Beamformer
+from rfworld.rf_render.if_synthesis import if_from_paths
 from rfworld.rf_render.radar import radar_preset
-from rfworld.rf_render.renderer import if_from_paths
 
 POSE = RadarPose(np.zeros(3), np.eye(3))
 

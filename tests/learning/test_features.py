@@ -6,8 +6,8 @@ import json
 import pytest
 import torch
 
-import rfworld.learning.pose as pose_module
 import rfworld.learning.tasks as tasks_module
+import rfworld.learning.tasks.pose as pose_module
 from rfworld.cli import train_main
 from rfworld.datasets.reader import RadarClipDataset
 from rfworld.learning.features import FeatureCache

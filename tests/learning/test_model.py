@@ -128,7 +128,7 @@ def test_pose_crop_reads_the_input_inside_the_box_only():
     outside does not."""
     from rfworld.datasets.schema import GridSpec
     from rfworld.errors import InputError
-    from rfworld.learning.pose import PoseModel
+    from rfworld.learning.tasks.pose import PoseModel
 
     torch.manual_seed(0)
     grids = {

@@ -113,7 +113,7 @@ def test_runs_made_before_the_box_gate_resume_as_they_were_made(tiny_corpus, tmp
     resumes with ``box_gate_m=0`` and refuses the new default; pretraining ignores the gate."""
     from rfworld.errors import InputError
     from rfworld.learning.checkpoint import load_checkpoint, save_checkpoint
-    from rfworld.learning.pose import train_pose
+    from rfworld.learning.tasks.pose import train_pose
 
     base = dict(batch_size=4, clip_len=20, stride=10, width=4)
 
@@ -140,7 +140,7 @@ def test_runs_made_before_the_box_gate_resume_as_they_were_made(tiny_corpus, tmp
 def test_pose_training_keeps_the_epoch_best_on_the_validation_split(setting, tiny_corpus, tmp_path):
     """Each epoch's history holds its error on ``val``, which is what ``evaluate`` gives for that
     epoch's checkpoint on ``val``; ``best.pt`` is the epoch with the least of it."""
-    from rfworld.learning.pose import evaluate_pose, train_pose
+    from rfworld.learning.tasks.pose import evaluate_pose, train_pose
 
     cfg = TrainConfig(epochs=3, batch_size=4, clip_len=20, stride=10, width=4, lr=3e-3)
     metrics = train_pose(tiny_corpus, tmp_path, cfg, setting=setting, progress=False)
@@ -180,7 +180,7 @@ def test_pose_model_scores_every_person_with_one_encoder_pass():
 
     from rfworld.datasets.schema import GridSpec
     from rfworld.learning.model import ModelConfig
-    from rfworld.learning.pose import PoseModel, _keypoint_loss
+    from rfworld.learning.tasks.pose import PoseModel, _keypoint_loss
 
     grids = {
         "horizontal": GridSpec.from_dict(
@@ -242,7 +242,7 @@ def test_mirrored_pose_runs_resume_exactly_and_the_cosine_rate_falls_to_zero(tin
     generator, the clip order from the seeded sampler); with ``lr_schedule="cosine"`` the
     logged rate starts at ``lr`` and falls as half a cosine over the run's steps."""
     from rfworld.errors import InputError
-    from rfworld.learning.pose import train_pose
+    from rfworld.learning.tasks.pose import train_pose
     from rfworld.learning.train import cosine_lr
 
     base = dict(batch_size=4, clip_len=20, stride=10, width=4, lr=2e-3)
@@ -269,7 +269,7 @@ def test_mirrored_pose_runs_resume_exactly_and_the_cosine_rate_falls_to_zero(tin
 
 
 def test_a_long_cpu_run_is_told_its_cost_and_a_small_setting():
-    from rfworld.learning.train import CPU_TRY_FLAGS, CPU_WARN_S, cpu_cost_warning
+    from rfworld.learning.run_log import CPU_TRY_FLAGS, CPU_WARN_S, cpu_cost_warning
 
     assert cpu_cost_warning(0.5, int(CPU_WARN_S / 0.5)) is None
     note = cpu_cost_warning(2.0, 5400)

@@ -3,9 +3,9 @@
 import numpy as np
 import warp as wp
 
+from rfworld.rf_render.device import check_device
 from rfworld.rf_render.kernels.geometry import build_mesh
 from rfworld.rf_render.kernels.scattering import VERTEX_FIELD_FACES, diffuse_phasor, vertex_phasor
-from rfworld.rf_render.renderer import check_device
 
 SALT = 7
 

@@ -13,8 +13,8 @@ from rfworld.rf_render import (
     TriangleMesh,
 )
 from rfworld.rf_render.heatmap import Beamformer
+from rfworld.rf_render.if_synthesis import if_from_paths
 from rfworld.rf_render.radar import SPEED_OF_LIGHT_MPS, radar_preset
-from rfworld.rf_render.renderer import if_from_paths
 
 POSE = RadarPose(np.zeros(3), np.eye(3))  # radar frame = world frame
 TABLE = MaterialTable()

@@ -233,7 +233,7 @@ def test_renderer_rejects_mismatched_rooms_and_unknown_room_index():
     "job_rows, per_launch", [([5, 2, 5], 3), ([4], 4), ([1, 1, 1], 2), ([7, 3], 16)]
 )
 def test_row_packing_covers_every_row_once_in_order(job_rows, per_launch):
-    from rfworld.rf_render.renderer import _pack_rows
+    from rfworld.rf_render.launches import _pack_rows
 
     launches = list(_pack_rows(job_rows, per_launch))
     seen = []
@@ -314,8 +314,6 @@ def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
     """The same furnished room and person traced through SAH and median BVHs (a CPU and a CUDA
     build pick different trees): identical heatmaps, so no return hangs on the order in which a
     tree offers two faces at one distance (touching boxes leave an air gap instead)."""
-    from rfworld.rf_render.kernels import geometry
-
     _, mesh, pose, table = _scene()
     radar = radar_preset("rfpose")
     body = Humanoid(1.75)
@@ -324,10 +322,9 @@ def test_heatmaps_do_not_depend_on_how_the_bvh_was_built():
     bodies = BodySequence(posed.vertices[None], body.faces, skin)
     cfg = RenderConfig(rays_azimuth=256, rays_elevation=192, add_noise=False, synthesis="exact")
     maps = []
-    for ctor in ("sah", "median"):
-        with geometry.bvh_constructor(ctor):  # the room's mesh and, at render time, the body's
-            renderer = Renderer(radar, mesh, pose, cfg, table, "cpu", seed=1)
-            maps.append(renderer.render(bodies, seed=1))
+    for ctor in ("sah", "median"):  # the room's mesh and, at render time, the body's
+        renderer = Renderer(radar, mesh, pose, replace(cfg, bvh_constructor=ctor), table, seed=1)
+        maps.append(renderer.render(bodies, seed=1))
     np.testing.assert_array_equal(maps[0].horizontal, maps[1].horizontal)
     np.testing.assert_array_equal(maps[0].vertical, maps[1].vertical)
 
@@ -475,38 +472,33 @@ def test_rays_traced_again_past_a_body_they_miss_leave_the_rooms_heatmaps_bit_fo
         np.testing.assert_array_equal(getattr(with_body, view), getattr(without, view))
 
 
-def test_body_trees_rebuilt_every_launch_render_what_refitted_trees_render(monkeypatch):
-    """``body_meshes.BODY_TREES = "rebuild"`` (the body BVH built afresh per launch, a benchmark
-    variant) against the default refit of the tree built over the first frame: identical heatmaps
-    for a person walking past furniture over two launches."""
-    from rfworld.rf_render import body_meshes
-
+def test_refitted_body_trees_render_what_trees_built_for_the_frame_render():
+    """A person walking past furniture, frames 2 and 3 traced through the launch rows' trees
+    built over frames 0 and 1 and refitted (two launches of two frames) and through trees built
+    over them (one launch of four): identical heatmaps."""
     table = MaterialTable()
     room, pose, walk = _furnished_walk(table, frames=4)
-    cfg = RenderConfig(32, 24, 8, 8, add_noise=False, frames_per_launch=2)
     maps = []
-    for trees in ("refit", "rebuild"):
-        monkeypatch.setattr(body_meshes, "BODY_TREES", trees)
+    for launch in (2, 4):
+        cfg = RenderConfig(32, 24, 8, 8, add_noise=False, frames_per_launch=launch)
         maps.append(Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4).render(walk))
     for view in VIEWS:
         np.testing.assert_array_equal(getattr(maps[0], view), getattr(maps[1], view))
 
 
 @pytest.mark.parametrize("bounces", [1, 2, 3])
-def test_wavefront_trace_renders_what_a_thread_per_ray_renders(monkeypatch, bounces):
-    """``static_reuse.TRACE_STEPS`` "wavefront" (a thread per ray to its first vertex, then one per
+def test_wavefront_trace_renders_what_a_thread_per_ray_renders(bounces):
+    """``RenderConfig.trace_steps`` "wavefront" (a thread per ray to its first vertex, then one per
     choice sequence, ``kernels.paths.trace_first`` and ``kernels.paths.trace_sequences``) against "ray" (a
     thread per ray following its sequences in turn, ``kernels.paths.trace_paths``): the same heatmaps
     and closest-hit queries bit for bit, for a person walking past furniture over two launches,
     with the rays over the bodies' boxes, at 1 to 3 bounces (1, 2 and 4 sequences per ray)."""
-    from rfworld.rf_render import static_reuse
-
     table = MaterialTable()
     room, pose, walk = _furnished_walk(table, frames=4)
-    cfg = RenderConfig(32, 24, 8, 8, bounces=bounces, add_noise=False, frames_per_launch=2)
     maps, queries = [], []
     for steps in ("ray", "wavefront"):
-        monkeypatch.setattr(static_reuse, "TRACE_STEPS", steps)
+        cfg = RenderConfig(32, 24, 8, 8, bounces=bounces, add_noise=False, frames_per_launch=2,
+                           trace_steps=steps)  # fmt: skip
         ren = Renderer(radar_preset("lowres"), room, pose, cfg, table, seed=4)
         maps.append(ren.render(walk))
         queries.append(ren.last_launch_queries())
@@ -561,3 +553,16 @@ def test_free_space_returns_only_the_body():
     peak = np.unravel_index(maps.horizontal[0].argmax(), maps.horizontal[0].shape)
     assert abs(peak[0] - row) * radar.grids.horizontal.depth.step_m < RANGE_TOLERANCE_M
     assert abs(peak[1] - col) <= 3
+
+
+def test_speed_settings_name_their_choices():
+    """The trace steps and the BVH constructor are RenderConfig fields: an unknown one is refused
+    with the allowed values; neither is part of what a corpus records (no heatmap depends on
+    them)."""
+    from rfworld.errors import InputError
+
+    with pytest.raises(InputError, match="trace_steps 'fast'; choose one of: auto, ray, wavefront"):
+        RenderConfig(trace_steps="fast")
+    with pytest.raises(InputError, match="bvh_constructor 'kd'; choose one of: sah, median"):
+        RenderConfig(bvh_constructor="kd")
+    assert not {"trace_steps", "bvh_constructor"} & set(RenderConfig().to_dict())

@@ -4,10 +4,10 @@ geometry's trig against float64, and its segment-box test against a distance min
 import numpy as np
 import warp as wp
 
+from rfworld.rf_render.device import check_device
 from rfworld.rf_render.kernels.geometry import asin64, atan2_64, cos64, sin64
 from rfworld.rf_render.kernels.queries import leg_meets_boxes
 from rfworld.rf_render.kernels.scattering import cell_sample
-from rfworld.rf_render.renderer import check_device
 
 WAVELENGTH_M = 0.05
 K = 2 * np.pi / WAVELENGTH_M  # [rad/m]

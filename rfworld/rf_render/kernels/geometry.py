@@ -4,8 +4,6 @@ backends round alike."""
 
 from __future__ import annotations
 
-import contextlib
-
 import warp as wp
 
 from rfworld.rf_render.kernels.options import KERNEL_OPTIONS
@@ -46,15 +44,17 @@ LATTICE_CORNERS = wp.constant(4)
 FIELD_CORNERS = (VERTEX_CORNERS, LATTICE_CORNERS)
 
 
-# Every mesh's BVH (built once per mesh, refitted per frame): top-down surface-area-heuristic
-# splits ("sah", built on the host) on every device. None is Warp's choice per device, "sah" on the
-# CPU and a bottom-up LBVH ("lbvh", built on the card) on CUDA. SAH trees trace faster on GPUs
-# (``benchmarks/gpu/render_ab.sh`` with VARIANTS="new=. sah=.@sah"); their build costs
-# milliseconds of host time per mesh, paid once per renderer and launch row since the renderer
-# keeps its body meshes between calls. One triangle per leaf (Warp's default for SAH is 4): the
-# ray-triangle test costs more than a box test, and smaller leaves traced faster than 2, 4 or 8.
-BVH_CONSTRUCTOR = "sah"
-BVH_LEAF_SIZE = 1  # None: Warp's default for the constructor
+# Every mesh's BVH (built once per mesh, refitted per frame) comes from one of Warp's
+# constructors (``RenderConfig.bvh_constructor``): top-down surface-area-heuristic splits ("sah",
+# built on the host; the renderer's default on every device), "median" splits, a bottom-up LBVH
+# ("lbvh", built on the card), or "warp", Warp's choice per device ("sah" on the CPU, "lbvh" on
+# CUDA). SAH trees trace faster on GPUs (``benchmarks/gpu/render_ab.sh`` with VARIANTS="new=.
+# lbvh=.@lbvh"); their build costs milliseconds of host time per mesh, paid once per renderer and
+# launch row since the renderer keeps its body meshes between calls. One triangle per leaf (Warp's
+# default for SAH is 4): the ray-triangle test costs more than a box test, and smaller leaves
+# traced faster than 2, 4 or 8.
+BVH_CONSTRUCTORS = ("sah", "median", "lbvh", "warp")
+BVH_LEAF_SIZE = 1
 
 
 @wp.struct
@@ -106,26 +106,13 @@ class Scene:
     field_corners: wp.array(dtype=wp.int32)  # [2] FIELD_CORNERS: 3 a face's vertices, 4 a cell's
 
 
-@contextlib.contextmanager
-def bvh_constructor(constructor: str | None):
-    """Every mesh :func:`build_mesh` builds inside it gets its BVH from ``constructor`` (one of
-    Warp's: "sah", "median", "lbvh", ...; None: Warp's default per device); the module's
-    :data:`BVH_CONSTRUCTOR` is restored after."""
-    global BVH_CONSTRUCTOR
-    saved, BVH_CONSTRUCTOR = BVH_CONSTRUCTOR, constructor
-    try:
-        yield
-    finally:
-        BVH_CONSTRUCTOR = saved
-
-
-def build_mesh(points: wp.array, indices: wp.array) -> wp.Mesh:
-    """A Warp mesh over ``points`` [vertex] (vec3) and ``indices`` [3 * face] (int32) with the
-    renderer's BVH (:data:`BVH_CONSTRUCTOR`), on the arrays' device."""
+def build_mesh(points: wp.array, indices: wp.array, constructor: str = "sah") -> wp.Mesh:
+    """A Warp mesh over ``points`` [vertex] (vec3) and ``indices`` [3 * face] (int32), its BVH
+    from ``constructor`` (one of ``BVH_CONSTRUCTORS``), on the arrays' device."""
     return wp.Mesh(
         points=points,
         indices=indices,
-        bvh_constructor=BVH_CONSTRUCTOR,
+        bvh_constructor=None if constructor == "warp" else constructor,
         bvh_leaf_size=BVH_LEAF_SIZE,
     )
 

@@ -47,7 +47,7 @@ from rfworld.learning.model import (
     pose_head,
     roi_boxes,
 )
-from rfworld.learning.train import SETTINGS, TrainConfig, _device, _fit
+from rfworld.learning.train import SETTINGS, RunHooks, TrainConfig, _device, _fit
 
 
 class PoseModel(nn.Module):
@@ -211,18 +211,19 @@ def train_pose(
         device,
         resume,
         progress,
-        build=build,
-        step_loss=step_loss,
-        trainable=lambda m: m.parameters(),
-        extra_state=extra,
+        RunHooks(
+            build=build,
+            step_loss=step_loss,
+            extra_state=extra,
+            validate=_pose_validation(data_dir, cfg, val_cache),
+            run_stats=lambda: {
+                "feature_cache": cache.stats() if cache is not None else None,
+                "val_feature_cache": val_cache.stats() if val_cache is not None else None,
+            },
+            feature_cache=cache,
+        ),
         normalizer=init_state["normalizer"] if init_state is not None else None,
         max_people=TASK_PEOPLE,
-        validate=_pose_validation(data_dir, cfg, val_cache),
-        run_stats=lambda: {
-            "feature_cache": cache.stats() if cache is not None else None,
-            "val_feature_cache": val_cache.stats() if val_cache is not None else None,
-        },
-        feature_cache=cache,
     )
 
 

@@ -1,0 +1,122 @@
+"""Re-identification: per frame as above, averaged over the clip's boxed frames, a linear embedding; trained
+as classification over the ``reid_train`` identities. Evaluation embeds every person of every clip
+of the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and person present, its
+sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance), beside random
+embeddings' (``floors.reid_chance``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torch.utils.data import DataLoader
+
+from rfworld.datasets.reader import RadarClipDataset
+from rfworld.datasets.schema import manifest_grids, read_split
+from rfworld.errors import InputError
+from rfworld.learning.encoder_init import prepare_encoder
+from rfworld.learning.features import frozen_features
+from rfworld.learning.floors import reid_chance
+from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
+from rfworld.learning.loading import _dataset
+from rfworld.learning.metrics import reid_scores
+from rfworld.learning.model import ModelConfig, RadarEncoder, per_person
+from rfworld.learning.tasks.common import FrameFeatures, restore
+
+REID_DIM = 128
+
+
+class ReidModel(nn.Module):
+    """Encoder + ROI features averaged over the clip's boxed frames (all frames if none) ->
+    embedding [B, D] for boxes {view: [B, T, 4]}, or [B, P, D] for P people; a classifier for
+    training. ``grids`` (the views' ``GridSpec``) are needed for a fixed ROI window."""
+
+    def __init__(self, cfg: ModelConfig, num_identities: int, grids: dict | None = None):
+        super().__init__()
+        self.encoder = RadarEncoder(cfg)
+        c = self.encoder.out_channels
+        self.frames = FrameFeatures(cfg, c, grids)
+        self.embed = nn.Linear(FrameFeatures.size(cfg, c), REID_DIM)
+        self.classify = nn.Linear(REID_DIM, max(1, num_identities))
+
+    def forward(self, x, boxes, feats=None):
+        feats = self.encoder(x) if feats is None else feats
+
+        def one(box):
+            f = self.frames(feats, box)  # [B, T, F]
+            w = has_box(box).float()
+            w = torch.where(w.sum(1, keepdim=True) > 0, w, torch.ones_like(w))
+            return self.embed((f * w[..., None]).sum(1) / w.sum(1)[:, None])
+
+        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
+
+
+def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -> tuple:
+    """(build, step_loss, extra state, the training sequences) of the re-ID task: classification
+    over the ``reid_train`` identities."""
+    within = read_split(data_dir, "reid_train")
+    entries = {e["id"]: e for e in manifest["sequences"]}
+    train_ids = sorted({entries[s]["subjects"][0] for s in within})
+    index = {pid: k for k, pid in enumerate(train_ids)}
+
+    def build(grids, samples):
+        return prepare_encoder(
+            ReidModel(cfg.model_config(), len(train_ids), grids), init_state, setting
+        )
+
+    def step_loss(model, x, batch, dev, gen):
+        feats = frozen_features(cache, model, x, batch)
+        emb = model(x, all_boxes(batch, dev), feats)  # [B, P, D]
+        ids = batch["person_ids"]
+        keep = boxed(batch).any(1) & torch.tensor(
+            [[int(p) in index for p in row] for row in ids.tolist()], dtype=torch.bool
+        )
+        if not keep.any():
+            return {"loss": emb.float().sum() * 0.0}
+        target = torch.tensor([index[int(p)] for p in ids[keep]], device=dev)
+        return {"loss": F.cross_entropy(model.classify(emb[keep.to(dev)]).float(), target)}
+
+    extra = {"identities": train_ids}
+    return build, step_loss, extra, within
+
+
+def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
+    """Re-ID mAP, CMC-1 and CMC-5 on the saved query / gallery split."""
+    state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
+    if state.get("kind") != "reid":
+        raise InputError(f"--checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)")
+    model = ReidModel(
+        ModelConfig(**state["model_config"]), len(state["identities"]), manifest_grids(manifest)
+    ).to(dev)
+    model.load_state_dict(state["model"])
+    model.eval()
+    norm = Normalizer(**state["normalizer"])
+    feats = {}
+    for part in ("reid_query", "reid_gallery"):
+        ds: RadarClipDataset = _dataset(data_dir, part, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
+        rows, ids, sessions = [], [], []
+        with torch.no_grad():
+            for batch in DataLoader(ds, batch_size=batch_size):
+                emb = model(norm(batch, dev), all_boxes(batch, dev)).float().cpu().numpy()
+                here = batch["present"].any(1).numpy() & (batch["person_ids"].numpy() >= 0)
+                for b, k in zip(*np.nonzero(here), strict=True):  # every person in the clip
+                    rows.append(emb[b, k])
+                    ids.append(int(batch["person_ids"][b, k]))
+                    sessions.append(ds.sequence_ids[int(batch["sequence"][b])])
+        feats[part] = (np.array(rows), np.array(ids), np.array(sessions))
+    q, g = feats["reid_query"], feats["reid_gallery"]
+    score = reid_scores(q[0], q[1], q[2], g[0], g[1], g[2])
+    chance = reid_chance(q[1], q[2], g[1], g[2])
+    return {
+        "task": "reid",
+        "split": "reid_query/reid_gallery",
+        "map": score.mean_ap,
+        "cmc_1": score.cmc[1],
+        "cmc_5": score.cmc[5],
+        "chance_map": chance.mean_ap,
+        "chance_cmc_1": chance.cmc_1,
+        "queries": score.queries,
+        "queries_skipped": score.skipped,
+        "gallery_items": int(len(g[0])),
+    }
