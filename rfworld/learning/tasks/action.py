@@ -1,10 +1,10 @@
-"""Temporal action detection: per frame and person, a residual block per view on the person's ROI, pooling, then
-two temporal convolutions give class scores; trained with cross-entropy on every person's
-labelled, boxed frames. Evaluation runs over whole sequences (clips tiled, overlaps averaged),
-per person, turns per-frame probabilities into scored segments (runs of the top class, within
-the frames where the person is present) and reports mAP at temporal IoU 0.1 and 0.5 against all
-people's ground-truth segments (a detection can only match its own person's segments), beside
-the mAP of a detector that sees no input (``floors.prior_action_map``)."""
+"""Temporal action detection: per frame and person, a residual block per view on the person's
+ROI, pooling, then two temporal convolutions give class scores; trained with cross-entropy on
+every person's labelled, boxed frames. Evaluation runs over whole sequences (clips tiled, overlaps
+averaged), per person, turns per-frame probabilities into scored segments (runs of the top class,
+within the frames where the person is present) and reports mAP at temporal IoU 0.1 and 0.5
+against all people's ground-truth segments (a detection can only match its own person's
+segments), beside the mAP of a detector that sees no input (``floors.prior_action_map``)."""
 
 from __future__ import annotations
 
