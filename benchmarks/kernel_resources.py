@@ -188,13 +188,21 @@ def trace_options(spec: str) -> tuple[dict, int | None]:
     return options, block
 
 
+def _tracing_module():
+    """The module holding ``trace_paths`` (an older package's: its one tracer module)."""
+    try:
+        from rfworld.rf_render.kernels import paths
+    except ImportError:
+        from rfworld.rf_render import tracer as paths
+    return paths
+
+
 def apply_trace_options(spec: str) -> None:
     """Sets :func:`trace_options` ``spec`` on the imported ``trace_paths``, before its module is
     loaded (kernel options are part of the module's hash, so a changed kernel compiles afresh)."""
     import warp as wp
 
-    from rfworld.rf_render.kernels import paths
-
+    paths = _tracing_module()
     options, block = trace_options(spec)
     paths.trace_paths.options.update(options)
     if block is not None:
@@ -210,8 +218,7 @@ def launch_in_blocks(block: int, kernels=None) -> None:
     threads fails to launch in blocks of more than T."""
     import warp as wp
 
-    from rfworld.rf_render.kernels import paths
-
+    paths = _tracing_module()
     inner = wp.launch
 
     def launch(kernel, *args, **kwargs):
