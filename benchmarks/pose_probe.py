@@ -38,7 +38,7 @@ from rfworld.datasets.schema import manifest_grids, read_manifest, read_split
 from rfworld.datasets.sequence import read_power
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad
 from rfworld.learning.inputs import POWER_FLOOR_W, window_boxes
-from rfworld.learning.metrics import ROOT_JOINTS, mean_pose_error_mm
+from rfworld.learning.metrics import mean_pose_error_mm, root_relative
 from rfworld.learning.roi_align import roi_align
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
@@ -55,11 +55,6 @@ HIDDEN = 512
 
 RIDGE_PENALTIES = tuple(10.0**k for k in range(-4, 3))
 """Ridge penalties tried (on standardised inputs; the one with the best validation error kept)."""
-
-
-def _root_relative(keypoints_m: np.ndarray) -> np.ndarray:
-    """[N, 14, 3] keypoints [m] relative to their root (the mean of ``ROOT_JOINTS``)."""
-    return keypoints_m - keypoints_m[:, list(ROOT_JOINTS)].mean(1, keepdims=True)
 
 
 def _running(x: np.ndarray, w: np.ndarray, reach: int) -> tuple[np.ndarray, np.ndarray]:
@@ -205,7 +200,7 @@ def probe(corpus: Path, every: int = 2, steps: int = 4000) -> list[dict]:
     rows = []
     for features in ("frame", "context"):
         data = [
-            (sets[s][features], _root_relative(sets[s]["keypoints"]).reshape(-1, 42))
+            (sets[s][features], root_relative(sets[s]["keypoints"]).reshape(-1, 42))
             for s in ("train", "val", "test")
         ]
         for name, fit in (("ridge", ridge), ("mlp", lambda *d: mlp(*d, steps=steps))):

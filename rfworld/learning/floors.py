@@ -21,9 +21,9 @@ import numpy as np
 from rfworld.learning.metrics import (
     ROOT_JOINTS,
     Segment,
-    _root_relative,
     detection_map,
     reid_scores,
+    root_relative,
 )
 
 RIGHT_LEFT_PAIRS = ((2, 5), (8, 11))
@@ -67,7 +67,7 @@ def canonical_mean_pose(train_m: np.ndarray) -> np.ndarray:
     train_m = np.asarray(train_m, np.float64)
     if not len(train_m):
         raise ValueError("the heading baseline needs training keypoints")
-    rel = _root_relative(train_m)
+    rel = root_relative(train_m)
     return _rotate_z(rel, -heading_rad(train_m)).mean(0)
 
 
@@ -86,9 +86,9 @@ def heading_pose_error_mm(
     if h.shape != test_m.shape[:1] or not len(test_m):
         raise ValueError(f"need one heading per test pose (got {h.shape} for {test_m.shape})")
     guess = _rotate_z(np.broadcast_to(canonical_mean_pose(train_m), test_m.shape), np.nan_to_num(h))
-    plain = _root_relative(np.asarray(train_m, np.float64)).mean(0)
+    plain = root_relative(np.asarray(train_m, np.float64)).mean(0)
     guess = np.where(np.isnan(h)[:, None, None], plain, guess)
-    return float(np.linalg.norm(_root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
+    return float(np.linalg.norm(root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
 
 
 def track_heading_rad(

@@ -46,12 +46,16 @@ def person_boxes(batch: dict, device: torch.device, person: int = 0) -> dict[str
     }
 
 
+def box_centre_px(boxes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(row, col) [pixels] of the centres of boxes [..., 4] (x0, y0, x1, y1) [pixels]."""
+    return (boxes[..., 1] + boxes[..., 3]) / 2, (boxes[..., 0] + boxes[..., 2]) / 2
+
+
 def box_centre_m(boxes: torch.Tensor, grid: GridSpec) -> tuple[torch.Tensor, torch.Tensor]:
     """(row, col) [m] of the centres of one view's boxes [..., 4] (x0, y0, x1, y1) [pixels]."""
     (r0, _), (c0, _) = grid.extent_m
     dr, dc = grid.pixel_size_m()
-    col = (boxes[..., 0] + boxes[..., 2]) / 2
-    row = (boxes[..., 1] + boxes[..., 3]) / 2
+    row, col = box_centre_px(boxes)
     return r0 + row * dr, c0 + col * dc
 
 
@@ -59,8 +63,7 @@ def window_boxes(boxes: torch.Tensor, grid: GridSpec, window_m: float) -> torch.
     """[..., 4] ROI (x0, y0, x1, y1) [pixels] of the ``window_m`` square centred on each box
     (x0, y0, x1, y1) [pixels] of a view on ``grid``."""
     dr, dc = grid.pixel_size_m()
-    col = (boxes[..., 0] + boxes[..., 2]) / 2
-    row = (boxes[..., 1] + boxes[..., 3]) / 2
+    row, col = box_centre_px(boxes)
     hc, hr = window_m / 2 / dc, window_m / 2 / dr
     return torch.stack([col - hc, row - hr, col + hc, row + hr], -1)
 

@@ -3,11 +3,13 @@ after each optimiser step."""
 
 from __future__ import annotations
 
+import abc
+
 import torch
 from torch import nn
 
 
-class PretrainingMethod(nn.Module):
+class PretrainingMethod(nn.Module, abc.ABC):
     """A pretraining method (``rfworld.learning.methods.METHODS``): the encoder it trains
     (``self.encoder``, what the downstream tasks start from) and its hooks.
 
@@ -21,10 +23,11 @@ class PretrainingMethod(nn.Module):
 
     encoder: nn.Module
 
+    @abc.abstractmethod
     def loss(
         self, x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor], gen: torch.Generator
     ) -> dict[str, torch.Tensor]:
-        raise NotImplementedError(f"{type(self).__name__} defines no loss")
+        """The batch's losses (see the class)."""
 
     def after_step(self, progress: float) -> None:
         """Called after every optimiser step (nothing by default)."""

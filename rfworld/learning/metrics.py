@@ -16,7 +16,7 @@ def _root(keypoints_m: np.ndarray) -> np.ndarray:
     return keypoints_m[:, list(ROOT_JOINTS)].mean(1)
 
 
-def _root_relative(keypoints_m: np.ndarray) -> np.ndarray:
+def root_relative(keypoints_m: np.ndarray) -> np.ndarray:
     """Keypoints [N, K, 3] with their root subtracted."""
     return keypoints_m - _root(keypoints_m)[:, None]
 
@@ -34,8 +34,8 @@ def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
         raise ValueError(f"need [N, K, 3] and [M, K, 3] (got {train_m.shape}, {test_m.shape})")
     if not len(train_m) or not len(test_m):
         raise ValueError("mean pose baseline needs keypoints in both sets")
-    mean = _root_relative(train_m).mean(0)
-    return float(np.linalg.norm(_root_relative(test_m) - mean, axis=-1).mean() * 1000.0)
+    mean = root_relative(train_m).mean(0)
+    return float(np.linalg.norm(root_relative(test_m) - mean, axis=-1).mean() * 1000.0)
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ def pose_error(pred_m: np.ndarray, true_m: np.ndarray, valid: np.ndarray) -> Pos
         raise ValueError("no valid (frame, person) to score")
     p, t = pred_m[valid].astype(np.float64), true_m[valid].astype(np.float64)
     err = np.linalg.norm(p - t, axis=-1) * 1000.0
-    err_rel = np.linalg.norm(_root_relative(p) - _root_relative(t), axis=-1) * 1000.0
+    err_rel = np.linalg.norm(root_relative(p) - root_relative(t), axis=-1) * 1000.0
     err_root = np.linalg.norm(_root(p) - _root(t), axis=-1) * 1000.0
     return PoseError(
         mean_mm=float(err.mean()),

@@ -184,6 +184,12 @@ def crop_rois(
     return out.reshape(b, t, c, size, size)
 
 
+def check_window_grids(grids: dict | None, window_m: float) -> None:
+    """Raises ValueError for a fixed ROI window (``window_m`` > 0) without the views' grids."""
+    if window_m > 0 and grids is None:
+        raise ValueError("a fixed ROI window needs the views' grids")
+
+
 def roi_boxes(
     boxes: dict[str, torch.Tensor], grids: dict[str, GridSpec] | None, window_m: float
 ) -> dict[str, torch.Tensor]:
@@ -195,8 +201,7 @@ def roi_boxes(
     """
     if window_m <= 0:
         return boxes
-    if grids is None:
-        raise ValueError("a fixed ROI window needs the views' grids")
+    check_window_grids(grids, window_m)
     return {v: window_boxes(b, grids[v], window_m) for v, b in boxes.items()}
 
 

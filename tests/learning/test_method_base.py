@@ -16,7 +16,9 @@ def test_every_method_is_a_pretraining_method_with_an_encoder():
         method = make(cfg, MaskConfig(), ContrastiveConfig())
         assert isinstance(method, PretrainingMethod), name
         assert isinstance(method.encoder, RadarEncoder), name
-    base = PretrainingMethod()
-    base.after_step(0.5)  # nothing by default
-    with pytest.raises(NotImplementedError, match="defines no loss"):
-        base.loss({}, {}, torch.Generator())
+    inpaint = METHODS["inpaint_tgul"](cfg, MaskConfig(), ContrastiveConfig())
+    before = [p.clone() for p in inpaint.parameters()]
+    inpaint.after_step(0.5)  # a method without its own hook: nothing by default
+    assert all(torch.equal(a, b) for a, b in zip(before, inpaint.parameters(), strict=True))
+    with pytest.raises(TypeError, match="abstract"):  # a method must define its loss
+        PretrainingMethod()

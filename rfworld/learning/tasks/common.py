@@ -15,6 +15,7 @@ from rfworld.learning.model import (
     VIEWS,
     ModelConfig,
     ResBlock2d,
+    check_window_grids,
     crop_rois,
     roi_boxes,
 )
@@ -31,7 +32,7 @@ class FrameFeatures(nn.Module):
         self.cfg, self.grids = cfg, grids
         self.blocks = nn.ModuleDict({v: ResBlock2d(channels) for v in VIEWS})
         self.pool = nn.AdaptiveAvgPool2d(cfg.task_pool)
-        roi_boxes({}, grids, cfg.roi_window_m)  # a window without grids fails here, not later
+        check_window_grids(grids, cfg.roi_window_m)  # here, not at the first forward pass
 
     @staticmethod
     def size(cfg: ModelConfig, channels: int) -> int:
