@@ -53,7 +53,7 @@ from rfworld.datasets.sequence import encode_power, read_power
 from rfworld.learning.augment import AUGMENTATIONS
 from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
 from rfworld.learning.metrics import mean_pose_error_mm
-from rfworld.learning.model import POSE_HEADS
+from rfworld.learning.model import CROP_NETS, POSE_HEADS
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
 from rfworld.learning.tasks.pose import evaluate_pose, train_pose
 from rfworld.learning.train import LR_SCHEDULES, TrainConfig
@@ -65,6 +65,7 @@ TASKS = ("pose", "action", "reid")
 
 VARIANT_DEFAULTS = {
     "pose_crop": 0,
+    "pose_crop_net": "conv",
     "pose_pool": 2,
     "augment": "none",
     "lr_schedule": "constant",
@@ -410,7 +411,8 @@ def run(a: argparse.Namespace) -> list[dict]:
                 key = {
                     "corpus": corpus.name, "radar": radar, "hours": round(got_hours, 3),
                     "context_frames": context, "task": task, "pose_head": a.pose_head,
-                    "pose_crop": a.pose_crop, "pose_pool": a.pose_pool, "augment": a.augment,
+                    "pose_crop": a.pose_crop, "pose_crop_net": a.pose_crop_net, "pose_pool": a.pose_pool,
+                    "augment": a.augment,
                     "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
                     "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
                 }  # fmt: skip
@@ -421,7 +423,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     epochs=epochs, batch_size=batch, clip_len=context, stride=context,
                     width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
                     pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
-                    pose_crop=a.pose_crop, augment=a.augment, lr_schedule=a.lr_schedule,
+                    pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment, lr_schedule=a.lr_schedule,
                     lr=a.lr, roi_window_m=a.roi_window_m, task_pool=a.task_pool,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
@@ -512,6 +514,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--pose-head", default="frame", choices=POSE_HEADS)
     r.add_argument("--pose-pool", type=int, default=2)
     r.add_argument("--pose-crop", type=int, default=0, help="input crop the head reads [pixels]")
+    r.add_argument("--pose-crop-net", default="conv", choices=CROP_NETS, help="crop reader")
     r.add_argument("--roi-window-m", type=float, default=0.0, help="fixed ROI window [m]; 0: box")
     r.add_argument("--task-pool", type=int, default=1, help="action/re-ID ROI bins per axis")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)

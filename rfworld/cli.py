@@ -317,6 +317,11 @@ _TRAIN_FIELDS = {
         _int_at_least(0),
         "pose head: side of the input heatmap crop it also reads [pixels]; 0 = none",
     ),
+    "pose_crop_net": (
+        str,
+        "pose head: how it reads the crop: conv (two convolutions pooled to 2 x 2) or flat "
+        "(every crop value, standardised)",
+    ),
     "pose_head": (
         str,
         "pose head: frame (each frame's pooled features), temporal (the clip and box track) or "

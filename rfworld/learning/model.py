@@ -32,7 +32,10 @@ class ModelConfig:
       pose_crop: 0, or the pose head also reads an N x N crop of each view's input heatmap at the
         box (ROI Align on the normalised input, before the encoder's 4x downsampling: a person
         spans only a few input pixels, about one feature pixel on lowres), through a small
-        convolutional network per view.
+        convolutional network per view; with ``roi_window_m`` the crop covers the window.
+      pose_crop_net: how the pose head reads the input crops: ``conv`` (``InputCropNet``: two
+        convolutions pooled to 2 x 2 per view) or ``flat`` (``FlatCrop``: every crop value
+        itself, standardised; the input at full resolution, nothing pooled away).
       pose_head: ``frame`` (each frame's keypoints from its own ROI features), ``temporal``
         (dilated temporal convolutions over the whole clip's ROI features and the box track, so
         a frame's keypoints can use seconds of context: which way the person walked, what the
@@ -53,6 +56,7 @@ class ModelConfig:
     target_size: int = 12
     pose_pool: int = 2
     pose_crop: int = 0
+    pose_crop_net: str = "conv"
     pose_head: str = "frame"
     roi_window_m: float = 0.0
     task_pool: int = 1
@@ -238,9 +242,7 @@ class PoseHead(nn.Module):
         super().__init__()
         self.num_keypoints = num_keypoints
         self.per_view = nn.ModuleDict({v: ResBlock2d(in_channels) for v in VIEWS})
-        self.crops = (
-            nn.ModuleDict({v: InputCropNet() for v in VIEWS}) if cfg.pose_crop > 0 else None
-        )
+        self.crops = nn.ModuleDict({v: crop_net(cfg) for v in VIEWS}) if cfg.pose_crop > 0 else None
         feat = self.frame_features(cfg, in_channels)
         self.mlp = nn.Sequential(
             nn.Linear(feat, 256), nn.ReLU(inplace=True), nn.Linear(256, num_keypoints * 3)
@@ -260,7 +262,7 @@ class PoseHead(nn.Module):
 
     def frame_features(self, cfg: ModelConfig, in_channels: int) -> int:
         """Length of one frame's feature vector: pooled ROI features and input crops' codes."""
-        crops = 2 * InputCropNet.OUT_FEATURES if cfg.pose_crop > 0 else 0
+        crops = 2 * crop_features(cfg) if cfg.pose_crop > 0 else 0
         return 2 * in_channels * cfg.pose_pool**2 + crops
 
     def per_frame(self, rois: dict[str, torch.Tensor], crops: dict | None) -> torch.Tensor:
@@ -309,6 +311,39 @@ class InputCropNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x).flatten(1)
+
+
+class FlatCrop(nn.Module):
+    """A view's input crop [N, 1, n, n] -> [N, n * n]: the crop's values, each standardised by a
+    batch norm (what a linear probe of the maps reads: no pooling, no learned filters)."""
+
+    def __init__(self, side: int):
+        super().__init__()
+        self.norm = nn.BatchNorm1d(side * side)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.norm(x.flatten(1))
+
+
+CROP_NETS = ("conv", "flat")
+
+
+def crop_net(cfg: ModelConfig) -> nn.Module:
+    """The per-view network that reads the pose head's input crop (``cfg.pose_crop_net``).
+
+    Raises:
+      ValueError: an unknown crop network.
+    """
+    if cfg.pose_crop_net not in CROP_NETS:
+        raise ValueError(
+            f"pose_crop_net: unknown {cfg.pose_crop_net!r}; choose one of: {', '.join(CROP_NETS)}"
+        )
+    return FlatCrop(cfg.pose_crop) if cfg.pose_crop_net == "flat" else InputCropNet()
+
+
+def crop_features(cfg: ModelConfig) -> int:
+    """Length of one view's crop code (``crop_net``'s output)."""
+    return cfg.pose_crop**2 if cfg.pose_crop_net == "flat" else InputCropNet.OUT_FEATURES
 
 
 POSE_HEADS = ("frame", "temporal", "heatmap")

@@ -37,6 +37,7 @@ from rfworld.learning.masking import MASKING_STRATEGIES
 from rfworld.learning.method_base import PretrainingMethod
 from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.model import (
+    CROP_NETS,
     POSE_HEADS,
     ModelConfig,
     to_channels_last,
@@ -49,6 +50,7 @@ _LEGACY_CONFIG = {
     "box_gate_m": 0.0,
     "pose_pool": 2,
     "pose_crop": 0,
+    "pose_crop_net": "conv",
     "pose_head": "frame",
     "augment": "none",
     "lr_schedule": "constant",
@@ -94,6 +96,9 @@ class TrainConfig:
       pose_crop: 0, or the side [pixels] of the crop of each view's input heatmap the pose head
         also reads (``ModelConfig.pose_crop``; the encoder then runs at every step of the fixed
         setting too, since the head needs the heatmaps).
+      pose_crop_net: ``conv`` or ``flat``: how the pose head reads its input crops
+        (``ModelConfig.pose_crop_net``: a small convolutional network pooled to 2 x 2, or every
+        crop value itself).
       pose_head: ``frame``, ``temporal`` or ``heatmap`` (``ModelConfig.pose_head``: keypoints
         from each frame's pooled features alone, from dilated temporal convolutions over the clip
         and its box track, or from per-view heatmaps at the input's resolution).
@@ -136,6 +141,7 @@ class TrainConfig:
     box_gate_m: float = 0.75
     pose_pool: int = 2
     pose_crop: int = 0
+    pose_crop_net: str = "conv"
     pose_head: str = "frame"
     roi_window_m: float = 0.0
     task_pool: int = 1
@@ -175,6 +181,7 @@ class TrainConfig:
                 f"--pose-head: unknown {self.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}"
             )
         for name, value, allowed in (
+            ("pose_crop_net", self.pose_crop_net, CROP_NETS),
             ("augment", self.augment, AUGMENTATIONS),
             ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
         ):
@@ -220,6 +227,7 @@ class TrainConfig:
             width=self.width,
             pose_pool=self.pose_pool,
             pose_crop=self.pose_crop,
+            pose_crop_net=self.pose_crop_net,
             pose_head=self.pose_head,
             roi_window_m=self.roi_window_m,
             task_pool=self.task_pool,
@@ -344,7 +352,9 @@ def _refuse_other_settings(state: dict, cfg: TrainConfig, kind: str, name: str, 
     these settings. Settings added since a run was made read as what they did then; ones that do
     not change this kind of run are not compared."""
     ignored = {"epochs", "memory_format", "cudnn_algorithms", "num_workers"} | (
-        {"box_gate_m", "pose_pool", "pose_crop", "pose_head"} if kind != "pose" else {"task_pool"}
+        {"box_gate_m", "pose_pool", "pose_crop", "pose_crop_net", "pose_head"}
+        if kind != "pose"
+        else {"task_pool"}
     )
     if kind not in TASKS:
         ignored |= {"roi_window_m", "task_pool"}

@@ -66,3 +66,31 @@ def test_the_task_heads_read_windows_and_keep_pooled_bins():
         assert reid(x, boxes).shape[0] == 2
     with pytest.raises(ValueError, match="grids"):
         ReidModel(cfg, 3)
+
+
+def test_a_flat_crop_reads_every_input_value_of_the_window():
+    """With ``pose_crop_net="flat"`` and a window, the head's crop code is the window's input
+    samples themselves (a fresh batch norm in eval mode: identity up to its epsilon), and an
+    input pixel outside the box but inside the window moves the keypoints."""
+    from rfworld.learning.tasks.pose import PoseModel
+
+    torch.manual_seed(0)
+    cfg = ModelConfig(width=4, encoder_blocks=1, decoder_blocks=1, roi_window_m=2.4,
+                      pose_crop=6, pose_crop_net="flat")  # fmt: skip
+    model = PoseModel(cfg, GRIDS).eval()
+    torch.nn.init.normal_(model.head.output_layer.weight)
+    x = {"horizontal": torch.randn(1, 3, 96, 96), "vertical": torch.randn(1, 3, 96, 48)}
+    boxes = {"horizontal": torch.tensor([40.0, 30, 46, 34]).expand(1, 3, 4).clone(),
+             "vertical": torch.tensor([10.0, 30, 30, 34]).expand(1, 3, 4).clone()}  # fmt: skip
+    win = roi_boxes(boxes, GRIDS, 2.4)
+    crop = crop_rois(x["horizontal"][:, None], win["horizontal"], 6, 1.0).flatten(0, 1)
+    with torch.no_grad():
+        code = model.head.crops["horizontal"](crop)
+        torch.testing.assert_close(code, crop.flatten(1) / (1 + 1e-5) ** 0.5)
+        feats = model.encoder(x)
+        base = model(x, boxes, feats)
+        beside = {v: t.clone() for v, t in x.items()}
+        beside["horizontal"][..., 28:30, 40:42] += 3.0  # rows 28-30: in the window, not the box
+        assert not torch.allclose(model(beside, boxes, feats), base)
+    with pytest.raises(ValueError, match="pose_crop_net: unknown 'mlp'; choose one of: conv, flat"):
+        PoseModel(ModelConfig(width=4, pose_crop=6, pose_crop_net="mlp"), GRIDS)

@@ -81,7 +81,7 @@ class PoseModel(nn.Module):
             crops = None
             if self.cfg.pose_crop > 0:
                 n = self.cfg.pose_crop
-                crops = {v: crop_rois(x[v][:, None], box[v], n, 1.0).flatten(0, 1) for v in VIEWS}
+                crops = {v: crop_rois(x[v][:, None], at[v], n, 1.0).flatten(0, 1) for v in VIEWS}
             offsets = self.head(rois, box_track(anchor, has_box(box)), crops).view(b, t, -1, 3)
             return anchor[:, :, None, :] + offsets
 
