@@ -28,6 +28,7 @@ import dataclasses
 import json
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 import warp as wp
@@ -62,6 +63,7 @@ wp.set_module_options({"enable_backward": False, "default_grid_stride": False})
 
 
 def save(out: str, frames: int) -> None:
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out, **_simulate(frames))
 
 

@@ -32,6 +32,10 @@ from rfworld.rf_render.grid import HeatmapGrids, make_grids
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 """c [m/s]."""
 
+PATTERN_TAPER_RAD = float(np.radians(15.0))
+"""The antennas' default taper band inside the field of view's edge [rad]
+(``RadarConfig.pattern_taper_rad``)."""
+
 BOLTZMANN_J_PER_K = 1.380649e-23
 """k_B [J/K]."""
 
@@ -67,6 +71,12 @@ class RadarConfig:
         single ``tx_position_m``.
       vertical_tx_m: [num_tx, 3] transmitters of the vertical view's MIMO array [m].
       chirp_interval_s: time between chirp starts [s] (0: back to back, ``chirp_duration_s``).
+      pattern_taper_rad: the antennas' pattern falls to zero at the field of view's edge by a
+        raised cosine in power over this band inside it [rad], along azimuth and elevation (the
+        primary rays' fan coordinates): G(theta) = G0 cos(theta)^q w(az) w(el). The rays are
+        launched inside the field of view only, and a pattern cut off there scatters like an
+        edge (floors and ceilings return at their height over the sine of the half-width); 0
+        keeps that hard cut.
       phase_noise_linewidth_hz: 3 dB linewidth of the oscillator's Wiener phase noise [Hz] (0: none);
         its single-sideband density far from the carrier is linewidth / (pi f^2) [1/Hz], and a path of
         delay tau sees the residual phi(t) - phi(t - tau), of variance 2 pi linewidth tau [rad^2].
@@ -95,6 +105,7 @@ class RadarConfig:
     vertical_tx_m: tuple[tuple[float, float, float], ...] = ()
     chirp_interval_s: float = 0.0
     phase_noise_linewidth_hz: float = 0.0
+    pattern_taper_rad: float = PATTERN_TAPER_RAD
 
     @property
     def slope_hz_per_s(self) -> float:
@@ -203,6 +214,7 @@ class RadarConfig:
             "vertical_tx_m": [list(p) for p in self.vertical_tx_m],
             "chirp_interval_s": self.chirp_period_s,
             "phase_noise_linewidth_hz": self.phase_noise_linewidth_hz,
+            "pattern_taper_rad": self.pattern_taper_rad,
             "derived": {
                 "slope_hz_per_s": self.slope_hz_per_s,
                 "wavelength_m": self.wavelength_m,
@@ -253,6 +265,12 @@ def validate_radar(cfg: RadarConfig) -> RadarConfig:
         )
     if cfg.phase_noise_linewidth_hz < 0:
         raise InputError(f"radar {cfg.name}: phase_noise_linewidth_hz must be >= 0")
+    narrowest = min(cfg.fov_azimuth_rad, cfg.fov_elevation_rad)
+    if not 0 <= cfg.pattern_taper_rad <= narrowest:
+        raise InputError(
+            f"radar {cfg.name}: pattern_taper_rad must be from 0 to the narrower field-of-view "
+            f"half-width, {narrowest:.4f} rad (got {cfg.pattern_taper_rad})"
+        )
     if cfg.num_samples < 8:
         raise InputError(f"radar {cfg.name}: num_samples must be >= 8 (got {cfg.num_samples})")
     if cfg.num_samples / cfg.sample_rate_hz > cfg.chirp_duration_s * (1 + 1e-9):

@@ -200,9 +200,6 @@ class Renderer(Launches, StaticReuse, BodyMeshes, Synthesis):
         jitter = np.random.default_rng([int(seed), 8191]).random((max(body_rays, 1), 2))
         self._body_jitter = wp.array(jitter.astype(np.float32), dtype=wp.vec2, device=dev)
         rotations = np.stack([np.asarray(p.rotation, np.float64) for p in poses])
-        self._boresights = wp.array(
-            rotations[:, :, 1].astype(np.float32), dtype=wp.vec3, device=dev
-        )
         self._radar_rotations = wp.array(rotations.astype(np.float32), dtype=wp.mat33, device=dev)
         self._radar_positions = wp.array(
             np.stack([np.asarray(p.position, np.float64) for p in poses]).astype(np.float32),

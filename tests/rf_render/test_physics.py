@@ -1,5 +1,7 @@
 """The renderer against radar theory: resolution, the radar equation, RCS, wall loss, convergence."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import trimesh
@@ -14,6 +16,7 @@ from rfworld.rf_render import (
 )
 from rfworld.rf_render.heatmap import Beamformer
 from rfworld.rf_render.if_synthesis import if_from_paths
+from rfworld.rf_render.materials import DEFAULT_MATERIALS
 from rfworld.rf_render.radar import SPEED_OF_LIGHT_MPS, radar_preset
 
 POSE = RadarPose(np.zeros(3), np.eye(3))  # radar frame = world frame
@@ -116,9 +119,11 @@ def test_angular_resolution_is_wavelength_over_aperture(view, factor, resolved):
 
 
 def _narrow_radar(half_width_deg=6.0, preset="rfpose"):
+    """The preset with its rays concentrated on a target near boresight: a narrow field of view
+    whose pattern is flat across it (no taper to its edge)."""
     r = radar_preset(preset)
     fov = float(np.radians(half_width_deg))
-    return r.replace(fov_azimuth_rad=fov, fov_elevation_rad=fov)
+    return r.replace(fov_azimuth_rad=fov, fov_elevation_rad=fov, pattern_taper_rad=0.0)
 
 
 def _traced_power(radar, mesh, target_point, rays=160, bounces=1):
@@ -345,3 +350,61 @@ def test_doubling_the_rays_changes_the_heatmap_by_less_than_half_a_db():
         keep = (a > a.max() - 20) | (b > b.max() - 20)
         assert keep.sum() > 20
         assert np.sqrt(np.mean((a - b)[keep] ** 2)) < 0.5
+
+
+def _empty_room(table: MaterialTable, size=(5.0, 4.0, 2.8)) -> TriangleMesh:
+    """A closed shoebox of smooth drywall slabs (floor and ceiling too), inner corner at 0."""
+    from rfworld.sim.mesh import box_mesh
+
+    w, d, h = size
+    t = 0.1
+    slabs = [([w / 2, d / 2, -t / 2], [w + 2 * t, d + 2 * t, t]),
+             ([w / 2, d / 2, h + t / 2], [w + 2 * t, d + 2 * t, t]),
+             ([w / 2, -t / 2, h / 2], [w + 2 * t, t, h]), ([w / 2, d + t / 2, h / 2], [w + 2 * t, t, h]),
+             ([-t / 2, d / 2, h / 2], [t, d, h]), ([w + t / 2, d / 2, h / 2], [t, d, h])]  # fmt: skip
+    vertices, faces = [], []
+    for centre, extent in slabs:
+        v, f = box_mesh(centre, extent)
+        faces.append(f + sum(len(x) for x in vertices))
+        vertices.append(v)
+    faces = np.concatenate(faces)
+    drywall = np.full(len(faces), table.index("drywall"), np.int32)
+    return TriangleMesh(np.concatenate(vertices), faces, drywall)
+
+
+def _range_profile_db(radar, mesh, table, position) -> tuple[np.ndarray, np.ndarray]:
+    """(range [m] per FFT bin, power summed over the channels [dB] relative to its peak) of one
+    single-bounce frame of ``mesh`` from a radar at ``position`` looking along +y."""
+    config = RenderConfig(512, 384, add_noise=False, bounces=1)
+    renderer = Renderer(radar, mesh, RadarPose(position, np.eye(3)), config, table, "cpu", seed=0)
+    bf = renderer.beamformer
+    spectrum = bf.range_spectrum(renderer.if_samples(None, num_frames=1)[:, 0])[0]
+    power = (np.abs(spectrum) ** 2).sum(0)
+    bins = np.arange(bf.n_fft) * radar.sample_rate_hz / (radar.slope_hz_per_s * bf.n_fft)
+    return bins * SPEED_OF_LIGHT_MPS / 2, 10 * np.log10(power / power.max())
+
+
+def test_no_floor_or_ceiling_return_at_the_field_of_views_edge():
+    """Rays leave only inside the +-60 deg field of view. With the pattern cut off there, the floor
+    and ceiling of an empty room of smooth walls return where the cut meets them, at their
+    distance over sin 60 deg (no image-source path lies there): -12 to -15 dB of the back wall.
+    With the pattern's raised-cosine taper to the edge (``pattern_taper_rad``, every preset's
+    15 deg) both lie more than 30 dB below it, and the back wall's return (the image source on
+    boresight, 3.98 m) keeps its level."""
+    smooth = MaterialTable(tuple(replace(m, roughness_m=0.0) for m in DEFAULT_MATERIALS))
+    mesh = _empty_room(smooth)
+    radar_height, ceiling = 1.2, 2.8
+    tapered = radar_preset("rfpose")
+    assert tapered.pattern_taper_rad == pytest.approx(np.radians(15.0))
+    half_width = tapered.fov_elevation_rad
+    edges = (radar_height / np.sin(half_width), (ceiling - radar_height) / np.sin(half_width))
+    position = np.array([2.5, 0.02, radar_height])
+    level = {}
+    for taper in (0.0, tapered.pattern_taper_rad):
+        radar = replace(tapered, pattern_taper_rad=taper)
+        ranges, profile = _range_profile_db(radar, mesh, smooth, position)
+        near = [profile[np.abs(ranges - r) <= radar.range_resolution_m].max() for r in edges]
+        level[taper] = near
+        assert abs(ranges[np.argmax(profile)] - 3.98) <= radar.range_resolution_m / 2
+    assert min(level[0.0]) > -20.0, level  # the cut's returns, as the check is to catch
+    assert max(level[tapered.pattern_taper_rad]) < -30.0, level

@@ -40,7 +40,11 @@ def _doppler_radar(chirps=16):
     r = radar_preset("lowres")
     fov = float(np.radians(10))
     return r.replace(
-        chirps_per_frame=chirps, chirp_interval_s=1e-3, fov_azimuth_rad=fov, fov_elevation_rad=fov
+        chirps_per_frame=chirps,
+        chirp_interval_s=1e-3,
+        fov_azimuth_rad=fov,
+        fov_elevation_rad=fov,
+        pattern_taper_rad=0.0,  # a field of view narrowed around the target: its pattern flat
     )
 
 
@@ -84,7 +88,7 @@ def test_phase_noise_lowers_the_peak_by_the_residual_variance():
     2 pi linewidth tau; the coherent peak drops by exp(-variance) on average."""
     radar = radar_preset("lowres")
     fov = float(np.radians(10))
-    radar = radar.replace(fov_azimuth_rad=fov, fov_elevation_rad=fov)
+    radar = radar.replace(fov_azimuth_rad=fov, fov_elevation_rad=fov, pattern_taper_rad=0.0)
     body = _moving_sphere([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], 24, radar.frame_rate_hz)
     cfg = RenderConfig(64, 64, add_noise=False, bounces=1, synthesis="exact")
     clean = _peak_power(radar, cfg, body, seed=3)  # the same seed: the same diffuse phases

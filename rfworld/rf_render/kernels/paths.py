@@ -124,11 +124,11 @@ class Tracing:
     scales and the limits (as :func:`trace_paths` documents them)."""
 
     origins: wp.array(dtype=wp.vec3)  # [rooms] the transmitter (also the receiver) [m], world
-    boresights: wp.array(dtype=wp.vec3)  # [rooms] unit vectors, world
     radar_positions: wp.array(dtype=wp.vec3)  # [rooms] [m], world
     radar_rotations: wp.array(dtype=wp.mat33)  # [rooms] the radar frame's axes as columns
     gain0: float  # the antennas' peak power gain G0 [1]
-    exponent: float  # q of the gain pattern G0 cos^q [1]
+    exponent: float  # q of the gain pattern G0 cos^q w [1]
+    fan: wp.vec3  # the primary rays' fan: azimuth, elevation half-widths, taper width w [rad]
     directions: wp.array2d(dtype=wp.vec3)  # [rooms, grid rays] unit vectors, world
     ray_solid_angle: wp.array(dtype=float)  # [grid rays] [sr]
     ray_to_centre: wp.array(dtype=wp.vec2)  # [grid rays] [cells]
@@ -209,7 +209,6 @@ def start_path(
     legs = 1 + codes * (t.bounces - 1)
     room = scene.row_room[frame]
     origin = t.origins[room]
-    boresight = t.boresights[room]
     for slot in range(out_ray * codes * t.bounces, (out_ray + 1) * codes * t.bounces):
         slots.vertex_amplitude[out_row, slot] = wp.vec2(0.0, 0.0)
         slots.vertex_point[out_row, slot] = wp.vec3(0.0, 0.0, 0.0)
@@ -240,7 +239,7 @@ def start_path(
         da = ray.cell_azimuth
         de = ray.cell_elevation
         is_body_ray = 1
-    g_tx = amplitude_gain(d0, boresight, t.gain0, t.exponent)
+    g_tx = amplitude_gain(to_radar * d0, t.gain0, t.exponent, t.fan)
     # The ray's cell edges as direction steps [1] in the world frame: d(d)/d(az) d_az and
     # d(d)/d(el) d_el at the ray, from its radar-frame direction (x, y, z) = (cos el sin az,
     # cos el cos az, sin el).
@@ -309,7 +308,6 @@ def follow_sequence(
     mask_vis = int(0)
     room = scene.row_room[frame]
     origin = t.origins[room]
-    boresight = t.boresights[room]
     radar_position = t.radar_positions[room]
     to_radar = wp.transpose(t.radar_rotations[room])
     salt = t.row_salt[frame]
@@ -359,7 +357,7 @@ def follow_sequence(
                     made += seen
                     mask_vis = mask_vis | (1 << (leg + j))
                 if vis > 0.0:
-                    g = g_tx * amplitude_gain(-d_o, boresight, t.gain0, t.exponent)
+                    g = g_tx * amplitude_gain(to_radar * (-d_o), t.gain0, t.exponent, t.fan)
                     q = d - d_o
                     spec = t.specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
                     spec = spec * travelled / r_o
@@ -465,7 +463,7 @@ def trace_paths(
     (:class:`PathSlots`).
 
     Per room (``scene.row_room[row]``), world frame: ``origins`` the transmitter, which is also the
-    receiver for visibility; ``boresights``; ``directions`` [rooms, rays] the primary rays; the
+    receiver for visibility; ``directions`` [rooms, rays] the primary rays; the
     radar's position and rotation (radar-frame axes as columns), to record vertices in its frame.
     ``row_salt`` seeds each row's diffuse phases. Rays ``r`` < ``grid_rays`` are the field of
     view's (one per cell of an azimuth x elevation grid of cells ``cell_azimuth`` x

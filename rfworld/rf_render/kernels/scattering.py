@@ -40,17 +40,45 @@ from __future__ import annotations
 
 import warp as wp
 
-from rfworld.rf_render.kernels.geometry import LATTICE_CORNERS, NO_MESH, PI, TWO_PI, VERTEX_CORNERS
+from rfworld.rf_render.kernels.geometry import (
+    LATTICE_CORNERS,
+    NO_MESH,
+    PI,
+    TWO_PI,
+    VERTEX_CORNERS,
+)
 from rfworld.rf_render.kernels.options import KERNEL_OPTIONS
 
 wp.set_module_options(KERNEL_OPTIONS)
 
 
 @wp.func
-def amplitude_gain(d: wp.vec3, boresight: wp.vec3, gain0: float, exponent: float) -> float:
-    """One-way amplitude gain sqrt(G0 cos^q) of an antenna toward ``d`` (0 behind it)."""
-    c = wp.max(wp.dot(d, boresight), 0.0)
-    return wp.sqrt(gain0 * wp.pow(c, exponent))
+def edge_taper(angle: float, limit: float, width: float) -> float:
+    """Power taper [1] at ``angle`` [rad] off boresight along one axis of the ray fan: 1 up to
+    ``limit - width``, a raised cosine down to 0 at ``limit`` (value and slope continuous), 0
+    beyond; a hard cut at ``limit`` where ``width`` is 0."""
+    a = wp.abs(angle)
+    if a >= limit:
+        return 0.0
+    start = limit - width
+    if a <= start:
+        return 1.0
+    return 0.5 + 0.5 * wp.cos(PI * (a - start) / width)
+
+
+@wp.func
+def amplitude_gain(d_radar: wp.vec3, gain0: float, exponent: float, fan: wp.vec3) -> float:
+    """One-way amplitude gain sqrt(G0 cos^q w) of an antenna toward ``d_radar`` (a unit vector
+    in the radar frame, y along boresight; 0 behind it), w the taper of the ray fan ``fan`` =
+    (azimuth half-width, elevation half-width, taper width) [rad] in the fan's own coordinates,
+    azimuth atan2(x, y) and elevation asin(z), as the primary rays are laid out."""
+    c = wp.max(d_radar[1], 0.0)
+    if c <= 0.0:
+        return 0.0
+    az = wp.atan2(d_radar[0], d_radar[1])  # float32: a gain, not a ray's geometry
+    el = wp.asin(wp.clamp(d_radar[2], -1.0, 1.0))
+    w = edge_taper(az, fan[0], fan[2]) * edge_taper(el, fan[1], fan[2])
+    return wp.sqrt(gain0 * wp.pow(c, exponent) * w)
 
 
 SPOTS = wp.constant(16)  # most diffuse spots per face edge (SPOTS^2 / 2 spots per face)
