@@ -71,12 +71,13 @@ VARIANT_DEFAULTS = {
     "lr_schedule": "constant",
     "roi_window_m": 0.0,
     "task_pool": 1,
+    "room_adversary": 0.0,
 }
 """Run settings beside hours, context, task, head and width, at their defaults: a run or row
 that differs in any is another variant (its run directory and its line in the plot)."""
 
 VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
-                 "task_pool": "taskpool"}  # fmt: skip
+                 "task_pool": "taskpool", "room_adversary": "adversary"}  # fmt: skip
 """The word before a numeric setting's value in a variant's name."""
 
 
@@ -415,6 +416,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     "augment": a.augment,
                     "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
                     "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
+                    "room_adversary": a.room_adversary,
                 }  # fmt: skip
                 if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
                     print(f"kept: {key}")
@@ -425,6 +427,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
                     pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment, lr_schedule=a.lr_schedule,
                     lr=a.lr, roi_window_m=a.roi_window_m, task_pool=a.task_pool,
+                    room_adversary=a.room_adversary,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
@@ -517,6 +520,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--pose-crop-net", default="conv", choices=CROP_NETS, help="crop reader")
     r.add_argument("--roi-window-m", type=float, default=0.0, help="fixed ROI window [m]; 0: box")
     r.add_argument("--task-pool", type=int, default=1, help="action/re-ID ROI bins per axis")
+    r.add_argument("--room-adversary", type=float, default=0.0, help="re-ID room discriminator")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
     r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)
     r.add_argument("--seed", type=int, default=0)

@@ -336,6 +336,11 @@ _TRAIN_FIELDS = {
         _int_at_least(1),
         "action and re-ID heads: ROI bins per axis kept (1 = the mean; up to 6)",
     ),
+    "room_adversary": (
+        _nonneg_float,
+        "re-ID: weight of a room discriminator whose gradient reaches the embedding reversed "
+        "(the embedding learns to hide the room); 0 = none",
+    ),
     "augment": (
         str,
         "none, or mirror (each clip mirrored left-right with probability 1/2: maps, boxes and "

@@ -91,7 +91,8 @@ class RadarClipDataset(Dataset):
     - ``keypoints`` [T, P, 14, 3] float32 [m] radar frame; ``present`` [T, P] bool
     - ``boxes_horizontal``, ``boxes_vertical`` [T, P, 4] float32 pixels (x0, y0, x1, y1)
     - ``person_ids`` [P] int64 (-1 for padding); ``actions`` [T, P] int64 class id per frame (-1: none)
-    - ``sequence`` (int, index into ``self.sequence_ids``) and ``start`` (int, first frame)
+    - ``sequence`` (int, index into ``self.sequence_ids``), ``room`` (int, the sequence's room
+      index in the manifest; -1 where it has none) and ``start`` (int, first frame)
     - where the corpus has them, the vital signs ``breathing_rate_bpm``, ``heart_rate_bpm``,
       ``chest_displacement_m`` [T, P] float32 and ``breathing_event`` [T, P] int8 (0 padding),
       and (with the heatmaps) the complex fields ``field_horizontal`` [T, depth, azimuth] and
@@ -137,6 +138,7 @@ class RadarClipDataset(Dataset):
         if missing:
             raise InputError(f"split {split!r} names sequences not in the manifest: {missing[:3]}")
         self.sequence_ids = list(ids)
+        self.rooms = [int(entries[sid].get("room_index", -1)) for sid in self.sequence_ids]
         self.clips: list[ClipIndex] = []
         for sid in self.sequence_ids:
             e = entries[sid]
@@ -262,5 +264,6 @@ class RadarClipDataset(Dataset):
             "person_ids": torch.from_numpy(ids),
             "actions": torch.from_numpy(actions),
             "sequence": self.sequence_ids.index(c.sequence_id),
+            "room": self.rooms[self.sequence_ids.index(c.sequence_id)],
             "start": c.start,
         }

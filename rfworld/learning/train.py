@@ -56,6 +56,7 @@ _LEGACY_CONFIG = {
     "lr_schedule": "constant",
     "roi_window_m": 0.0,
     "task_pool": 1,
+    "room_adversary": 0.0,
 }
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
@@ -64,6 +65,8 @@ LR_SCHEDULES = ("constant", "cosine")
 TASKS = ("pose", "action", "reid")
 MAX_ROI_WINDOW_M = 8.0
 """[m] the largest fixed ROI window (a room's size)."""
+MAX_ROOM_ADVERSARY = 10.0
+"""The largest weight of the re-ID room discriminator's loss (``TrainConfig.room_adversary``)."""
 
 
 @dataclass(frozen=True)
@@ -106,6 +109,9 @@ class TrainConfig:
         window around each box that the ROIs cover (``ModelConfig.roi_window_m``).
       task_pool: the action and re-ID heads' ROI bins per axis (``ModelConfig.task_pool``; 1 to
         the ROI's 6).
+      room_adversary: re-ID only: 0, or the weight of a room discriminator on the embedding
+        whose gradient reaches the network reversed (RF-ReID's environment discriminator), so the
+        embedding carries the person and not the room the clip was recorded in.
       augment: ``none``, or ``mirror``: each training clip mirrored left-right with probability
         one half, maps, boxes and labels together (exact for the radar's symmetric arrays;
         ``rfworld.learning.augment``). Needs the heatmaps at every step: not with the fixed
@@ -145,6 +151,7 @@ class TrainConfig:
     pose_head: str = "frame"
     roi_window_m: float = 0.0
     task_pool: int = 1
+    room_adversary: float = 0.0
     augment: str = "none"
     lr_schedule: str = "constant"
     temperature: float = 0.1
@@ -192,6 +199,11 @@ class TrainConfig:
                 )
         if self.stride < 0 or self.num_workers < 0 or not self.box_gate_m >= 0:
             raise InputError("--stride, --num-workers and --box-gate-m must be >= 0")
+        if not 0 <= self.room_adversary <= MAX_ROOM_ADVERSARY:
+            raise InputError(
+                f"--room-adversary: must be from 0 to {MAX_ROOM_ADVERSARY} "
+                f"(got {self.room_adversary})"
+            )
         if not (self.lr > 0 and self.weight_decay >= 0):
             raise InputError(
                 f"--lr must be > 0 and --weight-decay >= 0 (got {self.lr}, {self.weight_decay})"

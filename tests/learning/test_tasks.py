@@ -276,3 +276,35 @@ def test_a_head_that_ignores_its_features_scores_the_box_mean_pose_baseline(tiny
     wide = json.loads((tmp_path / "eval.json.wide").read_text())["metrics"]
     assert wide["on_person_gate_m"] == 1000.0
     assert wide["on_person_frames"] == m["frames_scored"] - m["person_frames_without_box"]
+
+
+def test_the_room_discriminator_learns_the_room_and_pushes_the_embedding_away(
+    tiny_corpus, tmp_path
+):
+    """``room_logits`` hands the discriminator the room loss's gradient unchanged and the
+    embedding its negative; ``--room-adversary`` trains one (the tiny corpus has two rooms) and the
+    checkpoint evaluates."""
+    import torch
+
+    from rfworld.learning.model import ModelConfig
+    from rfworld.learning.tasks.reid import ReidModel
+
+    torch.manual_seed(0)
+    model = ReidModel(ModelConfig(width=4, encoder_blocks=1, decoder_blocks=1), 3, None, 2)
+    emb = torch.randn(5, 128, requires_grad=True)
+    rooms = torch.tensor([0, 1, 1, 0, 1])
+    loss = torch.nn.functional.cross_entropy(model.room_logits(emb), rooms)
+    grad_emb, grad_head = torch.autograd.grad(loss, [emb, model.room[0].weight])
+    plain = torch.nn.functional.cross_entropy(model.room(emb), rooms)
+    want_emb, want_head = torch.autograd.grad(plain, [emb, model.room[0].weight])
+    torch.testing.assert_close(grad_emb, -want_emb)
+    torch.testing.assert_close(grad_head, want_head)
+
+    out = tmp_path / "reid_adversary"
+    assert train_main(["--task", "reid", "--setting", "finetune", "--data", str(tiny_corpus),
+                       "--out", str(out), "--room-adversary", "1.0", *COMMON]) == 0  # fmt: skip
+    state = torch.load(out / "last.pt", weights_only=True)
+    assert state["config"]["room_adversary"] == 1.0 and "room.2.weight" in state["model"]
+    assert evaluate_main(["--task", "reid", "--checkpoint", str(out / "last.pt"),
+                          "--data", str(tiny_corpus), "--out", str(out / "eval.json")]) == 0  # fmt: skip
+    assert "map" in json.loads((out / "eval.json").read_text())["metrics"]

@@ -1,6 +1,7 @@
 """Re-identification: each frame's ROI features of both views (``common.FrameFeatures``, as the
 action head reads them), averaged over the clip's boxed frames, a linear embedding; trained as
-classification over the ``reid_train`` identities. Evaluation embeds every person of every clip of
+classification over the ``reid_train`` identities, optionally against a room discriminator whose
+gradient reaches the embedding reversed (``TrainConfig.room_adversary``). Evaluation embeds every person of every clip of
 the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and person present, its
 sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance), beside random
 embeddings' (``floors.reid_chance``)."""
@@ -28,18 +29,45 @@ from rfworld.learning.tasks.common import FrameFeatures, restore
 REID_DIM = 128
 
 
+class ReverseGradient(torch.autograd.Function):
+    """The identity forward; the gradient times -1 backward (a domain-adversarial layer)."""
+
+    @staticmethod
+    def forward(ctx, x):
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx, grad):
+        return -grad
+
+
 class ReidModel(nn.Module):
     """Encoder + ROI features averaged over the clip's boxed frames (all frames if none) ->
     embedding [B, D] for boxes {view: [B, T, 4]}, or [B, P, D] for P people; a classifier for
-    training. ``grids`` (the views' ``GridSpec``) are needed for a fixed ROI window."""
+    training and, with ``num_rooms`` > 0, a room discriminator (``room_logits``). ``grids``
+    (the views' ``GridSpec``) are needed for a fixed ROI window."""
 
-    def __init__(self, cfg: ModelConfig, num_identities: int, grids: dict | None = None):
+    def __init__(
+        self, cfg: ModelConfig, num_identities: int, grids: dict | None = None, num_rooms: int = 0
+    ):
         super().__init__()
         self.encoder = RadarEncoder(cfg)
         c = self.encoder.out_channels
         self.frames = FrameFeatures(cfg, c, grids)
         self.embed = nn.Linear(FrameFeatures.size(cfg, c), REID_DIM)
         self.classify = nn.Linear(REID_DIM, max(1, num_identities))
+        self.room = (
+            nn.Sequential(
+                nn.Linear(REID_DIM, REID_DIM), nn.ReLU(inplace=True), nn.Linear(REID_DIM, num_rooms)
+            )
+            if num_rooms > 0
+            else None
+        )
+
+    def room_logits(self, emb: torch.Tensor) -> torch.Tensor:
+        """[N, rooms] the room discriminator's logits of embeddings [N, D], its gradient into the
+        embeddings reversed: the discriminator learns the room, the network learns to hide it."""
+        return self.room(ReverseGradient.apply(emb))
 
     def forward(self, x, boxes, feats=None):
         feats = self.encoder(x) if feats is None else feats
@@ -61,10 +89,12 @@ def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -
     train_ids = sorted({entries[s]["subjects"][0] for s in within})
     index = {pid: k for k, pid in enumerate(train_ids)}
 
+    rooms = 1 + max(int(e.get("room_index", -1)) for e in manifest["sequences"])
+    adversary = cfg.room_adversary if rooms > 1 else 0.0
+
     def build(grids, samples):
-        return prepare_encoder(
-            ReidModel(cfg.model_config(), len(train_ids), grids), init_state, setting
-        )
+        model = ReidModel(cfg.model_config(), len(train_ids), grids, rooms if adversary else 0)
+        return prepare_encoder(model, init_state, setting)
 
     def step_loss(model, x, batch, dev, gen):
         feats = frozen_features(cache, model, x, batch)
@@ -76,7 +106,13 @@ def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -
         if not keep.any():
             return {"loss": emb.float().sum() * 0.0}
         target = torch.tensor([index[int(p)] for p in ids[keep]], device=dev)
-        return {"loss": F.cross_entropy(model.classify(emb[keep.to(dev)]).float(), target)}
+        kept = emb[keep.to(dev)]
+        identity = F.cross_entropy(model.classify(kept).float(), target)
+        if not adversary:
+            return {"loss": identity}
+        room = batch["room"][:, None].expand_as(keep)[keep].to(dev)
+        room_loss = F.cross_entropy(model.room_logits(kept).float(), room)
+        return {"loss": identity + adversary * room_loss, "identity": identity, "room": room_loss}
 
     extra = {"identities": train_ids}
     return build, step_loss, extra, within
@@ -87,8 +123,12 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
     state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
     if state.get("kind") != "reid":
         raise InputError(f"--checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)")
+    room_out = state["model"].get("room.2.weight")  # the room discriminator's last layer
     model = ReidModel(
-        ModelConfig(**state["model_config"]), len(state["identities"]), manifest_grids(manifest)
+        ModelConfig(**state["model_config"]),
+        len(state["identities"]),
+        manifest_grids(manifest),
+        0 if room_out is None else int(room_out.shape[0]),
     ).to(dev)
     model.load_state_dict(state["model"])
     model.eval()
