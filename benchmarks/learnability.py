@@ -412,22 +412,23 @@ def run(a: argparse.Namespace) -> list[dict]:
                 key = {
                     "corpus": corpus.name, "radar": radar, "hours": round(got_hours, 3),
                     "context_frames": context, "task": task, "pose_head": a.pose_head,
-                    "pose_crop": a.pose_crop, "pose_crop_net": a.pose_crop_net, "pose_pool": a.pose_pool,
-                    "augment": a.augment,
+                    "pose_crop": a.pose_crop, "pose_crop_net": a.pose_crop_net,
+                    "pose_pool": a.pose_pool, "augment": a.augment,
                     "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
                     "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
                     "room_adversary": a.room_adversary,
                 }  # fmt: skip
-                if any(all(r.get(k) == v for k, v in key.items()) for r in rows):
+                if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
+                       for r in rows):  # fmt: skip
                     print(f"kept: {key}")
                     continue
                 cfg = TrainConfig(
                     epochs=epochs, batch_size=batch, clip_len=context, stride=context,
                     width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
                     pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
-                    pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment, lr_schedule=a.lr_schedule,
-                    lr=a.lr, roi_window_m=a.roi_window_m, task_pool=a.task_pool,
-                    room_adversary=a.room_adversary,
+                    pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment,
+                    lr_schedule=a.lr_schedule, lr=a.lr, roi_window_m=a.roi_window_m,
+                    task_pool=a.task_pool, room_adversary=a.room_adversary,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"

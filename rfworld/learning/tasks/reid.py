@@ -1,10 +1,10 @@
 """Re-identification: each frame's ROI features of both views (``common.FrameFeatures``, as the
 action head reads them), averaged over the clip's boxed frames, a linear embedding; trained as
 classification over the ``reid_train`` identities, optionally against a room discriminator whose
-gradient reaches the embedding reversed (``TrainConfig.room_adversary``). Evaluation embeds every person of every clip of
-the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and person present, its
-sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance), beside random
-embeddings' (``floors.reid_chance``)."""
+gradient reaches the embedding reversed (``TrainConfig.room_adversary``). Evaluation embeds every
+person of every clip of the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and
+person present, its sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance),
+beside random embeddings' (``floors.reid_chance``)."""
 
 from __future__ import annotations
 

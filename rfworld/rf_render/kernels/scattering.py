@@ -40,13 +40,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from rfworld.rf_render.kernels.geometry import (
-    LATTICE_CORNERS,
-    NO_MESH,
-    PI,
-    TWO_PI,
-    VERTEX_CORNERS,
-)
+from rfworld.rf_render.kernels.geometry import LATTICE_CORNERS, NO_MESH, PI, TWO_PI, VERTEX_CORNERS
 from rfworld.rf_render.kernels.options import KERNEL_OPTIONS
 
 wp.set_module_options(KERNEL_OPTIONS)
