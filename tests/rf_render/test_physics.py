@@ -408,3 +408,34 @@ def test_no_floor_or_ceiling_return_at_the_field_of_views_edge():
         assert abs(ranges[np.argmax(profile)] - 3.98) <= radar.range_resolution_m / 2
     assert min(level[0.0]) > -20.0, level  # the cut's returns, as the check is to catch
     assert max(level[tapered.pattern_taper_rad]) < -30.0, level
+
+
+@pytest.mark.parametrize("preset", ["lowres", "rfpose"])
+def test_a_large_wall_is_within_1_db_of_image_theory_at_the_default_rays_for_every_seed(preset):
+    """The back wall of the empty room 3.98 m ahead, one bounce, imaged at its foot: image theory
+    gives Pt G^2 lambda^2 |Gamma|^2 (1 - diffuse share) / ((4 pi)^2 (2 d)^2) (Friis to the mirror
+    image); the renderer at the preset's default rays matches it within 1 dB for each of four ray
+    seeds (lowres +0.4 / +0.4 / +0.5 / -0.6 dB, rfpose 0.0 dB on a 2-core CPU; 96 x 64 rays gave
+    -4.9 dB where footprints over a wavelength fell back to their jittered point)."""
+    from rfworld.rf_render.radar import load_radar
+
+    table = MaterialTable()
+    mesh = _empty_room(table)
+    spec = load_radar(preset)
+    radar = spec.radar
+    wall = table.at(radar.center_frequency_hz)[table.index("drywall")]
+    d = 4.0 - 0.02
+    gain = 10 ** (radar.antenna_gain_dbi / 10)
+    theory = (radar.tx_power_w * gain**2 * radar.wavelength_m**2 * wall.reflection_amplitude**2
+              * (1 - wall.diffuse_fraction) / ((4 * np.pi) ** 2 * (2 * d) ** 2))  # fmt: skip
+    pose = RadarPose(np.array([2.5, 0.02, 1.2]), np.eye(3))
+    levels = []
+    for seed in range(4):
+        config = RenderConfig(*spec.rays, add_noise=False, bounces=1)
+        renderer = Renderer(radar, mesh, pose, config, table, "cpu", seed=seed)
+        bf = renderer.beamformer
+        iq = renderer.if_samples(None, num_frames=1)[:, 0]
+        levels.append(
+            10 * np.log10(_image(bf, bf.range_spectrum(iq), "horizontal", [[0, d, 0]])[0] / theory)
+        )
+    assert np.max(np.abs(levels)) <= 1.0, levels

@@ -24,6 +24,7 @@ def _samples(
     step_el: wp.array(dtype=wp.vec3),
     to_centre: wp.array(dtype=wp.vec2),
     taper: float,
+    k: float,
     weight: wp.array(dtype=float),
     shift: wp.array(dtype=wp.vec3),
 ):
@@ -38,7 +39,8 @@ def _samples(
         step_el[i],
         to_centre[i],
         1.0,
-        0.05,
+        100.0,  # a face far larger than any footprint here
+        k / distance[i],  # the monostatic path's curvature k (1 / s + 1 / s) / 2
         taper,
     )
     weight[i] = c.weight
@@ -83,6 +85,7 @@ def _run(n, offset, cell, centre, jitters, taper=0.0):
             wp.array(step_el.astype(np.float32), **f32),
             wp.array(to_centre.astype(np.float32), dtype=wp.vec2, device=dev),
             float(taper),
+            float(K),
         ],
         outputs=[weight, shift],
         device=dev,

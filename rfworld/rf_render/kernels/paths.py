@@ -374,7 +374,8 @@ def follow_sequence(
                         se,
                         to_centre,
                         t.band_top,
-                        TWO_PI / t.wavenumber,
+                        wp.max(wp.sqrt(2.0 * h.area), TWO_PI / t.wavenumber),
+                        0.5 * t.wavenumber * t.band_top * (1.0 / travelled + 1.0 / r_o),
                         wp.exp(-x * x / (2.0 * TWO_PI)),
                     )
                     # Rays in one spot share its phase: each carries omega / sqrt(spot solid

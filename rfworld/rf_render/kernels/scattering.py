@@ -176,8 +176,13 @@ def vertex_phasor(mesh: wp.uint64, face: int, u: float, v: float, key: int, salt
 
 # Phase change per cell [rad] at the sweep's top frequency where a cell sample starts to blend
 # from its centre into its jittered point, and where it is the jittered point alone.
-RAMP_START = wp.constant(0.5 * 3.141592653589793)
+RAMP_START = wp.constant(1.5 * 3.141592653589793)
 RAMP_END = wp.constant(2.0 * 3.141592653589793)
+
+# The path's quadratic phase across a footprint [rad] at the sweep's top frequency where a cell
+# sample starts to blend into its jittered point (Fresnel's pi / 8), and where it is that alone.
+FRESNEL_START = wp.constant(0.125 * 3.141592653589793)
+FRESNEL_END = wp.constant(0.5 * 3.141592653589793)
 
 
 @wp.func
@@ -207,7 +212,8 @@ def cell_sample(
     step_el: wp.vec3,
     to_centre: wp.vec2,
     band_top: float,
-    max_extent: float,
+    face_size: float,
+    curvature: float,
     taper: float,
 ) -> CellSample:
     """The cell integral of a ray's specular term: its cell's footprint on the flat face it hit, as
@@ -224,8 +230,13 @@ def cell_sample(
     integral only while the phase changes by less than 2 pi per cell at every frequency of the
     sweep (``band_top`` = top / centre frequency); from RAMP_START to RAMP_END the sample blends
     into the jittered point with the Gaussian ``taper`` (a random place breaks up the lattice's
-    grating lobes). So it does where a footprint edge grows from half of ``max_extent`` [m] to all
-    of it (a grazing footprint, where the face's plane and the linear path no longer hold)."""
+    grating lobes). So it does where the face's plane or the linear path stops holding across the
+    footprint: where a footprint edge grows from half of ``face_size`` [m] to all of it (the
+    larger of the face's own size and a wavelength: a wall is flat across itself, a body's
+    facets only approximate a curved surface), and where the path's quadratic phase across the
+    footprint, ``curvature`` a^2 at its corners (a their distance from its centre [m];
+    ``curvature`` = k (1 / s + 1 / r_o) / 2 at the sweep's top [rad/m^2], s and r_o the legs to
+    and from the vertex), grows from FRESNEL_START to FRESNEL_END."""
     out = CellSample()
     out.weight = taper
     out.shift = wp.vec3(0.0, 0.0, 0.0)
@@ -234,14 +245,18 @@ def cell_sample(
     phi_az = wp.dot(kq, shift_az)
     phi_el = wp.dot(kq, shift_el)
     top = wp.max(wp.abs(phi_az), wp.abs(phi_el)) * band_top
-    extent = wp.max(wp.length(shift_az), wp.length(shift_el)) / max_extent
-    if top >= RAMP_END or extent >= 1.0:
+    extent = wp.max(wp.length(shift_az), wp.length(shift_el)) / face_size
+    corner = 0.5 * (wp.length(shift_az) + wp.length(shift_el))
+    quadratic = curvature * corner * corner
+    if top >= RAMP_END or extent >= 1.0 or quadratic >= FRESNEL_END:
         return out
     c = float(1.0)
     if top > RAMP_START:
         c = 0.5 + 0.5 * wp.cos(PI * (top - RAMP_START) / (RAMP_END - RAMP_START))
     if extent > 0.5:
         c *= 0.5 + 0.5 * wp.cos(PI * (extent - 0.5) / 0.5)
+    if quadratic > FRESNEL_START:
+        c *= 0.5 + 0.5 * wp.cos(PI * (quadratic - FRESNEL_START) / (FRESNEL_END - FRESNEL_START))
     w = _sinc(0.5 * phi_az) * _sinc(0.5 * phi_el)
     out.weight = w * c + taper * (1.0 - c)
     out.shift = (shift_az * to_centre[0] + shift_el * to_centre[1]) * c
