@@ -387,10 +387,10 @@ def _range_profile_db(radar, mesh, table, position) -> tuple[np.ndarray, np.ndar
 def test_no_floor_or_ceiling_return_at_the_field_of_views_edge():
     """Rays leave only inside the +-60 deg field of view. With the pattern cut off there, the floor
     and ceiling of an empty room of smooth walls return where the cut meets them, at their
-    distance over sin 60 deg (no image-source path lies there): -12 to -15 dB of the back wall.
+    distance over sin 60 deg (no image-source path lies there): -12 / -15 dB of the back wall.
     With the pattern's raised-cosine taper to the edge (``pattern_taper_rad``, every preset's
-    15 deg) both lie more than 30 dB below it, and the back wall's return (the image source on
-    boresight, 3.98 m) keeps its level."""
+    15 deg) both lie more than 30 dB below it (-46 / -39 dB on a 2-core CPU), and the back wall's
+    return (the image source on boresight, 3.98 m) stays the strongest."""
     smooth = MaterialTable(tuple(replace(m, roughness_m=0.0) for m in DEFAULT_MATERIALS))
     mesh = _empty_room(smooth)
     radar_height, ceiling = 1.2, 2.8
@@ -415,8 +415,9 @@ def test_a_large_wall_is_within_1_db_of_image_theory_at_the_default_rays_for_eve
     """The back wall of the empty room 3.98 m ahead, one bounce, imaged at its foot: image theory
     gives Pt G^2 lambda^2 |Gamma|^2 (1 - diffuse share) / ((4 pi)^2 (2 d)^2) (Friis to the mirror
     image); the renderer at the preset's default rays matches it within 1 dB for each of four ray
-    seeds (lowres +0.4 / +0.4 / +0.5 / -0.6 dB, rfpose 0.0 dB on a 2-core CPU; 96 x 64 rays gave
-    -4.9 dB where footprints over a wavelength fell back to their jittered point)."""
+    seeds (lowres +0.4 / +0.4 / +0.5 / -0.6 dB, rfpose 0.0 dB on a 2-core CPU). lowres's cells
+    are 9 x 13 cm on the wall, over a wavelength: a sample falling back to its jittered point
+    there would miss the wall's level by up to 5 dB, seed by seed."""
     from rfworld.rf_render.radar import load_radar
 
     table = MaterialTable()
