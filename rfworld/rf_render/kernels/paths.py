@@ -26,6 +26,7 @@ from rfworld.rf_render.kernels.geometry import (
     MIN_AMPLITUDE,
     PI,
     TWO_PI,
+    Hit,
     Materials,
     Scene,
     asin64,
@@ -283,6 +284,93 @@ def start_path(
     return out
 
 
+@wp.struct
+class Return:
+    """What a vertex sends to the receiver, before the path's chain and visibility: the real
+    part of its amplitude, its diffuse term and the imaginary part of that term's unit phasor
+    (the amplitude is (``real``, ``diffuse`` ``field_imag``)), and the shift [m] (world) of the
+    vertex to its cell's footprint centre."""
+
+    real: float
+    diffuse: float
+    field_imag: float
+    shift: wp.vec3
+
+
+@wp.func
+def toward_receiver(
+    scene: Scene,
+    t: Tracing,
+    frame: int,
+    room: int,
+    salt: int,
+    h: Hit,
+    d: wp.vec3,
+    sa: wp.vec3,
+    se: wp.vec3,
+    d_o: wp.vec3,
+    r_o: float,
+    cos_i: float,
+    cos_o: float,
+    travelled: float,
+    omega: float,
+    to_centre: wp.vec2,
+    g: float,
+    gamma: float,
+    frac: float,
+) -> Return:
+    """The specular and diffuse return toward the receiver (``d_o``, ``r_o`` [m] away) of a
+    vertex on hit ``h``, reached along ``d`` after ``travelled`` [m] by a ray of solid angle
+    ``omega`` [sr] whose cell edges are ``sa``, ``se``: ``g`` is the two antennas' amplitude gain,
+    ``gamma`` the face's |Gamma| and ``frac`` its diffuse share (the module docstring's terms)."""
+    out = Return()
+    n = h.normal
+    q = d - d_o
+    spec = t.specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
+    spec = spec * travelled / r_o
+    qt = wp.length(q - n * wp.dot(q, n))
+    footprint = travelled * wp.sqrt(omega) / cos_i
+    x = t.wavenumber * qt * footprint
+    cell = cell_sample(
+        t.wavenumber * q,
+        n,
+        d,
+        cos_i,
+        travelled,
+        sa,
+        se,
+        to_centre,
+        t.band_top,
+        wp.max(wp.sqrt(2.0 * h.area), TWO_PI / t.wavenumber),
+        0.5 * t.wavenumber * t.band_top * (1.0 / travelled + 1.0 / r_o),
+        wp.exp(-x * x / (2.0 * TWO_PI)),
+    )
+    # Rays in one spot share its phase: each carries omega / sqrt(spot solid angle), so a spot's
+    # field converges to sqrt(its solid angle) as rays grow (sparse rays: sqrt(omega) each, an
+    # incoherent sum).
+    spots = spots_per_edge(h.area, PI / t.wavenumber)  # lambda / 2
+    spot = h.area * 2.0 / float(spots * spots)
+    if spots == 1:
+        spot = h.area * VERTEX_FIELD_FACES
+    mesh = scene.rooms[room]
+    face = h.face
+    key = 0
+    if h.face >= BODY_FACE:
+        mesh = scene.bodies[frame]
+        face = h.face - BODY_FACE
+        key = BODY_VERTEX_KEY
+    corners = scene.field_corners[wp.where(spots >= 2, 1, 0)]
+    field = surface_phasor(mesh, face, h.face, key, h.u, h.v, spots, salt, corners)
+    spot = spot * cos_i / (travelled * travelled)
+    share = omega / wp.sqrt(wp.max(spot, omega))
+    diff = t.diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
+    out.real = spec * cell.weight + diff * field[0]
+    out.diffuse = diff
+    out.field_imag = field[1]
+    out.shift = cell.shift
+    return out
+
+
 @wp.func
 def follow_sequence(
     scene: Scene,
@@ -297,10 +385,9 @@ def follow_sequence(
     slots: PathSlots,
 ):
     """Choice sequence ``code`` of ray ``r`` of row ``frame`` from its start ``head``
-    (:func:`start_path`), as :func:`trace_paths` follows it: writes its slots and, where
-    ``leg_end`` is not empty, logs its legs. Returns the closest-hit queries it made after the
-    first vertex's, and the bits of the legs it queried and of the vertices that cast a
-    visibility ray (``leg_mask``'s)."""
+    (:func:`start_path`), as :func:`trace_paths` follows it: writes its slots and, where ``leg_end``
+    is not empty, logs its legs. Returns the closest-hit queries it made after the first vertex's,
+    and the bits of the legs queried and of the vertices casting visibility rays (``leg_mask``)."""
     codes = 1 << (t.bounces - 1)
     log = slots.leg_end.shape[0] > 0
     legs = 1 + codes * (t.bounces - 1)
@@ -312,9 +399,6 @@ def follow_sequence(
     to_radar = wp.transpose(t.radar_rotations[room])
     salt = t.row_salt[frame]
     first = head.first
-    omega = head.omega
-    to_centre = head.to_centre
-    g_tx = head.g_tx
     max_steps = t.bounces + 4
     made = int(0)
     base = (out_ray * codes + code) * t.bounces
@@ -357,55 +441,18 @@ def follow_sequence(
                     made += seen
                     mask_vis = mask_vis | (1 << (leg + j))
                 if vis > 0.0:
-                    g = g_tx * amplitude_gain(to_radar * (-d_o), t.gain0, t.exponent, t.fan)
-                    q = d - d_o
-                    spec = t.specular_scale * g * gamma * wp.sqrt(1.0 - frac) * omega
-                    spec = spec * travelled / r_o
-                    qt = wp.length(q - n * wp.dot(q, n))
-                    footprint = travelled * wp.sqrt(omega) / cos_i
-                    x = t.wavenumber * qt * footprint
-                    cell = cell_sample(
-                        t.wavenumber * q,
-                        n,
-                        d,
-                        cos_i,
-                        travelled,
-                        sa,
-                        se,
-                        to_centre,
-                        t.band_top,
-                        wp.max(wp.sqrt(2.0 * h.area), TWO_PI / t.wavenumber),
-                        0.5 * t.wavenumber * t.band_top * (1.0 / travelled + 1.0 / r_o),
-                        wp.exp(-x * x / (2.0 * TWO_PI)),
-                    )
-                    # Rays in one spot share its phase: each carries omega / sqrt(spot solid
-                    # angle), so a spot's field converges to sqrt(its solid angle) as rays
-                    # grow (sparse rays: sqrt(omega) each, an incoherent sum).
-                    spots = spots_per_edge(h.area, PI / t.wavenumber)  # lambda / 2
-                    spot = h.area * 2.0 / float(spots * spots)
-                    if spots == 1:
-                        spot = h.area * VERTEX_FIELD_FACES
-                    mesh = scene.rooms[room]
-                    face = h.face
-                    key = 0
-                    if h.face >= BODY_FACE:
-                        mesh = scene.bodies[frame]
-                        face = h.face - BODY_FACE
-                        key = BODY_VERTEX_KEY
-                    corners = scene.field_corners[wp.where(spots >= 2, 1, 0)]
-                    field = surface_phasor(mesh, face, h.face, key, h.u, h.v, spots, salt, corners)
-                    spot = spot * cos_i / (travelled * travelled)
-                    share = omega / wp.sqrt(wp.max(spot, omega))
-                    diff = t.diffuse_scale * g * gamma * wp.sqrt(frac * cos_o) * share / r_o
+                    g = head.g_tx * amplitude_gain(to_radar * (-d_o), t.gain0, t.exponent, t.fan)
+                    back = toward_receiver(
+                        scene, t, frame, room, salt, h, d, sa, se, d_o, r_o, cos_i, cos_o,
+                        travelled, head.omega, head.to_centre, g, gamma, frac,
+                    )  # fmt: skip
                     a = chain * vis
+                    amplitude = wp.vec2(a * back.real, a * back.diffuse * back.field_imag)
+                    slots.vertex_amplitude[out_row, base + j] = amplitude
                     slots.vertex_point[out_row, base + j] = to_radar * (
-                        p + cell.shift - radar_position
+                        p + back.shift - radar_position
                     )
-                    slots.vertex_length[out_row, base + j] = travelled + wp.dot(d, cell.shift)
-                    slots.vertex_amplitude[out_row, base + j] = wp.vec2(
-                        a * (spec * cell.weight + diff * field[0]),
-                        a * diff * field[1],
-                    )
+                    slots.vertex_length[out_row, base + j] = travelled + wp.dot(d, back.shift)
         if j == t.bounces - 1:
             break
         pos = p
