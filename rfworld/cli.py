@@ -10,6 +10,7 @@ import dataclasses
 import functools
 import json
 import os
+import re
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -77,12 +78,24 @@ _positive_float = _float_above(0.0, inclusive=False)
 _nonneg_float = _float_above(0.0, inclusive=True)
 
 
+FIELD_FLAGS = {"duration_s": "--duration"}
+"""Configuration fields whose flag is not ``--`` and the name with dashes."""
+
+
+def flag_of(field: str) -> str:
+    """The command-line flag that sets configuration field ``field``."""
+    return FIELD_FLAGS.get(field, "--" + field.replace("_", "-"))
+
+
 def _one_line(exc: InputError) -> str:
-    """The error's message; raised in a DataLoader worker, torch wraps it with the worker's
+    """The error's message, each configuration field it names (``exc.fields``) written as the
+    flag that sets it; raised in a DataLoader worker, torch wraps it with the worker's
     traceback, whose last line is the message."""
     text = str(exc).strip()
     if "Original Traceback" in text:
         text = text.splitlines()[-1].split("InputError: ", 1)[-1]
+    for field in getattr(exc, "fields", ()):
+        text = re.sub(rf"(?<![\w-]){re.escape(field)}(?!\w)", flag_of(field), text, count=1)
     return text
 
 

@@ -2,8 +2,18 @@
 
 Commands turn an :class:`InputError` into a single line on stderr and exit code 2. Library code raises
 it (it is a ``ValueError``) wherever a caller's argument is out of range; any other exception is a bug.
+A configuration's checks name its fields (``epochs: must be ...``) and list them in ``fields``, so a
+command can say which of its flags was wrong instead (``--epochs: must be ...``).
 """
 
 
 class InputError(ValueError):
-    """A caller-supplied value is invalid; the message names it and what is allowed."""
+    """A caller-supplied value is invalid; the message names it and what is allowed.
+
+    Attributes:
+      fields: the configuration fields the message names, as written in it (empty: none).
+    """
+
+    def __init__(self, message: str, fields: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.fields = tuple(fields)

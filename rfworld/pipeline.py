@@ -117,33 +117,43 @@ class CorpusConfig:
         for name in ("rooms", "subjects", "sequences_per_subject"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
-                raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
+                raise InputError(f"{name}: must be an integer >= 1 (got {v})", (name,))
         if not isinstance(self.max_people, int) or not 1 <= self.max_people <= 3:
-            raise InputError(f"--max-people: must be 1, 2 or 3 (got {self.max_people})")
+            raise InputError(
+                f"max_people: must be 1, 2 or 3 (got {self.max_people})", ("max_people",)
+            )
         if not 0 <= self.through_wall <= 1:
-            raise InputError(f"--through-wall: must be in [0, 1] (got {self.through_wall})")
+            raise InputError(
+                f"through_wall: must be in [0, 1] (got {self.through_wall})", ("through_wall",)
+            )
         if not 0 <= self.minutes_per_subject <= 6000:
             raise InputError(
-                f"--minutes-per-subject: must be in [0, 6000] min (got {self.minutes_per_subject})"
+                f"minutes_per_subject: must be in [0, 6000] min (got {self.minutes_per_subject})",
+                ("minutes_per_subject",),
             )
         if not 0.5 <= self.duration_s <= 3600:
-            raise InputError(f"--duration: must be in [0.5, 3600] s (got {self.duration_s})")
+            raise InputError(
+                f"duration_s: must be in [0.5, 3600] s (got {self.duration_s})", ("duration_s",)
+            )
         for name in ("rays_azimuth", "rays_elevation"):
             v = getattr(self, name)
             if v != 0 and not 8 <= v <= 8192:
-                raise InputError(f"--{name.replace('_', '-')}: must be 0 or in [8, 8192] (got {v})")
+                raise InputError(f"{name}: must be 0 or in [8, 8192] (got {v})", (name,))
         body = (self.body_rays_azimuth, self.body_rays_elevation)
         if body != (0, 0) and not all(8 <= v <= 4096 for v in body):
             raise InputError(
-                f"--body-rays-azimuth, --body-rays-elevation: must both be 0 or both in [8, 4096] "
-                f"(got {body[0]} and {body[1]})"
+                f"body_rays_azimuth, body_rays_elevation: must both be 0 or both in [8, 4096] "
+                f"(got {body[0]} and {body[1]})",
+                ("body_rays_azimuth", "body_rays_elevation"),
             )
         if self.storage not in STORAGES:
-            raise InputError(f"--storage {self.storage}: choose one of: {', '.join(STORAGES)}")
+            raise InputError(
+                f"storage {self.storage}: choose one of: {', '.join(STORAGES)}", ("storage",)
+            )
         try:
             radar_preset(self.radar)
         except InputError as exc:
-            raise InputError(f"--radar: {exc}") from None
+            raise InputError(f"radar: {exc}", ("radar",)) from None
         return self
 
     def render_config(self) -> RenderConfig:

@@ -37,6 +37,11 @@ BAD = [
     ("train", ["--method", "nope", "--data", "{corpus}", "--out", "{tmp}/r"], "--method"),
     (
         "train",
+        ["--task", "pose", "--data", "{corpus}", "--out", "{tmp}/r", "--pose-crop", "99"],
+        "--pose-crop: must be an integer from 0 to 64 (got 99)",
+    ),
+    (
+        "train",
         ["--method", "inpaint_tgul", "--data", "{tmp}/missing", "--out", "{tmp}/r"],
         "--data",
     ),
@@ -87,6 +92,22 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(cmd, args, needle, tiny
     assert len(lines) == 1 and needle in lines[0], out.stderr
     assert "Traceback" not in out.stderr
     assert _snapshot(tmp_path) == before and _snapshot(tiny_corpus) == corpus_before
+
+
+def test_a_configuration_error_names_the_flags_of_its_fields():
+    """The library names configuration fields; the command line says which flags set them."""
+    from rfworld.cli import _one_line
+    from rfworld.errors import InputError
+
+    many = InputError("stride, num_workers and box_gate_m must be >= 0",
+                      ("stride", "num_workers", "box_gate_m"))  # fmt: skip
+    assert _one_line(many) == "--stride, --num-workers and --box-gate-m must be >= 0"
+    assert _one_line(InputError("duration_s: must be in [0.5, 3600] s", ("duration_s",))) == (
+        "--duration: must be in [0.5, 3600] s"
+    )
+    nested = InputError("radar: radar lowres: grids outside the field of view", ("radar",))
+    assert _one_line(nested) == "--radar: radar lowres: grids outside the field of view"
+    assert _one_line(InputError("no such corpus directory")) == "no such corpus directory"
 
 
 def test_help_gives_units_and_defaults():

@@ -167,25 +167,31 @@ class TrainConfig:
         for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
-                raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1 (got {v})")
+                raise InputError(f"{name}: must be an integer >= 1 (got {v})", (name,))
         roi = ModelConfig().roi_size
         if not isinstance(self.pose_pool, int) or not 1 <= self.pose_pool <= roi:
             raise InputError(
-                f"--pose-pool: must be an integer from 1 to {roi} (got {self.pose_pool})"
+                f"pose_pool: must be an integer from 1 to {roi} (got {self.pose_pool})",
+                ("pose_pool",),
             )
         if not isinstance(self.task_pool, int) or not 1 <= self.task_pool <= roi:
             raise InputError(
-                f"--task-pool: must be an integer from 1 to {roi} (got {self.task_pool})"
+                f"task_pool: must be an integer from 1 to {roi} (got {self.task_pool})",
+                ("task_pool",),
             )
         if not 0 <= self.roi_window_m <= MAX_ROI_WINDOW_M:
             raise InputError(
-                f"--roi-window-m: must be from 0 to {MAX_ROI_WINDOW_M} [m] (got {self.roi_window_m})"
+                f"roi_window_m: must be from 0 to {MAX_ROI_WINDOW_M} [m] (got {self.roi_window_m})",
+                ("roi_window_m",),
             )
         if not isinstance(self.pose_crop, int) or not 0 <= self.pose_crop <= 64:
-            raise InputError(f"--pose-crop: must be an integer from 0 to 64 (got {self.pose_crop})")
+            raise InputError(
+                f"pose_crop: must be an integer from 0 to 64 (got {self.pose_crop})", ("pose_crop",)
+            )
         if self.pose_head not in POSE_HEADS:
             raise InputError(
-                f"--pose-head: unknown {self.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}"
+                f"pose_head: unknown {self.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}",
+                ("pose_head",),
             )
         for name, value, allowed in (
             ("pose_crop_net", self.pose_crop_net, CROP_NETS),
@@ -194,43 +200,52 @@ class TrainConfig:
         ):
             if value not in allowed:
                 raise InputError(
-                    f"--{name.replace('_', '-')}: unknown {value!r}; choose one of: "
-                    f"{', '.join(allowed)}"
+                    f"{name}: unknown {value!r}; choose one of: {', '.join(allowed)}", (name,)
                 )
         if self.stride < 0 or self.num_workers < 0 or not self.box_gate_m >= 0:
-            raise InputError("--stride, --num-workers and --box-gate-m must be >= 0")
+            raise InputError(
+                "stride, num_workers and box_gate_m must be >= 0",
+                ("stride", "num_workers", "box_gate_m"),
+            )
         if not 0 <= self.room_adversary <= MAX_ROOM_ADVERSARY:
             raise InputError(
-                f"--room-adversary: must be from 0 to {MAX_ROOM_ADVERSARY} "
-                f"(got {self.room_adversary})"
+                f"room_adversary: must be from 0 to {MAX_ROOM_ADVERSARY} (got {self.room_adversary})",
+                ("room_adversary",),
             )
         if not (self.lr > 0 and self.weight_decay >= 0):
             raise InputError(
-                f"--lr must be > 0 and --weight-decay >= 0 (got {self.lr}, {self.weight_decay})"
+                f"lr must be > 0 and weight_decay >= 0 (got {self.lr}, {self.weight_decay})",
+                ("lr", "weight_decay"),
             )
         for name in ("queue_size", "positive_window", "cpc_horizon"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise InputError(f"--{name.replace('_', '-')}: must be an integer >= 1")
+                raise InputError(f"{name}: must be an integer >= 1", (name,))
         if not (self.temperature > 0 and 0 <= self.momentum < 1):
-            raise InputError("--temperature must be > 0 and --momentum in [0, 1)")
+            raise InputError(
+                "temperature must be > 0 and momentum in [0, 1)", ("temperature", "momentum")
+            )
         if self.boxes not in BOX_SOURCES:
             raise InputError(
-                f"--boxes: unknown {self.boxes!r}; choose one of: {', '.join(BOX_SOURCES)}"
+                f"boxes: unknown {self.boxes!r}; choose one of: {', '.join(BOX_SOURCES)}",
+                ("boxes",),
             )
         if self.memory_format not in MEMORY_FORMATS:
             raise InputError(
-                f"--memory-format: unknown {self.memory_format!r}; choose one of: "
-                f"{', '.join(MEMORY_FORMATS)}"
+                f"memory_format: unknown {self.memory_format!r}; choose one of: "
+                f"{', '.join(MEMORY_FORMATS)}",
+                ("memory_format",),
             )
         if self.cudnn_algorithms not in CUDNN_ALGORITHMS:
             raise InputError(
-                f"--cudnn-algorithms: unknown {self.cudnn_algorithms!r}; choose one of: "
-                f"{', '.join(CUDNN_ALGORITHMS)}"
+                f"cudnn_algorithms: unknown {self.cudnn_algorithms!r}; choose one of: "
+                f"{', '.join(CUDNN_ALGORITHMS)}",
+                ("cudnn_algorithms",),
             )
         if self.mask_strategy not in MASKING_STRATEGIES:
             raise InputError(
-                f"--mask-strategy: unknown {self.mask_strategy!r}; choose one of: "
-                f"{', '.join(MASKING_STRATEGIES)}"
+                f"mask_strategy: unknown {self.mask_strategy!r}; choose one of: "
+                f"{', '.join(MASKING_STRATEGIES)}",
+                ("mask_strategy",),
             )
         return self
 

@@ -52,7 +52,7 @@ def test_float16_corpus_reads_back_as_power(tmp_path):
 
 
 def test_unknown_storage_is_an_input_error(tmp_path):
-    with pytest.raises(InputError, match="--storage"):
+    with pytest.raises(InputError, match="storage int8: choose one of"):
         generate_corpus(tmp_path / "x", CorpusConfig(storage="int8"), progress=False)
     assert not (tmp_path / "x").exists()
 

@@ -43,7 +43,7 @@ def test_memory_format_is_checked():
         False,
         True,
     ]
-    with pytest.raises(InputError, match="--memory-format: unknown 'nhwc'; choose one of"):
+    with pytest.raises(InputError, match="memory_format: unknown 'nhwc'; choose one of"):
         TrainConfig(memory_format="nhwc").validated()
 
 
@@ -51,7 +51,7 @@ def test_cudnn_algorithms_is_checked():
     from rfworld.errors import InputError
 
     assert TrainConfig(cudnn_algorithms="search").validated().cudnn_algorithms == "search"
-    with pytest.raises(InputError, match="--cudnn-algorithms: unknown 'fast'; choose one of"):
+    with pytest.raises(InputError, match="cudnn_algorithms: unknown 'fast'; choose one of"):
         TrainConfig(cudnn_algorithms="fast").validated()
 
 
@@ -72,7 +72,7 @@ def test_pose_head_keeps_the_bins_it_is_asked_for():
     assert not torch.allclose(head(rois), head(moved))
     assert TrainConfig(pose_pool=6).model_config().pose_pool == 6
     for bad in (0, 7):
-        with pytest.raises(InputError, match="--pose-pool: must be an integer from 1 to 6"):
+        with pytest.raises(InputError, match="pose_pool: must be an integer from 1 to 6"):
             TrainConfig(pose_pool=bad).validated()
 
 
@@ -103,7 +103,7 @@ def test_temporal_pose_head_sees_other_frames_and_the_frame_head_does_not():
         assert (not torch.allclose(before, after)) == reaches
     with pytest.raises(ValueError, match="needs the box track"):
         pose_head(ModelConfig(width=4, pose_head="temporal"), 8)(rois)
-    with pytest.raises(InputError, match="--pose-head: unknown 'lstm'; choose one of: frame"):
+    with pytest.raises(InputError, match="pose_head: unknown 'lstm'; choose one of: frame"):
         TrainConfig(pose_head="lstm").validated()
 
 
@@ -148,5 +148,5 @@ def test_pose_crop_reads_the_input_inside_the_box_only():
         outside["horizontal"][..., 12:, 10:] += 3.0
         assert not torch.allclose(model(inside, box, feats), base)
         torch.testing.assert_close(model(outside, box, feats), base)
-    with pytest.raises(InputError, match="--pose-crop: must be an integer from 0 to 64"):
+    with pytest.raises(InputError, match="pose_crop: must be an integer from 0 to 64"):
         TrainConfig(pose_crop=-1).validated()
