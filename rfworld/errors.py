@@ -17,3 +17,7 @@ class InputError(ValueError):
     def __init__(self, message: str, fields: tuple[str, ...] = ()):
         super().__init__(message)
         self.fields = tuple(fields)
+
+    def __reduce__(self):
+        """Pickled with its fields (a worker process's error keeps them)."""
+        return (type(self), (str(self), self.fields))

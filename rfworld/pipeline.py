@@ -423,7 +423,9 @@ def render_devices(device: str, render_workers: int | None) -> list[str]:
       InputError: ``render_workers`` below 1.
     """
     if render_workers is not None and render_workers < 1:
-        raise InputError(f"--render-workers: must be >= 1 (got {render_workers})")
+        raise InputError(
+            f"render_workers: must be >= 1 (got {render_workers})", ("render_workers",)
+        )
     if device == "cuda":
         import warp as wp
 
@@ -491,13 +493,15 @@ def _ray_sequences(cfg, todo, device, address):
         import ray
     except ImportError:
         raise InputError(
-            "--executor ray: Ray is not installed (pip install 'rfworld[ray]')"
+            "executor ray: Ray is not installed (pip install 'rfworld[ray]')", ("executor",)
         ) from None
     if not ray.is_initialized():
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, ValueError, RuntimeError) as exc:
-            raise InputError(f"--address {address}: cannot reach a Ray cluster ({exc})") from None
+            raise InputError(
+                f"address {address}: cannot reach a Ray cluster ({exc})", ("address",)
+            ) from None
     gpus = 0.5 if device.startswith("cuda") else 0
     task = ray.remote(num_cpus=1, num_gpus=gpus)(generate_sequence)
     limit = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
@@ -544,21 +548,24 @@ def generate_corpus(
       InputError: bad config or output directory; nothing is written then.
     """
     if executor not in EXECUTORS:
-        raise InputError(f"--executor {executor}: choose one of: {', '.join(EXECUTORS)}")
+        raise InputError(
+            f"executor {executor}: choose one of: {', '.join(EXECUTORS)}", ("executor",)
+        )
     if not isinstance(workers, int) or workers < 1:
-        raise InputError(f"--workers: must be an integer >= 1 (got {workers})")
+        raise InputError(f"workers: must be an integer >= 1 (got {workers})", ("workers",))
     cfg = cfg.validated()
     config_record = dataclasses.asdict(cfg)
     # Fields added since a corpus was made count at their defaults, so it still resumes.
     existing = check_output_dir(out_dir, config_record, dataclasses.asdict(CorpusConfig()))
     if resume and not existing:
-        raise InputError(f"--resume: {out_dir} holds no rfworld corpus to resume")
+        raise InputError(f"resume: {out_dir} holds no rfworld corpus to resume", ("resume",))
     radar = radar_preset(cfg.radar)
     made_with, now = (read_manifest(out_dir)["radar"] if existing else {}), radar.to_dict()
     if any(now.get(k) != v for k, v in made_with.items() if k != "derived"):
         raise InputError(
-            f"--radar {cfg.radar}: differs from the radar {out_dir} was made with (a radar file "
-            "edited since?); resume with the radar it was made with, or write to a new --out"
+            f"radar {cfg.radar}: differs from the radar {out_dir} was made with (a radar file "
+            "edited since?); resume with the radar it was made with, or write to a new --out",
+            ("radar",),
         )
     render_cfg = cfg.render_config()
     check_device(device)

@@ -178,12 +178,12 @@ def _save_npz(path: Path, **arrays) -> None:
 
 def _check_out(out: Path, fmt: str) -> None:
     if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+        raise InputError(f"out {out}: exists and is not a directory", ("out",))
     if out.is_dir() and any(out.iterdir()):
         marker = out / EXPORT_MARKER
         if not marker.is_file() or json.loads(marker.read_text()).get("format") != fmt:
             raise InputError(
-                f"--out {out}: directory is not empty and is not an rfworld {fmt} export"
+                f"out {out}: directory is not empty and is not an rfworld {fmt} export", ("out",)
             )
 
 
@@ -225,7 +225,7 @@ def export_corpus(
       InputError: unknown format, no corpus, or a non-empty ``out_dir`` that is not such an export.
     """
     if fmt not in FORMATS:
-        raise InputError(f"--format {fmt}: choose one of: {', '.join(FORMATS)}")
+        raise InputError(f"format {fmt}: choose one of: {', '.join(FORMATS)}", ("format",))
     root, out = Path(corpus_dir), Path(out_dir)
     manifest = read_manifest(root)
     _check_out(out, fmt)

@@ -100,7 +100,7 @@ def _open_sequence(corpus_dir: str | Path, sequence: str) -> tuple[dict, dict, P
     entries = {e["id"]: e for e in manifest["sequences"]}
     if sequence not in entries:
         some = ", ".join(sorted(entries)[:5])
-        raise InputError(f"--sequence {sequence!r}: not in this corpus (e.g. {some})")
+        raise InputError(f"sequence {sequence!r}: not in this corpus (e.g. {some})", ("sequence",))
     return manifest, entries[sequence], Path(corpus_dir) / entries[sequence]["file"]
 
 
@@ -254,7 +254,7 @@ def _frame_of(entry: dict, frame: int | None) -> int:
     n = int(entry["frames"])
     t = n // 2 if frame is None else frame
     if not 0 <= t < n:
-        raise InputError(f"--frame {frame}: must be in [0, {n - 1}]")
+        raise InputError(f"frame {frame}: must be in [0, {n - 1}]", ("frame",))
     return t
 
 

@@ -139,7 +139,7 @@ def write_sequence(path: str | Path, seq: SequenceData, storage: str = "float32"
       InputError: unknown storage.
     """
     if storage not in STORAGES:
-        raise InputError(f"--storage {storage}: choose one of: {', '.join(STORAGES)}")
+        raise InputError(f"storage {storage}: choose one of: {', '.join(STORAGES)}", ("storage",))
     map_units = POWER_UNITS if storage == "float32" else DB_UNITS
 
     def write(tmp: str) -> None:

@@ -36,26 +36,29 @@ def check_output_dir(out_dir: str | Path, config: dict, defaults: dict | None = 
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+        raise InputError(f"out {out}: exists and is not a directory", ("out",))
     if out.is_dir() and any(out.iterdir()):
         manifest = out / MANIFEST_NAME
         if not manifest.is_file():
-            raise InputError(f"--out {out}: directory is not empty and is not an rfworld corpus")
+            raise InputError(
+                f"out {out}: directory is not empty and is not an rfworld corpus", ("out",)
+            )
         try:
             existing = json.loads(manifest.read_text())
         except (OSError, json.JSONDecodeError):
-            raise InputError(f"--out {out}: unreadable {MANIFEST_NAME}") from None
+            raise InputError(f"out {out}: unreadable {MANIFEST_NAME}", ("out",)) from None
         if {**(defaults or {}), **existing.get("config", {})} != config:
             raise InputError(
-                f"--out {out}: holds an rfworld corpus made with another config; "
-                "use a new directory or the same flags"
+                f"out {out}: holds an rfworld corpus made with another config; "
+                "use a new directory or the same flags",
+                ("out",),
             )
         return True
     parent = out if out.is_dir() else out.parent
     while not parent.exists():
         parent = parent.parent
     if not os.access(parent, os.W_OK):
-        raise InputError(f"--out {out}: {parent} is not writable")
+        raise InputError(f"out {out}: {parent} is not writable", ("out",))
     return False
 
 

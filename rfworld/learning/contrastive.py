@@ -304,8 +304,9 @@ class CPCTGUL(PretrainingMethod):
         self.encoder = self.net.encoder
         if ccfg.cpc_horizon <= 2 * cfg.temporal_reach:
             raise InputError(
-                f"--cpc-horizon {ccfg.cpc_horizon}: must exceed twice the encoder's temporal reach "
-                f"({2 * cfg.temporal_reach} frames), or the context sees its target"
+                f"cpc_horizon {ccfg.cpc_horizon}: must exceed twice the encoder's temporal reach "
+                f"({2 * cfg.temporal_reach} frames), or the context sees its target",
+                ("cpc_horizon",),
             )
         d = ccfg.projection_dim
         self.gru = nn.GRU(d, d, batch_first=True)

@@ -20,7 +20,7 @@ def load_init(init: str | None, cfg):
     """
     state = load_checkpoint(init) if init else None
     if state is not None and state.get("kind") != "pretrain":
-        raise InputError(f"--init {init}: not a pretraining checkpoint")
+        raise InputError(f"init {init}: not a pretraining checkpoint", ("init",))
     if state is not None and state["model_config"]["width"] != cfg.width:
         cfg = dataclasses.replace(cfg, width=int(state["model_config"]["width"]))
     return state, cfg

@@ -285,17 +285,20 @@ def check_run_dir(out_dir: str | Path, resume: bool) -> bool:
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+        raise InputError(f"out {out}: exists and is not a directory", ("out",))
     if out.is_dir() and any(out.iterdir()):
         if not (out / "last.pt").is_file():
             if not {p.name for p in out.iterdir()} <= set(RUN_FILES):
-                raise InputError(f"--out {out}: directory is not empty and holds no rfworld run")
+                raise InputError(
+                    f"out {out}: directory is not empty and holds no rfworld run", ("out",)
+                )
             for p in out.iterdir():  # an unfinished run without a checkpoint: start it again
                 shutil.rmtree(p) if p.is_dir() else p.unlink()
             return False
         if not resume:
             raise InputError(
-                f"--out {out}: holds a run; pass --resume to continue it or use a new directory"
+                f"out {out}: holds a run; pass --resume to continue it or use a new directory",
+                ("out",),
             )
         return True
     return False
@@ -309,9 +312,9 @@ def channels_last_on(memory_format: str, device: torch.device) -> bool:
 
 def _device(name: str) -> torch.device:
     if name.startswith("cuda") and not torch.cuda.is_available():
-        raise InputError(f"--device {name}: CUDA is not available here; use cpu")
+        raise InputError(f"device {name}: CUDA is not available here; use cpu", ("device",))
     if not (name == "cpu" or name.startswith("cuda")):
-        raise InputError(f"--device {name}: choose cpu or cuda[:N]")
+        raise InputError(f"device {name}: choose cpu or cuda[:N]", ("device",))
     return torch.device(name)
 
 
@@ -390,8 +393,10 @@ def _refuse_other_settings(state: dict, cfg: TrainConfig, kind: str, name: str, 
     new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}
     changed = sorted(k for k in new if old.get(k) != new[k])
     if changed or state.get("name") != name:
-        what = ", ".join(f"--{k.replace('_', '-')}" for k in changed) or "the method or task"
-        raise InputError(f"--resume: the run in {out_dir} was made with other {what}")
+        what = ", ".join(changed) or "the method or task"
+        raise InputError(
+            f"resume: the run in {out_dir} was made with other {what}", ("resume", *changed)
+        )
 
 
 def _stepper(model: nn.Module, step_loss, place: _Dist, dev: torch.device) -> nn.Module:
@@ -647,8 +652,9 @@ def _refuse_augmented_cache(cfg: TrainConfig, feature_cache) -> None:
     """Raises InputError for an augmentation under a frozen encoder's feature cache."""
     if cfg.augment != "none" and feature_cache is not None:
         raise InputError(
-            f"--augment {cfg.augment}: changes the encoder's inputs, which the fixed setting "
-            "caches as features; use --setting finetune or --augment none"
+            f"augment {cfg.augment}: changes the encoder's inputs, which the fixed setting "
+            "caches as features; use --setting finetune or --augment none",
+            ("augment",),
         )
 
 
@@ -715,7 +721,9 @@ def pretrain(
       InputError: unknown method, bad config, corpus or run directory.
     """
     if method not in METHODS:
-        raise InputError(f"--method: unknown {method!r}; choose one of: {', '.join(METHODS)}")
+        raise InputError(
+            f"method: unknown {method!r}; choose one of: {', '.join(METHODS)}", ("method",)
+        )
     mask = MaskConfig(cfg.mask_strategy, cfg.mask_segments, cfg.mask_size)
 
     def step_loss(model, x, batch, dev, gen):

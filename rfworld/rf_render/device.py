@@ -35,4 +35,6 @@ def check_device(device: str):
         return wp.get_device(device)
     except (RuntimeError, ValueError):
         have = ", ".join(d.alias for d in wp.get_devices())
-        raise InputError(f"--device {device}: not available here; choose one of: {have}") from None
+        raise InputError(
+            f"device {device}: not available here; choose one of: {have}", ("device",)
+        ) from None

@@ -127,7 +127,7 @@ def test_runs_made_before_the_box_gate_resume_as_they_were_made(tiny_corpus, tmp
     pretrain("inpaint_tgul", tiny_corpus, pre, TrainConfig(epochs=1, **base), progress=False)
     made_before_the_gate(pose)
     made_before_the_gate(pre)
-    with pytest.raises(InputError, match="--box-gate-m"):
+    with pytest.raises(InputError, match="other box_gate_m"):
         train_pose(tiny_corpus, pose, TrainConfig(epochs=2, **base), resume=True, progress=False)
     again = TrainConfig(epochs=2, box_gate_m=0.0, **base)
     assert len(train_pose(tiny_corpus, pose, again, resume=True, progress=False)["epochs"]) == 2
@@ -264,7 +264,7 @@ def test_mirrored_pose_runs_resume_exactly_and_the_cosine_rate_falls_to_zero(tin
     assert len(lines) >= 3 and all(
         a["lr"] > b["lr"] for a, b in zip(lines[:-1], lines[1:], strict=True)
     )
-    with pytest.raises(InputError, match="--augment mirror"):
+    with pytest.raises(InputError, match="augment mirror"):
         train_pose(tiny_corpus, tmp_path / "fixed", TrainConfig(epochs=1, **base), progress=False)
 
 

@@ -50,7 +50,9 @@ def train_task(
       InputError: unknown task or setting, bad init checkpoint, config, corpus or run directory.
     """
     if setting not in SETTINGS:
-        raise InputError(f"--setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}")
+        raise InputError(
+            f"setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}", ("setting",)
+        )
     init_state, cfg = load_init(init, cfg)
     manifest = read_manifest(data_dir)
     within = None
@@ -62,7 +64,7 @@ def train_task(
             data_dir, manifest, cfg, init_state, setting, cache
         )
     else:
-        raise InputError(f"--task: unknown {task!r}; choose one of: pose, action, reid")
+        raise InputError(f"task: unknown {task!r}; choose one of: pose, action, reid", ("task",))
     extra = {
         **extra,
         "task": task,
@@ -95,7 +97,7 @@ def evaluate_task(task, checkpoint, data_dir, split="test", device="cpu") -> dic
     elif task == "reid":
         values = evaluate_reid(checkpoint, data_dir, device)
     else:
-        raise InputError(f"--task: unknown {task!r}; choose one of: pose, action, reid")
+        raise InputError(f"task: unknown {task!r}; choose one of: pose, action, reid", ("task",))
     state = load_checkpoint(checkpoint)
     config = state["config"]
     return {

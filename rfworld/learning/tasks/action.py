@@ -86,7 +86,8 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
     state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
     if state.get("kind") != "action":
         raise InputError(
-            f"--checkpoint {checkpoint}: not an action checkpoint (train --task action)"
+            f"checkpoint {checkpoint}: not an action checkpoint (train --task action)",
+            ("checkpoint",),
         )
     model = ActionModel(
         ModelConfig(**state["model_config"]), state["num_classes"], manifest_grids(manifest)

@@ -174,7 +174,9 @@ def train_pose(
       InputError: bad setting, init checkpoint, config, corpus or run directory.
     """
     if setting not in SETTINGS:
-        raise InputError(f"--setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}")
+        raise InputError(
+            f"setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}", ("setting",)
+        )
     init_state, cfg = load_init(init, cfg)
     extra: dict = {}
 
@@ -304,7 +306,9 @@ def evaluate_pose(
     """
     state = load_checkpoint(checkpoint)
     if state.get("kind") != "pose":
-        raise InputError(f"--checkpoint {checkpoint}: not a pose checkpoint (train --task pose)")
+        raise InputError(
+            f"checkpoint {checkpoint}: not a pose checkpoint (train --task pose)", ("checkpoint",)
+        )
     dev = _device(device)
     cfg = TrainConfig(**state["config"])
     manifest = read_manifest(data_dir)

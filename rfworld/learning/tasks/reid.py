@@ -122,7 +122,9 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
     """Re-ID mAP, CMC-1 and CMC-5 on the saved query / gallery split."""
     state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
     if state.get("kind") != "reid":
-        raise InputError(f"--checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)")
+        raise InputError(
+            f"checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)", ("checkpoint",)
+        )
     room_out = state["model"].get("room.2.weight")  # the room discriminator's last layer
     model = ReidModel(
         ModelConfig(**state["model_config"]),
