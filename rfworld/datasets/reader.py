@@ -207,6 +207,7 @@ class RadarClipDataset(Dataset):
     def _item(self, c: ClipIndex) -> dict:
         f = self._file(c.file)
         s = slice(c.start, c.start + c.length)
+        seq = self.sequence_ids.index(c.sequence_id)
         lab = f["labels"]
         people = lab["person_ids"].shape[0]
         p = min(people, self.max_people)
@@ -263,7 +264,7 @@ class RadarClipDataset(Dataset):
             "boxes_vertical": torch.from_numpy(boxes_v),
             "person_ids": torch.from_numpy(ids),
             "actions": torch.from_numpy(actions),
-            "sequence": self.sequence_ids.index(c.sequence_id),
-            "room": self.rooms[self.sequence_ids.index(c.sequence_id)],
+            "sequence": seq,
+            "room": self.rooms[seq],
             "start": c.start,
         }

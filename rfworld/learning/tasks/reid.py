@@ -114,7 +114,7 @@ def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -
         room_loss = F.cross_entropy(model.room_logits(kept).float(), room)
         return {"loss": identity + adversary * room_loss, "identity": identity, "room": room_loss}
 
-    extra = {"identities": train_ids}
+    extra = {"identities": train_ids, "rooms": rooms if adversary else 0}
     return build, step_loss, extra, within
 
 
@@ -125,12 +125,11 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
         raise InputError(
             f"checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)", ("checkpoint",)
         )
-    room_out = state["model"].get("room.2.weight")  # the room discriminator's last layer
     model = ReidModel(
         ModelConfig(**state["model_config"]),
         len(state["identities"]),
         manifest_grids(manifest),
-        0 if room_out is None else int(room_out.shape[0]),
+        state.get("rooms", 0),  # the room discriminator's rooms (0: none, or an older run)
     ).to(dev)
     model.load_state_dict(state["model"])
     model.eval()

@@ -245,8 +245,10 @@ def cell_sample(
     phi_az = wp.dot(kq, shift_az)
     phi_el = wp.dot(kq, shift_el)
     top = wp.max(wp.abs(phi_az), wp.abs(phi_el)) * band_top
-    extent = wp.max(wp.length(shift_az), wp.length(shift_el)) / face_size
-    corner = 0.5 * (wp.length(shift_az) + wp.length(shift_el))
+    side_az = wp.length(shift_az)
+    side_el = wp.length(shift_el)
+    extent = wp.max(side_az, side_el) / face_size
+    corner = 0.5 * (side_az + side_el)
     quadratic = curvature * corner * corner
     if top >= RAMP_END or extent >= 1.0 or quadratic >= FRESNEL_END:
         return out
