@@ -63,18 +63,11 @@ from provenance import card, commit  # noqa: E402
 
 TASKS = ("pose", "action", "reid")
 
-VARIANT_DEFAULTS = {
-    "pose_crop": 0,
-    "pose_crop_net": "conv",
-    "pose_pool": 2,
-    "augment": "none",
-    "lr_schedule": "constant",
-    "roi_window_m": 0.0,
-    "task_pool": 1,
-    "room_adversary": 0.0,
-}
-"""Run settings beside hours, context, task, head and width, at their defaults: a run or row
-that differs in any is another variant (its run directory and its line in the plot)."""
+VARIANT_SETTINGS = ("pose_crop", "pose_crop_net", "pose_pool", "augment", "lr_schedule",
+                    "roi_window_m", "task_pool", "room_adversary")  # fmt: skip
+VARIANT_DEFAULTS = {k: getattr(TrainConfig(), k) for k in VARIANT_SETTINGS}
+"""Run settings beside hours, context, task, head and width, at ``TrainConfig``'s defaults: a run
+or row that differs in any is another variant (its run directory and its line in the plot)."""
 
 VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
                  "task_pool": "taskpool", "room_adversary": "adversary"}  # fmt: skip
