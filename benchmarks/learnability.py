@@ -41,7 +41,6 @@ import h5py
 import numpy as np
 
 from rfworld.datasets.atomic import atomic_write_json
-from rfworld.datasets.reader import person_keypoints
 from rfworld.datasets.schema import (
     SKELETON_EDGES,
     SPLITS_DIR,
@@ -51,7 +50,13 @@ from rfworld.datasets.schema import (
 )
 from rfworld.datasets.sequence import encode_power, read_power
 from rfworld.learning.augment import AUGMENTATIONS
-from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
+from rfworld.learning.floors import (
+    action_heading_pose_error_mm,
+    axis_known_pose_error_mm,
+    heading_pose_error_mm,
+    heading_rad,
+    track_heading_rad,
+)
 from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.model import CROP_NETS, POSE_HEADS
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
@@ -110,15 +115,13 @@ def identities(corpus: Path, ids: list[str]) -> int:
     return len({p for s in ids for p in entries[s]["subjects"]})
 
 
-def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "test") -> dict:
-    """Labels only: the root-relative floors [mm] over every present person-frame of the test
-    split (the first three people), and how well the track shows the heading."""
-    manifest = read_manifest(corpus)
-    entries = {e["id"]: e for e in manifest["sequences"]}
-    train = person_keypoints(corpus, read_split(corpus, train_split), 3)
-    classes = manifest["action_classes"]
-    test, known, causal, both, action = [], [], [], [], []
-    for sid in read_split(corpus, test_split):
+def _person_labels(corpus: Path, split: str) -> dict[str, np.ndarray]:
+    """Every present person-frame of the split's first three people: ``keypoints`` [N, 14, 3] [m],
+    ``action`` [N] (class, -1 between segments), ``track`` / ``two_sided`` [N] the track's heading
+    [rad] (causal / over +-1 s; NaN where unknown)."""
+    entries = {e["id"]: e for e in read_manifest(corpus)["sequences"]}
+    out = {"keypoints": [], "action": [], "track": [], "two_sided": []}
+    for sid in read_split(corpus, split):
         with h5py.File(corpus / entries[sid]["file"], "r") as f:
             k, here = f["labels/keypoints"][:, :3], f["labels/present"][:, :3]
             segments = f["labels/actions"][()].reshape(-1, 4)
@@ -127,16 +130,22 @@ def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "tes
         for who, cls, a, b in segments:
             if who < label.shape[1]:
                 label[a:b, who] = cls
-        action.append(label[here])
-        test.append(k[here])
-        known.append(heading_rad(k[here]))
-        causal.append(track_heading_rad(k, here, fps)[here])
-        both.append(track_heading_rad(k, here, fps, causal=False)[here])
-    test = np.concatenate(test)
-    known, causal, both = (np.concatenate(v) for v in (known, causal, both))
+        out["action"].append(label[here])
+        out["keypoints"].append(k[here])
+        out["track"].append(track_heading_rad(k, here, fps)[here])
+        out["two_sided"].append(track_heading_rad(k, here, fps, causal=False)[here])
+    return {key: np.concatenate(v) for key, v in out.items()}
+
+
+def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "test") -> dict:
+    """Labels only: the root-relative floors [mm] over every present person-frame of the test
+    split (the first three people), and how well the track shows the heading."""
+    classes = read_manifest(corpus)["action_classes"]
+    train, test = _person_labels(corpus, train_split), _person_labels(corpus, test_split)
+    k_train, k_test, action = train["keypoints"], test["keypoints"], test["action"]
+    known, causal = heading_rad(k_test), test["track"]
     off = np.abs(np.angle(np.exp(1j * (causal - known))))
     seen = np.isfinite(off)
-    action = np.concatenate(action)
     by_action = {
         classes[c]: {
             "frames": int((action == c).sum()),
@@ -148,11 +157,17 @@ def pose_floors(corpus: Path, train_split: str = "train", test_split: str = "tes
         if c >= 0
     }
     return {
-        "person_frames": len(test),
-        "mean_pose_root_relative_error_mm": mean_pose_error_mm(train, test),
-        "heading_known_root_relative_error_mm": heading_pose_error_mm(train, test, known),
-        "track_heading_root_relative_error_mm": heading_pose_error_mm(train, test, causal),
-        "track_heading_two_sided_root_relative_error_mm": heading_pose_error_mm(train, test, both),
+        "person_frames": len(k_test),
+        "mean_pose_root_relative_error_mm": mean_pose_error_mm(k_train, k_test),
+        "heading_known_root_relative_error_mm": heading_pose_error_mm(k_train, k_test, known),
+        "axis_known_root_relative_error_mm": axis_known_pose_error_mm(k_train, k_test, known),
+        "action_and_heading_known_root_relative_error_mm": action_heading_pose_error_mm(
+            k_train, train["action"], k_test, action, known
+        ),
+        "track_heading_root_relative_error_mm": heading_pose_error_mm(k_train, k_test, causal),
+        "track_heading_two_sided_root_relative_error_mm": heading_pose_error_mm(
+            k_train, k_test, test["two_sided"]
+        ),
         "track_heading_share": float(seen.mean()),
         "track_heading_median_error_deg": float(np.degrees(np.median(off[seen])))
         if seen.any()
@@ -345,6 +360,15 @@ def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
             "floor_heading_known": values["heading_known_root_relative_error_mm"],
             "floor_track_heading": values["track_heading_root_relative_error_mm"],
             "root_error_mm": values["root_error_mm"],
+        } | {
+            k: values[v]
+            for k, v in (
+                ("floor_axis_known", "axis_known_root_relative_error_mm"),
+                ("heading_median_error_deg", "heading_median_error_deg"),
+                ("heading_within_30deg_share", "heading_within_30deg_share"),
+                ("heading_reversed_share", "heading_reversed_share"),
+            )
+            if v in values  # evaluations from before these were measured lack them
         }
         return [
             ("root_relative_error_mm", values["root_relative_error_mm"],

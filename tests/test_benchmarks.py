@@ -388,6 +388,7 @@ def test_learnability_runs_resumes_and_reports_floors(tiny_corpus, tmp_path, cap
     assert first["radar"] == "lowres" and first["context_frames"] == 8 and first["task"] == "pose"
     assert first["floor"] > 0 and first["value"] > 0 and first["floor_heading_known"] > 0
     assert first["identities"] >= 1 and first["card"].startswith("cpu")
+    assert 0 <= first["heading_reversed_share"] <= 1 and first["floor_axis_known"] > 0
     assert (corpus / "splits" / "learn_1h.json").is_file()
     assert learn.main(args) == 0
     assert "kept:" in capsys.readouterr().out
@@ -398,6 +399,7 @@ def test_learnability_runs_resumes_and_reports_floors(tiny_corpus, tmp_path, cap
     assert (
         floors["heading_known_root_relative_error_mm"] < floors["mean_pose_root_relative_error_mm"]
     )
+    assert floors["action_and_heading_known_root_relative_error_mm"] > 0
     align = learn.label_alignment(corpus, "train", every=5)
     assert set(align) == {"horizontal", "vertical"}
     assert align["horizontal"]["peak_to_nearest_keypoint_median_px"] >= 0

@@ -3,7 +3,9 @@
 - Pose: the mean root-relative training pose (``metrics.mean_pose_error_mm``); the same mean pose
   expressed in each body's own heading frame and turned to a given heading (the true one: what a
   model that knew only which way each person faces would score; or the direction the person last
-  walked in: what the track alone tells).
+  walked in: what the track alone tells); or turned to the true heading's axis without its sign
+  (the mean of the pose facing either way: what a model that tells the body's axis but not its
+  front from its back can do at best, as a radar that sees a body alike from both sides).
 - Action detection: a detector that sees no input and knows only the training split's class
   frequencies and mean segment lengths.
 - Re-ID: the expected scores of random embeddings.
@@ -88,6 +90,100 @@ def heading_pose_error_mm(
     guess = _rotate_z(np.broadcast_to(canonical_mean_pose(train_m), test_m.shape), np.nan_to_num(h))
     plain = root_relative(np.asarray(train_m, np.float64)).mean(0)
     guess = np.where(np.isnan(h)[:, None, None], plain, guess)
+    return float(np.linalg.norm(root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
+
+
+def axis_known_pose_error_mm(
+    train_m: np.ndarray, test_m: np.ndarray, test_heading_rad: np.ndarray
+) -> float:
+    """Root-relative error [mm] on ``test_m`` [M, 14, 3] [m] of the canonical mean pose turned to
+    the axis of ``test_heading_rad`` [M] [rad] with its sign unknown: the mean of the pose turned
+    to the heading and to the heading + pi (for two equally likely answers, any point between
+    them has the least mean distance; this one is also the least squared).
+
+    Raises:
+      ValueError: a bad shape or an empty set.
+    """
+    test_m = np.asarray(test_m, np.float64)
+    h = np.asarray(test_heading_rad, np.float64)
+    if h.shape != test_m.shape[:1] or not len(test_m) or not np.isfinite(h).all():
+        raise ValueError(
+            f"need one finite heading per test pose (got {h.shape} for {test_m.shape})"
+        )
+    mean = np.broadcast_to(canonical_mean_pose(train_m), test_m.shape)
+    guess = 0.5 * (_rotate_z(mean, h) + _rotate_z(mean, h + np.pi))
+    return float(np.linalg.norm(root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
+
+
+@dataclass(frozen=True)
+class HeadingAgreement:
+    """How the heading of predicted poses agrees with the true one (``heading_rad`` of each).
+
+    Attributes:
+      median_error_deg: median absolute heading difference [deg] (0-180).
+      within_30deg_share: share of poses within 30 deg [0..1].
+      reversed_share: share more than 150 deg off [0..1]: front and back taken for each other.
+      count: poses compared.
+    """
+
+    median_error_deg: float
+    within_30deg_share: float
+    reversed_share: float
+    count: int
+
+
+def heading_agreement(pred_m: np.ndarray, true_m: np.ndarray) -> HeadingAgreement:
+    """The heading agreement of predictions [N, 14, 3] [m] with truth [N, 14, 3] [m].
+
+    Raises:
+      ValueError: a bad shape or no pose.
+    """
+    pred_m, true_m = np.asarray(pred_m), np.asarray(true_m)
+    if pred_m.shape != true_m.shape or not len(pred_m):
+        raise ValueError(
+            f"need pred and true [N, 14, 3] alike (got {pred_m.shape}, {true_m.shape})"
+        )
+    off = np.degrees(np.abs(np.angle(np.exp(1j * (heading_rad(pred_m) - heading_rad(true_m))))))
+    return HeadingAgreement(
+        median_error_deg=float(np.median(off)),
+        within_30deg_share=float((off < 30.0).mean()),
+        reversed_share=float((off > 150.0).mean()),
+        count=len(off),
+    )
+
+
+def action_heading_pose_error_mm(
+    train_m: np.ndarray,
+    train_action: np.ndarray,
+    test_m: np.ndarray,
+    test_action: np.ndarray,
+    test_heading_rad: np.ndarray,
+) -> float:
+    """Root-relative error [mm] of each action's canonical mean training pose turned to the true
+    heading: what a model that knew what each person does and which way they face would score.
+    Actions are class indices per pose ([N] and [M]; -1, or a class without training poses, takes
+    the mean over every training pose).
+
+    Raises:
+      ValueError: a bad shape or an empty set.
+    """
+    train_m, test_m = np.asarray(train_m, np.float64), np.asarray(test_m, np.float64)
+    a_train, a_test = np.asarray(train_action), np.asarray(test_action)
+    h = np.asarray(test_heading_rad, np.float64)
+    if a_train.shape != train_m.shape[:1] or not (a_test.shape == h.shape == test_m.shape[:1]):
+        raise ValueError(
+            f"need one action per pose and one heading per test pose (got {a_train.shape} for "
+            f"{train_m.shape}, {a_test.shape} and {h.shape} for {test_m.shape})"
+        )
+    if not len(test_m) or not np.isfinite(h).all():
+        raise ValueError("need test poses, each with a finite heading")
+    canon = _rotate_z(root_relative(train_m), -heading_rad(train_m))  # [N, 14, 3]
+    guess = np.broadcast_to(canon.mean(0), test_m.shape).copy()
+    for c in np.unique(a_test):
+        mine = a_train == c
+        if c >= 0 and mine.any():
+            guess[a_test == c] = canon[mine].mean(0)
+    guess = _rotate_z(guess, h)
     return float(np.linalg.norm(root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
 
 

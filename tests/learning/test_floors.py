@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 
 from rfworld.learning.floors import (
+    action_heading_pose_error_mm,
+    axis_known_pose_error_mm,
     canonical_mean_pose,
+    heading_agreement,
     heading_pose_error_mm,
     heading_rad,
     prior_action_map,
@@ -54,6 +57,59 @@ def test_known_heading_recovers_a_rigid_body_exactly_and_the_plain_mean_does_not
     )
     with pytest.raises(ValueError):
         heading_pose_error_mm(bodies[:100], bodies[100:], yaw[:3])
+
+
+def test_axis_floor_of_a_rigid_body_is_its_horizontal_reach_from_the_root():
+    # Facing either way along a known axis, the best guess of a rigid body has every joint on the
+    # root's vertical line (a half turn negates x and y about it): the error is each joint's
+    # horizontal distance from that line.
+    rng = np.random.default_rng(2)
+    one = _body(rng, 1)
+    yaw = rng.uniform(-np.pi, np.pi, 200)
+    bodies = _turn(np.repeat(one, 200, 0), yaw) + rng.normal(0, 1, (200, 1, 3))
+    rel = one[0] - one[0, [8, 11]].mean(0)
+    want = np.hypot(rel[:, 0], rel[:, 1]).mean() * 1000.0
+    got = axis_known_pose_error_mm(bodies[:100], bodies[100:], yaw[100:])
+    assert got == pytest.approx(want, rel=1e-9)
+    assert heading_pose_error_mm(bodies[:100], bodies[100:], yaw[100:]) < got
+    with pytest.raises(ValueError):
+        axis_known_pose_error_mm(bodies[:100], bodies[100:], np.full(100, np.nan))
+
+
+def test_action_floor_recovers_one_rigid_pose_per_action():
+    # Two actions, each one rigid pose at random headings: knowing the action and the heading
+    # gives each pose exactly; an unknown action (-1) takes the mean over both.
+    rng = np.random.default_rng(4)
+    poses = _body(rng, 2)
+    action = np.arange(200) % 2
+    yaw = rng.uniform(-np.pi, np.pi, 200)
+    bodies = _turn(poses[action], yaw)
+    assert action_heading_pose_error_mm(
+        bodies[:100], action[:100], bodies[100:], action[100:], yaw[100:]
+    ) == pytest.approx(0.0, abs=1e-6)
+    blind = action_heading_pose_error_mm(
+        bodies[:100], action[:100], bodies[100:], np.full(100, -1), yaw[100:]
+    )
+    assert blind == pytest.approx(heading_pose_error_mm(bodies[:100], bodies[100:], yaw[100:]))
+    assert blind > 10.0
+    with pytest.raises(ValueError):
+        action_heading_pose_error_mm(
+            bodies[:100], action[:5], bodies[100:], action[100:], yaw[100:]
+        )
+
+
+def test_heading_agreement_counts_turned_and_reversed_predictions():
+    rng = np.random.default_rng(3)
+    true = _turn(_body(rng, 40), rng.uniform(-np.pi, np.pi, 40))
+    near = heading_agreement(_turn(true, np.full(40, np.radians(10.0))), true)
+    assert near.median_error_deg == pytest.approx(10.0)
+    assert (near.within_30deg_share, near.reversed_share, near.count) == (1.0, 0.0, 40)
+    half = np.where(np.arange(40) < 10, np.pi, 0.0)  # a quarter of them front for back
+    flipped = heading_agreement(_turn(true, half), true)
+    assert flipped.reversed_share == pytest.approx(0.25)
+    assert flipped.within_30deg_share == pytest.approx(0.75)
+    with pytest.raises(ValueError):
+        heading_agreement(true[:3], true)
 
 
 def test_track_heading_follows_the_walk_and_holds_when_standing():

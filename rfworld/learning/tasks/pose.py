@@ -26,7 +26,13 @@ from rfworld.errors import InputError
 from rfworld.learning.checkpoint import load_checkpoint
 from rfworld.learning.encoder_init import init_record, load_init, prepare_encoder
 from rfworld.learning.features import FeatureCache, frozen_features
-from rfworld.learning.floors import heading_pose_error_mm, heading_rad, track_heading_rad
+from rfworld.learning.floors import (
+    axis_known_pose_error_mm,
+    heading_agreement,
+    heading_pose_error_mm,
+    heading_rad,
+    track_heading_rad,
+)
 from rfworld.learning.inputs import (
     TASK_PEOPLE,
     Normalizer,
@@ -357,6 +363,17 @@ def evaluate_pose(
             train_keypoints, trues[present], tracked
         ),
         "track_heading_frames": int(np.isfinite(tracked).sum()),
+        "axis_known_root_relative_error_mm": axis_known_pose_error_mm(
+            train_keypoints, trues[present], known
+        ),
+    }
+    # Which way the predicted bodies face against the truth: front taken for back shows as
+    # predictions more than 150 deg off.
+    agree = heading_agreement(preds[present], trues[present])
+    floors |= {
+        "heading_median_error_deg": agree.median_error_deg,
+        "heading_within_30deg_share": agree.within_30deg_share,
+        "heading_reversed_share": agree.reversed_share,
     }
     baseline = {}
     if start is not None:
