@@ -17,8 +17,10 @@ the network, not the maps, is what stops learning; if they stay at the floor, th
 pose at this resolution.
 
 Rows: ``features``, ``model``, ``test_root_relative_error_mm``, ``train_root_relative_error_mm``
-beside ``floor`` (mean pose) and ``floor_heading_known``, with the corpus, its radar, the item
-counts, the card (CPU) and the commit.
+beside ``floor`` (mean pose), ``floor_heading_known`` and ``floor_axis_known`` (the heading's
+axis without its sign), how the predicted bodies' heading agrees with the truth
+(``test_heading_*``: median error, share reversed by more than 150 deg, share within 30 deg),
+with the corpus, its radar, the item counts, the card (CPU) and the commit.
 """
 
 from __future__ import annotations
@@ -36,7 +38,12 @@ import torch
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.schema import manifest_grids, read_manifest, read_split
 from rfworld.datasets.sequence import read_power
-from rfworld.learning.floors import heading_pose_error_mm, heading_rad
+from rfworld.learning.floors import (
+    axis_known_pose_error_mm,
+    heading_agreement,
+    heading_pose_error_mm,
+    heading_rad,
+)
 from rfworld.learning.inputs import POWER_FLOOR_W, window_boxes
 from rfworld.learning.metrics import mean_pose_error_mm, root_relative
 from rfworld.learning.roi_align import roi_align
@@ -133,6 +140,7 @@ def ridge(train, val, test) -> dict:
         "train_root_relative_error_mm": _error_mm(a @ w + ym, y),
         "val_root_relative_error_mm": best[0],
         "test_root_relative_error_mm": _error_mm(((xt - mu) / sd) @ w + ym, yt),
+        "test_prediction": ((xt - mu) / sd) @ w + ym,
     }
 
 
@@ -177,6 +185,7 @@ def mlp(train, val, test, steps: int = 4000, batch: int = 256, seed: int = 0) ->
         "train_root_relative_error_mm": _error_mm(predict(x), y),
         "val_root_relative_error_mm": best[0],
         "test_root_relative_error_mm": _error_mm(predict(xt), yt),
+        "test_prediction": predict(xt),
     }
 
 
@@ -190,6 +199,7 @@ def probe(corpus: Path, every: int = 2, steps: int = 4000) -> list[dict]:
     floors = {
         "floor": mean_pose_error_mm(train_kp, test_kp),
         "floor_heading_known": heading_pose_error_mm(train_kp, test_kp, heading_rad(test_kp)),
+        "floor_axis_known": axis_known_pose_error_mm(train_kp, test_kp, heading_rad(test_kp)),
     }
     common = {
         "corpus": corpus.name, "radar": radar, "window": list(WINDOW), "context_frames": CONTEXT,
@@ -206,11 +216,19 @@ def probe(corpus: Path, every: int = 2, steps: int = 4000) -> list[dict]:
         for name, fit in (("ridge", ridge), ("mlp", lambda *d: mlp(*d, steps=steps))):
             t0 = time.perf_counter()
             result = fit(*data)
+            agree = heading_agreement(result.pop("test_prediction").reshape(-1, 14, 3), test_kp)
+            result |= {
+                "test_heading_median_error_deg": agree.median_error_deg,
+                "test_heading_reversed_share": agree.reversed_share,
+                "test_heading_within_30deg_share": agree.within_30deg_share,
+            }
             rows.append({**common, **floors, "features": features, "model": name, **result,
                          "seconds": round(time.perf_counter() - t0, 1)})  # fmt: skip
             print(f"{radar} {features} {name}: test {result['test_root_relative_error_mm']:.1f} "
                   f"mm (train {result['train_root_relative_error_mm']:.1f}; floor "
-                  f"{floors['floor']:.1f}, heading known {floors['floor_heading_known']:.1f})",
+                  f"{floors['floor']:.1f}, heading known {floors['floor_heading_known']:.1f}); "
+                  f"heading reversed in {result['test_heading_reversed_share']:.0%}, within "
+                  f"30 deg in {result['test_heading_within_30deg_share']:.0%}",
                   flush=True)  # fmt: skip
     return rows
 
