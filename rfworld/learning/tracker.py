@@ -1,24 +1,21 @@
-"""The trajectory ROI without labels (TGUL section 5.1): background removal, motion, tracking, boxes.
+"""The trajectory ROI without labels (TGUL section 5.1): a radar person tracker.
 
-1. Each heatmap pixel's amplitude (sqrt of power) has its median over a long window
-   (``background_s``) removed, which takes out static reflections. Amplitude rather than log power:
-   in the log, noise-floor pixels fluctuate by several dB and swamp the differences.
-2. Motion: the absolute difference of consecutive background-removed frames, averaged over
-   ``motion_s``; the detection map is motion plus the magnitude of the background-removed frame,
-   blurred over ``blur_m``.
-3. Detection: in the horizontal view (depth x azimuth), up to ``max_people`` peaks of the detection
-   map that stand ``threshold`` robust deviations (median absolute deviation) above its median, at
-   least ``separation_m`` apart. The elevation comes from the vertical view's motion in the depth band of
-   the detection.
-4. Tracking: detections join the nearest track within ``gate_m``; a track without a detection keeps
-   its last position (a person who stops stays where they stopped); new tracks start from
-   unmatched detections. At the end the track slots are ordered by their summed detection
-   strength, so slot 0 is the most visible mover (the one pretraining uses).
-5. Boxes: ``box_width_m`` x ``box_width_m`` (azimuth x depth) on the horizontal heatmap and
-   ``box_width_m`` x ``box_height_m`` (depth x elevation) on the vertical one, centred on the track.
+1. Static returns removed: each pixel's amplitude (sqrt of power) has its median over a long
+   window (``background_s``) subtracted; what is left above it, squared and averaged over
+   ``smooth_s``, is the residual power of whatever moved in (people walk, gesture, breathe, sway).
+2. Detection per frame (``rfworld.learning.tracking.detect``): cell-averaging CFAR over the
+   horizontal view (depth x azimuth), detections grouped into people, each at its cells'
+   power-weighted centroid, with its elevation span from the vertical view at its range.
+3. Tracking (``rfworld.learning.tracking.multi_target``): a constant-velocity Kalman filter per
+   person on the floor plane, the gated Hungarian assignment, birth after M of N frames, death
+   after ``max_coast_s`` without support (a person who stops holds the last position),
+   multipath ghosts along a track's ray kept from starting tracks.
+4. Boxes from each track: centred on the body (the middle of its elevation span, not the chest's
+   strongest return), sized per view from what the radar saw of it (its extent across and along
+   the range, its height), within bounds; the position's covariance is kept beside them.
 
-All positions are in the radar frame [m]: a track at (x, y, z) appears at horizontal depth
-sqrt(y^2 + z^2) and azimuth x, and at vertical depth sqrt(x^2 + y^2) and elevation z.
+Track slots are ordered by summed detection power at the end, so slot 0 is the most visible
+person (the one pretraining uses). Positions are in the radar frame [m].
 """
 
 from __future__ import annotations
@@ -28,7 +25,7 @@ import json
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import h5py
@@ -39,27 +36,54 @@ from rfworld.datasets.atomic import atomic_write, atomic_write_json
 from rfworld.datasets.schema import GridSpec, manifest_grids, read_manifest, read_split
 from rfworld.datasets.sequence import open_sequence, read_power
 from rfworld.errors import InputError
+from rfworld.learning.tracking.detect import DetectorConfig
+from rfworld.learning.tracking.multi_target import TrackManagerConfig
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Parameters of the unsupervised ROI (units in the names)."""
+    """Parameters of the unsupervised ROI (units in the names).
+
+    Attributes:
+      background_s: window [s] of each pixel's median (the static scene).
+      smooth_s: residual power averaged over this long [s] before detection.
+      detector: CFAR and grouping (``DetectorConfig``).
+      manager: association and track management (``TrackManagerConfig``).
+      accel_psd: the Kalman filter's white-noise acceleration density [m^2/s^3].
+      measurement_sigma_m: one detection's position spread [m].
+      max_people: track slots [count].
+      box_width_m: bounds (min, max) [m] of a box's extent across and along the range.
+      box_height_m: bounds (min, max) [m] of the vertical box's height.
+      box_margin_m: added to what the radar saw on each side [m].
+      torso_above_hips_m: the strongest return of a body (its torso) lies about this much [m]
+        above its hips, the body's middle where tracks and boxes are centred.
+    """
 
     background_s: float = 10.0
-    motion_s: float = 0.2
-    blur_m: float = 0.2
-    threshold: float = 6.0
-    separation_m: float = 0.9
-    gate_m: float = 0.8
+    smooth_s: float = 0.1
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    manager: TrackManagerConfig = field(default_factory=TrackManagerConfig)
+    accel_psd: float = 2.0
+    measurement_sigma_m: float = 0.15
     max_people: int = 3
-    box_width_m: float = 1.0
-    box_height_m: float = 1.5
-    chest_height_m: float = 0.0
+    box_width_m: tuple[float, float] = (0.6, 1.2)
+    box_height_m: tuple[float, float] = (1.0, 2.0)
+    box_margin_m: float = 0.1
+    torso_above_hips_m: float = 0.25
 
     def validated(self) -> TrackerConfig:
-        for name, value in asdict(self).items():
-            if name != "chest_height_m" and not value > 0:
-                raise InputError(f"tracker {name} must be > 0 (got {value})")
+        for name in ("background_s", "smooth_s", "measurement_sigma_m", "max_people"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"tracker {name} must be > 0 (got {getattr(self, name)})")
+        for name in ("box_width_m", "box_height_m"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo <= hi:
+                raise InputError(f"tracker {name} must be 0 < min <= max (got {(lo, hi)})")
+        try:
+            self.detector.validated()
+            self.manager.validated()
+        except ValueError as e:
+            raise InputError(f"tracker {e}") from None
         return self
 
     def to_dict(self) -> dict:
@@ -71,16 +95,21 @@ class Tracks:
     """Tracker output for one sequence (T frames, P track slots).
 
     Attributes:
-      centers_m: [T, P, 3] float32 track positions [m], radar frame.
+      centers_m: [T, P, 3] float32 track positions [m], radar frame (z: the body's middle).
       active: [T, P] bool, the track exists at that frame.
       boxes_horizontal: [T, P, 4] float32 (x0, y0, x1, y1) horizontal-grid pixels.
       boxes_vertical: [T, P, 4] float32 vertical-grid pixels.
+      track_ids: [T, P] int32 the track in each slot (-1: none); a slot can hold several tracks
+        one after another.
+      position_cov_m2: [T, P, 2, 2] float32 covariance of the floor-plane position [m^2].
     """
 
     centers_m: np.ndarray
     active: np.ndarray
     boxes_horizontal: np.ndarray
     boxes_vertical: np.ndarray
+    track_ids: np.ndarray
+    position_cov_m2: np.ndarray
 
 
 def remove_background(power_w: np.ndarray, window: int) -> np.ndarray:
@@ -99,45 +128,17 @@ def remove_background(power_w: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
-def _box_filter(x: np.ndarray, size: int, axis: int) -> np.ndarray:
-    if size <= 1:
-        return x
-    kernel = np.ones(size) / size
-    pad = [(0, 0)] * x.ndim
-    pad[axis] = (size // 2, size - 1 - size // 2)
-    xp = np.pad(x, pad, mode="edge")
-    return np.apply_along_axis(lambda v: np.convolve(v, kernel, mode="valid"), axis, xp)
-
-
-def motion_map(background_removed: np.ndarray, frames: int, blur_px: tuple[int, int]) -> np.ndarray:
-    """[T, H, W] detection map: the absolute frame difference averaged over ``frames`` (frame 0
-    copies frame 1) plus the background-removed magnitude, blurred over ``blur_px``."""
-    d = np.abs(np.diff(background_removed, axis=0, prepend=background_removed[:1]))
-    d[0] = d[1] if len(d) > 1 else 0.0
-    d = _box_filter(d, frames, 0) + np.abs(background_removed)
-    d = _box_filter(d, blur_px[0], 1)
-    return _box_filter(d, blur_px[1], 2)
-
-
-def _centres(grid: GridSpec) -> tuple[np.ndarray, np.ndarray]:
-    (r0, r1), (c0, c1) = grid.extent_m
-    nr, nc = grid.shape
-    return r0 + (np.arange(nr) + 0.5) * (r1 - r0) / nr, c0 + (np.arange(nc) + 0.5) * (c1 - c0) / nc
-
-
-def _peaks(m: np.ndarray, rows_m, cols_m, floor: float, count: int, separation_m: float):
-    """Up to ``count`` (depth, cross) [m] maxima of m above ``floor``, ``separation_m`` apart."""
-    found = []
-    work = m.copy()
-    rr, cc = np.meshgrid(rows_m, cols_m, indexing="ij")
-    for _ in range(count):
-        k = int(np.argmax(work))
-        i, j = np.unravel_index(k, work.shape)
-        if work[i, j] <= floor:
-            break
-        found.append((rows_m[i], cols_m[j], float(work[i, j])))
-        work[np.hypot(rr - rows_m[i], cc - cols_m[j]) < separation_m] = -np.inf
-    return found
+def residual_power(power_w: np.ndarray, window: int, smooth: int) -> np.ndarray:
+    """[T, H, W] power of what appeared [W]: the background-removed amplitude where it is positive,
+    squared, averaged over ``smooth`` frames (centred). Negative residuals are left out: where a
+    person stands for much of the window, the median holds them, and their absence elsewhere in
+    the window would show as a hole at that place."""
+    r = np.clip(remove_background(power_w, window), 0.0, None) ** 2
+    if smooth <= 1:
+        return r
+    pad = ((smooth // 2, smooth - 1 - smooth // 2), (0, 0), (0, 0))
+    c = np.concatenate([np.zeros((1,) + r.shape[1:]), np.pad(r, pad, mode="edge").cumsum(0)])
+    return (c[smooth:] - c[:-smooth]) / smooth
 
 
 def _box(center_row_m, center_col_m, rows_span_m, cols_span_m, grid: GridSpec) -> np.ndarray:
@@ -159,81 +160,75 @@ def track_sequence(
     fps: float,
     config: TrackerConfig | None = None,
 ) -> Tracks:
-    """Tracks the movers of one sequence from its heatmaps alone.
+    """Tracks the people of one sequence from its heatmaps alone.
 
     Args:
       horizontal_w: [T, depth, azimuth] power [W]; vertical_w: [T, depth, elevation].
       grids: the corpus grids by view; fps: frame rate [1/s]; config: parameters.
     """
+    from rfworld.learning.tracking.cfar import ca_cfar
+    from rfworld.learning.tracking.detect import detect_people  # scipy: only tracking needs it
+    from rfworld.learning.tracking.kalman import MotionModel
+    from rfworld.learning.tracking.multi_target import MultiTargetTracker
+
     cfg = (config or TrackerConfig()).validated()
     gh, gv = grids["horizontal"], grids["vertical"]
     window = max(2, int(round(cfg.background_s * fps)))
-    steps = [gh.pixel_size_m(), gv.pixel_size_m()]
-    blur = [tuple(max(1, int(round(cfg.blur_m / s))) for s in step) for step in steps]
-    mh = motion_map(
-        remove_background(horizontal_w, window), max(1, round(cfg.motion_s * fps)), blur[0]
-    )
-    mv = motion_map(
-        remove_background(vertical_w, window), max(1, round(cfg.motion_s * fps)), blur[1]
-    )
-    rows_h, cols_h = _centres(gh)
-    rows_v, cols_v = _centres(gv)
-    t_count, p = len(mh), cfg.max_people
+    smooth = max(1, int(round(cfg.smooth_s * fps)))
+    rh = residual_power(horizontal_w, window, smooth)
+    rv = residual_power(vertical_w, window, smooth)
+    model = MotionModel(1.0 / fps, cfg.accel_psd, cfg.measurement_sigma_m)
+    mtt = MultiTargetTracker(model, cfg.manager)
+    t_count, p = len(rh), cfg.max_people
     centers = np.zeros((t_count, p, 3), np.float32)
     active = np.zeros((t_count, p), bool)
     boxes_h = np.zeros((t_count, p, 4), np.float32)
     boxes_v = np.zeros((t_count, p, 4), np.float32)
-    tracks: list[np.ndarray | None] = [None] * p
+    ids = np.full((t_count, p), -1, np.int32)
+    covs = np.zeros((t_count, p, 2, 2), np.float32)
+    slot_of: dict[int, int] = {}
+    seen: dict[int, dict] = {}  # per track: smoothed extents and elevation
     strength = np.zeros(p)
+    lo_w, hi_w = cfg.box_width_m
+    lo_h, hi_h = cfg.box_height_m
+    hits = ca_cfar(rh, cfg.detector.cfar).detected
     for t in range(t_count):
-        m = mh[t]
-        med = float(np.median(m))
-        mad = float(np.median(np.abs(m - med))) + 1e-12
-        dets = []
-        strengths = []
-        for depth_h, x, score in _peaks(
-            m, rows_h, cols_h, med + cfg.threshold * mad, p, cfg.separation_m
-        ):
-            strengths.append(score)
-            band = np.abs(rows_v - np.hypot(depth_h, x)) < cfg.box_width_m / 2
-            col_w = mv[t][band].sum(axis=0) if band.any() else np.zeros(len(cols_v))
-            z = (
-                float((col_w * cols_v).sum() / col_w.sum())
-                if col_w.sum() > 0
-                else cfg.chest_height_m
-            )
-            y = float(np.sqrt(max(depth_h**2 - z**2, 1e-4)))
-            dets.append(np.array([x, y, z]))
-        used = set()
-        for k, tr in enumerate(tracks):
-            if tr is None or not dets:
-                continue
-            dist = [
-                np.linalg.norm(d[:2] - tr[:2]) if i not in used else np.inf
-                for i, d in enumerate(dets)
-            ]
-            i = int(np.argmin(dist))
-            if dist[i] < cfg.gate_m:
-                tracks[k] = 0.5 * tr + 0.5 * dets[i]
-                strength[k] += strengths[i]
-                used.add(i)
-        for i, d in enumerate(dets):
-            if i in used:
-                continue
-            free = [k for k, tr in enumerate(tracks) if tr is None]
-            if free:
-                tracks[free[0]] = d
-                strength[free[0]] += strengths[i]
-        for k, tr in enumerate(tracks):
-            if tr is None:
-                continue
-            x, y, z = (float(v) for v in tr)
-            centers[t, k] = tr
-            active[t, k] = True
-            boxes_h[t, k] = _box(np.hypot(y, z), x, cfg.box_width_m, cfg.box_width_m, gh)
-            boxes_v[t, k] = _box(np.hypot(x, y), z, cfg.box_width_m, cfg.box_height_m, gv)
+        alive = mtt.step(detect_people(rh[t], rv[t], grids, cfg.detector, hits[t]))
+        live = {tr.track_id for tr in alive}
+        slot_of = {k: s for k, s in slot_of.items() if k in live}
+        for tr in sorted(alive, key=lambda a: a.born):
+            if tr.track_id not in slot_of:
+                free = [s for s in range(p) if s not in slot_of.values()]
+                if not free:
+                    continue
+                slot_of[tr.track_id] = free[0]
+            s = slot_of[tr.track_id]
+            det = tr.detection
+            mem = seen.setdefault(tr.track_id, {})
+            if det is not None and tr.last_hit == mtt.frame:
+                for key, value in (("width", det.width_m), ("extent", det.depth_extent_m),
+                                   ("low", det.z_low_m), ("high", det.z_high_m),
+                                   ("peak", det.z_peak_m)):  # fmt: skip
+                    if np.isfinite(value):
+                        mem[key] = value if key not in mem else 0.9 * mem[key] + 0.1 * value
+                strength[s] += det.power
+            x, y = (float(v) for v in tr.state.position_m)
+            low, high = mem.get("low", -0.5), mem.get("high", 0.5)
+            z = mem.get("peak", 0.0) - cfg.torso_above_hips_m
+            width = float(np.clip(mem.get("width", lo_w) + 2 * cfg.box_margin_m, lo_w, hi_w))
+            extent = float(np.clip(mem.get("extent", lo_w) + 2 * cfg.box_margin_m, lo_w, hi_w))
+            height = float(np.clip(high - low + 2 * cfg.box_margin_m, lo_h, hi_h))
+            centers[t, s] = (x, y, z)
+            active[t, s] = True
+            ids[t, s] = tr.track_id
+            covs[t, s] = tr.state.cov[:2, :2]
+            boxes_h[t, s] = _box(np.hypot(y, z), x, extent, width, gh)
+            boxes_v[t, s] = _box(np.hypot(x, y), z, extent, height, gv)
     order = np.argsort(-strength, kind="stable")
-    return Tracks(centers[:, order], active[:, order], boxes_h[:, order], boxes_v[:, order])
+    return Tracks(
+        centers[:, order], active[:, order], boxes_h[:, order], boxes_v[:, order],
+        ids[:, order], covs[:, order],
+    )  # fmt: skip
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -254,6 +249,8 @@ class TrackScore:
       center_error_m: mean distance [m] from the person's pelvis to the matched track.
       tracked_fraction: share of person-frames with a track within ``hit_m`` of the pelvis.
       person_frames: how many person-frames were scored.
+      median_center_error_m: the median of those distances [m] (person-frames without any
+        track count as infinitely far).
     """
 
     mean_iou_horizontal: float
@@ -261,13 +258,14 @@ class TrackScore:
     center_error_m: float
     tracked_fraction: float
     person_frames: int
+    median_center_error_m: float
 
 
 def score_tracks(tracks_list, truths, hit_m: float = 0.5) -> TrackScore:
     """Scores trackers' output against truth. ``truths`` holds dicts with ``pelvis_m`` [T, P, 3],
     ``present`` [T, P], ``boxes_horizontal`` / ``boxes_vertical`` [T, P, 4]; each present person is
     matched to the nearest active track of that frame."""
-    ious_h, ious_v, errors, hits = [], [], [], []
+    ious_h, ious_v, errors, hits, misses = [], [], [], [], 0
     for tr, gt in zip(tracks_list, truths, strict=True):
         for t in range(len(gt["present"])):
             act = np.flatnonzero(tr.active[t])
@@ -276,6 +274,7 @@ def score_tracks(tracks_list, truths, hit_m: float = 0.5) -> TrackScore:
                     ious_h.append(0.0)
                     ious_v.append(0.0)
                     hits.append(False)
+                    misses += 1
                     continue
                 d = np.linalg.norm(tr.centers_m[t, act] - gt["pelvis_m"][t, person], axis=-1)
                 k = act[int(np.argmin(d))]
@@ -294,6 +293,7 @@ def score_tracks(tracks_list, truths, hit_m: float = 0.5) -> TrackScore:
         float(np.mean(errors)) if errors else float("nan"),
         float(np.mean(hits)) if n else 0.0,
         n,
+        float(np.median(errors + [np.inf] * misses)) if n else float("nan"),
     )
 
 
@@ -348,7 +348,8 @@ def ensure_tracks(
     cache folder, holding ``<sequence id>.npz`` with ``boxes_horizontal``, ``boxes_vertical``
     [T, P, 4], ``centers_m`` [T, P, 3] and ``active`` [T, P] (written atomically).
 
-    ``workers``: processes tracking sequences side by side (0: all cores but one; 1: this process).
+    ``workers``: processes tracking sequences side by side (0: one per core, the calling process
+    only waits; 1: this process).
     """
     cfg = (config or TrackerConfig()).validated()
     root = Path(corpus_dir)
@@ -359,7 +360,7 @@ def ensure_tracks(
     atomic_write_json(out / "config.json", cfg.to_dict())
     entries = [e for e in manifest["sequences"] if sequence_ids is None or e["id"] in sequence_ids]
     todo = [e for e in entries if not (out / f"{e['id']}.npz").is_file()]
-    procs = min(workers or max(1, (os.cpu_count() or 1) - 1), len(todo))
+    procs = min(workers or (os.cpu_count() or 1), len(todo))
     bar = tqdm(total=len(todo), desc="tracking", unit="seq", disable=not progress or not todo)
     with bar:
         if procs <= 1:
@@ -378,9 +379,12 @@ def ensure_tracks(
 
 def load_tracks(path: str | Path) -> Tracks:
     with np.load(path) as z:
-        return Tracks(
-            **{k: z[k] for k in ("centers_m", "active", "boxes_horizontal", "boxes_vertical")}
-        )
+        return Tracks(**{k: z[k] for k in Tracks.__dataclass_fields__})
+
+
+def _people_in(present: np.ndarray) -> int:
+    """The most people present at once in a sequence."""
+    return int(present.sum(1).max()) if len(present) else 0
 
 
 def score_corpus(
@@ -390,7 +394,11 @@ def score_corpus(
     progress: bool = True,
 ) -> dict:
     """Tracks (or reads cached tracks of) a split, or every sequence, and scores them against the
-    ground truth; the result is also written to ``<cache>/score_<split>.json``."""
+    ground truth, over all sequences and per number of people in the scene (IoU, centre error,
+    tracked share, and MOTA, MOTP, IDF1 and identity switches from py-motmetrics); the result is
+    also written to ``<cache>/score_<split>.json``."""
+    from rfworld.learning.tracking.scores import mot_scores
+
     cfg = (config or TrackerConfig()).validated()
     root = Path(corpus_dir)
     manifest = read_manifest(root)
@@ -402,20 +410,30 @@ def score_corpus(
         tracks.append(load_tracks(folder / f"{sid}.npz"))
         with open_sequence(root / entries[sid]["file"]) as f:
             truths.append(_truth(f, manifest["keypoint_names"]))
-    all_slots = score_tracks(tracks, truths)
-    first = [
-        Tracks(
-            t.centers_m[:, :1], t.active[:, :1], t.boxes_horizontal[:, :1], t.boxes_vertical[:, :1]
-        )
-        for t in tracks
-    ]
+    fps = float(entries[ids[0]]["fps"]) if ids else 1.0
+
+    def scores(pick: list[int]) -> dict:
+        mot = mot_scores(
+            [(truths[i]["pelvis_m"], truths[i]["present"], tracks[i].centers_m,
+              tracks[i].active, tracks[i].track_ids) for i in pick],
+            fps,
+        )  # fmt: skip
+        return asdict(score_tracks([tracks[i] for i in pick], [truths[i] for i in pick])) | {
+            k: v for k, v in asdict(mot).items() if k != "person_frames"
+        }
+
+    groups: dict[int, list[int]] = {}
+    for i, gt in enumerate(truths):
+        groups.setdefault(_people_in(gt["present"]), []).append(i)
+    first = [Tracks(*(getattr(t, k)[:, :1] for k in Tracks.__dataclass_fields__)) for t in tracks]
     primary = score_tracks(first, [dict(g, present=g["present"][:, :1]) for g in truths])
     result = {
         "corpus": str(root),
         "split": split or "all",
         "sequences": len(ids),
         "config": cfg.to_dict(),
-        "any_track": asdict(all_slots),
+        "any_track": scores(list(range(len(ids)))) if ids else {},
+        "by_people": {str(n): scores(pick) for n, pick in sorted(groups.items()) if n > 0},
         "first_track_vs_primary_person": asdict(primary),
     }
     atomic_write_json(folder / f"score_{split or 'all'}.json", result)

@@ -1,5 +1,6 @@
-"""The unsupervised trajectory ROI on synthetic heatmaps with a known mover, the IoU against hand
-values, and the cache written by several processes against one."""
+"""The unsupervised trajectory ROI on synthetic heatmaps with known movers (one who stops, two who
+cross, one with a multipath ghost), the IoU against hand values, the standard scores, and the
+cache written by several processes against one."""
 
 import shutil
 
@@ -15,6 +16,8 @@ from rfworld.learning.tracker import (
     score_corpus,
     track_sequence,
 )
+from rfworld.learning.tracking.detect import DetectorConfig
+from rfworld.learning.tracking.scores import mot_scores
 
 GRIDS = {
     "horizontal": GridSpec.from_dict(
@@ -36,23 +39,40 @@ def _blob(grid: GridSpec, row_m: float, col_m: float, sigma_m: float = 0.25) -> 
     return np.exp(-d2 / (2 * sigma_m**2))
 
 
-def _scene(seed=0, walk_s=7.0):
-    """100 frames: a mover walks from (-1, 3, 0.3) to (1, 4, 0.3) m in ``walk_s`` and then stands
-    still, over static clutter (a bright wall stripe, random pixels) and receiver noise."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(100) / FPS
-    s = np.clip(t / walk_s, 0, 1)[:, None]
-    path = np.array([-1.0, 3.0, 0.3]) + s * np.array([2.0, 1.0, 0.0])
+def _maps(paths, strengths, rng, frames):
+    """Heatmaps [T, ...] of point-like movers (one path [T, 3] each, with a power) over static
+    clutter (a bright wall stripe, random pixels) and receiver noise."""
     static_h = 1e-12 * rng.random(GRIDS["horizontal"].shape)
     static_h[40:42] += 2e-10  # a wall
     static_v = 1e-12 * rng.random(GRIDS["vertical"].shape)
     h, v = [], []
-    for x, y, z in path:
-        noise_h = 1e-13 * rng.exponential(size=GRIDS["horizontal"].shape)
-        noise_v = 1e-13 * rng.exponential(size=GRIDS["vertical"].shape)
-        h.append(static_h + noise_h + 1e-10 * _blob(GRIDS["horizontal"], np.hypot(y, z), x))
-        v.append(static_v + noise_v + 1e-10 * _blob(GRIDS["vertical"], np.hypot(x, y), z))
-    return np.array(h, np.float32), np.array(v, np.float32), path
+    for t in range(frames):
+        hh = static_h + 1e-13 * rng.exponential(size=GRIDS["horizontal"].shape)
+        vv = static_v + 1e-13 * rng.exponential(size=GRIDS["vertical"].shape)
+        for path, power in zip(paths, strengths, strict=True):
+            x, y, z = path[t]
+            hh = hh + power * _blob(GRIDS["horizontal"], np.hypot(y, z), x)
+            vv = vv + power * _blob(GRIDS["vertical"], np.hypot(x, y), z)
+        h.append(hh)
+        v.append(vv)
+    return np.array(h, np.float32), np.array(v, np.float32)
+
+
+def _scene(seed=0, walk_s=7.0):
+    """100 frames: a mover walks from (-1, 3, 0.3) to (1, 4, 0.3) m in ``walk_s`` and then stands
+    still."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(100) / FPS
+    s = np.clip(t / walk_s, 0, 1)[:, None]
+    path = np.array([-1.0, 3.0, 0.3]) + s * np.array([2.0, 1.0, 0.0])
+    h, v = _maps([path], [1e-10], rng, 100)
+    return h, v, path
+
+
+POINT_TARGETS = TrackerConfig(
+    detector=DetectorConfig(surface_to_centre_m=0.0), torso_above_hips_m=0.0, max_people=2
+)
+"""The synthetic movers are points: no body surface before their centre, no torso above it."""
 
 
 def test_background_removal_takes_out_static_clutter():
@@ -65,16 +85,55 @@ def test_background_removal_takes_out_static_clutter():
 
 def test_tracker_follows_the_mover_and_keeps_it_when_it_stops():
     h, v, path = _scene()
-    tr = track_sequence(h, v, GRIDS, FPS, TrackerConfig(max_people=2))
-    assert tr.active[5:, 0].all()
-    err = np.linalg.norm(tr.centers_m[5:, 0, :2] - path[5:, :2], axis=1)
-    assert err.mean() < 0.2, err.mean()
-    # Standing still for the last 3 s: the track stays on the person.
-    assert np.linalg.norm(tr.centers_m[-1, 0] - path[-1]) < 0.3
-    # The 1 m x 1 m horizontal box spans 6 x 6 pixels of 1/6 m; the vertical one 6 x 1.5 / 0.15.
-    box_h, box_v = tr.boxes_horizontal[50, 0], tr.boxes_vertical[50, 0]
-    np.testing.assert_allclose([box_h[2] - box_h[0], box_h[3] - box_h[1]], [6, 6], atol=1e-4)
-    np.testing.assert_allclose([box_v[2] - box_v[0], box_v[3] - box_v[1]], [10, 6], atol=1e-4)
+    tr = track_sequence(h, v, GRIDS, FPS, POINT_TARGETS)
+    assert tr.active[8:, 0].all() and not tr.active[:, 1].any()  # one track, no ghost
+    err = np.linalg.norm(tr.centers_m[8:, 0, :2] - path[8:, :2], axis=1)
+    assert err.mean() < 0.15, err.mean()
+    # Standing still for the last 3 s: the track stays on the person, at its height.
+    assert np.linalg.norm(tr.centers_m[-1, 0] - path[-1]) < 0.2
+    assert len(set(tr.track_ids[8:, 0].tolist())) == 1
+    # Boxes centred on the track, sized within the configured bounds (plus 1 px of rounding).
+    box_h = tr.boxes_horizontal[50, 0]
+    px = GRIDS["horizontal"].pixel_size_m()
+    centre = GRIDS["horizontal"].to_pixel(
+        np.array([np.hypot(*tr.centers_m[50, 0, 1:])]), np.array([tr.centers_m[50, 0, 0]])
+    )
+    assert np.allclose([(box_h[1] + box_h[3]) / 2, (box_h[0] + box_h[2]) / 2],
+                       [centre[0][0], centre[1][0]], atol=1e-3)  # fmt: skip
+    lo, hi = POINT_TARGETS.box_width_m
+    assert lo / px[1] - 1e-3 <= box_h[2] - box_h[0] <= hi / px[1] + 1e-3
+    assert tr.position_cov_m2[50, 0, 0, 0] > 0
+
+
+def test_two_people_who_cross_keep_their_tracks():
+    # Two movers walk across each other's path at different ranges and stay apart by 1 m in
+    # range: each keeps one track id throughout.
+    rng = np.random.default_rng(4)
+    t = np.arange(120) / FPS
+    a = np.stack([-1.5 + 0.25 * t, np.full_like(t, 3.0), np.full_like(t, 0.3)], 1)
+    b = np.stack([1.5 - 0.25 * t, np.full_like(t, 4.0), np.full_like(t, 0.3)], 1)
+    h, v = _maps([a, b], [1e-10, 1e-10], rng, 120)
+    tr = track_sequence(h, v, GRIDS, FPS, POINT_TARGETS)
+    present = np.ones((120, 2), bool)
+    scores = mot_scores(
+        [(np.stack([a, b], 1), present, tr.centers_m, tr.active, tr.track_ids)], FPS
+    )
+    assert scores.idf1 > 0.9 and scores.id_switches == 0, scores
+    assert scores.motp_m < 0.15
+
+
+def test_a_weaker_image_farther_along_the_ray_starts_no_track():
+    # A multipath ghost: 10 dB weaker, 1.2 m farther along the person's ray, moving with them.
+    rng = np.random.default_rng(5)
+    t = np.arange(100) / FPS
+    person = np.stack([-0.8 + 0.2 * t, np.full_like(t, 3.0), np.full_like(t, 0.3)], 1)
+    ray = person[:, :2] / np.linalg.norm(person[:, :2], axis=1, keepdims=True)
+    ghost = person.copy()
+    ghost[:, :2] += 1.2 * ray
+    h, v = _maps([person, ghost], [1e-10, 1e-11], rng, 100)
+    tr = track_sequence(h, v, GRIDS, FPS, POINT_TARGETS)
+    assert tr.active[10:, 0].all() and not tr.active[:, 1].any()
+    assert np.linalg.norm(tr.centers_m[10:, 0, :2] - person[10:, :2], axis=1).mean() < 0.15
 
 
 def test_box_iou_hand_values():
@@ -93,7 +152,7 @@ def test_parallel_tracking_writes_what_one_process_writes(tiny_corpus, tmp_path)
     many = ensure_tracks(copies[1], ids, progress=False, workers=2)
     for sid in ids:
         a, b = load_tracks(one / f"{sid}.npz"), load_tracks(many / f"{sid}.npz")
-        for field in ("centers_m", "active", "boxes_horizontal", "boxes_vertical"):
+        for field in ("centers_m", "active", "boxes_horizontal", "boxes_vertical", "track_ids"):
             np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
     stamp = (one / f"{ids[0]}.npz").stat().st_mtime_ns
     ensure_tracks(copies[0], ids, progress=False)  # cached: nothing is tracked again
@@ -102,3 +161,5 @@ def test_parallel_tracking_writes_what_one_process_writes(tiny_corpus, tmp_path)
     assert score["sequences"] == len(ids)
     assert score["any_track"]["person_frames"] > 0
     assert 0 <= score["any_track"]["tracked_fraction"] <= 1
+    assert score["any_track"]["idf1"] <= 1 and "mota" in score["any_track"]
+    assert set(score["by_people"]) <= {"1", "2", "3"}
