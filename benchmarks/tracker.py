@@ -44,6 +44,8 @@ def corpus_command(manifest: dict) -> str:
              f"--duration {c.get('duration_s'):g}", f"--radar {c.get('radar')}"]  # fmt: skip
     if c.get("sequences_per_subject", 2) != 2:
         flags.append(f"--sequences-per-subject {c['sequences_per_subject']}")
+    if c.get("storage", "float32") != "float32":
+        flags.append(f"--storage {c['storage']}")
     return "generate_dataset " + " ".join(flags)
 
 
