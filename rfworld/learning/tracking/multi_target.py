@@ -13,7 +13,7 @@ position (its velocity decays), so a person who stops stays tracked for ``max_co
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -84,7 +84,6 @@ class Track:
     confirmed: bool = False
     power: float = 0.0
     detection: Detection | None = None
-    misses: int = field(default=0)
     level: float = 0.0
 
 
@@ -132,7 +131,7 @@ class MultiTargetTracker:
                 continue
             det, tr = dets[free[k]], tracks[i]
             tr.state.update(det.position_m, self.model)
-            tr.last_hit, tr.hits, tr.misses = self.frame, tr.hits + 1, 0
+            tr.last_hit, tr.hits = self.frame, tr.hits + 1
             tr.power += det.power
             tr.level = 0.9 * tr.level + 0.1 * det.power
             tr.detection = det
@@ -146,12 +145,10 @@ class MultiTargetTracker:
             tr.state.predict(self.model)
         ghosts = {j for j, d in enumerate(detections) if self._is_ghost(d)}
         free = list(range(len(detections)))
-        before = {id(tr): tr.hits for tr in self.tracks}
         free = self._assign([t for t in self.tracks if t.confirmed], detections, free)
         free = self._assign([t for t in self.tracks if not t.confirmed], detections, free)
         for tr in self.tracks:
-            if tr.hits == before[id(tr)]:
-                tr.misses += 1
+            if tr.last_hit != self.frame:  # no detection this frame: it slows down
                 tr.state.mean[2:] *= 0.5 ** (self.model.dt_s / cfg.velocity_half_life_s)
         for j in free:
             if j in ghosts:
