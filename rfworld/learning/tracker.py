@@ -4,15 +4,18 @@
    window (``background_s``) subtracted; what is left above it, squared and averaged over
    ``smooth_s``, is the residual power of whatever moved in (people walk, gesture, breathe, sway).
 2. Detection per frame (``rfworld.learning.tracking.detect``): cell-averaging CFAR over the
-   horizontal view (depth x azimuth), detections grouped into people, each at its cells'
-   power-weighted centroid, with its elevation span from the vertical view at its range.
+   horizontal view (depth x azimuth), detections grouped into people, each at its peak refined
+   to a fraction of a cell, with its elevation span from the vertical view at its range.
 3. Tracking (``rfworld.learning.tracking.multi_target``): a constant-velocity Kalman filter per
    person on the floor plane, the gated Hungarian assignment, birth after M of N frames, death
    after ``max_coast_s`` without support (a person who stops holds the last position),
-   multipath ghosts along a track's ray kept from starting tracks.
-4. Boxes from each track: centred on the body (the middle of its elevation span, not the chest's
-   strongest return), sized per view from what the radar saw of it (its extent across and along
-   the range, its height), within bounds; the position's covariance is kept beside them.
+   multipath ghosts along a track's ray kept from starting tracks, tracks far weaker than the
+   strongest not reported.
+4. Boxes from each track: centred on the body's middle (the hips: the vertical view's strongest
+   return, the torso, lowered by ``torso_above_hips_m``; the floor-plane position already lies
+   behind the surface the radar sees), sized per view from what the radar saw of it (its extent
+   across and along the range, its elevation span), within bounds; the position's covariance is
+   kept beside them.
 
 Track slots are ordered by summed detection power at the end, so slot 0 is the most visible
 person (the one pretraining uses). Positions are in the radar frame [m].
