@@ -24,6 +24,7 @@ from rfworld.learning.metrics import (
     ROOT_JOINTS,
     Segment,
     detection_map,
+    guess_error_mm,
     reid_scores,
     root_relative,
 )
@@ -90,7 +91,7 @@ def heading_pose_error_mm(
     guess = _rotate_z(np.broadcast_to(canonical_mean_pose(train_m), test_m.shape), np.nan_to_num(h))
     plain = root_relative(np.asarray(train_m, np.float64)).mean(0)
     guess = np.where(np.isnan(h)[:, None, None], plain, guess)
-    return float(np.linalg.norm(root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
+    return guess_error_mm(test_m, guess)
 
 
 def axis_known_pose_error_mm(
@@ -112,7 +113,7 @@ def axis_known_pose_error_mm(
         )
     mean = np.broadcast_to(canonical_mean_pose(train_m), test_m.shape)
     guess = 0.5 * (_rotate_z(mean, h) + _rotate_z(mean, h + np.pi))
-    return float(np.linalg.norm(root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
+    return guess_error_mm(test_m, guess)
 
 
 @dataclass(frozen=True)
@@ -184,7 +185,7 @@ def action_heading_pose_error_mm(
         if c >= 0 and mine.any():
             guess[a_test == c] = canon[mine].mean(0)
     guess = _rotate_z(guess, h)
-    return float(np.linalg.norm(root_relative(test_m) - guess, axis=-1).mean() * 1000.0)
+    return guess_error_mm(test_m, guess)
 
 
 def track_heading_rad(

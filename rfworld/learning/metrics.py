@@ -21,6 +21,12 @@ def root_relative(keypoints_m: np.ndarray) -> np.ndarray:
     return keypoints_m - _root(keypoints_m)[:, None]
 
 
+def guess_error_mm(test_m: np.ndarray, guess_m: np.ndarray) -> float:
+    """Mean root-relative keypoint distance [mm] of root-relative guesses ``guess_m`` (one pose
+    [K, 3] for all, or [M, K, 3], [m]) from the poses ``test_m`` [M, K, 3] [m]."""
+    return float(np.linalg.norm(root_relative(test_m) - guess_m, axis=-1).mean() * 1000.0)
+
+
 def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
     """Root-relative error [mm] of always answering the mean root-relative pose of ``train_m``
     [N, 14, 3] [m] on ``test_m`` [M, 14, 3] [m]: the floor a pose model must beat to have learned
@@ -34,8 +40,7 @@ def mean_pose_error_mm(train_m: np.ndarray, test_m: np.ndarray) -> float:
         raise ValueError(f"need [N, K, 3] and [M, K, 3] (got {train_m.shape}, {test_m.shape})")
     if not len(train_m) or not len(test_m):
         raise ValueError("mean pose baseline needs keypoints in both sets")
-    mean = root_relative(train_m).mean(0)
-    return float(np.linalg.norm(root_relative(test_m) - mean, axis=-1).mean() * 1000.0)
+    return guess_error_mm(test_m, root_relative(train_m).mean(0))
 
 
 @dataclass(frozen=True)

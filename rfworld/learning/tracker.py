@@ -268,7 +268,7 @@ def score_tracks(tracks_list, truths, hit_m: float = 0.5) -> TrackScore:
     """Scores trackers' output against truth. ``truths`` holds dicts with ``pelvis_m`` [T, P, 3],
     ``present`` [T, P], ``boxes_horizontal`` / ``boxes_vertical`` [T, P, 4]; each present person is
     matched to the nearest active track of that frame."""
-    ious_h, ious_v, errors, hits, misses = [], [], [], [], 0
+    ious_h, ious_v, errors, hits = [], [], [], []
     for tr, gt in zip(tracks_list, truths, strict=True):
         for t in range(len(gt["present"])):
             act = np.flatnonzero(tr.active[t])
@@ -277,7 +277,6 @@ def score_tracks(tracks_list, truths, hit_m: float = 0.5) -> TrackScore:
                     ious_h.append(0.0)
                     ious_v.append(0.0)
                     hits.append(False)
-                    misses += 1
                     continue
                 d = np.linalg.norm(tr.centers_m[t, act] - gt["pelvis_m"][t, person], axis=-1)
                 k = act[int(np.argmin(d))]
@@ -296,7 +295,7 @@ def score_tracks(tracks_list, truths, hit_m: float = 0.5) -> TrackScore:
         float(np.mean(errors)) if errors else float("nan"),
         float(np.mean(hits)) if n else 0.0,
         n,
-        float(np.median(errors + [np.inf] * misses)) if n else float("nan"),
+        float(np.median(errors + [np.inf] * (n - len(errors)))) if n else float("nan"),
     )
 
 

@@ -87,10 +87,14 @@ def _centres(grid: GridSpec) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _elevation(
-    vertical: np.ndarray, grid: GridSpec, depth_m: float, cfg: DetectorConfig
+    vertical: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    depth_m: float,
+    cfg: DetectorConfig,
 ) -> tuple[float, float, float]:
-    """(low, high, centre) [m] of the elevation profile in the depth band at ``depth_m``."""
-    rows, cols = _centres(grid)
+    """(low, high, centre) [m] of the elevation profile in the depth band at ``depth_m`` of the
+    vertical map, whose row and column centres [m] are ``rows`` and ``cols``."""
     band = np.abs(rows - depth_m) < cfg.band_m
     if not band.any():
         return np.nan, np.nan, np.nan
@@ -153,6 +157,7 @@ def detect_people(
     labels, count = ndimage.label(grown)
     labels = np.where(hits, labels, 0)
     rows, cols = _centres(gh)
+    rows_v, cols_v = _centres(gv)
     found = []
     for k in range(1, count + 1):
         r, c = np.nonzero(labels == k)
@@ -173,7 +178,7 @@ def detect_people(
         # Horizontal depth sqrt(y^2 + z^2); vertical depth sqrt(x^2 + y^2). The vertical band is
         # read at z = 0 (the radar's height: the range differs by z^2 / 2 depth, a few cm);
         # the floor-plane position uses the elevation found.
-        z_low, z_high, z_peak = _elevation(vertical, gv, float(np.hypot(x, depth)), cfg)
+        z_low, z_high, z_peak = _elevation(vertical, rows_v, cols_v, float(np.hypot(x, depth)), cfg)
         z = 0.0 if np.isnan(z_peak) else z_peak
         y = float(np.sqrt(max(depth**2 - z**2, 1e-6)))
         floor = np.array([x, y]) * (1.0 + cfg.surface_to_centre_m / max(np.hypot(x, y), 1e-6))

@@ -93,8 +93,7 @@ class KalmanState:
 
     def mahalanobis2(self, position_m: np.ndarray, model: MotionModel) -> float:
         """Squared Mahalanobis distance of a measurement (chi-square, 2 degrees of freedom)."""
-        y, s = self.innovation(position_m, model)
-        return float(y @ np.linalg.solve(s, y))
+        return float(self.mahalanobis2_many(np.asarray(position_m)[None], model)[0])
 
     def mahalanobis2_many(self, positions_m: np.ndarray, model: MotionModel) -> np.ndarray:
         """``mahalanobis2`` of each of several measurements [K, 2] at once: [K]."""
