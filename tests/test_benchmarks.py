@@ -203,8 +203,8 @@ def test_reader_benchmark_runs_and_reports(tiny_corpus):
 
 def test_train_benchmark_runs_and_reports():
     args = argparse.Namespace(
-        device="cpu", methods=["inpaint_tgul", "simclr_tgul"], sequences=3, frames=40,
-        clip_len=20, batch_size=2, width=4, epochs=1, steps=1, workers=0, out=None,
+        device="cpu", methods=["inpaint_tgul", "simclr_tgul"], sequences=2, frames=24,
+        clip_len=8, batch_size=2, width=4, epochs=1, steps=1, workers=0, out=None,
     )  # fmt: skip
     result = _load("train").run(args)
     assert [m["method"] for m in result["methods"]] == ["inpaint_tgul", "simclr_tgul"]

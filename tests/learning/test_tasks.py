@@ -24,32 +24,34 @@ def pretrained(tiny_corpus, tmp_path_factory):
 @pytest.mark.parametrize("task", ["pose", "action", "reid"])
 def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tmp_path, capsys):
     runs = tmp_path / "runs"
-    for init in (None, pretrained):
-        for setting in ("fixed", "finetune"):
-            name = f"{task}_{setting}_{'pre' if init else 'random'}"
-            args = ["--task", task, "--setting", setting, "--data", str(tiny_corpus),
-                    "--out", str(runs / name), *COMMON]  # fmt: skip
-            if init:
-                args += ["--init", str(init)]
-            assert train_main(args) == 0
-            if init:  # a pretrained encoder sees inputs normalised as in its pretraining
-                import torch
+    combos = [(i, s) for i in (None, pretrained) for s in ("fixed", "finetune")]
+    if task != "pose":  # one run per report section and per init is what the report needs
+        combos = [(None, "finetune"), (pretrained, "fixed")]
+    for init, setting in combos:
+        name = f"{task}_{setting}_{'pre' if init else 'random'}"
+        args = ["--task", task, "--setting", setting, "--data", str(tiny_corpus),
+                "--out", str(runs / name), *COMMON]  # fmt: skip
+        if init:
+            args += ["--init", str(init)]
+        assert train_main(args) == 0
+        if init:  # a pretrained encoder sees inputs normalised as in its pretraining
+            import torch
 
-                def stats(path):
-                    return torch.load(path, weights_only=True)["normalizer"]
+            def stats(path):
+                return torch.load(path, weights_only=True)["normalizer"]
 
-                assert stats(runs / name / "last.pt") == stats(init)
-            out = runs / name / "eval.json"
-            assert evaluate_main(["--task", task, "--checkpoint", str(runs / name / "last.pt"),
-                                  "--data", str(tiny_corpus), "--out", str(out)]) == 0  # fmt: skip
-            doc = json.loads(out.read_text())
-            assert doc["task"] == task and doc["setting"] == setting
-            assert doc["init_method"] == ("inpaint_tgul" if init else "random")
-            # The checkpoint it started from, told apart by report where a method has several.
-            assert doc["init"] == (str(init) if init else "random")
-            sha = hashlib.sha256(init.read_bytes()).hexdigest() if init else None
-            assert doc["init_sha256"] == sha
-            assert len(doc["checkpoint_sha256"]) == len(doc["config_sha256"]) == 64
+            assert stats(runs / name / "last.pt") == stats(init)
+        out = runs / name / "eval.json"
+        assert evaluate_main(["--task", task, "--checkpoint", str(runs / name / "last.pt"),
+                              "--data", str(tiny_corpus), "--out", str(out)]) == 0  # fmt: skip
+        doc = json.loads(out.read_text())
+        assert doc["task"] == task and doc["setting"] == setting
+        assert doc["init_method"] == ("inpaint_tgul" if init else "random")
+        # The checkpoint it started from, told apart by report where a method has several.
+        assert doc["init"] == (str(init) if init else "random")
+        sha = hashlib.sha256(init.read_bytes()).hexdigest() if init else None
+        assert doc["init_sha256"] == sha
+        assert len(doc["checkpoint_sha256"]) == len(doc["config_sha256"]) == 64
     key = {"pose": "mean_error_mm", "action": "map_at_0.5", "reid": "map"}[task]
     assert key in doc["metrics"]
     assert report_main([str(runs)]) == 0

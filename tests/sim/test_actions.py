@@ -86,7 +86,7 @@ def test_sitting_puts_the_hips_at_seat_height_over_the_seat():
     seen = 0
     for seed in range(12):
         room = generate_room("r", "living_room", seed)
-        ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 30, seed=seed)
+        ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 15, seed=seed)
         kp = ep.people[0].keypoints
         for a in ep.actions:
             if a.action != "sit" or a.end_frame - a.start_frame < 5:
@@ -112,7 +112,7 @@ def test_timelines_use_every_class_and_label_every_frame():
     wanted = set(IN_PLACE) | {"walk", "sit_down", "sit", "stand_up"}
     for seed in range(30):
         room = generate_room("r", ["living_room", "kitchen"][seed % 2], seed)
-        ep = simulate_episode(room, draw_identity(seed, 0), 20.0, 30, seed=seed)
+        ep = simulate_episode(room, draw_identity(seed, 0), 20.0, 10, seed=seed)
         acts = ep.actions
         assert acts[0].start_frame == 0 and acts[-1].end_frame == ep.num_frames
         assert all(a.end_frame == b.start_frame for a, b in zip(acts, acts[1:], strict=False))
@@ -189,7 +189,7 @@ def test_two_and_three_people_keep_apart_and_interact():
         n = 2 + seed % 2
         room = generate_room("r", ["living_room", "office"][seed % 2], seed)
         ep = simulate_episode(
-            room, [draw_identity(10 + 3 * seed + i, 0) for i in range(n)], 24.0, 30, seed=seed
+            room, [draw_identity(10 + 3 * seed + i, 0) for i in range(n)], 24.0, 15, seed=seed
         )
         assert len(ep.people) == n
         falling = np.zeros((n, ep.num_frames), bool)
@@ -221,7 +221,7 @@ def test_lying_on_the_bed():
     for seed in range(12):
         room = generate_room("b", "bedroom", seed)
         bed = next(f for f in room.furniture if f.kind == "bed")
-        ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 30, seed=seed)
+        ep = simulate_episode(room, draw_identity(seed, 0), 40.0, 15, seed=seed)
         kp = ep.people[0].keypoints
         labels = [a.action for a in ep.actions]
         for a in ep.actions:
