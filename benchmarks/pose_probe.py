@@ -240,10 +240,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=4000, help="MLP steps [count]")
     p.add_argument("--out", default="", help="rows JSON (written atomically)")
     a = p.parse_args(argv)
-    rows = [r for c in a.corpora for r in probe(Path(c), a.every, a.steps)]
-    if a.out:
-        atomic_write_json(Path(a.out), rows)
-    else:
+    rows = []
+    for c in a.corpora:  # written after each corpus: a cut run keeps the corpora it finished
+        rows += probe(Path(c), a.every, a.steps)
+        if a.out:
+            atomic_write_json(Path(a.out), rows)
+    if not a.out:
         print(json.dumps(rows, indent=1))
     return 0
 
