@@ -345,6 +345,11 @@ _TRAIN_FIELDS = {
         "the heads' ROIs: 0 = each person's box; or the side of a fixed square window around "
         "it [m] (the body's size stays visible)",
     ),
+    "encoder_input": (
+        str,
+        "pose: what the encoder reads: map (each view's whole map) or window (each person's "
+        "--roi-window-m square at the input's resolution, following the box; faster)",
+    ),
     "task_pool": (
         _int_at_least(1),
         "action and re-ID heads: ROI bins per axis kept (1 = the mean; up to 6)",

@@ -6,6 +6,7 @@ Shapes: B clips, T frames, C channels; horizontal maps [B, T, Dh, A], vertical [
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import torch
@@ -47,6 +48,11 @@ class ModelConfig:
         width and place in the window stay visible to the heads).
       task_pool: ROI bins per axis the action and re-ID heads keep of each view's features (1:
         the mean over the ROI; more keep where in it the features lie: standing or lying).
+      encoder_input: what the pose model's encoder reads: ``map`` (each view's whole map; the
+        heads crop its features at the boxes, as TGUL does) or ``window`` (each person's
+        ``roi_window_m`` square of each view's map, resampled at the input's finest pixel
+        (``window_pixels``) and following the box frame by frame: the encoder sees only the
+        person, centred, for a fraction of the cost; needs ``roi_window_m`` > 0).
     """
 
     width: int = 16
@@ -60,6 +66,7 @@ class ModelConfig:
     pose_head: str = "frame"
     roi_window_m: float = 0.0
     task_pool: int = 1
+    encoder_input: str = "map"
 
     @property
     def temporal_reach(self) -> int:
@@ -70,7 +77,7 @@ class ModelConfig:
     @property
     def pose_reads_input(self) -> bool:
         """Whether the pose head reads the input heatmaps besides the encoder's features."""
-        return self.pose_crop > 0 or self.pose_head == "heatmap"
+        return self.pose_crop > 0 or self.pose_head == "heatmap" or self.encoder_input == "window"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -120,6 +127,21 @@ class ResBlock2d(nn.Module):
 
 FEATURE_STRIDE = 4
 """Input pixels per feature pixel (two stride-2 stages)."""
+
+ENCODER_INPUTS = ("map", "window")
+
+
+def window_pixels(grids: dict[str, GridSpec], window_m: float) -> int:
+    """Side [pixels] of the crops that sample a ``window_m`` [m] square at the finest pixel of
+    any view's grid, rounded up to a multiple of ``FEATURE_STRIDE``.
+
+    Raises:
+      ValueError: a window of 0 or less.
+    """
+    if not window_m > 0:
+        raise ValueError(f"a window crop needs a window side > 0 [m] (got {window_m})")
+    finest = min(min(g.pixel_size_m()) for g in grids.values())
+    return FEATURE_STRIDE * math.ceil(window_m / finest / FEATURE_STRIDE - 1e-9)
 
 
 class ViewEncoder(nn.Module):

@@ -38,6 +38,7 @@ from rfworld.learning.method_base import PretrainingMethod
 from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.model import (
     CROP_NETS,
+    ENCODER_INPUTS,
     POSE_HEADS,
     ModelConfig,
     to_channels_last,
@@ -57,6 +58,7 @@ _LEGACY_CONFIG = {
     "roi_window_m": 0.0,
     "task_pool": 1,
     "room_adversary": 0.0,
+    "encoder_input": "map",
 }
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
@@ -109,6 +111,9 @@ class TrainConfig:
         window around each box that the ROIs cover (``ModelConfig.roi_window_m``).
       task_pool: the action and re-ID heads' ROI bins per axis (``ModelConfig.task_pool``; 1 to
         the ROI's 6).
+      encoder_input: pose only: ``map`` (the encoder reads each view's whole map) or ``window``
+        (each person's ``roi_window_m`` square of the maps at the input's resolution, following
+        the box: ``ModelConfig.encoder_input``; needs ``roi_window_m`` > 0, not the heatmap head).
       room_adversary: re-ID only: 0, or the weight of a room discriminator on the embedding
         whose gradient reaches the network reversed (RF-ReID's environment discriminator), so the
         embedding carries the person and not the room the clip was recorded in.
@@ -151,6 +156,7 @@ class TrainConfig:
     pose_head: str = "frame"
     roi_window_m: float = 0.0
     task_pool: int = 1
+    encoder_input: str = "map"
     room_adversary: float = 0.0
     augment: str = "none"
     lr_schedule: str = "constant"
@@ -197,11 +203,20 @@ class TrainConfig:
             ("pose_crop_net", self.pose_crop_net, CROP_NETS),
             ("augment", self.augment, AUGMENTATIONS),
             ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
+            ("encoder_input", self.encoder_input, ENCODER_INPUTS),
         ):
             if value not in allowed:
                 raise InputError(
                     f"{name}: unknown {value!r}; choose one of: {', '.join(allowed)}", (name,)
                 )
+        if self.encoder_input == "window" and (
+            self.roi_window_m <= 0 or self.pose_head == "heatmap"
+        ):
+            raise InputError(
+                "encoder_input window: needs roi_window_m > 0 and a frame or temporal pose_head "
+                f"(got roi_window_m {self.roi_window_m}, pose_head {self.pose_head!r})",
+                ("encoder_input", "roi_window_m", "pose_head"),
+            )
         if self.stride < 0 or self.num_workers < 0 or not self.box_gate_m >= 0:
             raise InputError(
                 "stride, num_workers and box_gate_m must be >= 0",
@@ -258,6 +273,7 @@ class TrainConfig:
             pose_head=self.pose_head,
             roi_window_m=self.roi_window_m,
             task_pool=self.task_pool,
+            encoder_input=self.encoder_input,
         )
 
     def contrastive_config(self) -> ContrastiveConfig:

@@ -44,6 +44,7 @@ from rfworld.learning.inputs import (
 from rfworld.learning.loading import _dataset
 from rfworld.learning.metrics import ROOT_JOINTS, PoseError, mean_pose_error_mm, pose_error
 from rfworld.learning.model import (
+    ENCODER_INPUTS,
     FEATURE_STRIDE,
     ModelConfig,
     RadarEncoder,
@@ -52,17 +53,37 @@ from rfworld.learning.model import (
     per_person,
     pose_head,
     roi_boxes,
+    window_pixels,
 )
 from rfworld.learning.train import SETTINGS, RunHooks, TrainConfig, _device, _fit
 
 
 class PoseModel(nn.Module):
-    """Encoder + per-frame ROI Align at the person's boxes + pose head; keypoints [m] radar frame."""
+    """Encoder + per-frame ROI Align at the person's boxes + pose head; keypoints [m] radar frame.
+
+    With ``ModelConfig.encoder_input`` ``window`` the encoder reads each person's window crops
+    instead of the whole maps (the people of a batch packed into one pass), and the head reads
+    all of its features.
+
+    Raises:
+      ValueError: an unknown encoder input, or a window input without a window or with the
+        heatmap head (which reads the whole maps).
+    """
 
     def __init__(self, cfg: ModelConfig, grids: dict[str, GridSpec]):
         super().__init__()
+        if cfg.encoder_input not in ENCODER_INPUTS:
+            raise ValueError(
+                f"encoder_input: unknown {cfg.encoder_input!r}; choose one of: "
+                f"{', '.join(ENCODER_INPUTS)}"
+            )
         self.cfg = cfg
         self.grids = grids
+        self.window_px = 0
+        if cfg.encoder_input == "window":
+            if cfg.pose_head == "heatmap":
+                raise ValueError("encoder_input window: not with the heatmap head")
+            self.window_px = window_pixels(grids, cfg.roi_window_m)
         self.encoder = RadarEncoder(cfg)
         self.head = pose_head(cfg, self.encoder.out_channels, grids)
 
@@ -72,26 +93,58 @@ class PoseModel(nn.Module):
         """x {view: [B, T, H, W]}, boxes {view: [B, T, 4]} -> [B, T, 14, 3] keypoints [m], or
         boxes {view: [B, T, P, 4]} (P people, one encoder pass) -> [B, T, P, 14, 3]. ``feats``:
         the encoder's output for x when already known (a frozen encoder's, cached)."""
+        if self.window_px:
+            return self._window_keypoints(x, boxes)
         feats = self.encoder(x) if feats is None else feats
         if self.cfg.pose_head == "heatmap":
             return self._heatmap_keypoints(x, feats, boxes)
 
         def one(box):
-            b, t = box["horizontal"].shape[:2]
             at = roi_boxes(box, self.grids, self.cfg.roi_window_m)
             rois = {
-                v: crop_rois(feats[v], at[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE).flatten(0, 1)
+                v: crop_rois(feats[v], at[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE)
                 for v in VIEWS
             }
-            anchor = box_anchor_m(box, self.grids)
-            crops = None
-            if self.cfg.pose_crop > 0:
-                n = self.cfg.pose_crop
-                crops = {v: crop_rois(x[v][:, None], at[v], n, 1.0).flatten(0, 1) for v in VIEWS}
-            offsets = self.head(rois, box_track(anchor, has_box(box)), crops).view(b, t, -1, 3)
-            return anchor[:, :, None, :] + offsets
+            return self._decode(x, box, at, rois)
 
         return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
+
+    def _decode(self, x, box, at, rois) -> torch.Tensor:
+        """[B, T, 14, 3] keypoints [m] of one person from their ROI features {view: [B, T, C, r,
+        r]}, their boxes {view: [B, T, 4]}, the ROIs ``at`` {view: [B, T, 4]} and the maps x."""
+        b, t = box["horizontal"].shape[:2]
+        anchor = box_anchor_m(box, self.grids)
+        crops = None
+        if self.cfg.pose_crop > 0:
+            n = self.cfg.pose_crop
+            crops = {v: crop_rois(x[v][:, None], at[v], n, 1.0).flatten(0, 1) for v in VIEWS}
+        rois = {v: r.flatten(0, 1) for v, r in rois.items()}
+        offsets = self.head(rois, box_track(anchor, has_box(box)), crops).view(b, t, -1, 3)
+        return anchor[:, :, None, :] + offsets
+
+    def _window_keypoints(self, x, boxes) -> torch.Tensor:
+        """``forward`` with the encoder on window crops: the people with a box somewhere in their
+        clip are packed into one batch and encoded once; the others' keypoints are 0."""
+        single = boxes["horizontal"].dim() == 3
+        if single:
+            boxes = {v: b[:, :, None] for v, b in boxes.items()}
+        b, t, p = boxes["horizontal"].shape[:3]
+        flat = {v: bx.transpose(1, 2).reshape(b * p, t, 4) for v, bx in boxes.items()}
+        rows = has_box(flat).any(1).nonzero()[:, 0]  # the person-clips to encode
+        box = {v: f[rows] for v, f in flat.items()}
+        maps = {v: x[v][rows // p] for v in VIEWS}
+        at = roi_boxes(box, self.grids, self.cfg.roi_window_m)
+        n = self.window_px
+        crops = {v: crop_rois(maps[v][:, None], at[v], n, 1.0)[:, :, 0] for v in VIEWS}
+        feats = self.encoder(crops)
+        whole = at["horizontal"].new_tensor([0.0, 0.0, n, n]).expand(at["horizontal"].shape)
+        rois = {
+            v: crop_rois(feats[v], whole, self.cfg.roi_size, 1.0 / FEATURE_STRIDE) for v in VIEWS
+        }
+        keypoints = self._decode(maps, box, at, rois)
+        out = keypoints.new_zeros((b * p, *keypoints.shape[1:])).index_copy(0, rows, keypoints)
+        out = out.view(b, p, *keypoints.shape[1:]).transpose(1, 2)
+        return out[:, :, 0] if single else out
 
     def _heatmap_keypoints(self, x, feats, boxes) -> torch.Tensor:
         """The heatmap head's keypoints (``forward``'s shapes): every frame's maps and features
