@@ -6,6 +6,7 @@
 # from a copy of the tree, with the kit on PYTHONPATH; rows, logs and probes under OUT/RADAR.
 #   RADARS="rfpose hires" GEN_ARGS="--rooms 20 --subjects 334 --duration 10 --storage float16"
 #   RUN_ARGS="--epochs 10 --batch-frames 960 --width 16" SPECS="9:30:pose:frame" OUT=DIR
+#   PAR=2: the specs of one radar two at a time (default one)
 set -uo pipefail
 OUT=${OUT:?a directory for the results}
 RADARS=${RADARS:-rfpose hires}
@@ -19,7 +20,7 @@ for radar in $RADARS; do
   date; echo "generating $radar"
   OUT=$OUT/$radar PHASE=gen CORPUS=$corpus NO_ALIGN=1 WORKERS=$(( $(nproc) - 4 )) \
     GEN_ARGS="$GEN_ARGS --radar $radar" bash benchmarks/gpu/learnability.sh
-  (OUT=$OUT/$radar PHASE=train CORPUS=$corpus RUNS=$HOME/upper_runs SPECS="$SPECS" PAR=1 \
+  (OUT=$OUT/$radar PHASE=train CORPUS=$corpus RUNS=$HOME/upper_runs SPECS="$SPECS" PAR=${PAR:-1} \
     NW=$(( per > 2 ? per - 1 : 1 )) OMP_NUM_THREADS=$per BUDGET=${BUDGET:-3000} RUN_ARGS="$RUN_ARGS" \
     bash benchmarks/gpu/learnability.sh > "$OUT/$radar/train.txt" 2>&1) &
 done
