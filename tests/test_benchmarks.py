@@ -484,3 +484,13 @@ def test_outside_reference_matches_an_image_theory_path_as_its_reference(tmp_pat
     assert all(0.001 < r["rcs_m2_median"] < 10.0 for r in rows)
     assert rows[1]["rcs_m2_mean"] > rows[0]["rcs_m2_mean"]  # clothing only lowers the return
     assert all(abs(r["sphere_db"]) < 2.0 for r in rows)  # the metal sphere: pi a^2
+
+
+def test_pose_step_benchmark_times_both_encoder_inputs(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    out = tmp_path / "pose_step.json"
+    args = ["--radars", "rfpose", "--clips", "1", "--frames", "4", "--width", "2", "--steps", "1"]
+    assert _load("pose_step").main([*args, "--out", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["map_step_s"] > 0 and row["window_step_s"] > 0
+    assert row["speedup"] == row["map_step_s"] / row["window_step_s"]
