@@ -80,6 +80,8 @@ def test_several_people_give_what_each_gives_alone():
             alone = model(x, {v: b[:, :, k] for v, b in three.items()})
             torch.testing.assert_close(every[:, :, k], alone)
         assert (every[:, :, 2] == 0).all() and (every[1, :, 1] == 0).all()
+        nobody = {v: torch.zeros_like(b) for v, b in three.items()}
+        assert (model.train()(x, nobody) == 0).all()
 
 
 def test_a_window_input_needs_a_window_and_a_frame_or_temporal_head():

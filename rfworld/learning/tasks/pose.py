@@ -131,6 +131,9 @@ class PoseModel(nn.Module):
         b, t, p = boxes["horizontal"].shape[:3]
         flat = {v: bx.transpose(1, 2).reshape(b * p, t, 4) for v, bx in boxes.items()}
         rows = has_box(flat).any(1).nonzero()[:, 0]  # the person-clips to encode
+        if not len(rows):  # nobody in the batch
+            none = x["horizontal"].new_zeros((b, t, p, self.head.num_keypoints, 3))
+            return none[:, :, 0] if single else none
         box = {v: f[rows] for v, f in flat.items()}
         maps = {v: x[v][rows // p] for v in VIEWS}
         at = roi_boxes(box, self.grids, self.cfg.roi_window_m)
