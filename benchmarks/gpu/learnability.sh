@@ -33,8 +33,9 @@ one() {  # HOURS:CONTEXT:TASK:HEAD[:CORPUS[:ARGS]]
   python benchmarks/learnability.py run --corpus "$corpus" --hours "$h" --contexts "$c" \
     --tasks "$t" --pose-head "${head:-frame}" --device "$DEVICE" --runs "$RUNS" \
     --num-workers ${NW:-3} ${RUN_ARGS:-} $args --out "$RUNS/rows_$tag.json" > "$RUNS/log_$tag.txt" 2>&1
+  cp "$RUNS/rows_$tag.json" "$OUT/" 2>/dev/null || true  # a call that ends early still has them
 }
-export -f one; export CORPUS RUNS DEVICE NW RUN_ARGS
+export -f one; export CORPUS RUNS DEVICE NW RUN_ARGS OUT
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(( $(nproc) / ${PAR:-4} > 0 ? $(nproc) / ${PAR:-4} : 1 ))}
 timeout ${BUDGET:-540} bash -c 'printf "%s\n" $SPECS | xargs -P ${PAR:-4} -I{} bash -c "one {}"' || true
 nvidia-smi --query-gpu=name,memory.used --format=csv,noheader 2>/dev/null
