@@ -159,10 +159,12 @@ def detect_people(
     rows, cols = _centres(gh)
     rows_v, cols_v = _centres(gv)
     found = []
-    for k in range(1, count + 1):
-        r, c = np.nonzero(labels == k)
-        if not len(r):
-            continue
+    cells = np.flatnonzero(labels)  # every labelled cell once, grouped by label below
+    order = np.argsort(labels.ravel()[cells], kind="stable")
+    cells = cells[order]
+    starts = np.flatnonzero(np.diff(labels.ravel()[cells], prepend=0))
+    for group in np.split(cells, starts[1:]):
+        r, c = np.unravel_index(group, labels.shape)
         w = horizontal[r, c]
         total = float(w.sum())
         if not total > 0:
