@@ -170,7 +170,10 @@ def track_sequence(
       grids: the corpus grids by view; fps: frame rate [1/s]; config: parameters.
     """
     from rfworld.learning.tracking.cfar import ca_cfar
-    from rfworld.learning.tracking.detect import detect_people  # scipy: only tracking needs it
+    from rfworld.learning.tracking.detect import (  # scipy: only tracking needs it
+        detect_people,
+        group_cells,
+    )
     from rfworld.learning.tracking.kalman import MotionModel
     from rfworld.learning.tracking.multi_target import MultiTargetTracker
 
@@ -194,9 +197,9 @@ def track_sequence(
     strength = np.zeros(p)
     lo_w, hi_w = cfg.box_width_m
     lo_h, hi_h = cfg.box_height_m
-    hits = ca_cfar(rh, cfg.detector.cfar).detected
+    groups = group_cells(ca_cfar(rh, cfg.detector.cfar).detected, gh, cfg.detector)
     for t in range(t_count):
-        alive = mtt.step(detect_people(rh[t], rv[t], grids, cfg.detector, hits[t]))
+        alive = mtt.step(detect_people(rh[t], rv[t], grids, cfg.detector, groups=groups[t]))
         live = {tr.track_id for tr in alive}
         slot_of = {k: s for k, s in slot_of.items() if k in live}
         for tr in sorted(alive, key=lambda a: a.born):

@@ -127,12 +127,39 @@ def _peak_position(power, rows, cols, i: int, j: int) -> tuple[float, float]:
     return float(rows[i] + di * step_r), float(cols[j] + dj * step_c)
 
 
+def group_cells(hits: np.ndarray, grid: GridSpec, config: DetectorConfig) -> np.ndarray:
+    """[H, W] or [T, H, W] int: the CFAR cells ``hits`` (same shape, bool) of each map numbered
+    by the person-sized group they belong to (cells within ``merge_m`` of each other join), 0
+    elsewhere; the maps of a sequence are grouped apart, numbered in raster order as one map at
+    a time would be (one pass over the sequence is faster).
+
+    Raises:
+      ValueError: hits of other than two or three dimensions.
+    """
+    from scipy import ndimage  # imported here: training on labelled boxes needs no scipy
+
+    if hits.ndim not in (2, 3):
+        raise ValueError(f"CFAR cells: need [H, W] or [T, H, W] (got shape {hits.shape})")
+    step = grid.pixel_size_m()
+    reach = [max(1, int(round(m / 2 / s))) for m, s in zip(config.merge_m, step, strict=True)]
+    lead = (1,) * (hits.ndim - 2)  # no growth or links across the maps of a sequence
+    grown = ndimage.binary_dilation(
+        hits, np.ones(lead + (2 * reach[0] + 1, 2 * reach[1] + 1), bool)
+    )
+    cross = ndimage.generate_binary_structure(2, 1)
+    if hits.ndim == 3:
+        cross = np.stack([np.zeros_like(cross), cross, np.zeros_like(cross)])
+    labels, _ = ndimage.label(grown, cross)
+    return np.where(hits, labels, 0)
+
+
 def detect_people(
     horizontal: np.ndarray,
     vertical: np.ndarray,
     grids: dict[str, GridSpec],
     config: DetectorConfig | None = None,
     hits: np.ndarray | None = None,
+    groups: np.ndarray | None = None,
 ) -> list[Detection]:
     """People in one frame, strongest first.
 
@@ -142,20 +169,18 @@ def detect_people(
       grids: the views' grids by name (``horizontal``, ``vertical``).
       hits: the horizontal view's CFAR detections [depth, azimuth] when already known (CFAR
         runs on a whole sequence at once faster than frame by frame).
+      groups: ``group_cells`` of those detections when already known (likewise).
     """
-    from scipy import ndimage  # imported here: training on labelled boxes needs no scipy
-
     cfg = (config or DetectorConfig()).validated()
     gh, gv = grids["horizontal"], grids["vertical"]
-    if hits is None:
-        hits = ca_cfar(horizontal, cfg.cfar).detected
-    if not hits.any():
+    if groups is None:
+        if hits is None:
+            hits = ca_cfar(horizontal, cfg.cfar).detected
+        groups = group_cells(hits, gh, cfg)
+    labels = groups
+    if not labels.any():
         return []
     step = gh.pixel_size_m()
-    reach = [max(1, int(round(m / 2 / s))) for m, s in zip(cfg.merge_m, step, strict=True)]
-    grown = ndimage.binary_dilation(hits, np.ones((2 * reach[0] + 1, 2 * reach[1] + 1), bool))
-    labels, count = ndimage.label(grown)
-    labels = np.where(hits, labels, 0)
     rows, cols = _centres(gh)
     rows_v, cols_v = _centres(gv)
     found = []

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rfworld.datasets.schema import GridSpec
-from rfworld.learning.tracking.detect import DetectorConfig, detect_people
+from rfworld.learning.tracking.detect import DetectorConfig, detect_people, group_cells
 
 GRIDS = {
     "horizontal": GridSpec.from_dict(
@@ -67,3 +67,28 @@ def test_bad_config_is_refused():
         DetectorConfig(merge_m=(0.0, 0.5)).validated()
     with pytest.raises(ValueError):
         DetectorConfig(max_detections=0).validated()
+
+
+def test_a_sequence_is_grouped_as_its_maps_are_one_at_a_time():
+    """``group_cells`` over [T, H, W] gives each map the groups, in the same order, that scipy's
+    dilation and labelling of that map alone give, and links no cells across maps (a body
+    standing still hits the same cells frame after frame)."""
+    from scipy import ndimage
+
+    grid = GRIDS["horizontal"]
+    rng = np.random.default_rng(0)
+    hits = rng.random((4, *grid.shape)) > 0.97
+    hits[1:3, 20:24, 30:33] = True  # the same cells in consecutive maps
+    cfg = DetectorConfig()
+    seq = group_cells(hits, grid, cfg)
+    reach = [
+        max(1, round(m / 2 / s)) for m, s in zip(cfg.merge_m, grid.pixel_size_m(), strict=True)
+    ]
+    box = np.ones((2 * reach[0] + 1, 2 * reach[1] + 1), bool)
+    for t in range(len(hits)):
+        ref = np.where(hits[t], ndimage.label(ndimage.binary_dilation(hits[t], box))[0], 0)
+        rank = lambda g: np.unique(g, return_inverse=True)[1].reshape(g.shape)  # noqa: E731
+        assert np.array_equal(rank(seq[t]), rank(ref)) and ref.max() > 1
+    assert not (set(np.unique(seq[1])) & set(np.unique(seq[2]))) - {0}
+    with pytest.raises(ValueError, match=r"\[H, W\] or \[T, H, W\]"):
+        group_cells(hits[0, 0], grid, cfg)
