@@ -141,6 +141,14 @@ class GridSpec:
         (r0, r1), (c0, c1) = self.extent_m
         return ((r1 - r0) / self.shape[0], (c1 - c0) / self.shape[1])
 
+    def centers_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """([rows], [cols]) metric coordinates [m] of the pixel centres."""
+        (r0, r1), (c0, c1) = self.extent_m
+        nr, nc = self.shape
+        return r0 + (np.arange(nr) + 0.5) * (r1 - r0) / nr, c0 + (np.arange(nc) + 0.5) * (
+            c1 - c0
+        ) / nc
+
     def to_pixel(self, row_m: np.ndarray, col_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Metric (row, col) coordinates [m] to continuous pixel coordinates (row, col)."""
         (r0, _), (c0, _) = self.extent_m

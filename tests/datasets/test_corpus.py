@@ -9,7 +9,7 @@ import torch
 
 from rfworld.datasets import validate_corpus
 from rfworld.datasets.reader import RadarClipDataset
-from rfworld.datasets.schema import KEYPOINT_NAMES, SCHEMA_VERSION, read_manifest
+from rfworld.datasets.schema import KEYPOINT_NAMES, SCHEMA_VERSION, GridSpec, read_manifest
 from rfworld.pipeline import generate_corpus
 
 from ..conftest import TINY
@@ -108,7 +108,6 @@ def test_reader_yields_clips_with_labels(tiny_corpus):
 
 def test_boxes_contain_the_projected_keypoints(tiny_corpus):
     from rfworld.datasets.preview import project_keypoints
-    from rfworld.datasets.schema import GridSpec
 
     m = read_manifest(tiny_corpus)
     e = m["sequences"][0]
@@ -138,3 +137,11 @@ def test_reader_gives_the_same_clips_through_dataloader_workers(tiny_corpus):
     for a, b in zip(one, two, strict=True):
         for key in ("horizontal", "vertical", "keypoints", "boxes_horizontal", "actions"):
             assert torch.equal(a[key], b[key])
+
+
+def test_grid_pixel_centres_map_to_the_middle_of_their_pixels():
+    grid = GridSpec(("depth", "elevation"), ((0.0, 8.0), (-1.6, 2.0)), (96, 48))
+    rows, cols = grid.centers_m()
+    r, c = grid.to_pixel(rows, cols)
+    np.testing.assert_allclose(r, np.arange(96) + 0.5)
+    np.testing.assert_allclose(c, np.arange(48) + 0.5)

@@ -79,13 +79,6 @@ class Detection:
     z_peak_m: float
 
 
-def _centres(grid: GridSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column centres [m] of a grid."""
-    (r0, r1), (c0, c1) = grid.extent_m
-    nr, nc = grid.shape
-    return r0 + (np.arange(nr) + 0.5) * (r1 - r0) / nr, c0 + (np.arange(nc) + 0.5) * (c1 - c0) / nc
-
-
 def _elevation(
     vertical: np.ndarray,
     rows: np.ndarray,
@@ -177,19 +170,17 @@ def detect_people(
         if hits is None:
             hits = ca_cfar(horizontal, cfg.cfar).detected
         groups = group_cells(hits, gh, cfg)
-    labels = groups
-    if not labels.any():
+    if not groups.any():
         return []
     step = gh.pixel_size_m()
-    rows, cols = _centres(gh)
-    rows_v, cols_v = _centres(gv)
+    rows, cols = gh.centers_m()
+    rows_v, cols_v = gv.centers_m()
     found = []
-    cells = np.flatnonzero(labels)  # every labelled cell once, grouped by label below
-    order = np.argsort(labels.ravel()[cells], kind="stable")
-    cells = cells[order]
-    starts = np.flatnonzero(np.diff(labels.ravel()[cells], prepend=0))
+    cells = np.flatnonzero(groups)  # every grouped cell once, in groups below
+    cells = cells[np.argsort(groups.ravel()[cells], kind="stable")]
+    starts = np.flatnonzero(np.diff(groups.ravel()[cells], prepend=0))
     for group in np.split(cells, starts[1:]):
-        r, c = np.unravel_index(group, labels.shape)
+        r, c = np.unravel_index(group, groups.shape)
         w = horizontal[r, c]
         total = float(w.sum())
         if not total > 0:
