@@ -131,11 +131,18 @@ class PoseModel(nn.Module):
         b, t, p = boxes["horizontal"].shape[:3]
         flat = {v: bx.transpose(1, 2).reshape(b * p, t, 4) for v, bx in boxes.items()}
         rows = has_box(flat).any(1).nonzero()[:, 0]  # the person-clips to encode
-        if not len(rows):  # nobody in the batch
-            none = x["horizontal"].new_zeros((b, t, p, self.head.num_keypoints, 3))
-            return none[:, :, 0] if single else none
-        box = {v: f[rows] for v, f in flat.items()}
-        maps = {v: x[v][rows // p] for v in VIEWS}
+        if len(rows):
+            maps = {v: x[v][rows // p] for v in VIEWS}
+            keypoints = self._window_person_keypoints(maps, {v: f[rows] for v, f in flat.items()})
+            out = keypoints.new_zeros((b * p, *keypoints.shape[1:])).index_copy(0, rows, keypoints)
+        else:  # nobody in the batch: no encoder pass
+            out = x["horizontal"].new_zeros((b * p, t, self.head.num_keypoints, 3))
+        out = out.view(b, p, *out.shape[1:]).transpose(1, 2)
+        return out[:, :, 0] if single else out
+
+    def _window_person_keypoints(self, maps, box) -> torch.Tensor:
+        """[N, T, 14, 3] keypoints [m] of N people from their clips' maps {view: [N, T, H, W]}
+        and their boxes {view: [N, T, 4]}, the encoder on their window crops."""
         at = roi_boxes(box, self.grids, self.cfg.roi_window_m)
         n = self.window_px
         crops = {v: crop_rois(maps[v][:, None], at[v], n, 1.0)[:, :, 0] for v in VIEWS}
@@ -144,10 +151,7 @@ class PoseModel(nn.Module):
         rois = {
             v: crop_rois(feats[v], whole, self.cfg.roi_size, 1.0 / FEATURE_STRIDE) for v in VIEWS
         }
-        keypoints = self._decode(maps, box, at, rois)
-        out = keypoints.new_zeros((b * p, *keypoints.shape[1:])).index_copy(0, rows, keypoints)
-        out = out.view(b, p, *keypoints.shape[1:]).transpose(1, 2)
-        return out[:, :, 0] if single else out
+        return self._decode(maps, box, at, rois)
 
     def _heatmap_keypoints(self, x, feats, boxes) -> torch.Tensor:
         """The heatmap head's keypoints (``forward``'s shapes): every frame's maps and features
