@@ -13,6 +13,7 @@ import contextlib
 import json
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import torch
@@ -26,17 +27,22 @@ from rfworld.learning.tasks.pose import PoseModel
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
 from provenance import card, commit  # noqa: E402
 
-GRIDS = {  # (horizontal rows, cols), (vertical rows, cols) over the presets' extents
-    "rfpose": ((96, 96), (96, 48)),
-    "hires": ((160, 128), (160, 64)),
-}
+RADARS = ("rfpose", "hires")
+PRESETS = Path(__file__).resolve().parents[1] / "rfworld" / "rf_render" / "presets"
+"""The preset radar files, read here as TOML (the renderer itself is not needed)."""
 
 
 def grids(name: str) -> dict[str, GridSpec]:
-    (hr, hc), (vr, vc) = GRIDS[name]
+    """The heatmap grids of preset ``name`` (its ``[grids]`` table)."""
+    g = tomllib.loads((PRESETS / f"{name}.toml").read_text())["grids"]
+    depth = tuple(g["depth_m"])
     return {
-        "horizontal": GridSpec(("depth", "azimuth"), ((0.0, 8.0), (-4.0, 4.0)), (hr, hc)),
-        "vertical": GridSpec(("depth", "elevation"), ((0.0, 8.0), (-1.6, 2.0)), (vr, vc)),
+        "horizontal": GridSpec(
+            ("depth", "azimuth"), (depth, tuple(g["azimuth_m"])), tuple(g["horizontal_shape"])
+        ),
+        "vertical": GridSpec(
+            ("depth", "elevation"), (depth, tuple(g["elevation_m"])), tuple(g["vertical_shape"])
+        ),
     }
 
 
@@ -81,7 +87,7 @@ def step_seconds(
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--device", default="cpu")
-    p.add_argument("--radars", nargs="+", default=list(GRIDS), choices=list(GRIDS))
+    p.add_argument("--radars", nargs="+", default=list(RADARS), choices=RADARS)
     p.add_argument("--clips", type=int, default=32, help="clips per step [count]")
     p.add_argument("--frames", type=int, default=30, help="frames per clip [count]")
     p.add_argument("--width", type=int, default=16)
