@@ -14,11 +14,12 @@ GEN_ARGS=${GEN_ARGS:---rooms 20 --subjects 334 --sequences-per-subject 1 --durat
 RUN_ARGS=${RUN_ARGS:---epochs 10 --batch-frames 960 --width 16 --augment mirror --lr-schedule cosine --roi-window-m 2.4}
 SPECS=${SPECS:-9:30:pose:frame}
 n=$(wc -w <<< "$RADARS"); per=$(( $(nproc) / (n * ${PAR:-1}) ))
+workers=${WORKERS:-$(( $(nproc) > 4 ? $(nproc) - 4 : 0 ))}
 corpora=()
 for radar in $RADARS; do
   corpus=$HOME/upper_$radar; corpora+=("$corpus"); mkdir -p "$OUT/$radar"
   date; echo "generating $radar"
-  OUT=$OUT/$radar PHASE=gen CORPUS=$corpus NO_ALIGN=1 WORKERS=$(( $(nproc) - 4 )) \
+  OUT=$OUT/$radar PHASE=gen CORPUS=$corpus NO_ALIGN=1 WORKERS=$workers \
     GEN_ARGS="$GEN_ARGS --radar $radar" bash benchmarks/gpu/learnability.sh
   (OUT=$OUT/$radar PHASE=train CORPUS=$corpus RUNS=$HOME/upper_runs SPECS="$SPECS" PAR=${PAR:-1} \
     NW=$(( per > 2 ? per - 1 : 1 )) OMP_NUM_THREADS=$per BUDGET=${BUDGET:-3000} RUN_ARGS="$RUN_ARGS" \
