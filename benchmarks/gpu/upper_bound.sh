@@ -10,7 +10,7 @@
 set -uo pipefail
 OUT=${OUT:?a directory for the results}
 RADARS=${RADARS:-rfpose hires}
-GEN_ARGS=${GEN_ARGS:---rooms 20 --subjects 334 --sequences-per-subject 1 --duration 10 --storage float16}
+GEN_ARGS=${GEN_ARGS:---rooms 20 --subjects 334 --sequences-per-subject 2 --duration 10 --storage float16}
 RUN_ARGS=${RUN_ARGS:---epochs 10 --batch-frames 960 --width 16 --augment mirror --lr-schedule cosine --roi-window-m 2.4}
 SPECS=${SPECS:-9:30:pose:frame}
 n=$(wc -w <<< "$RADARS"); per=$(( $(nproc) / (n * ${PAR:-1}) ))
