@@ -52,23 +52,25 @@ def threshold_factor(training_cells: np.ndarray | int, false_alarm_rate: float) 
     return n * (false_alarm_rate ** (-1.0 / np.maximum(n, 1.0)) - 1.0)
 
 
-def _box_sums(x: np.ndarray, half: tuple[int, int]) -> np.ndarray:
-    """Sums of x [..., H, W] over the (2 hr + 1) x (2 hc + 1) box around each cell, clipped to the
-    map (a summed-area table)."""
-    h, w = x.shape[-2:]
-    hr, hc = half
-    s = np.zeros(x.shape[:-2] + (h + 1, w + 1))
-    s[..., 1:, 1:] = x.cumsum(-2).cumsum(-1)
-    r0 = np.clip(np.arange(h) - hr, 0, h)
-    r1 = np.clip(np.arange(h) + hr + 1, 0, h)
-    c0 = np.clip(np.arange(w) - hc, 0, w)
-    c1 = np.clip(np.arange(w) + hc + 1, 0, w)
-    return (
-        s[..., r1[:, None], c1[None, :]]
-        - s[..., r0[:, None], c1[None, :]]
-        - s[..., r1[:, None], c0[None, :]]
-        + s[..., r0[:, None], c0[None, :]]
-    )
+def _summed_area(x: np.ndarray, reach: tuple[int, int]) -> np.ndarray:
+    """[..., H + 2 rr + 1, W + 2 rc + 1] summed-area table of x [..., H, W] with ``reach`` (rr,
+    rc) cells of zeros around it (and a leading zero row and column), so that boxes reaching up
+    to that far off the map read it with slices. Sums of zeros are exact, so the table's values
+    over the map are those of the table without the margin."""
+    rr, rc = reach
+    s = np.zeros(x.shape[:-2] + (x.shape[-2] + 2 * rr + 1, x.shape[-1] + 2 * rc + 1))
+    s[..., rr + 1 : rr + 1 + x.shape[-2], rc + 1 : rc + 1 + x.shape[-1]] = x
+    return s.cumsum(-2, out=s).cumsum(-1, out=s)
+
+
+def _box_sums(table: np.ndarray, reach: tuple[int, int], half: tuple[int, int]) -> np.ndarray:
+    """Sums over the (2 hr + 1) x (2 hc + 1) box around each cell, clipped to the map, from a
+    ``_summed_area`` table with margins ``reach`` >= ``half``."""
+    (rr, rc), (hr, hc) = reach, half
+    h, w = table.shape[-2] - 2 * rr - 1, table.shape[-1] - 2 * rc - 1
+    r0, r1 = slice(rr - hr, rr - hr + h), slice(rr + hr + 1, rr + hr + 1 + h)
+    c0, c1 = slice(rc - hc, rc - hc + w), slice(rc + hc + 1, rc + hc + 1 + w)
+    return table[..., r1, c1] - table[..., r0, c1] - table[..., r1, c0] + table[..., r0, c0]
 
 
 @dataclass(frozen=True)
@@ -93,8 +95,11 @@ def ca_cfar(power: np.ndarray, config: CfarConfig | None = None) -> CfarResult:
         raise ValueError(f"CFAR needs maps [..., H, W] (got shape {p.shape})")
     (gr, gc), (tr, tc) = cfg.guard_cells, cfg.training_cells
     outer, inner = (gr + tr, gc + tc), (gr, gc)
-    ones = np.ones(p.shape[-2:])
-    count = _box_sums(ones, outer) - _box_sums(ones, inner)  # training cells per cell [H, W]
-    noise = (_box_sums(p, outer) - _box_sums(p, inner)) / np.maximum(count, 1.0)
+    ones = _summed_area(np.ones(p.shape[-2:]), outer)
+    count = _box_sums(ones, outer, outer) - _box_sums(ones, outer, inner)  # training cells [H, W]
+    table = _summed_area(p, outer)
+    noise = (_box_sums(table, outer, outer) - _box_sums(table, outer, inner)) / np.maximum(
+        count, 1.0
+    )
     threshold = threshold_factor(count, cfg.false_alarm_rate) * noise
     return CfarResult(p > threshold, threshold, noise)

@@ -106,7 +106,7 @@ def _vertex(lo: float, mid: float, hi: float) -> float:
     neighbouring cells: exact for a Gaussian peak, close for a beam's main lobe."""
     a, b, c = (np.log(max(v, 1e-300)) for v in (lo, mid, hi))
     den = a - 2 * b + c
-    return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) if den < 0 else 0.0
+    return min(max(float(0.5 * (a - c) / den), -0.5), 0.5) if den < 0 else 0.0
 
 
 def _peak_position(power, rows, cols, i: int, j: int) -> tuple[float, float]:
@@ -135,14 +135,15 @@ def group_cells(hits: np.ndarray, grid: GridSpec, config: DetectorConfig) -> np.
         raise ValueError(f"CFAR cells: need [H, W] or [T, H, W] (got shape {hits.shape})")
     step = grid.pixel_size_m()
     reach = [max(1, int(round(m / 2 / s))) for m, s in zip(config.merge_m, step, strict=True)]
-    lead = (1,) * (hits.ndim - 2)  # no growth or links across the maps of a sequence
-    grown = ndimage.binary_dilation(
-        hits, np.ones(lead + (2 * reach[0] + 1, 2 * reach[1] + 1), bool)
-    )
+    # Grown by the (2 r + 1)-cell rectangle, one axis after the other (a rectangle is the sum of
+    # its sides), within each map: no growth or links across the maps of a sequence.
+    grown = np.ascontiguousarray(hits, bool).view(np.uint8)
+    for axis, r in zip((-2, -1), reach, strict=True):
+        grown = ndimage.maximum_filter1d(grown, 2 * r + 1, axis=axis, mode="constant")
     cross = ndimage.generate_binary_structure(2, 1)
     if hits.ndim == 3:
         cross = np.stack([np.zeros_like(cross), cross, np.zeros_like(cross)])
-    labels, _ = ndimage.label(grown, cross)
+    labels, _ = ndimage.label(grown.view(bool), cross)
     return np.where(hits, labels, 0)
 
 
@@ -175,24 +176,25 @@ def detect_people(
     step = gh.pixel_size_m()
     rows, cols = gh.centers_m()
     rows_v, cols_v = gv.centers_m()
-    found = []
     cells = np.flatnonzero(groups)  # every grouped cell once, in groups below
     cells = cells[np.argsort(groups.ravel()[cells], kind="stable")]
     starts = np.flatnonzero(np.diff(groups.ravel()[cells], prepend=0))
+    power = horizontal.ravel()
+    found = []  # (summed power, cells) per group; placed below only if kept
     for group in np.split(cells, starts[1:]):
-        r, c = np.unravel_index(group, groups.shape)
-        w = horizontal[r, c]
-        total = float(w.sum())
-        if not total > 0:
-            continue
-        depth, x = _peak_position(horizontal, rows, cols, r[np.argmax(w)], c[np.argmax(w)])
-        found.append((total, depth, x, np.ptp(cols[c]) + step[1], np.ptp(rows[r]) + step[0]))
+        total = float(power[group].sum())
+        if total > 0:
+            found.append((total, group))
     found.sort(key=lambda g: -g[0])
     if found:
         weakest = found[0][0] * 10 ** (-cfg.keep_within_db / 10)
         found = [g for g in found if g[0] >= weakest]
     out = []
-    for total, depth, x, width, extent in found[: cfg.max_detections]:
+    for total, group in found[: cfg.max_detections]:
+        r, c = np.unravel_index(group, groups.shape)
+        k = int(np.argmax(power[group]))
+        depth, x = _peak_position(horizontal, rows, cols, r[k], c[k])
+        width, extent = np.ptp(cols[c]) + step[1], np.ptp(rows[r]) + step[0]
         # Horizontal depth sqrt(y^2 + z^2); vertical depth sqrt(x^2 + y^2). The vertical band is
         # read at z = 0 (the radar's height: the range differs by z^2 / 2 depth, a few cm);
         # the floor-plane position uses the elevation found.
