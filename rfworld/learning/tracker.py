@@ -144,6 +144,11 @@ def residual_power(power_w: np.ndarray, window: int, smooth: int) -> np.ndarray:
     return (c[smooth:] - c[:-smooth]) / smooth
 
 
+def _clip(value: float, low: float, high: float) -> float:
+    """``value`` within [low, high] (a finite number; faster than numpy on one)."""
+    return float(min(max(value, low), high))
+
+
 def _box(center_row_m, center_col_m, rows_span_m, cols_span_m, grid: GridSpec) -> np.ndarray:
     r, c = grid.to_pixel(
         np.array([center_row_m - rows_span_m / 2, center_row_m + rows_span_m / 2]),
@@ -221,9 +226,9 @@ def track_sequence(
             x, y = (float(v) for v in tr.state.position_m)
             low, high = mem.get("low", -0.5), mem.get("high", 0.5)
             z = mem.get("peak", 0.0) - cfg.torso_above_hips_m
-            width = float(np.clip(mem.get("width", lo_w) + 2 * cfg.box_margin_m, lo_w, hi_w))
-            extent = float(np.clip(mem.get("extent", lo_w) + 2 * cfg.box_margin_m, lo_w, hi_w))
-            height = float(np.clip(high - low + 2 * cfg.box_margin_m, lo_h, hi_h))
+            width = _clip(mem.get("width", lo_w) + 2 * cfg.box_margin_m, lo_w, hi_w)
+            extent = _clip(mem.get("extent", lo_w) + 2 * cfg.box_margin_m, lo_w, hi_w)
+            height = _clip(high - low + 2 * cfg.box_margin_m, lo_h, hi_h)
             centers[t, s] = (x, y, z)
             active[t, s] = True
             ids[t, s] = tr.track_id

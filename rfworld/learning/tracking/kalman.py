@@ -8,6 +8,7 @@ section 6.2.2); measurements are positions with an isotropic standard deviation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -40,14 +41,16 @@ class MotionModel:
             raise ValueError(f"motion model: accel_psd must be >= 0 (got {self.accel_psd})")
         return self
 
-    @property
+    # The matrices are built once per model (a frame's predict and update read them) and
+    # handed out read-only.
+    @cached_property
     def transition(self) -> np.ndarray:
         """F [4, 4]: positions advance by velocity x dt."""
         f = np.eye(4)
         f[0, 2] = f[1, 3] = self.dt_s
-        return f
+        return _frozen(f)
 
-    @property
+    @cached_property
     def process_noise(self) -> np.ndarray:
         """Q [4, 4] of the white-noise acceleration over one step."""
         dt, q = self.dt_s, self.accel_psd
@@ -56,12 +59,17 @@ class MotionModel:
         for axis in range(2):
             idx = np.ix_([axis, axis + 2], [axis, axis + 2])
             out[idx] = block
-        return out
+        return _frozen(out)
 
-    @property
+    @cached_property
     def measurement_noise(self) -> np.ndarray:
         """R [2, 2]."""
-        return np.eye(2) * self.measurement_sigma_m**2
+        return _frozen(np.eye(2) * self.measurement_sigma_m**2)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 @dataclass
