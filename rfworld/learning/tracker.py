@@ -278,32 +278,30 @@ def score_tracks(tracks_list, truths, hit_m: float = 0.5) -> TrackScore:
     matched to the nearest active track of that frame."""
     ious_h, ious_v, errors, hits = [], [], [], []
     for tr, gt in zip(tracks_list, truths, strict=True):
-        for t in range(len(gt["present"])):
-            act = np.flatnonzero(tr.active[t])
-            for person in np.flatnonzero(gt["present"][t]):
-                if len(act) == 0:
-                    ious_h.append(0.0)
-                    ious_v.append(0.0)
-                    hits.append(False)
-                    continue
-                d = np.linalg.norm(tr.centers_m[t, act] - gt["pelvis_m"][t, person], axis=-1)
-                k = act[int(np.argmin(d))]
-                ious_h.append(
-                    float(box_iou(tr.boxes_horizontal[t, k], gt["boxes_horizontal"][t, person]))
-                )
-                ious_v.append(
-                    float(box_iou(tr.boxes_vertical[t, k], gt["boxes_vertical"][t, person]))
-                )
-                errors.append(float(d.min()))
-                hits.append(bool(d.min() < hit_m))
+        t, person = np.nonzero(gt["present"])  # present person-frames, frame by frame
+        d = np.linalg.norm(tr.centers_m[t] - gt["pelvis_m"][t, person][:, None], axis=-1)
+        d = np.where(tr.active[t], d, np.inf)  # [N, P] to each active track of the frame
+        k = np.argmin(d, axis=1)
+        near = d[np.arange(len(k)), k]
+        tracked = np.isfinite(near)  # the frame has a track at all
+        iou_h = box_iou(tr.boxes_horizontal[t, k], gt["boxes_horizontal"][t, person])
+        iou_v = box_iou(tr.boxes_vertical[t, k], gt["boxes_vertical"][t, person])
+        ious_h.append(np.where(tracked, iou_h, 0.0).astype(np.float64))
+        ious_v.append(np.where(tracked, iou_v, 0.0).astype(np.float64))
+        errors.append(near[tracked].astype(np.float64))
+        hits.append(tracked & (near < hit_m))
+    ious_h, ious_v = np.concatenate(ious_h or [[]]), np.concatenate(ious_v or [[]])
+    errors, hits = np.concatenate(errors or [[]]), np.concatenate(hits or [[]]).astype(bool)
     n = len(hits)
     return TrackScore(
         float(np.mean(ious_h)) if n else 0.0,
         float(np.mean(ious_v)) if n else 0.0,
-        float(np.mean(errors)) if errors else float("nan"),
+        float(np.mean(errors)) if len(errors) else float("nan"),
         float(np.mean(hits)) if n else 0.0,
         n,
-        float(np.median(errors + [np.inf] * (n - len(errors)))) if n else float("nan"),
+        float(np.median(np.concatenate([errors, np.full(n - len(errors), np.inf)])))
+        if n
+        else float("nan"),
     )
 
 
@@ -407,7 +405,7 @@ def score_corpus(
     ground truth, over all sequences and per number of people in the scene (IoU, centre error,
     tracked share, and MOTA, MOTP, IDF1 and identity switches from py-motmetrics); the result is
     also written to ``<cache>/score_<split>.json``."""
-    from rfworld.learning.tracking.scores import mot_scores
+    from rfworld.learning.tracking.scores import mot_scores_by_group
 
     cfg = (config or TrackerConfig()).validated()
     root = Path(corpus_dir)
@@ -422,19 +420,20 @@ def score_corpus(
             truths.append(_truth(f, manifest["keypoint_names"]))
     fps = float(entries[ids[0]]["fps"]) if ids else 1.0
 
-    def scores(pick: list[int]) -> dict:
-        mot = mot_scores(
-            [(truths[i]["pelvis_m"], truths[i]["present"], tracks[i].centers_m,
-              tracks[i].active, tracks[i].track_ids) for i in pick],
-            fps,
-        )  # fmt: skip
-        return asdict(score_tracks([tracks[i] for i in pick], [truths[i] for i in pick])) | {
-            k: v for k, v in asdict(mot).items() if k != "person_frames"
-        }
-
-    groups: dict[int, list[int]] = {}
-    for i, gt in enumerate(truths):
-        groups.setdefault(_people_in(gt["present"]), []).append(i)
+    groups: dict[str, list[int]] = {"all": list(range(len(ids)))} if ids else {}
+    for i, gt in sorted(enumerate(truths), key=lambda it: _people_in(it[1]["present"])):
+        if (n := _people_in(gt["present"])) > 0:
+            groups.setdefault(str(n), []).append(i)
+    mot = mot_scores_by_group(
+        [(gt["pelvis_m"], gt["present"], tr.centers_m, tr.active, tr.track_ids)
+         for tr, gt in zip(tracks, truths, strict=True)],
+        fps, groups,
+    ) if groups else {}  # fmt: skip
+    scores = {
+        name: asdict(score_tracks([tracks[i] for i in pick], [truths[i] for i in pick]))
+        | {k: v for k, v in asdict(mot[name]).items() if k != "person_frames"}
+        for name, pick in groups.items()
+    }
     first = [Tracks(*(getattr(t, k)[:, :1] for k in Tracks.__dataclass_fields__)) for t in tracks]
     primary = score_tracks(first, [dict(g, present=g["present"][:, :1]) for g in truths])
     result = {
@@ -442,8 +441,8 @@ def score_corpus(
         "split": split or "all",
         "sequences": len(ids),
         "config": cfg.to_dict(),
-        "any_track": scores(list(range(len(ids)))) if ids else {},
-        "by_people": {str(n): scores(pick) for n, pick in sorted(groups.items()) if n > 0},
+        "any_track": scores.pop("all", {}),
+        "by_people": scores,
         "first_track_vs_primary_person": asdict(primary),
     }
     atomic_write_json(folder / f"score_{split or 'all'}.json", result)

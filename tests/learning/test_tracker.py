@@ -9,11 +9,13 @@ import numpy as np
 from rfworld.datasets.schema import GridSpec, read_manifest
 from rfworld.learning.tracker import (
     TrackerConfig,
+    Tracks,
     box_iou,
     ensure_tracks,
     load_tracks,
     remove_background,
     score_corpus,
+    score_tracks,
     track_sequence,
 )
 from rfworld.learning.tracking.detect import DetectorConfig
@@ -141,6 +143,57 @@ def test_box_iou_hand_values():
     assert box_iou(a, np.array([1.0, 1.0, 3.0, 3.0])) == 1 / 7
     assert box_iou(a, a) == 1.0
     assert box_iou(a, np.array([2.0, 0.0, 4.0, 2.0])) == 0.0  # touching edges
+
+
+def _score_frame_by_frame(tracks_list, truths, hit_m=0.5):
+    """The scores' definition, one person-frame at a time (the brute-force reference)."""
+    ious_h, ious_v, errors, hits = [], [], [], []
+    for tr, gt in zip(tracks_list, truths, strict=True):
+        for t in range(len(gt["present"])):
+            act = np.flatnonzero(tr.active[t])
+            for person in np.flatnonzero(gt["present"][t]):
+                if len(act) == 0:
+                    ious_h.append(0.0), ious_v.append(0.0), hits.append(False)
+                    continue
+                d = np.linalg.norm(tr.centers_m[t, act] - gt["pelvis_m"][t, person], axis=-1)
+                k = act[int(np.argmin(d))]
+                ious_h.append(float(box_iou(tr.boxes_horizontal[t, k],
+                                            gt["boxes_horizontal"][t, person])))  # fmt: skip
+                ious_v.append(float(box_iou(tr.boxes_vertical[t, k],
+                                            gt["boxes_vertical"][t, person])))  # fmt: skip
+                errors.append(float(d.min()))
+                hits.append(bool(d.min() < hit_m))
+    n = len(hits)
+    median = float(np.median(errors + [np.inf] * (n - len(errors))))
+    return (np.mean(ious_h), np.mean(ious_v), np.mean(errors), np.mean(hits), n, median)
+
+
+def _boxes(rng, frames, slots):
+    """[frames, slots, 4] random boxes (x0 <= x1, y0 <= y1 from sorted corners)."""
+    return np.sort(rng.uniform(0, 20, (frames, slots, 4)), -1).astype(np.float32)
+
+
+def test_scores_are_those_of_each_person_frame_matched_alone():
+    rng = np.random.default_rng(3)
+    tracks, truths = [], []
+    for frames in (40, 25):
+        tracks.append(Tracks(
+            rng.normal(0, 1, (frames, 3, 3)).astype(np.float32),
+            rng.random((frames, 3)) < 0.5,
+            _boxes(rng, frames, 3), _boxes(rng, frames, 3),
+            np.zeros((frames, 3), np.int32), np.zeros((frames, 3, 2, 2), np.float32),
+        ))  # fmt: skip
+        truths.append({
+            "pelvis_m": rng.normal(0, 1, (frames, 2, 3)).astype(np.float32),
+            "present": rng.random((frames, 2)) < 0.7,
+            "boxes_horizontal": _boxes(rng, frames, 2),
+            "boxes_vertical": _boxes(rng, frames, 2),
+        })  # fmt: skip
+    s = score_tracks(tracks, truths)
+    got = (s.mean_iou_horizontal, s.mean_iou_vertical, s.center_error_m, s.tracked_fraction,
+           s.person_frames, s.median_center_error_m)  # fmt: skip
+    assert got == _score_frame_by_frame(tracks, truths)
+    assert 0 < s.tracked_fraction < 1 and s.mean_iou_horizontal > 0
 
 
 def test_parallel_tracking_writes_what_one_process_writes(tiny_corpus, tmp_path):

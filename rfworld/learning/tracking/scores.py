@@ -47,11 +47,26 @@ def mot_scores(
     Raises:
       ValueError: no sequence, or shapes that disagree.
     """
+    return mot_scores_by_group(sequences, fps, {"all": list(range(len(sequences)))}, hit_m)["all"]
+
+
+def mot_scores_by_group(
+    sequences: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+    fps: float,
+    groups: dict[str, list[int]],
+    hit_m: float = 0.5,
+) -> dict[str, MotScores]:
+    """``mot_scores`` of each group of ``sequences`` (by index), each sequence's frames matched
+    once however many groups hold it.
+
+    Raises:
+      ValueError: no sequence in a group, or shapes that disagree.
+    """
     import motmetrics as mm  # only scoring needs it
 
-    if not sequences:
+    if not sequences or not all(groups.values()):
         raise ValueError("no sequence to score")
-    accs, frames, person_frames = [], 0, 0
+    accs = []
     for pelvis, present, centers, active, ids in sequences:
         if not (len(pelvis) == len(present) == len(centers) == len(active) == len(ids)):
             raise ValueError("truth and tracks need the same number of frames")
@@ -63,21 +78,25 @@ def mot_scores(
             d = np.where(d < hit_m, d, np.nan)
             acc.update(people.tolist(), ids[t, slots].tolist(), d)
         accs.append(acc)
-        frames += len(present)
-        person_frames += int(present.sum())
     mh = mm.metrics.create()
-    names = [str(i) for i in range(len(accs))]
-    summary = mh.compute_many(
-        accs, metrics=["mota", "motp", "idf1", "num_switches"], names=names, generate_overall=True
-    )
-    overall = summary.loc["OVERALL"]
-    switches = int(overall["num_switches"])
-    return MotScores(
-        mota=float(overall["mota"]),
-        motp_m=float(overall["motp"]),
-        idf1=float(overall["idf1"]),
-        id_switches=switches,
-        id_switches_per_minute=switches / max(frames / fps / 60.0, 1e-9),
-        person_frames=person_frames,
-        sequences=len(accs),
-    )
+    out = {}
+    for name, pick in groups.items():
+        summary = mh.compute_many(
+            [accs[i] for i in pick],
+            metrics=["mota", "motp", "idf1", "num_switches"],
+            names=[str(i) for i in pick],
+            generate_overall=True,
+        )
+        overall = summary.loc["OVERALL"]
+        switches = int(overall["num_switches"])
+        frames = sum(len(sequences[i][1]) for i in pick)
+        out[name] = MotScores(
+            mota=float(overall["mota"]),
+            motp_m=float(overall["motp"]),
+            idf1=float(overall["idf1"]),
+            id_switches=switches,
+            id_switches_per_minute=switches / max(frames / fps / 60.0, 1e-9),
+            person_frames=sum(int(sequences[i][1].sum()) for i in pick),
+            sequences=len(pick),
+        )
+    return out

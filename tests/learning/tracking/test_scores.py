@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rfworld.learning.tracking.scores import mot_scores
+from rfworld.learning.tracking.scores import mot_scores, mot_scores_by_group
 
 
 def _truth(frames=60):
@@ -51,3 +51,23 @@ def test_misses_and_a_far_track_count_against_mota():
 def test_no_sequence_is_refused():
     with pytest.raises(ValueError):
         mot_scores([], fps=30.0)
+
+
+def test_groups_score_as_their_sequences_alone():
+    pelvis, present = _truth()
+    ids = np.tile(np.array([[7, 9]]), (60, 1))
+    swapped = ids.copy()
+    swapped[30:] = [9, 7]
+    far = pelvis.copy()
+    far[:20, 0] += [2.0, 0.0, 0.0]
+    seqs = [
+        (pelvis, present, pelvis.copy(), np.ones((60, 2), bool), ids),
+        (pelvis, present, pelvis.copy(), np.ones((60, 2), bool), swapped),
+        (pelvis, present, far, np.ones((60, 2), bool), ids),
+    ]
+    groups = {"all": [0, 1, 2], "a": [0], "bc": [1, 2]}
+    got = mot_scores_by_group(seqs, 30.0, groups)
+    for name, pick in groups.items():
+        assert got[name] == mot_scores([seqs[i] for i in pick], fps=30.0)
+    with pytest.raises(ValueError):
+        mot_scores_by_group(seqs, 30.0, {"none": []})
