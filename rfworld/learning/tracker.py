@@ -139,8 +139,11 @@ def residual_power(power_w: np.ndarray, window: int, smooth: int) -> np.ndarray:
     r = np.clip(remove_background(power_w, window), 0.0, None) ** 2
     if smooth <= 1:
         return r
-    pad = ((smooth // 2, smooth - 1 - smooth // 2), (0, 0), (0, 0))
-    c = np.concatenate([np.zeros((1,) + r.shape[1:]), np.pad(r, pad, mode="edge").cumsum(0)])
+    pad = ((smooth // 2 + 1, smooth - 1 - smooth // 2), (0, 0), (0, 0))
+    c = np.pad(r, pad, mode="edge")
+    c[0] = 0.0
+    for k in range(1, len(c)):  # the running sum over frames (numpy's cumsum over the first
+        np.add(c[k - 1], c[k], out=c[k])  # axis is ten times slower; the same sums)
     return (c[smooth:] - c[:-smooth]) / smooth
 
 
