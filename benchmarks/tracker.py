@@ -6,9 +6,9 @@ For each corpus: ``track``'s scores (``rfworld.learning.tracker.score_corpus``: 
 tracked share, IoU, MOTA, MOTP, IDF1, identity switches per minute, over all sequences and per
 number of people in the scene) with the wall time of tracking it from scratch (the cache of this
 tracker config removed first; every core of this machine) and of scoring it, and the frames per
-second of ``track_sequence`` on one core over its first three sequences. Targets (rfpose, 10 rooms x 30 subjects, test
-split): median centre error <= 0.15 m, tracked >= 0.95 (>= 0.90 with 3 people), IDF1 >= 0.9, and
-tracking a 10 x 30 rfpose corpus in under 2 minutes on 2 cores.
+second of ``track_sequence`` on one core over its first three sequences. Targets (rfpose, 10
+rooms x 30 subjects, test split): median centre error <= 0.15 m, tracked >= 0.95 (>= 0.90 with
+3 people), IDF1 >= 0.9, and tracking a 10 x 30 rfpose corpus in under 2 minutes on 2 cores.
 
 Rows: ``corpus``, ``corpus_command`` (from the manifest's config), ``radar``, ``split``,
 ``people`` (``all`` or a count), ``median_center_error_m``, ``tracked_fraction``, ``idf1``,
@@ -58,13 +58,13 @@ def corpus_command(manifest: dict) -> str:
     return "generate_dataset " + " ".join(flags)
 
 
-def one_core(corpus: Path, ids: list[str], count: int = 3) -> float:
+def one_core(corpus: Path, manifest: dict, ids: list[str], count: int = 3) -> float:
     """Frames per second of ``track_sequence`` in this process over the first ``count`` of
-    ``ids`` (reading the maps and importing scipy not timed)."""
+    ``ids`` of the corpus (its parsed ``manifest``; reading the maps and importing scipy not
+    timed)."""
     import scipy.ndimage  # noqa: F401
     import scipy.optimize  # noqa: F401
 
-    manifest = read_manifest(corpus)
     grids, entries = manifest_grids(manifest), {e["id"]: e for e in manifest["sequences"]}
     frames, seconds = 0, 0.0
     for sid in ids[:count]:
@@ -91,7 +91,7 @@ def rows_of(corpus: Path, split: str | None) -> list[dict]:
         "corpus": corpus.name, "corpus_command": corpus_command(manifest),
         "radar": manifest["radar"]["name"], "split": split or "all",
         "sequences": result["sequences"], "track_seconds": round(t1 - t0, 1),
-        "score_seconds": round(t2 - t1, 1), "one_core_frames_per_s": round(one_core(corpus, ids)),
+        "score_seconds": round(t2 - t1, 1), "one_core_frames_per_s": round(one_core(corpus, manifest, ids)),
         "card": card("cpu"), "commit": commit(),
         "command": shlex.join(["python", "benchmarks/tracker.py", *sys.argv[1:]]),
     }  # fmt: skip
@@ -109,8 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(f"{r['corpus']} {r['split']} people {r['people']}: median "
               f"{r['median_center_error_m']:.3f} m, tracked {r['tracked_fraction']:.3f}, IDF1 "
-              f"{r['idf1']:.3f}, MOTA {r['mota']:.3f} (tracked in {r['track_seconds']} s, scored "
-              f"in {r['score_seconds']} s; {r['one_core_frames_per_s']} frames/s on one core)")  # fmt: skip
+              f"{r['idf1']:.3f}, MOTA {r['mota']:.3f} (tracked in {r['track_seconds']} s, "
+              f"scored in {r['score_seconds']} s; {r['one_core_frames_per_s']} frames/s on one "
+              "core)")  # fmt: skip
     atomic_write_json(Path(a.out), rows)
     return 0
 

@@ -71,11 +71,8 @@ class TargetGrid:
     shape: tuple[int, int]
 
     def centers_m(self) -> tuple[np.ndarray, np.ndarray]:
-        (d0, d1), (c0, c1), (nr, nc) = self.depth_m, self.cross_m, self.shape
-        return (
-            d0 + (np.arange(nr) + 0.5) * (d1 - d0) / nr,
-            c0 + (np.arange(nc) + 0.5) * (c1 - c0) / nc,
-        )
+        """([depth], [cross]) [m] of the pixel centres (as the corpus grids' ``centers_m``)."""
+        return GridSpec(("depth", "cross"), (self.depth_m, self.cross_m), self.shape).centers_m()
 
     def to_pixel(self, depth_m: np.ndarray, cross_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Metric (depth, cross) [m] to continuous (row, col) pixels."""
