@@ -423,10 +423,10 @@ def score_corpus(
             truths.append(_truth(f, manifest["keypoint_names"]))
     fps = float(entries[ids[0]]["fps"]) if ids else 1.0
 
+    people = [_people_in(gt["present"]) for gt in truths]
     groups: dict[str, list[int]] = {"all": list(range(len(ids)))} if ids else {}
-    for i, gt in sorted(enumerate(truths), key=lambda it: _people_in(it[1]["present"])):
-        if (n := _people_in(gt["present"])) > 0:
-            groups.setdefault(str(n), []).append(i)
+    for n in sorted(set(people) - {0}):
+        groups[str(n)] = [i for i, m in enumerate(people) if m == n]
     mot = mot_scores_by_group(
         [(gt["pelvis_m"], gt["present"], tr.centers_m, tr.active, tr.track_ids)
          for tr, gt in zip(tracks, truths, strict=True)],
