@@ -6,7 +6,7 @@
 # from a copy of the tree, with the kit on PYTHONPATH; rows, logs and probes under OUT/RADAR.
 #   RADARS="rfpose hires" GEN_ARGS="--rooms 20 --subjects 334 --duration 10 --storage float16"
 #   RUN_ARGS="--epochs 10 --batch-frames 960 --width 16" SPECS="9:30:pose:frame" OUT=DIR
-#   PAR=2: the specs of one radar two at a time (default one)
+#   PAR=2: the specs of one radar two at a time (default one); NAME=upper: corpora $HOME/NAME_RADAR
 set -uo pipefail
 OUT=${OUT:?a directory for the results}
 RADARS=${RADARS:-rfpose hires}
@@ -17,7 +17,7 @@ n=$(wc -w <<< "$RADARS"); per=$(( $(nproc) / (n * ${PAR:-1}) ))
 workers=${WORKERS:-$(( $(nproc) > 4 ? $(nproc) - 4 : 0 ))}
 corpora=()
 for radar in $RADARS; do
-  corpus=$HOME/upper_$radar; corpora+=("$corpus"); mkdir -p "$OUT/$radar"
+  corpus=$HOME/${NAME:-upper}_$radar; corpora+=("$corpus"); mkdir -p "$OUT/$radar"
   date; echo "generating $radar"
   OUT=$OUT/$radar PHASE=gen CORPUS=$corpus NO_ALIGN=1 WORKERS=$workers \
     GEN_ARGS="$GEN_ARGS --radar $radar" bash benchmarks/gpu/learnability.sh
