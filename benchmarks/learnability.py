@@ -489,6 +489,10 @@ def merge(paths: list[str], out: str) -> list[dict]:
     return rows
 
 
+PLOT_MARKERS = {"lowres": "s", "lowres_oracle": "^", "rfpose": "o", "hires": "D"}
+"""The plot's marker per radar (one shape per radar, one colour per run setting)."""
+
+
 def plot(a: argparse.Namespace) -> None:
     import matplotlib
 
@@ -496,10 +500,10 @@ def plot(a: argparse.Namespace) -> None:
     import matplotlib.pyplot as plt
 
     rows = json.loads(Path(a.json).read_text())
-    panels = [("pose", "root_relative_error_mm", "root-relative error [mm]"),
-              ("action", "map_at_0.1", "mAP@0.1"), ("reid", "cmc_1", "CMC-1")]  # fmt: skip
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-    for ax, (task, metric, label) in zip(axes, panels, strict=True):
+    panels = [("pose", "root_relative_error_mm", "root-relative error / mean-pose floor", 0.5),
+              ("action", "map_at_0.1", "mAP@0.1", 0.6), ("reid", "cmc_1", "CMC-1", 0.6)]  # fmt: skip
+    fig, axes = plt.subplots(1, 3, figsize=(16, 8.5))
+    for ax, (task, metric, label, target) in zip(axes, panels, strict=True):
         sel = [r for r in rows if r["task"] == task and r["metric"] == metric]
 
         def group(r):
@@ -507,17 +511,28 @@ def plot(a: argparse.Namespace) -> None:
             return r["radar"], r.get("corpus", ""), r["context_frames"], head
 
         groups = sorted({group(r) for r in sel})
+        ax.set_prop_cycle(color=plt.get_cmap("tab20").colors)
         for g in groups:
             pts = sorted((r["hours"], r["value"], r["floor"]) for r in sel if group(r) == g)
             h, v, f = (np.array(x) for x in zip(*pts, strict=True))
-            line = ax.plot(h, v, "o-", label=f"{g[0]} {g[1]}, {g[2]} frames {g[3]}".strip())[0]
-            ax.plot(h, f, "x--", color=line.get_color(), alpha=0.5)
+            name = f"{g[0]} {g[1]}, {g[2]} frames {g[3]}".strip()
+            style = PLOT_MARKERS.get(g[0], "o") + "-"
+            if task == "pose":  # corpora differ in their floors: the ratio compares them
+                ax.plot(h, v / f, style, label=name)
+            else:
+                line = ax.plot(h, v, style, label=name)[0]
+                ax.plot(h, f, "x--", color=line.get_color(), alpha=0.5)
+        ax.axhline(target, color="k", lw=0.8, ls=":")
+        if task == "pose":
+            ax.axhline(1.0, color="k", lw=0.8)
         ax.set_xscale("log")
+        ax.set_xticks([0.1, 0.3, 1, 3, 10], ["0.1", "0.3", "1", "3", "10"])
+        ax.minorticks_off()
         ax.set_xlabel("training data [h]")
         ax.set_ylabel(label)
-        ax.set_title(f"{task} (x, dashed: floor)")
+        ax.set_title(f"{task} (dotted: target" + ("" if task == "pose" else "; x: floor") + ")")
         if groups:
-            ax.legend(fontsize=7)
+            ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.12))
     fig.tight_layout()
     fig.savefig(a.out, dpi=110)
 
