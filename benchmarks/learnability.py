@@ -436,7 +436,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
                     "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
                     "room_adversary": a.room_adversary,
-                    "encoder_input": a.encoder_input if task == "pose" else "map",
+                    "encoder_input": a.encoder_input,
                 }  # fmt: skip
                 if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
                        for r in rows):  # fmt: skip

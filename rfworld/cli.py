@@ -347,7 +347,7 @@ _TRAIN_FIELDS = {
     ),
     "encoder_input": (
         str,
-        "pose: what the encoder reads: map (each view's whole map) or window (each person's "
+        "what the encoder reads: map (each view's whole map) or window (each person's "
         "--roi-window-m square at the input's resolution, following the box; faster)",
     ),
     "task_pool": (

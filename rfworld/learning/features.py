@@ -108,8 +108,12 @@ def frozen_features(
     cache: FeatureCache | None, model: nn.Module, x: dict[str, torch.Tensor], batch: dict
 ) -> dict[str, torch.Tensor] | None:
     """``model.encoder``'s features for the batch from ``cache``, the encoder in eval mode (batch
-    norm on its stored statistics); None without a cache (the model then encodes x itself)."""
+    norm on its stored statistics); None without a cache, or (the encoder still put in eval
+    mode) for a model whose encoder reads window crops (``window_px`` > 0: no whole-map features
+    to reuse); the model then encodes x itself."""
     if cache is None:
         return None
     model.encoder.eval()
+    if getattr(model, "window_px", 0):
+        return None
     return cache(model.encoder, x, batch)

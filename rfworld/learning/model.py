@@ -14,7 +14,7 @@ from torch import nn
 
 from rfworld.datasets.schema import VIEWS, GridSpec
 from rfworld.learning.heatmap_head import HeatmapPoseHead
-from rfworld.learning.inputs import window_boxes
+from rfworld.learning.inputs import has_box, window_boxes
 from rfworld.learning.roi_align import roi_align
 
 
@@ -48,7 +48,7 @@ class ModelConfig:
         width and place in the window stay visible to the heads).
       task_pool: ROI bins per axis the action and re-ID heads keep of each view's features (1:
         the mean over the ROI; more keep where in it the features lie: standing or lying).
-      encoder_input: what the pose model's encoder reads: ``map`` (each view's whole map; the
+      encoder_input: what each task model's encoder reads: ``map`` (each view's whole map; the
         heads crop its features at the boxes, as TGUL does) or ``window`` (each person's
         ``roi_window_m`` square of each view's map, resampled at the input's finest pixel
         (``window_pixels``) and following the box frame by frame: the encoder sees only the
@@ -229,6 +229,41 @@ def roi_boxes(
         return boxes
     check_window_grids(grids, window_m)
     return {v: window_boxes(b, grids[v], window_m) for v, b in boxes.items()}
+
+
+def encode_windows(
+    encoder: nn.Module,
+    maps: dict[str, torch.Tensor],
+    boxes: dict[str, torch.Tensor],
+    grids: dict[str, GridSpec],
+    window_m: float,
+    window_px: int,
+) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+    """The encoder on each person's windows: maps {view: [N, T, H, W]} and boxes {view: [N, T,
+    4]} [pixels] of N person-clips -> (features {view: [N, C, T, h, w]} of the ``window_px``
+    crops of the ``window_m`` [m] squares around the boxes, the ROIs {view: [N, T, 4]} [crop
+    pixels] that cover each whole crop, the windows {view: [N, T, 4]} [map pixels])."""
+    at = roi_boxes(boxes, grids, window_m)
+    crops = {v: crop_rois(maps[v][:, None], at[v], window_px, 1.0)[:, :, 0] for v in VIEWS}
+    whole = at["horizontal"].new_tensor([0.0, 0.0, window_px, window_px])
+    return encoder(crops), {v: whole.expand(at[v].shape) for v in VIEWS}, at
+
+
+def pack_people(
+    x: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor], person_clips, tail: tuple
+) -> torch.Tensor:
+    """``person_clips(maps {view: [N, T, H, W]}, boxes {view: [N, T, 4]}) -> [N, *tail]`` run
+    once over the N person-clips of maps x {view: [B, T, H, W]} and boxes {view: [B, T, P, 4]}
+    that have a box in some frame (the people of a batch packed into one encoder pass); returns
+    [B, P, *tail], zeros for the person-clips without a box."""
+    b, t, p = boxes["horizontal"].shape[:3]
+    flat = {v: bx.transpose(1, 2).reshape(b * p, t, 4) for v, bx in boxes.items()}
+    rows = has_box(flat).any(1).nonzero()[:, 0]
+    if not len(rows):  # nobody in the batch: no encoder pass
+        return x["horizontal"].new_zeros((b, p, *tail))
+    maps = {v: x[v][rows // p] for v in VIEWS}
+    out = person_clips(maps, {v: f[rows] for v, f in flat.items()})
+    return out.new_zeros((b * p, *out.shape[1:])).index_copy(0, rows, out).view(b, p, *tail)
 
 
 def per_person(boxes: dict[str, torch.Tensor], one_person) -> torch.Tensor:

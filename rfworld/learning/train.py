@@ -111,9 +111,10 @@ class TrainConfig:
         window around each box that the ROIs cover (``ModelConfig.roi_window_m``).
       task_pool: the action and re-ID heads' ROI bins per axis (``ModelConfig.task_pool``; 1 to
         the ROI's 6).
-      encoder_input: pose only: ``map`` (the encoder reads each view's whole map) or ``window``
-        (each person's ``roi_window_m`` square of the maps at the input's resolution, following
-        the box: ``ModelConfig.encoder_input``; needs ``roi_window_m`` > 0, not the heatmap head).
+      encoder_input: ``map`` (the encoder reads each view's whole map) or ``window`` (each
+        person's ``roi_window_m`` square of the maps at the input's resolution, following the
+        box: ``ModelConfig.encoder_input``; every task; needs ``roi_window_m`` > 0, and for pose
+        a frame or temporal head, not the heatmap head).
       room_adversary: re-ID only: 0, or the weight of a room discriminator on the embedding
         whose gradient reaches the network reversed (RF-ReID's environment discriminator), so the
         embedding carries the person and not the room the clip was recorded in.

@@ -62,6 +62,24 @@ def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tm
     capsys.readouterr()
 
 
+@pytest.mark.parametrize("task", ["action", "reid"])
+def test_action_and_reid_train_and_evaluate_on_window_crops(task, tiny_corpus, tmp_path, capsys):
+    import torch
+
+    out = tmp_path / task
+    assert train_main(["--task", task, "--setting", "finetune", "--data", str(tiny_corpus),
+                       "--out", str(out), *COMMON, "--roi-window-m", "2.4",
+                       "--encoder-input", "window"]) == 0  # fmt: skip
+    state = torch.load(out / "last.pt", weights_only=True)
+    assert state["model_config"]["encoder_input"] == "window"
+    assert evaluate_main(["--task", task, "--checkpoint", str(out / "last.pt"), "--data",
+                          str(tiny_corpus), "--out", str(out / "eval.json")]) == 0  # fmt: skip
+    metrics = json.loads((out / "eval.json").read_text())["metrics"]
+    key = {"action": "map_at_0.1", "reid": "cmc_1"}[task]
+    assert 0.0 <= metrics[key] <= 1.0
+    capsys.readouterr()
+
+
 def test_labeled_fraction_trains_on_the_saved_subset(tiny_corpus, tmp_path, capsys):
     out = tmp_path / "pose10"
     assert train_main(["--task", "pose", "--labeled-fraction", "0.1", "--data", str(tiny_corpus),

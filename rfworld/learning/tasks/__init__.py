@@ -53,11 +53,6 @@ def train_task(
         raise InputError(
             f"setting: unknown {setting!r}; choose one of: {', '.join(SETTINGS)}", ("setting",)
         )
-    if cfg.encoder_input != "map":
-        raise InputError(
-            f"encoder_input: the {task} task reads whole maps (map), not {cfg.encoder_input!r}",
-            ("encoder_input",),
-        )
     init_state, cfg = load_init(init, cfg)
     manifest = read_manifest(data_dir)
     within = None

@@ -26,8 +26,13 @@ from rfworld.learning.floors import prior_action_map
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed
 from rfworld.learning.loading import _dataset
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments
-from rfworld.learning.model import ModelConfig, RadarEncoder, per_person
-from rfworld.learning.tasks.common import FrameFeatures, restore
+from rfworld.learning.model import ModelConfig, RadarEncoder
+from rfworld.learning.tasks.common import (
+    FrameFeatures,
+    per_person_frames,
+    restore,
+    window_side_px,
+)
 
 ACTION_THRESHOLDS = (0.1, 0.5)
 
@@ -35,10 +40,12 @@ ACTION_THRESHOLDS = (0.1, 0.5)
 class ActionModel(nn.Module):
     """Encoder + per-frame ROI features + temporal convolutions -> class logits [B, T, classes]
     for boxes {view: [B, T, 4]}, or [B, T, P, classes] for P people (one encoder pass);
-    ``grids`` (the views' ``GridSpec``) are needed for a fixed ROI window."""
+    ``grids`` (the views' ``GridSpec``) are needed for a fixed ROI window and for window crops
+    (``ModelConfig.encoder_input``)."""
 
     def __init__(self, cfg: ModelConfig, num_classes: int, grids: dict | None = None):
         super().__init__()
+        self.window_px = window_side_px(cfg, grids)
         self.encoder = RadarEncoder(cfg)
         c = self.encoder.out_channels
         self.frames = FrameFeatures(cfg, c, grids)
@@ -50,13 +57,14 @@ class ActionModel(nn.Module):
         )
 
     def forward(self, x, boxes, feats=None):
-        feats = self.encoder(x) if feats is None else feats
+        t = boxes["horizontal"].shape[1]
+        tail = (t, self.temporal[-1].out_channels)
 
-        def one(box):
-            f = self.frames(feats, box)  # [B, T, F]
+        def head(f, box):  # f [N, T, F]
             return self.temporal(f.transpose(1, 2)).transpose(1, 2)
 
-        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
+        out = per_person_frames(self, x, boxes, feats, head, tail)
+        return out if boxes["horizontal"].dim() == 3 else out.transpose(1, 2)
 
 
 def action_hooks(manifest: dict, cfg, init_state, setting: str, cache) -> tuple:

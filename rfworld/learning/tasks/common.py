@@ -11,13 +11,17 @@ from torch import nn
 from rfworld.datasets.schema import read_manifest
 from rfworld.learning.checkpoint import load_checkpoint
 from rfworld.learning.model import (
+    ENCODER_INPUTS,
     FEATURE_STRIDE,
     VIEWS,
     ModelConfig,
     ResBlock2d,
     check_window_grids,
     crop_rois,
+    encode_windows,
+    pack_people,
     roi_boxes,
+    window_pixels,
 )
 from rfworld.learning.train import TrainConfig, _device
 
@@ -39,15 +43,70 @@ class FrameFeatures(nn.Module):
         return 2 * channels * cfg.task_pool**2
 
     def forward(
-        self, feats: dict[str, torch.Tensor], boxes: dict[str, torch.Tensor]
+        self,
+        feats: dict[str, torch.Tensor],
+        boxes: dict[str, torch.Tensor],
+        rois: dict[str, torch.Tensor] | None = None,
     ) -> torch.Tensor:
+        """feats {view: [B, C, T, h, w]}, boxes {view: [B, T, 4]} [pixels] -> [B, T, F]; ``rois``
+        {view: [B, T, 4]} [input pixels of feats]: where to read instead of the boxes' ROIs (the
+        whole crop, when feats are of window crops)."""
         b, t = boxes["horizontal"].shape[:2]
-        at = roi_boxes(boxes, self.grids, self.cfg.roi_window_m)
+        at = roi_boxes(boxes, self.grids, self.cfg.roi_window_m) if rois is None else rois
         parts = []
         for v in VIEWS:
             rois = crop_rois(feats[v], at[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE)
             parts.append(self.pool(self.blocks[v](rois.flatten(0, 1))).view(b, t, -1))
         return torch.cat(parts, -1)
+
+
+def window_side_px(cfg: ModelConfig, grids: dict | None) -> int:
+    """0 where the encoder reads whole maps, else the side [pixels] of the window crops it reads
+    (``ModelConfig.encoder_input`` ``window``; ``window_pixels``).
+
+    Raises:
+      ValueError: an unknown encoder input, or a window input without a window or the grids.
+    """
+    if cfg.encoder_input not in ENCODER_INPUTS:
+        raise ValueError(
+            f"encoder_input: unknown {cfg.encoder_input!r}; choose one of: "
+            f"{', '.join(ENCODER_INPUTS)}"
+        )
+    if cfg.encoder_input == "map":
+        return 0
+    check_window_grids(grids, cfg.roi_window_m)
+    return window_pixels(grids, cfg.roi_window_m)
+
+
+def per_person_frames(model: nn.Module, x, boxes, feats, head, tail: tuple) -> torch.Tensor:
+    """``head(frame features [N, T, F], boxes {view: [N, T, 4]}) -> [N, *tail]`` of a task model
+    (its ``encoder``, ``frames`` (``FrameFeatures``) and ``window_px``) for boxes {view: [B, T,
+    4]} (-> [B, *tail]) or {view: [B, T, P, 4]} (-> [B, P, *tail]), maps x {view: [B, T, H, W]}.
+    ``feats``: the encoder's output for the whole maps when already known (a frozen encoder's);
+    with window crops (``window_px`` > 0) the encoder reads each person's windows instead, the
+    people of a batch packed into one pass (zeros for a slot without a box in its clip)."""
+    single = boxes["horizontal"].dim() == 3
+    cfg, grids = model.frames.cfg, model.frames.grids
+    if model.window_px:
+
+        def clips(maps, box):
+            f, whole, _ = encode_windows(
+                model.encoder, maps, box, grids, cfg.roi_window_m, model.window_px
+            )
+            return head(model.frames(f, box, whole), box)
+
+        people = {v: b[:, :, None] for v, b in boxes.items()} if single else boxes
+        out = pack_people(x, people, clips, tail)
+        return out[:, 0] if single else out
+    feats = model.encoder(x) if feats is None else feats
+
+    def one(box):
+        return head(model.frames(feats, box), box)
+
+    if single:
+        return one(boxes)
+    people = boxes["horizontal"].shape[2]
+    return torch.stack([one({v: b[:, :, k] for v, b in boxes.items()}) for k in range(people)], 1)
 
 
 def restore(checkpoint, data_dir, device):

@@ -50,6 +50,8 @@ from rfworld.learning.model import (
     RadarEncoder,
     box_track,
     crop_rois,
+    encode_windows,
+    pack_people,
     per_person,
     pose_head,
     roi_boxes,
@@ -128,28 +130,19 @@ class PoseModel(nn.Module):
         single = boxes["horizontal"].dim() == 3
         if single:
             boxes = {v: b[:, :, None] for v, b in boxes.items()}
-        b, t, p = boxes["horizontal"].shape[:3]
-        flat = {v: bx.transpose(1, 2).reshape(b * p, t, 4) for v, bx in boxes.items()}
-        rows = has_box(flat).any(1).nonzero()[:, 0]  # the person-clips to encode
-        if len(rows):
-            maps = {v: x[v][rows // p] for v in VIEWS}
-            keypoints = self._window_person_keypoints(maps, {v: f[rows] for v, f in flat.items()})
-            out = keypoints.new_zeros((b * p, *keypoints.shape[1:])).index_copy(0, rows, keypoints)
-        else:  # nobody in the batch: no encoder pass
-            out = x["horizontal"].new_zeros((b * p, t, self.head.num_keypoints, 3))
-        out = out.view(b, p, *out.shape[1:]).transpose(1, 2)
+        t = boxes["horizontal"].shape[1]
+        tail = (t, self.head.num_keypoints, 3)
+        out = pack_people(x, boxes, self._window_person_keypoints, tail).transpose(1, 2)
         return out[:, :, 0] if single else out
 
     def _window_person_keypoints(self, maps, box) -> torch.Tensor:
         """[N, T, 14, 3] keypoints [m] of N people from their clips' maps {view: [N, T, H, W]}
         and their boxes {view: [N, T, 4]}, the encoder on their window crops."""
-        at = roi_boxes(box, self.grids, self.cfg.roi_window_m)
-        n = self.window_px
-        crops = {v: crop_rois(maps[v][:, None], at[v], n, 1.0)[:, :, 0] for v in VIEWS}
-        feats = self.encoder(crops)
-        whole = at["horizontal"].new_tensor([0.0, 0.0, n, n]).expand(at["horizontal"].shape)
+        feats, whole, at = encode_windows(
+            self.encoder, maps, box, self.grids, self.cfg.roi_window_m, self.window_px
+        )
         rois = {
-            v: crop_rois(feats[v], whole, self.cfg.roi_size, 1.0 / FEATURE_STRIDE) for v in VIEWS
+            v: crop_rois(feats[v], whole[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE) for v in VIEWS
         }
         return self._decode(maps, box, at, rois)
 

@@ -23,8 +23,13 @@ from rfworld.learning.floors import reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
 from rfworld.learning.loading import _dataset
 from rfworld.learning.metrics import reid_scores
-from rfworld.learning.model import ModelConfig, RadarEncoder, per_person
-from rfworld.learning.tasks.common import FrameFeatures, restore
+from rfworld.learning.model import ModelConfig, RadarEncoder
+from rfworld.learning.tasks.common import (
+    FrameFeatures,
+    per_person_frames,
+    restore,
+    window_side_px,
+)
 
 REID_DIM = 128
 
@@ -51,6 +56,7 @@ class ReidModel(nn.Module):
         self, cfg: ModelConfig, num_identities: int, grids: dict | None = None, num_rooms: int = 0
     ):
         super().__init__()
+        self.window_px = window_side_px(cfg, grids)
         self.encoder = RadarEncoder(cfg)
         c = self.encoder.out_channels
         self.frames = FrameFeatures(cfg, c, grids)
@@ -70,15 +76,12 @@ class ReidModel(nn.Module):
         return self.room(ReverseGradient.apply(emb))
 
     def forward(self, x, boxes, feats=None):
-        feats = self.encoder(x) if feats is None else feats
-
-        def one(box):
-            f = self.frames(feats, box)  # [B, T, F]
+        def head(f, box):  # f [N, T, F]
             w = has_box(box).float()
             w = torch.where(w.sum(1, keepdim=True) > 0, w, torch.ones_like(w))
             return self.embed((f * w[..., None]).sum(1) / w.sum(1)[:, None])
 
-        return one(boxes) if boxes["horizontal"].dim() == 3 else per_person(boxes, one)
+        return per_person_frames(self, x, boxes, feats, head, (REID_DIM,))
 
 
 def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -> tuple:
