@@ -267,6 +267,13 @@ def _generate(a: argparse.Namespace) -> None:
         body_rays_elevation=a.body_rays_elevation,
         seed=a.seed,
     )
+    if cfg.sessions_per_subject > cfg.requested_sessions_per_subject:
+        print(
+            f"warning: {cfg.sessions_per_subject} sequences per subject, not the "
+            f"{cfg.requested_sessions_per_subject} asked for: with 2 or more rooms every identity "
+            "is recorded in 2 rooms at least (re-identification crosses rooms)",
+            file=sys.stderr,
+        )
     from rfworld.pipeline import default_workers
 
     workers = a.workers or default_workers()

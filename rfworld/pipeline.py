@@ -101,12 +101,18 @@ class CorpusConfig:
     complex_field: bool = False
 
     @property
-    def sessions_per_subject(self) -> int:
-        """Sequences per identity as primary subject (see ``minutes_per_subject``)."""
-        n = self.sequences_per_subject
+    def requested_sessions_per_subject(self) -> int:
+        """Sequences per identity as primary subject that the fields ask for
+        (``sequences_per_subject``, or what ``minutes_per_subject`` implies)."""
         if self.minutes_per_subject > 0:
-            n = math.ceil(60 * self.minutes_per_subject / self.duration_s - 1e-9)
-        return max(n, 2 if self.rooms >= 2 else 1)
+            return math.ceil(60 * self.minutes_per_subject / self.duration_s - 1e-9)
+        return self.sequences_per_subject
+
+    @property
+    def sessions_per_subject(self) -> int:
+        """Sequences per identity as primary subject: the request, at least 2 with 2 rooms or
+        more (so re-identification crosses rooms)."""
+        return max(self.requested_sessions_per_subject, 2 if self.rooms >= 2 else 1)
 
     def validated(self) -> CorpusConfig:
         """Returns self after checking every field.

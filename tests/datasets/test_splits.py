@@ -39,6 +39,30 @@ def test_minutes_per_subject_sets_the_sessions():
     assert cfg.sessions_per_subject == 5
     short = CorpusConfig(rooms=3, subjects=2, duration_s=60.0, minutes_per_subject=0.5)
     assert short.sessions_per_subject == 2  # at least two rooms per subject
+    assert short.requested_sessions_per_subject == 1
+
+
+def test_one_sequence_per_subject_is_raised_to_two_with_two_rooms_and_generate_says_so(
+    monkeypatch, capsys
+):
+    assert CorpusConfig(rooms=1, sequences_per_subject=1).sessions_per_subject == 1
+    raised = CorpusConfig(rooms=2, sequences_per_subject=1)
+    assert (raised.requested_sessions_per_subject, raised.sessions_per_subject) == (1, 2)
+    import rfworld.pipeline
+    from rfworld.cli import generate_dataset_main
+
+    class Stop(Exception):
+        pass
+
+    def stop(*args, **kwargs):
+        raise Stop
+
+    monkeypatch.setattr(rfworld.pipeline, "generate_corpus", stop)
+    for rooms, warned in (("2", True), ("1", False)):
+        with pytest.raises(Stop):
+            generate_dataset_main(["--rooms", rooms, "--sequences-per-subject", "1", "--out", "x"])
+        err = capsys.readouterr().err
+        assert ("warning: 2 sequences per subject, not the 1 asked for" in err) == warned
 
 
 def test_splits_are_disjoint_nested_and_consistent():
