@@ -44,7 +44,6 @@ from rfworld.learning.inputs import (
 from rfworld.learning.loading import _dataset
 from rfworld.learning.metrics import ROOT_JOINTS, PoseError, mean_pose_error_mm, pose_error
 from rfworld.learning.model import (
-    ENCODER_INPUTS,
     FEATURE_STRIDE,
     ModelConfig,
     RadarEncoder,
@@ -55,8 +54,8 @@ from rfworld.learning.model import (
     per_person,
     pose_head,
     roi_boxes,
-    window_pixels,
 )
+from rfworld.learning.tasks.common import window_side_px
 from rfworld.learning.train import SETTINGS, RunHooks, TrainConfig, _device, _fit
 
 
@@ -74,18 +73,11 @@ class PoseModel(nn.Module):
 
     def __init__(self, cfg: ModelConfig, grids: dict[str, GridSpec]):
         super().__init__()
-        if cfg.encoder_input not in ENCODER_INPUTS:
-            raise ValueError(
-                f"encoder_input: unknown {cfg.encoder_input!r}; choose one of: "
-                f"{', '.join(ENCODER_INPUTS)}"
-            )
         self.cfg = cfg
         self.grids = grids
-        self.window_px = 0
-        if cfg.encoder_input == "window":
-            if cfg.pose_head == "heatmap":
-                raise ValueError("encoder_input window: not with the heatmap head")
-            self.window_px = window_pixels(grids, cfg.roi_window_m)
+        self.window_px = window_side_px(cfg, grids)
+        if self.window_px and cfg.pose_head == "heatmap":
+            raise ValueError("encoder_input window: not with the heatmap head")
         self.encoder = RadarEncoder(cfg)
         self.head = pose_head(cfg, self.encoder.out_channels, grids)
 
