@@ -145,9 +145,9 @@ class GridSpec:
         """([rows], [cols]) metric coordinates [m] of the pixel centres."""
         (r0, r1), (c0, c1) = self.extent_m
         nr, nc = self.shape
-        return r0 + (np.arange(nr) + 0.5) * (r1 - r0) / nr, c0 + (np.arange(nc) + 0.5) * (
-            c1 - c0
-        ) / nc
+        rows = r0 + (np.arange(nr) + 0.5) * (r1 - r0) / nr
+        cols = c0 + (np.arange(nc) + 0.5) * (c1 - c0) / nc
+        return rows, cols
 
     def to_pixel(self, row_m: np.ndarray, col_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Metric (row, col) coordinates [m] to continuous pixel coordinates (row, col)."""

@@ -266,12 +266,13 @@ def pack_people(
     return out.new_zeros((b * p, *out.shape[1:])).index_copy(0, rows, out).view(b, p, *tail)
 
 
-def per_person(boxes: dict[str, torch.Tensor], one_person) -> torch.Tensor:
+def per_person(boxes: dict[str, torch.Tensor], one_person, axis: int | None = None) -> torch.Tensor:
     """Runs ``one_person({view: [B, T, 4]})`` for every person of boxes {view: [B, T, P, 4]} and
-    stacks the results on a new person axis: 2 for per-frame results [B, T, ...], else 1."""
+    stacks the results on a new person axis: ``axis``, or by default 2 for per-frame results
+    [B, T, ...], else 1."""
     people = boxes["horizontal"].shape[2]
     out = [one_person({v: b[:, :, k] for v, b in boxes.items()}) for k in range(people)]
-    return torch.stack(out, 2 if out[0].dim() >= 3 else 1)
+    return torch.stack(out, axis if axis is not None else 2 if out[0].dim() >= 3 else 1)
 
 
 class RoiDecoder(nn.Module):

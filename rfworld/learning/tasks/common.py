@@ -20,6 +20,7 @@ from rfworld.learning.model import (
     crop_rois,
     encode_windows,
     pack_people,
+    per_person,
     roi_boxes,
     window_pixels,
 )
@@ -55,8 +56,8 @@ class FrameFeatures(nn.Module):
         at = roi_boxes(boxes, self.grids, self.cfg.roi_window_m) if rois is None else rois
         parts = []
         for v in VIEWS:
-            rois = crop_rois(feats[v], at[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE)
-            parts.append(self.pool(self.blocks[v](rois.flatten(0, 1))).view(b, t, -1))
+            bins = crop_rois(feats[v], at[v], self.cfg.roi_size, 1.0 / FEATURE_STRIDE)
+            parts.append(self.pool(self.blocks[v](bins.flatten(0, 1))).view(b, t, -1))
         return torch.cat(parts, -1)
 
 
@@ -103,10 +104,7 @@ def per_person_frames(model: nn.Module, x, boxes, feats, head, tail: tuple) -> t
     def one(box):
         return head(model.frames(feats, box), box)
 
-    if single:
-        return one(boxes)
-    people = boxes["horizontal"].shape[2]
-    return torch.stack([one({v: b[:, :, k] for v, b in boxes.items()}) for k in range(people)], 1)
+    return one(boxes) if single else per_person(boxes, one, axis=1)
 
 
 def restore(checkpoint, data_dir, device):
