@@ -398,13 +398,13 @@ def _train_and_score(task, corpus, run, cfg, device) -> dict:
             corpus, run, cfg, setting="finetune", device=device, resume=resume, progress=False
         )
         ckpt = run / "best.pt" if (run / "best.pt").is_file() else run / "last.pt"
-        values = evaluate_pose(ckpt, corpus, "test", device)
+        values = evaluate_pose(ckpt, corpus, "test", device, num_workers=cfg.num_workers)
     else:
         train_task(
             task, corpus, run, cfg, setting="finetune", device=device, resume=resume, progress=False
         )
         values = (evaluate_action if task == "action" else evaluate_reid)(
-            run / "last.pt", corpus, device=device
+            run / "last.pt", corpus, device=device, num_workers=cfg.num_workers
         )
     atomic_write_json(done, values)
     return values

@@ -601,6 +601,9 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
         "--split", default="test", help="split name (reid always uses reid_query / reid_gallery)"
     )
     p.add_argument("--out", default=None, help="also write the result JSON here")
+    p.add_argument(
+        "--num-workers", type=int, default=0, help="processes reading the split (0: this one)"
+    )
     _device_flag(p)
     a = p.parse_args(argv)
 
@@ -615,7 +618,9 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
             raise InputError(f"--out {a.out}: exists; choose a new file")
         if a.out is not None and not Path(a.out).resolve().parent.is_dir():
             raise InputError(f"--out {a.out}: directory does not exist")
-        result = evaluate_task(a.task, a.checkpoint, a.data, a.split, device=a.device)
+        result = evaluate_task(
+            a.task, a.checkpoint, a.data, a.split, device=a.device, num_workers=a.num_workers
+        )
         if a.out is not None:
             atomic_write_json(a.out, result)
         print(json.dumps(result["metrics"], indent=1))

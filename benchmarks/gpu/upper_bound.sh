@@ -6,7 +6,8 @@
 # from a copy of the tree, with the kit on PYTHONPATH; rows, logs and probes under OUT/RADAR.
 #   RADARS="rfpose hires" GEN_ARGS="--rooms 20 --subjects 334 --duration 10 --storage float16"
 #   RUN_ARGS="--epochs 10 --batch-frames 960 --width 16" SPECS="9:30:pose:frame" OUT=DIR
-#   PAR=2: the specs of one radar two at a time (default one); NAME=upper: corpora $HOME/NAME_RADAR
+#   PAR=2: the specs of one radar two at a time (default one); NAME=upper: corpora $HOME/NAME_RADAR;
+#   PROBE=0: no probes (their cores go to the runs' loaders)
 set -uo pipefail
 OUT=${OUT:?a directory for the results}
 RADARS=${RADARS:-rfpose hires}
@@ -25,8 +26,10 @@ for radar in $RADARS; do
     NW=$(( per > 2 ? per - 1 : 1 )) OMP_NUM_THREADS=$per BUDGET=${BUDGET:-3000} RUN_ARGS="$RUN_ARGS" \
     bash benchmarks/gpu/learnability.sh > "$OUT/$radar/train.txt" 2>&1) &
 done
-date; echo "probing"
-OMP_NUM_THREADS=2 timeout "${BUDGET:-3000}" python benchmarks/pose_probe.py "${corpora[@]}" \
-  --every "${PROBE_EVERY:-8}" --out "$OUT/pose_probe.json" > "$OUT/probe.txt" 2>&1 &
+if [ "${PROBE:-1}" != 0 ]; then
+  date; echo "probing"
+  OMP_NUM_THREADS=2 timeout "${BUDGET:-3000}" python benchmarks/pose_probe.py "${corpora[@]}" \
+    --every "${PROBE_EVERY:-8}" --out "$OUT/pose_probe.json" > "$OUT/probe.txt" 2>&1 &
+fi
 wait
 date; echo "done"

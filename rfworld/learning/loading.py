@@ -78,6 +78,25 @@ def _loader(
     )
 
 
+def in_order(
+    ds: RadarClipDataset, batch_size: int, num_workers: int = 0, pin: bool = False
+) -> DataLoader:
+    """The clips of ``ds`` in order, in batches of ``batch_size``, read by ``num_workers``
+    processes (0: this one) for validation and evaluation: the same batches whatever the
+    worker count. Its own generator seeds the workers, so the global RNG (training's) is left
+    alone."""
+    if num_workers < 0:
+        raise InputError(f"num_workers: {num_workers} (need 0 or more)", ("num_workers",))
+    return DataLoader(
+        ds,
+        batch_size=batch_size,
+        num_workers=num_workers,
+        pin_memory=pin,
+        prefetch_factor=4 if num_workers > 0 else None,
+        generator=torch.Generator(),
+    )
+
+
 def _dataset(
     data_dir: str | Path,
     split: str,

@@ -62,8 +62,9 @@ def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tm
     capsys.readouterr()
 
 
-@pytest.mark.parametrize("task", ["action", "reid"])
-def test_action_and_reid_train_and_evaluate_on_window_crops(task, tiny_corpus, tmp_path, capsys):
+@pytest.mark.parametrize("task", ["pose", "action", "reid"])
+def test_tasks_train_and_evaluate_on_window_crops(task, tiny_corpus, tmp_path, capsys):
+    """Also: reader processes for the evaluation change none of its figures."""
     import torch
 
     out = tmp_path / task
@@ -75,8 +76,12 @@ def test_action_and_reid_train_and_evaluate_on_window_crops(task, tiny_corpus, t
     assert evaluate_main(["--task", task, "--checkpoint", str(out / "last.pt"), "--data",
                           str(tiny_corpus), "--out", str(out / "eval.json")]) == 0  # fmt: skip
     metrics = json.loads((out / "eval.json").read_text())["metrics"]
-    key = {"action": "map_at_0.1", "reid": "cmc_1"}[task]
-    assert 0.0 <= metrics[key] <= 1.0
+    key = {"pose": "root_relative_error_mm", "action": "map_at_0.1", "reid": "cmc_1"}[task]
+    assert 0.0 <= metrics[key] <= (1e4 if task == "pose" else 1.0)
+    assert evaluate_main(["--task", task, "--checkpoint", str(out / "last.pt"), "--data",
+                          str(tiny_corpus), "--out", str(out / "eval2.json"),
+                          "--num-workers", "2"]) == 0  # fmt: skip
+    assert json.loads((out / "eval2.json").read_text())["metrics"] == metrics
     capsys.readouterr()
 
 

@@ -83,19 +83,20 @@ def train_task(
     )  # fmt: skip
 
 
-def evaluate_task(task, checkpoint, data_dir, split="test", device="cpu") -> dict:
-    """Evaluates a task checkpoint; the result names the metric values, the training config and
-    its hash, the checkpoint's hash and the corpus manifest's hash.
+def evaluate_task(task, checkpoint, data_dir, split="test", device="cpu", num_workers=0) -> dict:
+    """Evaluates a task checkpoint (the split read by ``num_workers`` processes); the result
+    names the metric values, the training config and its hash, the checkpoint's hash and the
+    corpus manifest's hash.
 
     Raises:
       InputError: unknown task, or a checkpoint of another task.
     """
     if task == "pose":
-        values = evaluate_pose(checkpoint, data_dir, split, device)
+        values = evaluate_pose(checkpoint, data_dir, split, device, num_workers=num_workers)
     elif task == "action":
-        values = evaluate_action(checkpoint, data_dir, split, device)
+        values = evaluate_action(checkpoint, data_dir, split, device, num_workers=num_workers)
     elif task == "reid":
-        values = evaluate_reid(checkpoint, data_dir, device)
+        values = evaluate_reid(checkpoint, data_dir, device, num_workers=num_workers)
     else:
         raise InputError(f"task: unknown {task!r}; choose one of: pose, action, reid", ("task",))
     state = load_checkpoint(checkpoint)

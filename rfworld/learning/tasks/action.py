@@ -16,7 +16,6 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch.utils.data import DataLoader
 
 from rfworld.datasets.schema import manifest_grids, read_manifest, read_split
 from rfworld.errors import InputError
@@ -24,7 +23,7 @@ from rfworld.learning.encoder_init import prepare_encoder
 from rfworld.learning.features import frozen_features
 from rfworld.learning.floors import prior_action_map
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed
-from rfworld.learning.loading import _dataset
+from rfworld.learning.loading import _dataset, in_order
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments
 from rfworld.learning.model import ModelConfig, RadarEncoder
 from rfworld.learning.tasks.common import (
@@ -89,8 +88,11 @@ def action_hooks(manifest: dict, cfg, init_state, setting: str, cache) -> tuple:
     return build, step_loss, extra
 
 
-def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size=8) -> dict:
-    """Action detection mAP at temporal IoU 0.1 and 0.5 on a split (whole sequences)."""
+def evaluate_action(
+    checkpoint, data_dir, split="test", device="cpu", batch_size=8, num_workers=0
+) -> dict:
+    """Action detection mAP at temporal IoU 0.1 and 0.5 on a split (whole sequences), read by
+    ``num_workers`` processes (the figures do not depend on it)."""
     state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
     if state.get("kind") != "action":
         raise InputError(
@@ -110,7 +112,7 @@ def evaluate_action(checkpoint, data_dir, split="test", device="cpu", batch_size
     counts = {s: np.zeros(shape[s]) for s in ds.sequence_ids}
     present = {s: np.zeros(shape[s], bool) for s in ds.sequence_ids}
     with torch.no_grad():
-        for batch in DataLoader(ds, batch_size=batch_size):
+        for batch in in_order(ds, batch_size, num_workers, pin=dev.type == "cuda"):
             probs = torch.softmax(model(norm(batch, dev), all_boxes(batch, dev)).float(), -1)
             for row, here, seq, start in zip(
                 probs.cpu().numpy(),

@@ -10,7 +10,6 @@ import h5py
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import DataLoader
 
 from rfworld.datasets.reader import person_keypoints
 from rfworld.datasets.schema import (
@@ -41,7 +40,7 @@ from rfworld.learning.inputs import (
     boxed,
     has_box,
 )
-from rfworld.learning.loading import _dataset
+from rfworld.learning.loading import _dataset, in_order
 from rfworld.learning.metrics import ROOT_JOINTS, PoseError, mean_pose_error_mm, pose_error
 from rfworld.learning.model import (
     FEATURE_STRIDE,
@@ -280,14 +279,15 @@ def train_pose(
     )
 
 
-def _pose_batches(model, ds, normalizer, dev, batch_size: int = 8, cache=None, labels=None):
-    """(batch, boxes, keypoints [B, T, P, 14, 3] [m]) for the clips of ``ds`` in order, the
-    model in eval mode and without gradients; ``cache`` a FeatureCache for a frozen encoder.
-    ``labels``: the batches without their heatmaps, to use instead of reading ``ds`` when
-    ``cache`` holds every clip's features."""
+def _pose_batches(
+    model, ds, normalizer, dev, batch_size: int = 8, cache=None, labels=None, num_workers: int = 0
+):
+    """(batch, boxes, keypoints [B, T, P, 14, 3] [m]) for the clips of ``ds`` in order (read by
+    ``num_workers`` processes), the model in eval mode and without gradients; ``cache`` a
+    FeatureCache for a frozen encoder. ``labels``: the batches without their heatmaps, to use
+    instead of reading ``ds`` when ``cache`` holds every clip's features."""
     model.eval()
-    # Its own generator: creating the loader's iterator leaves the global RNG (training's) alone.
-    loader = DataLoader(ds, batch_size=batch_size, generator=torch.Generator())
+    loader = in_order(ds, batch_size, num_workers, pin=dev.type == "cuda")
     with torch.no_grad():
         for batch in labels if labels is not None else loader:
             x = {} if labels is not None else normalizer(batch, dev)
@@ -309,7 +309,10 @@ def _pose_validation(data_dir, cfg: TrainConfig, cache: FeatureCache | None):
         if ds is None:
             ds = _dataset(data_dir, "val", cfg, cfg.clip_len, max_people=TASK_PEOPLE)
         preds, trues, present, seen = [], [], [], []
-        for batch, _, pred in _pose_batches(model, ds, normalizer, dev, cache=cache, labels=labels):
+        batches = _pose_batches(
+            model, ds, normalizer, dev, cache=cache, labels=labels, num_workers=cfg.num_workers
+        )
+        for batch, _, pred in batches:
             preds.append(pred.float().cpu().numpy().reshape(-1, 14, 3))
             trues.append(batch["keypoints"].numpy().reshape(-1, 14, 3))
             present.append(batch["present"].numpy().reshape(-1))
@@ -349,8 +352,10 @@ def evaluate_pose(
     split: str = "test",
     device: str = "cpu",
     batch_size: int = 8,
+    num_workers: int = 0,
 ) -> dict:
-    """Mean keypoint error [mm] of a pose checkpoint on a split.
+    """Mean keypoint error [mm] of a pose checkpoint on a split (read by ``num_workers``
+    processes; the figures do not depend on it).
 
     Raises:
       InputError: not a pose checkpoint, or a bad corpus or split.
@@ -374,7 +379,9 @@ def evaluate_pose(
     preds, starts, trues, valid, with_box, on_person = [], [], [], [], [], []
     headings = sequence_headings(data_dir, ds.sequence_ids, TASK_PEOPLE)
     known, tracked = [], []
-    for batch, boxes, pred in _pose_batches(model, ds, normalizer, dev, batch_size):
+    for batch, boxes, pred in _pose_batches(
+        model, ds, normalizer, dev, batch_size, num_workers=num_workers
+    ):
         preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
         for seq, first in zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True):
             true_h, track_h = headings[ds.sequence_ids[seq]]

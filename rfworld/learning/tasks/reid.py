@@ -12,7 +12,6 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch.utils.data import DataLoader
 
 from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import manifest_grids, read_split
@@ -21,7 +20,7 @@ from rfworld.learning.encoder_init import prepare_encoder
 from rfworld.learning.features import frozen_features
 from rfworld.learning.floors import reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
-from rfworld.learning.loading import _dataset
+from rfworld.learning.loading import _dataset, in_order
 from rfworld.learning.metrics import reid_scores
 from rfworld.learning.model import ModelConfig, RadarEncoder
 from rfworld.learning.tasks.common import (
@@ -121,7 +120,7 @@ def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -
     return build, step_loss, extra, within
 
 
-def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
+def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=0) -> dict:
     """Re-ID mAP, CMC-1 and CMC-5 on the saved query / gallery split."""
     state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
     if state.get("kind") != "reid":
@@ -142,7 +141,7 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8) -> dict:
         ds: RadarClipDataset = _dataset(data_dir, part, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
         rows, ids, sessions = [], [], []
         with torch.no_grad():
-            for batch in DataLoader(ds, batch_size=batch_size):
+            for batch in in_order(ds, batch_size, num_workers, pin=dev.type == "cuda"):
                 emb = model(norm(batch, dev), all_boxes(batch, dev)).float().cpu().numpy()
                 here = batch["present"].any(1).numpy() & (batch["person_ids"].numpy() >= 0)
                 for b, k in zip(*np.nonzero(here), strict=True):  # every person in the clip
