@@ -506,16 +506,16 @@ def plot(a: argparse.Namespace) -> None:
     for ax, (task, metric, label, target) in zip(axes, panels, strict=True):
         sel = [r for r in rows if r["task"] == task and r["metric"] == metric]
 
-        def group(r):
-            head = " ".join([r.get("pose_head", ""), *variant(r)])
-            return r["radar"], r.get("corpus", ""), r["context_frames"], head
+        def group(r):  # a series: one setting, its points the hours
+            head = " ".join([r.get("pose_head", ""), *variant(r), f"w{r.get('width', 16)}"])
+            return r["radar"], r.get("corpus", ""), r["context_frames"], head, r.get("epochs", 0)
 
         groups = sorted({group(r) for r in sel})
         ax.set_prop_cycle(color=plt.get_cmap("tab20").colors)
         for g in groups:
             pts = sorted((r["hours"], r["value"], r["floor"]) for r in sel if group(r) == g)
             h, v, f = (np.array(x) for x in zip(*pts, strict=True))
-            name = f"{g[0]} {g[1]}, {g[2]} frames {g[3]}".strip()
+            name = f"{g[0]} {g[1]}, {g[2]} frames {g[3]}" + (f", {g[4]} epochs" if g[4] else "")
             style = PLOT_MARKERS.get(g[0], "o") + "-"
             if task == "pose":  # corpora differ in their floors: the ratio compares them
                 ax.plot(h, v / f, style, label=name)
