@@ -58,7 +58,7 @@ from rfworld.learning.floors import (
     track_heading_rad,
 )
 from rfworld.learning.metrics import mean_pose_error_mm
-from rfworld.learning.model import CROP_NETS, ENCODER_INPUTS, POSE_HEADS
+from rfworld.learning.model import ACTION_HEADS, CROP_NETS, ENCODER_INPUTS, POSE_HEADS
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
 from rfworld.learning.tasks.pose import evaluate_pose, train_pose
 from rfworld.learning.train import LR_SCHEDULES, TrainConfig
@@ -69,14 +69,15 @@ from provenance import card, commit  # noqa: E402
 TASKS = ("pose", "action", "reid")
 
 VARIANT_SETTINGS = ("pose_crop", "pose_crop_net", "pose_pool", "augment", "lr_schedule",
-                    "roi_window_m", "task_pool", "room_adversary", "encoder_input")  # fmt: skip
+                    "roi_window_m", "task_pool", "room_adversary", "encoder_input",
+                    "action_head")  # fmt: skip
 VARIANT_DEFAULTS = {k: getattr(TrainConfig(), k) for k in VARIANT_SETTINGS}
 """Run settings beside hours, context, task, head and width, at ``TrainConfig``'s defaults: a run
 or row that differs in any is another variant (its run directory and its line in the plot)."""
 
 VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
                  "task_pool": "taskpool", "room_adversary": "adversary",
-                 "encoder_input": "encoder"}  # fmt: skip
+                 "encoder_input": "encoder", "action_head": "action"}  # fmt: skip
 """The word before a setting's value in a variant's name."""
 
 
@@ -437,6 +438,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
                     "room_adversary": a.room_adversary,
                     "encoder_input": a.encoder_input,
+                    "action_head": a.action_head,
                 }  # fmt: skip
                 if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
                        for r in rows):  # fmt: skip
@@ -449,7 +451,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment,
                     lr_schedule=a.lr_schedule, lr=a.lr, roi_window_m=a.roi_window_m,
                     task_pool=a.task_pool, room_adversary=a.room_adversary,
-                    encoder_input=key["encoder_input"],
+                    encoder_input=key["encoder_input"], action_head=a.action_head,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
@@ -558,6 +560,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--roi-window-m", type=float, default=0.0, help="fixed ROI window [m]; 0: box")
     r.add_argument("--task-pool", type=int, default=1, help="action/re-ID ROI bins per axis")
     r.add_argument("--encoder-input", default="map", choices=ENCODER_INPUTS, help="pose encoder")
+    r.add_argument("--action-head", default="local", choices=ACTION_HEADS, help="action decoder")
     r.add_argument("--room-adversary", type=float, default=0.0, help="re-ID room discriminator")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
     r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)

@@ -357,6 +357,11 @@ _TRAIN_FIELDS = {
         "what the encoder reads: map (each view's whole map) or window (each person's "
         "--roi-window-m square at the input's resolution, following the box; faster)",
     ),
+    "action_head": (
+        str,
+        "action head over each person's frames: local (a 5-frame convolution) or temporal "
+        "(dilated convolutions, 31 more frames on each side)",
+    ),
     "task_pool": (
         _int_at_least(1),
         "action and re-ID heads: ROI bins per axis kept (1 = the mean; up to 6)",

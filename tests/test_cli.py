@@ -42,6 +42,11 @@ BAD = [
     ),
     (
         "train",
+        ["--task", "action", "--data", "{corpus}", "--out", "{tmp}/r", "--action-head", "lstm"],
+        "--action-head: unknown 'lstm'; choose one of: local, temporal",
+    ),
+    (
+        "train",
         ["--method", "inpaint_tgul", "--data", "{tmp}/missing", "--out", "{tmp}/r"],
         "--data",
     ),

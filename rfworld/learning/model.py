@@ -48,6 +48,10 @@ class ModelConfig:
         width and place in the window stay visible to the heads).
       task_pool: ROI bins per axis the action and re-ID heads keep of each view's features (1:
         the mean over the ROI; more keep where in it the features lie: standing or lying).
+      action_head: the action model's temporal decoder over each person's frame features:
+        ``local`` (a 5-frame convolution: about 0.1 s beyond the encoder's own reach) or
+        ``temporal`` (the pose head's residual stack of dilated convolutions,
+        ``TEMPORAL_DILATIONS``: 31 frames on each side beyond the encoder's own reach).
       encoder_input: what each task model's encoder reads: ``map`` (each view's whole map; the
         heads crop its features at the boxes, as TGUL does) or ``window`` (each person's
         ``roi_window_m`` square of each view's map, resampled at the input's finest pixel
@@ -67,6 +71,7 @@ class ModelConfig:
     roi_window_m: float = 0.0
     task_pool: int = 1
     encoder_input: str = "map"
+    action_head: str = "local"
 
     @property
     def temporal_reach(self) -> int:
@@ -405,10 +410,52 @@ def crop_features(cfg: ModelConfig) -> int:
 
 
 POSE_HEADS = ("frame", "temporal", "heatmap")
+ACTION_HEADS = ("local", "temporal")
 
 TEMPORAL_DILATIONS = (1, 2, 4, 8, 16)
-"""Dilations of the temporal head's 3-tap convolutions: 2 * (1 + 2 + 4 + 8 + 16) = 62 frames of
-context on each side of a frame (2 s at 30 frames/s), on top of the encoder's own reach."""
+"""Dilations of the temporal head's 3-tap convolutions: 1 + 2 + 4 + 8 + 16 = 31 frames of
+context on each side of a frame (about 1 s at 30 frames/s; 63 frames in all), on top of the
+encoder's own reach (``ModelConfig.temporal_reach``, 19 frames a side at the default depth)."""
+
+
+def dilated_stack(hidden: int) -> nn.ModuleList:
+    """The residual layers of a dilated temporal decoder: one 3-tap convolution, batch norm and
+    ReLU of ``hidden`` channels per dilation of ``TEMPORAL_DILATIONS`` (run by
+    ``run_dilated``)."""
+    return nn.ModuleList(
+        nn.Sequential(
+            nn.Conv1d(hidden, hidden, 3, padding=d, dilation=d),
+            nn.BatchNorm1d(hidden),
+            nn.ReLU(inplace=True),
+        )
+        for d in TEMPORAL_DILATIONS
+    )
+
+
+def run_dilated(layers: nn.ModuleList, h: torch.Tensor) -> torch.Tensor:
+    """[N, hidden, T] through ``dilated_stack``'s layers, each added to its input."""
+    for layer in layers:
+        h = h + layer(h)
+    return h
+
+
+class DilatedDecoder(nn.Module):
+    """[N, features, T] -> [N, outputs, T]: a 1 x 1 convolution to ``hidden`` channels, the
+    residual dilated stack (``dilated_stack``) and a 1 x 1 convolution out. Not causal: a frame
+    sees ``sum(TEMPORAL_DILATIONS)`` frames on each side."""
+
+    def __init__(self, features: int, outputs: int, hidden: int = 256):
+        super().__init__()
+        self.inp = nn.Conv1d(features, hidden, 1)
+        self.temporal = dilated_stack(hidden)
+        self.out = nn.Conv1d(hidden, outputs, 1)
+
+    @property
+    def out_channels(self) -> int:
+        return self.out.out_channels
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out(run_dilated(self.temporal, self.inp(x)))
 
 
 class TemporalPoseHead(PoseHead):
@@ -424,14 +471,7 @@ class TemporalPoseHead(PoseHead):
         del self.mlp  # the frame head's; this head decodes through time instead
         feat = self.frame_features(cfg, in_channels) + self.TRACK_FEATURES
         self.inp = nn.Conv1d(feat, hidden, 1)
-        self.temporal = nn.ModuleList(
-            nn.Sequential(
-                nn.Conv1d(hidden, hidden, 3, padding=d, dilation=d),
-                nn.BatchNorm1d(hidden),
-                nn.ReLU(inplace=True),
-            )
-            for d in TEMPORAL_DILATIONS
-        )
+        self.temporal = dilated_stack(hidden)
         self.out = nn.Linear(hidden, num_keypoints * 3)
 
     @property
@@ -444,9 +484,7 @@ class TemporalPoseHead(PoseHead):
             raise ValueError("the temporal pose head needs the box track [B, T, 7]")
         b, t = track_m.shape[:2]
         x = torch.cat([frames.view(b, t, -1), track_m.to(frames.dtype)], -1)
-        h = self.inp(x.transpose(1, 2))
-        for layer in self.temporal:
-            h = h + layer(h)
+        h = run_dilated(self.temporal, self.inp(x.transpose(1, 2)))
         return self.out(h.transpose(1, 2)).reshape(b * t, -1)
 
 

@@ -37,6 +37,7 @@ from rfworld.learning.masking import MASKING_STRATEGIES
 from rfworld.learning.method_base import PretrainingMethod
 from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.model import (
+    ACTION_HEADS,
     CROP_NETS,
     ENCODER_INPUTS,
     POSE_HEADS,
@@ -59,6 +60,7 @@ _LEGACY_CONFIG = {
     "task_pool": 1,
     "room_adversary": 0.0,
     "encoder_input": "map",
+    "action_head": "local",
 }
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
@@ -115,6 +117,9 @@ class TrainConfig:
         person's ``roi_window_m`` square of the maps at the input's resolution, following the
         box: ``ModelConfig.encoder_input``; every task; needs ``roi_window_m`` > 0, and for pose
         a frame or temporal head, not the heatmap head).
+      action_head: action only: ``local`` or ``temporal`` (``ModelConfig.action_head``: a
+        5-frame convolution over each person's frame features, or the dilated stack of the
+        temporal pose head, 31 frames on each side).
       room_adversary: re-ID only: 0, or the weight of a room discriminator on the embedding
         whose gradient reaches the network reversed (RF-ReID's environment discriminator), so the
         embedding carries the person and not the room the clip was recorded in.
@@ -158,6 +163,7 @@ class TrainConfig:
     roi_window_m: float = 0.0
     task_pool: int = 1
     encoder_input: str = "map"
+    action_head: str = "local"
     room_adversary: float = 0.0
     augment: str = "none"
     lr_schedule: str = "constant"
@@ -205,6 +211,7 @@ class TrainConfig:
             ("augment", self.augment, AUGMENTATIONS),
             ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
             ("encoder_input", self.encoder_input, ENCODER_INPUTS),
+            ("action_head", self.action_head, ACTION_HEADS),
         ):
             if value not in allowed:
                 raise InputError(
@@ -275,6 +282,7 @@ class TrainConfig:
             roi_window_m=self.roi_window_m,
             task_pool=self.task_pool,
             encoder_input=self.encoder_input,
+            action_head=self.action_head,
         )
 
     def contrastive_config(self) -> ContrastiveConfig:
@@ -405,6 +413,8 @@ def _refuse_other_settings(state: dict, cfg: TrainConfig, kind: str, name: str, 
     )
     if kind not in TASKS:
         ignored |= {"roi_window_m", "task_pool"}
+    if kind != "action":
+        ignored |= {"action_head"}
     old = {**_LEGACY_CONFIG, **state["config"]}
     old = {k: v for k, v in old.items() if k not in ignored}
     new = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ignored}

@@ -78,7 +78,7 @@ def test_pose_head_keeps_the_bins_it_is_asked_for():
 
 def test_temporal_pose_head_sees_other_frames_and_the_frame_head_does_not():
     """A change in frame 0's features or track moves the temporal head's answer at frame 20
-    (its dilated convolutions reach 62 frames) and leaves the frame head's alone; both start at
+    (its dilated convolutions reach 31 frames) and leaves the frame head's alone; both start at
     the mean offset."""
     from rfworld.errors import InputError
     from rfworld.learning.model import box_track, pose_head
@@ -105,6 +105,47 @@ def test_temporal_pose_head_sees_other_frames_and_the_frame_head_does_not():
         pose_head(ModelConfig(width=4, pose_head="temporal"), 8)(rois)
     with pytest.raises(InputError, match="pose_head: unknown 'lstm'; choose one of: frame"):
         TrainConfig(pose_head="lstm").validated()
+
+
+def test_dilated_decoder_reaches_exactly_its_dilations_on_each_side():
+    """A change at one frame moves the outputs of the frames within 1 + 2 + 4 + 8 + 16 = 31 of
+    it and of no other (stacked 3-tap convolutions of dilation d reach d each); the action
+    model's local head reaches 2 frames."""
+    from rfworld.learning.model import TEMPORAL_DILATIONS, DilatedDecoder
+
+    torch.manual_seed(0)
+    reach = sum(TEMPORAL_DILATIONS)
+    t, at = 201, 100
+    x = torch.randn(1, 8, t)
+    changed = x.clone()
+    changed[:, :, at] += 3.0
+    decoder = DilatedDecoder(8, 5, hidden=16).eval()
+    local = torch.nn.Sequential(torch.nn.Conv1d(8, 16, 5, padding=2), torch.nn.Conv1d(16, 5, 1))
+    for net, frames in ((decoder, reach), (local, 2)):
+        with torch.no_grad():
+            moved = (net(x) - net(changed)).abs().amax(1)[0] > 0
+        assert net(x).shape == (1, 5, t)
+        assert torch.equal(moved.nonzero().flatten(), torch.arange(at - frames, at + frames + 1))
+
+
+def test_action_model_heads_score_every_frame_of_every_person():
+    from rfworld.errors import InputError
+    from rfworld.learning.tasks.action import ActionModel
+
+    torch.manual_seed(0)
+    x = {"horizontal": torch.randn(2, 9, 16, 16), "vertical": torch.randn(2, 9, 16, 8)}
+    box = torch.tensor([2.0, 2.0, 12.0, 12.0])
+    boxes = {
+        "horizontal": box.expand(2, 9, 3, 4).clone(),
+        "vertical": torch.tensor([2.0, 2.0, 12.0, 6.0]).expand(2, 9, 3, 4).clone(),
+    }
+    for head in ("local", "temporal"):
+        model = ActionModel(ModelConfig(width=4, encoder_blocks=2, action_head=head), 25).eval()
+        assert model(x, boxes).shape == (2, 9, 3, 25)
+    with pytest.raises(ValueError, match="action_head: unknown 'lstm'"):
+        ActionModel(ModelConfig(width=4, action_head="lstm"), 25)
+    with pytest.raises(InputError, match="action_head: unknown 'lstm'; choose one of: local"):
+        TrainConfig(action_head="lstm").validated()
 
 
 def test_box_track_is_relative_to_the_clip_and_zero_without_a_box():

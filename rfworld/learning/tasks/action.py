@@ -1,10 +1,11 @@
 """Temporal action detection: per frame and person, a residual block per view on the person's
-ROI, pooling, then two temporal convolutions give class scores; trained with cross-entropy on
-every person's labelled, boxed frames. Evaluation runs over whole sequences (clips tiled, overlaps
-averaged), per person, turns per-frame probabilities into scored segments (runs of the top class,
-within the frames where the person is present) and reports mAP at temporal IoU 0.1 and 0.5
-against all people's ground-truth segments (a detection can only match its own person's
-segments), beside the mAP of a detector that sees no input (``floors.prior_action_map``)."""
+ROI, pooling, then temporal convolutions (``ModelConfig.action_head``: two, or the dilated
+stack) give class scores; trained with cross-entropy on every person's labelled, boxed frames.
+Evaluation runs over whole sequences (clips tiled, overlaps averaged), per person, turns per-frame
+probabilities into scored segments (runs of the top class, within the frames where the person is
+present) and reports mAP at temporal IoU 0.1 and 0.5 against all people's ground-truth segments
+(a detection can only match its own person's segments), beside the mAP of a detector that sees
+no input (``floors.prior_action_map``)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from rfworld.learning.floors import prior_action_map
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed
 from rfworld.learning.loading import _dataset, in_order
 from rfworld.learning.metrics import Segment, detection_map, frames_to_segments
-from rfworld.learning.model import ModelConfig, RadarEncoder
+from rfworld.learning.model import ACTION_HEADS, DilatedDecoder, ModelConfig, RadarEncoder
 from rfworld.learning.tasks.common import (
     FrameFeatures,
     per_person_frames,
@@ -49,15 +50,23 @@ class ActionModel(nn.Module):
         c = self.encoder.out_channels
         self.frames = FrameFeatures(cfg, c, grids)
         f = FrameFeatures.size(cfg, c)
-        self.temporal = nn.Sequential(
-            nn.Conv1d(f, 2 * c, 5, padding=2),
-            nn.ReLU(inplace=True),
-            nn.Conv1d(2 * c, num_classes, 1),
-        )
+        if cfg.action_head not in ACTION_HEADS:
+            raise ValueError(
+                f"action_head: unknown {cfg.action_head!r}; choose one of: {', '.join(ACTION_HEADS)}"
+            )
+        if cfg.action_head == "temporal":
+            self.temporal = DilatedDecoder(f, num_classes)
+        else:
+            self.temporal = nn.Sequential(
+                nn.Conv1d(f, 2 * c, 5, padding=2),
+                nn.ReLU(inplace=True),
+                nn.Conv1d(2 * c, num_classes, 1),
+            )
+        self.num_classes = num_classes
 
     def forward(self, x, boxes, feats=None):
         t = boxes["horizontal"].shape[1]
-        tail = (t, self.temporal[-1].out_channels)
+        tail = (t, self.num_classes)
 
         def head(f, box):  # f [N, T, F]
             return self.temporal(f.transpose(1, 2)).transpose(1, 2)
