@@ -57,6 +57,20 @@ class RunBatches(torch.utils.data.Sampler):
         return (self.stop - self.start) * self.per_epoch
 
 
+def _reading(ds, workers: int, pin: bool, generator, **batching) -> DataLoader:
+    """A DataLoader of ``ds`` read by ``workers`` processes (each keeping 4 batches ahead),
+    page-locked for a GPU (``pin``), its workers seeded by ``generator`` (None: the global
+    RNG); ``batching`` is the DataLoader's batch_size or batch_sampler."""
+    return DataLoader(
+        ds,
+        num_workers=workers,
+        pin_memory=pin,
+        prefetch_factor=4 if workers > 0 else None,
+        generator=generator,
+        **batching,
+    )
+
+
 def _loader(
     ds: RadarClipDataset,
     cfg,
@@ -67,15 +81,7 @@ def _loader(
     """One loader, iterated once, for the whole run (no stall at epoch starts: the workers keep
     prefetching across them); batches are page-locked for a GPU (``pin``) so copies run
     asynchronously. ``generator`` seeds the workers (None: the global RNG)."""
-    workers = cfg.num_workers
-    return DataLoader(
-        ds,
-        batch_sampler=batches,
-        num_workers=workers,
-        pin_memory=pin,
-        prefetch_factor=4 if workers > 0 else None,
-        generator=generator,
-    )
+    return _reading(ds, cfg.num_workers, pin, generator, batch_sampler=batches)
 
 
 def in_order(
@@ -87,14 +93,7 @@ def in_order(
     alone."""
     if num_workers < 0:
         raise InputError(f"num_workers: {num_workers} (need 0 or more)", ("num_workers",))
-    return DataLoader(
-        ds,
-        batch_size=batch_size,
-        num_workers=num_workers,
-        pin_memory=pin,
-        prefetch_factor=4 if num_workers > 0 else None,
-        generator=torch.Generator(),
-    )
+    return _reading(ds, num_workers, pin, torch.Generator(), batch_size=batch_size)
 
 
 def _dataset(
