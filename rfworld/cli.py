@@ -516,7 +516,7 @@ def train_main(argv: Sequence[str] | None = None) -> int:
             if init is not None and a.width is not None:
                 from rfworld.learning.checkpoint import load_checkpoint
 
-                width = load_checkpoint(init).get("model_config", {}).get("width")
+                width = load_checkpoint(init, "init").get("model_config", {}).get("width")
                 if width is not None and int(width) != a.width:
                     raise InputError(
                         f"--width {a.width}: the --init checkpoint has width {width}; drop "

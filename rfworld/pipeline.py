@@ -570,7 +570,8 @@ def generate_corpus(
     if any(now.get(k) != v for k, v in made_with.items() if k != "derived"):
         raise InputError(
             f"radar {cfg.radar}: differs from the radar {out_dir} was made with (a radar file "
-            "edited since?); resume with the radar it was made with, or write to a new --out",
+            "edited since?); resume with the radar it was made with, or write a new corpus "
+            "elsewhere",
             ("radar",),
         )
     render_cfg = cfg.render_config()

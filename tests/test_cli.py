@@ -67,12 +67,12 @@ BAD = [
             "--clip-len",
             "1000",
         ],
-        "clip length",
+        "no sequence has 1000 frames (the longest has 45); lower --clip-len",
     ),
     (
         "evaluate",
         ["--task", "pose", "--checkpoint", "{tmp}/none.pt", "--data", "{corpus}"],
-        "no such file",
+        "--checkpoint {tmp}/none.pt: no such file",
     ),
     ("preview", ["{corpus}", "--sequence", "nope", "--out", "{tmp}/x.mcap"], "--sequence"),
     (
@@ -91,6 +91,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(cmd, args, needle, tiny
     (tmp_path / "foreign" / "notes.txt").write_text("mine")
     before, corpus_before = _snapshot(tmp_path), _snapshot(tiny_corpus)
     argv = [a.format(tmp=tmp_path, corpus=tiny_corpus) for a in args]
+    needle = needle.format(tmp=tmp_path)
     out = run(cmd, *argv)
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
@@ -113,6 +114,15 @@ def test_a_configuration_error_names_the_flags_of_its_fields():
     nested = InputError("radar: radar lowres: grids outside the field of view", ("radar",))
     assert _one_line(nested) == "--radar: radar lowres: grids outside the field of view"
     assert _one_line(InputError("no such corpus directory")) == "no such corpus directory"
+    # A field named twice is written as its flag both times; prose around it is left alone.
+    from rfworld.learning.train import TrainConfig, _refuse_augmented_cache
+
+    with pytest.raises(InputError) as caught:
+        _refuse_augmented_cache(TrainConfig(augment="mirror"), feature_cache=object())
+    assert _one_line(caught.value) == (
+        "--augment mirror: changes the encoder's inputs, whose features a frozen encoder's cache "
+        "holds; use --setting finetune or --augment none"
+    )
 
 
 def test_help_gives_units_and_defaults():

@@ -148,7 +148,8 @@ class RadarClipDataset(Dataset):
             longest = max((entries[sid]["frames"] for sid in self.sequence_ids), default=0)
             raise InputError(
                 f"split {split!r}: no sequence has {self.clip_len} frames (the longest has "
-                f"{longest}); lower the clip length (train --clip-len)"
+                f"{longest}); lower clip_len",
+                ("clip_len",),
             )
         self.grids = manifest_grids(self.manifest)
         self.boxes_dir = None if boxes_dir is None else Path(boxes_dir)

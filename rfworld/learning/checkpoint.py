@@ -53,15 +53,16 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
         raise
 
 
-def load_checkpoint(path: str | Path) -> dict:
-    """Loads a checkpoint with ``weights_only=True``.
+def load_checkpoint(path: str | Path, field: str = "checkpoint") -> dict:
+    """Loads a checkpoint with ``weights_only=True``; ``field`` is what the errors call it (the
+    argument or setting that named the file: ``checkpoint``, ``init``).
 
     Raises:
       InputError: missing or unreadable file.
     """
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"--checkpoint/--init {path}: no such file")
+        raise InputError(f"{field} {path}: no such file", (field,))
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for a bad file

@@ -18,7 +18,7 @@ def load_init(init: str | None, cfg):
     Raises:
       InputError: not a pretraining checkpoint.
     """
-    state = load_checkpoint(init) if init else None
+    state = load_checkpoint(init, "init") if init else None
     if state is not None and state.get("kind") != "pretrain":
         raise InputError(f"init {init}: not a pretraining checkpoint", ("init",))
     if state is not None and state["model_config"]["width"] != cfg.width:

@@ -117,7 +117,7 @@ def build_report(runs_dir: str | Path, out: str | Path | None = None) -> Path:
     """
     results = collect(runs_dir)
     if not results:
-        raise InputError(f"{runs_dir}: no evaluation JSON (write them with evaluate --out)")
+        raise InputError(f"{runs_dir}: holds no evaluation JSON (a task evaluation's result)")
     path = Path(out) if out else Path(runs_dir) / "report.md"
     runs, by_seed, floors, starts = _gather(results)
     tables = {

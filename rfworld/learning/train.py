@@ -322,8 +322,8 @@ def check_run_dir(out_dir: str | Path, resume: bool) -> bool:
             return False
         if not resume:
             raise InputError(
-                f"out {out}: holds a run; pass --resume to continue it or use a new directory",
-                ("out",),
+                f"out {out}: holds a run; pass resume to continue it or use a new directory",
+                ("out", "resume"),
             )
         return True
     return False
@@ -679,9 +679,9 @@ def _refuse_augmented_cache(cfg: TrainConfig, feature_cache) -> None:
     """Raises InputError for an augmentation under a frozen encoder's feature cache."""
     if cfg.augment != "none" and feature_cache is not None:
         raise InputError(
-            f"augment {cfg.augment}: changes the encoder's inputs, which the fixed setting "
-            "caches as features; use --setting finetune or --augment none",
-            ("augment",),
+            f"augment {cfg.augment}: changes the encoder's inputs, whose features a frozen "
+            "encoder's cache holds; use setting finetune or augment none",
+            ("augment", "setting", "augment"),
         )
 
 

@@ -105,7 +105,7 @@ def evaluate_action(
     state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
     if state.get("kind") != "action":
         raise InputError(
-            f"checkpoint {checkpoint}: not an action checkpoint (train --task action)",
+            f"checkpoint {checkpoint}: not an action checkpoint (its task: {state.get('kind')})",
             ("checkpoint",),
         )
     model = ActionModel(

@@ -363,7 +363,8 @@ def evaluate_pose(
     state = load_checkpoint(checkpoint)
     if state.get("kind") != "pose":
         raise InputError(
-            f"checkpoint {checkpoint}: not a pose checkpoint (train --task pose)", ("checkpoint",)
+            f"checkpoint {checkpoint}: not a pose checkpoint (its task: {state.get('kind')})",
+            ("checkpoint",),
         )
     dev = _device(device)
     cfg = TrainConfig(**state["config"])

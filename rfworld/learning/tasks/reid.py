@@ -125,7 +125,8 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
     state, dev, cfg, manifest = restore(checkpoint, data_dir, device)
     if state.get("kind") != "reid":
         raise InputError(
-            f"checkpoint {checkpoint}: not a re-ID checkpoint (train --task reid)", ("checkpoint",)
+            f"checkpoint {checkpoint}: not a re-ID checkpoint (its task: {state.get('kind')})",
+            ("checkpoint",),
         )
     model = ReidModel(
         ModelConfig(**state["model_config"]),
