@@ -28,6 +28,22 @@ def test_float16_log_power_error_is_within_the_bound(tmp_path):
     assert err_db.max() > FLOAT16_DB_ERROR / 2  # and the bound is tight, not loose
 
 
+def test_float16_heatmaps_read_as_the_power_formula_gives_for_every_bit_pattern(tmp_path):
+    """The reader looks float16 dB up in a table: every one of the 65,536 values (with -inf,
+    +inf and NaN) reads as 10^(x / 10) computed in float32, bit for bit."""
+    db = np.arange(65536, dtype=np.uint32).astype(np.uint16).view(np.float16).reshape(16, 64, 64)
+    with h5py.File(tmp_path / "s.h5", "w") as f:
+        f.create_dataset("h", data=db).attrs["storage"] = "float16"
+    with h5py.File(tmp_path / "s.h5", "r") as f:
+        got, part = read_power(f["h"]), read_power(f["h"], np.s_[3:5])
+    with np.errstate(invalid="ignore", over="ignore"):
+        want = np.power(np.float32(10.0), db.astype(np.float32) / np.float32(10.0))
+    assert got.dtype == np.float32 and got.shape == db.shape
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+    assert np.array_equal(part.view(np.uint32), want[3:5].view(np.uint32))
+    assert got[db == -np.inf].max() == 0.0
+
+
 def test_float16_corpus_reads_back_as_power(tmp_path):
     base = dict(rooms=2, subjects=2, duration_s=2.0, max_people=1)
     full = generate_corpus(tmp_path / "f32", CorpusConfig(**base), progress=False)
