@@ -12,13 +12,19 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 from torch.utils.data import DataLoader
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.reader import RadarClipDataset
+from rfworld.datasets.schema import read_manifest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
+from provenance import card, commit  # noqa: E402
 
 
 def run(corpus: str, split: str, clip_len: int, workers: int, batch_size: int) -> dict:
@@ -34,7 +40,11 @@ def run(corpus: str, split: str, clip_len: int, workers: int, batch_size: int) -
     shape_h = tuple(ds[0]["horizontal"].shape[1:])
     return {
         "machine": platform.node(),
+        "card": card("cpu"),
+        "commit": commit(),
+        "command": "python benchmarks/reader.py " + " ".join(sys.argv[1:]),
         "corpus": corpus,
+        "storage": read_manifest(corpus).get("config", {}).get("storage", "float32"),
         "split": split,
         "clip_len": clip_len,
         "workers": workers,
