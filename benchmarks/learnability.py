@@ -438,7 +438,8 @@ def run(a: argparse.Namespace) -> list[dict]:
                     "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
                     "room_adversary": a.room_adversary,
                     "encoder_input": a.encoder_input,
-                    "action_head": a.action_head,
+                    # the action head's decoder: not a setting of the other tasks' runs
+                    "action_head": a.action_head if task == "action" else "local",
                 }  # fmt: skip
                 if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
                        for r in rows):  # fmt: skip
@@ -451,7 +452,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment,
                     lr_schedule=a.lr_schedule, lr=a.lr, roi_window_m=a.roi_window_m,
                     task_pool=a.task_pool, room_adversary=a.room_adversary,
-                    encoder_input=key["encoder_input"], action_head=a.action_head,
+                    encoder_input=key["encoder_input"], action_head=key["action_head"],
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
