@@ -65,8 +65,8 @@ def read_power(dataset: h5py.Dataset, selection=()) -> np.ndarray:
 @functools.cache
 def _db16_power() -> np.ndarray:
     """[65536] float32 power [W] of every float16 bit pattern read as dB: 10^(x / 10) in float32,
-    looked up instead of computed (the same values, five times faster than ``np.power`` on a
-    reader's clips)."""
+    looked up instead of computed (the same values, about five times faster than ``np.power``
+    on a reader's clips)."""
     db = np.arange(65536, dtype=np.uint32).astype(np.uint16).view(np.float16)
     with np.errstate(invalid="ignore", over="ignore"):
         return np.power(np.float32(10.0), db.astype(np.float32) / np.float32(10.0))
