@@ -607,7 +607,10 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--out", default=None, help="also write the result JSON here")
     p.add_argument(
-        "--num-workers", type=int, default=0, help="processes reading the split (0: this one)"
+        "--num-workers",
+        type=_int_at_least(0),
+        default=0,
+        help="processes reading the split [count] (0: this one)",
     )
     _device_flag(p)
     a = p.parse_args(argv)

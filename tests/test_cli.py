@@ -74,6 +74,12 @@ BAD = [
         ["--task", "pose", "--checkpoint", "{tmp}/none.pt", "--data", "{corpus}"],
         "--checkpoint {tmp}/none.pt: no such file",
     ),
+    (
+        "evaluate",
+        ["--task", "pose", "--checkpoint", "{tmp}/none.pt", "--data", "{corpus}"]
+        + ["--num-workers", "-1"],
+        "--num-workers: must be an integer >= 0 (got -1)",
+    ),
     ("preview", ["{corpus}", "--sequence", "nope", "--out", "{tmp}/x.mcap"], "--sequence"),
     (
         "preview",
