@@ -450,10 +450,6 @@ class DilatedDecoder(nn.Module):
         self.temporal = dilated_stack(hidden)
         self.out = nn.Conv1d(hidden, outputs, 1)
 
-    @property
-    def out_channels(self) -> int:
-        return self.out.out_channels
-
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.out(run_dilated(self.temporal, self.inp(x)))
 
