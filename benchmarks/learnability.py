@@ -70,14 +70,14 @@ TASKS = ("pose", "action", "reid")
 
 VARIANT_SETTINGS = ("pose_crop", "pose_crop_net", "pose_pool", "augment", "lr_schedule",
                     "roi_window_m", "task_pool", "room_adversary", "encoder_input",
-                    "action_head")  # fmt: skip
+                    "action_head", "seed")  # fmt: skip
 VARIANT_DEFAULTS = {k: getattr(TrainConfig(), k) for k in VARIANT_SETTINGS}
 """Run settings beside hours, context, task, head and width, at ``TrainConfig``'s defaults: a run
 or row that differs in any is another variant (its run directory and its line in the plot)."""
 
 VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
                  "task_pool": "taskpool", "room_adversary": "adversary",
-                 "encoder_input": "encoder", "action_head": "action"}  # fmt: skip
+                 "encoder_input": "encoder", "action_head": "action", "seed": "seed"}  # fmt: skip
 """The word before a setting's value in a variant's name."""
 
 
@@ -439,7 +439,10 @@ def run(a: argparse.Namespace) -> list[dict]:
                     "room_adversary": a.room_adversary,
                     "encoder_input": a.encoder_input,
                     # the action head's decoder: not a setting of the other tasks' runs
-                    "action_head": a.action_head if task == "action" else "local",
+                    "action_head": (
+                        a.action_head if task == "action" else VARIANT_DEFAULTS["action_head"]
+                    ),
+                    "seed": a.seed,
                 }  # fmt: skip
                 if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
                        for r in rows):  # fmt: skip
@@ -560,7 +563,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--pose-crop-net", default="conv", choices=CROP_NETS, help="crop reader")
     r.add_argument("--roi-window-m", type=float, default=0.0, help="fixed ROI window [m]; 0: box")
     r.add_argument("--task-pool", type=int, default=1, help="action/re-ID ROI bins per axis")
-    r.add_argument("--encoder-input", default="map", choices=ENCODER_INPUTS, help="pose encoder")
+    r.add_argument("--encoder-input", default="map", choices=ENCODER_INPUTS, help="task encoder")
     r.add_argument("--action-head", default="local", choices=ACTION_HEADS, help="action decoder")
     r.add_argument("--room-adversary", type=float, default=0.0, help="re-ID room discriminator")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
