@@ -437,13 +437,10 @@ def run(a: argparse.Namespace) -> list[dict]:
                     "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
                     "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
                     "room_adversary": a.room_adversary,
-                    "encoder_input": a.encoder_input,
-                    # the action head's decoder: not a setting of the other tasks' runs
-                    "action_head": (
-                        a.action_head if task == "action" else VARIANT_DEFAULTS["action_head"]
-                    ),
-                    "seed": a.seed,
+                    "encoder_input": a.encoder_input, "seed": a.seed,
                 }  # fmt: skip
+                if task == "action":  # the action head's decoder: no setting of other tasks
+                    key["action_head"] = a.action_head
                 if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
                        for r in rows):  # fmt: skip
                     print(f"kept: {key}")
@@ -455,7 +452,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment,
                     lr_schedule=a.lr_schedule, lr=a.lr, roi_window_m=a.roi_window_m,
                     task_pool=a.task_pool, room_adversary=a.room_adversary,
-                    encoder_input=key["encoder_input"], action_head=key["action_head"],
+                    encoder_input=key["encoder_input"], action_head=a.action_head,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
@@ -564,7 +561,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--roi-window-m", type=float, default=0.0, help="fixed ROI window [m]; 0: box")
     r.add_argument("--task-pool", type=int, default=1, help="action/re-ID ROI bins per axis")
     r.add_argument("--encoder-input", default="map", choices=ENCODER_INPUTS, help="task encoder")
-    r.add_argument("--action-head", default="local", choices=ACTION_HEADS, help="action decoder")
+    r.add_argument("--action-head", default=VARIANT_DEFAULTS["action_head"], choices=ACTION_HEADS,
+                   help="action decoder")  # fmt: skip
     r.add_argument("--room-adversary", type=float, default=0.0, help="re-ID room discriminator")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
     r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)

@@ -359,8 +359,8 @@ _TRAIN_FIELDS = {
     ),
     "action_head": (
         str,
-        "action head over each person's frames: local (a 5-frame convolution) or temporal "
-        "(dilated convolutions, 31 more frames on each side)",
+        "action head over each person's frames: temporal (dilated convolutions, 31 more "
+        "frames on each side) or local (a 5-frame convolution)",
     ),
     "task_pool": (
         _int_at_least(1),

@@ -49,9 +49,10 @@ class ModelConfig:
       task_pool: ROI bins per axis the action and re-ID heads keep of each view's features (1:
         the mean over the ROI; more keep where in it the features lie: standing or lying).
       action_head: the action model's temporal decoder over each person's frame features:
-        ``local`` (a 5-frame convolution: about 0.1 s beyond the encoder's own reach) or
         ``temporal`` (the pose head's residual stack of dilated convolutions,
-        ``TEMPORAL_DILATIONS``: 31 frames on each side beyond the encoder's own reach).
+        ``TEMPORAL_DILATIONS``: 31 frames on each side beyond the encoder's own reach) or
+        ``local`` (a 5-frame convolution: about 0.1 s beyond the encoder's own reach; what
+        models saved before the field existed have, ``from_dict``).
       encoder_input: what each task model's encoder reads: ``map`` (each view's whole map; the
         heads crop its features at the boxes, as TGUL does) or ``window`` (each person's
         ``roi_window_m`` square of each view's map, resampled at the input's finest pixel
@@ -71,7 +72,7 @@ class ModelConfig:
     roi_window_m: float = 0.0
     task_pool: int = 1
     encoder_input: str = "map"
-    action_head: str = "local"
+    action_head: str = "temporal"
 
     @property
     def temporal_reach(self) -> int:
@@ -86,6 +87,15 @@ class ModelConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, saved: dict) -> ModelConfig:
+        """The config ``to_dict`` wrote, fields it lacks read as what models had before them."""
+        return cls(**{**_SAVED_BEFORE, **saved})
+
+
+_SAVED_BEFORE = {"action_head": "local"}
+"""ModelConfig fields added after models were saved, with the value those models have."""
 
 
 class ResBlock3d(nn.Module):

@@ -117,9 +117,9 @@ class TrainConfig:
         person's ``roi_window_m`` square of the maps at the input's resolution, following the
         box: ``ModelConfig.encoder_input``; every task; needs ``roi_window_m`` > 0, and for pose
         a frame or temporal head, not the heatmap head).
-      action_head: action only: ``local`` or ``temporal`` (``ModelConfig.action_head``: a
-        5-frame convolution over each person's frame features, or the dilated stack of the
-        temporal pose head, 31 frames on each side).
+      action_head: action only: ``temporal`` or ``local`` (``ModelConfig.action_head``: the
+        dilated stack of the temporal pose head over each person's frame features, 31 frames on
+        each side, or a 5-frame convolution).
       room_adversary: re-ID only: 0, or the weight of a room discriminator on the embedding
         whose gradient reaches the network reversed (RF-ReID's environment discriminator), so the
         embedding carries the person and not the room the clip was recorded in.
@@ -163,7 +163,7 @@ class TrainConfig:
     roi_window_m: float = 0.0
     task_pool: int = 1
     encoder_input: str = "map"
-    action_head: str = "local"
+    action_head: str = "temporal"
     room_adversary: float = 0.0
     augment: str = "none"
     lr_schedule: str = "constant"

@@ -148,6 +148,14 @@ def test_action_model_heads_score_every_frame_of_every_person():
         TrainConfig(action_head="lstm").validated()
 
 
+def test_saved_model_configs_read_back_and_older_ones_keep_their_head():
+    cfg = ModelConfig(width=4, action_head="local")
+    assert ModelConfig.from_dict(cfg.to_dict()) == cfg
+    assert ModelConfig.from_dict(ModelConfig().to_dict()).action_head == "temporal"
+    older = {k: v for k, v in ModelConfig().to_dict().items() if k != "action_head"}
+    assert ModelConfig.from_dict(older).action_head == "local"
+
+
 def test_box_track_is_relative_to_the_clip_and_zero_without_a_box():
     from rfworld.learning.model import box_track
 

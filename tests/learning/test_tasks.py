@@ -65,17 +65,17 @@ def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tm
 @pytest.mark.parametrize("task", ["pose", "action", "reid"])
 def test_tasks_train_and_evaluate_on_window_crops(task, tiny_corpus, tmp_path, capsys):
     """Also: reader processes for the evaluation change none of its figures; the action model
-    with the dilated temporal head."""
+    with the local head (the dilated temporal head is the default)."""
     import torch
 
     out = tmp_path / task
-    head = ["--action-head", "temporal"] if task == "action" else []
+    head = ["--action-head", "local"] if task == "action" else []
     assert train_main(["--task", task, "--setting", "finetune", "--data", str(tiny_corpus),
                        "--out", str(out), *COMMON, "--roi-window-m", "2.4",
                        "--encoder-input", "window", *head]) == 0  # fmt: skip
     state = torch.load(out / "last.pt", weights_only=True)
     assert state["model_config"]["encoder_input"] == "window"
-    assert state["model_config"]["action_head"] == ("temporal" if head else "local")
+    assert state["model_config"]["action_head"] == ("local" if head else "temporal")
     assert evaluate_main(["--task", task, "--checkpoint", str(out / "last.pt"), "--data",
                           str(tiny_corpus), "--out", str(out / "eval.json")]) == 0  # fmt: skip
     metrics = json.loads((out / "eval.json").read_text())["metrics"]

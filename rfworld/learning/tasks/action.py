@@ -109,7 +109,7 @@ def evaluate_action(
             ("checkpoint",),
         )
     model = ActionModel(
-        ModelConfig(**state["model_config"]), state["num_classes"], manifest_grids(manifest)
+        ModelConfig.from_dict(state["model_config"]), state["num_classes"], manifest_grids(manifest)
     ).to(dev)
     model.load_state_dict(state["model"])
     model.eval()

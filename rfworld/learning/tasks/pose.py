@@ -371,7 +371,7 @@ def evaluate_pose(
     manifest = read_manifest(data_dir)
     grids = manifest_grids(manifest)
     ds = _dataset(data_dir, split, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
-    model = PoseModel(ModelConfig(**state["model_config"]), grids).to(dev)
+    model = PoseModel(ModelConfig.from_dict(state["model_config"]), grids).to(dev)
     model.load_state_dict(state["model"])
     model.eval()
     normalizer = Normalizer(**state["normalizer"])

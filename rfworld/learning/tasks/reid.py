@@ -129,7 +129,7 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
             ("checkpoint",),
         )
     model = ReidModel(
-        ModelConfig(**state["model_config"]),
+        ModelConfig.from_dict(state["model_config"]),
         len(state["identities"]),
         manifest_grids(manifest),
         state.get("rooms", 0),  # the room discriminator's rooms (0: none, or an older run)
