@@ -42,7 +42,6 @@ import numpy as np
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.schema import (
-    SKELETON_EDGES,
     SPLITS_DIR,
     GridSpec,
     read_manifest,
@@ -61,6 +60,7 @@ from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.model import ACTION_HEADS, CROP_NETS, ENCODER_INPUTS, POSE_HEADS
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
 from rfworld.learning.tasks.pose import evaluate_pose, train_pose
+from rfworld.learning.tasks.reid import BONES
 from rfworld.learning.train import LR_SCHEDULES, TrainConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
@@ -70,14 +70,15 @@ TASKS = ("pose", "action", "reid")
 
 VARIANT_SETTINGS = ("pose_crop", "pose_crop_net", "pose_pool", "augment", "lr_schedule",
                     "roi_window_m", "task_pool", "room_adversary", "encoder_input",
-                    "action_head", "seed")  # fmt: skip
+                    "action_head", "reid_skeleton", "seed")  # fmt: skip
 VARIANT_DEFAULTS = {k: getattr(TrainConfig(), k) for k in VARIANT_SETTINGS}
 """Run settings beside hours, context, task, head and width, at ``TrainConfig``'s defaults: a run
 or row that differs in any is another variant (its run directory and its line in the plot)."""
 
 VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
                  "task_pool": "taskpool", "room_adversary": "adversary",
-                 "encoder_input": "encoder", "action_head": "action", "seed": "seed"}  # fmt: skip
+                 "encoder_input": "encoder", "action_head": "action", "reid_skeleton": "skeleton",
+                 "seed": "seed"}  # fmt: skip
 """The word before a setting's value in a variant's name."""
 
 
@@ -271,10 +272,6 @@ def oracle_corpus(src: Path, dst: Path) -> Path:
     return dst
 
 
-BONES = tuple(edge for edge in SKELETON_EDGES if edge != (8, 11))
-"""Keypoint pairs whose distances are the 13 bone lengths of the 14-keypoint skeleton (its drawn
-edges less the hip-to-hip line)."""
-
 IDENTITY_WINDOW = (2.4, 16)
 """([m] side, samples per side) of the map window around each box the identity probe reads."""
 
@@ -441,6 +438,8 @@ def run(a: argparse.Namespace) -> list[dict]:
                 }  # fmt: skip
                 if task == "action":  # the action head's decoder: no setting of other tasks
                     key["action_head"] = a.action_head
+                if task == "reid" and a.reid_skeleton:  # rows before the option had none
+                    key["reid_skeleton"] = a.reid_skeleton
                 if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
                        for r in rows):  # fmt: skip
                     print(f"kept: {key}")
@@ -452,6 +451,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment,
                     lr_schedule=a.lr_schedule, lr=a.lr, roi_window_m=a.roi_window_m,
                     task_pool=a.task_pool, room_adversary=a.room_adversary,
+                    reid_skeleton=a.reid_skeleton if task == "reid" else 0.0,
                     encoder_input=key["encoder_input"], action_head=a.action_head,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
@@ -564,6 +564,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--action-head", default=VARIANT_DEFAULTS["action_head"], choices=ACTION_HEADS,
                    help="action decoder")  # fmt: skip
     r.add_argument("--room-adversary", type=float, default=0.0, help="re-ID room discriminator")
+    r.add_argument("--reid-skeleton", type=float, default=0.0, help="re-ID bone-length loss weight")
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
     r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)
     r.add_argument("--seed", type=int, default=0)

@@ -371,6 +371,11 @@ _TRAIN_FIELDS = {
         "re-ID: weight of a room discriminator whose gradient reaches the embedding reversed "
         "(the embedding learns to hide the room); 0 = none",
     ),
+    "reid_skeleton": (
+        _nonneg_float,
+        "re-ID: weight of an auxiliary loss regressing each person's 13 bone lengths from the "
+        "embedding (RF-ReID's skeleton task); 0 = none",
+    ),
     "augment": (
         str,
         "none, or mirror (each clip mirrored left-right with probability 1/2: maps, boxes and "

@@ -59,6 +59,7 @@ _LEGACY_CONFIG = {
     "roi_window_m": 0.0,
     "task_pool": 1,
     "room_adversary": 0.0,
+    "reid_skeleton": 0.0,
     "encoder_input": "map",
     "action_head": "local",
 }
@@ -69,8 +70,9 @@ LR_SCHEDULES = ("constant", "cosine")
 TASKS = ("pose", "action", "reid")
 MAX_ROI_WINDOW_M = 8.0
 """[m] the largest fixed ROI window (a room's size)."""
-MAX_ROOM_ADVERSARY = 10.0
-"""The largest weight of the re-ID room discriminator's loss (``TrainConfig.room_adversary``)."""
+MAX_AUX_WEIGHT = 10.0
+"""The largest weight of a re-ID auxiliary loss (``TrainConfig.room_adversary``,
+``TrainConfig.reid_skeleton``)."""
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,10 @@ class TrainConfig:
       room_adversary: re-ID only: 0, or the weight of a room discriminator on the embedding
         whose gradient reaches the network reversed (RF-ReID's environment discriminator), so the
         embedding carries the person and not the room the clip was recorded in.
+      reid_skeleton: re-ID only: 0, or the weight of an auxiliary loss that regresses each
+        person's 13 bone lengths from the embedding (RF-ReID's skeleton task, reduced to what
+        stays fixed per person): the embedding must carry the body's build, which new people
+        share in kind, not only what tells the training identities apart.
       augment: ``none``, or ``mirror``: each training clip mirrored left-right with probability
         one half, maps, boxes and labels together (exact for the radar's symmetric arrays;
         ``rfworld.learning.augment``). Needs the heatmaps at every step: not with the fixed
@@ -165,6 +171,7 @@ class TrainConfig:
     encoder_input: str = "map"
     action_head: str = "temporal"
     room_adversary: float = 0.0
+    reid_skeleton: float = 0.0
     augment: str = "none"
     lr_schedule: str = "constant"
     temperature: float = 0.1
@@ -230,11 +237,12 @@ class TrainConfig:
                 "stride, num_workers and box_gate_m must be >= 0",
                 ("stride", "num_workers", "box_gate_m"),
             )
-        if not 0 <= self.room_adversary <= MAX_ROOM_ADVERSARY:
-            raise InputError(
-                f"room_adversary: must be from 0 to {MAX_ROOM_ADVERSARY} (got {self.room_adversary})",
-                ("room_adversary",),
-            )
+        for name in ("room_adversary", "reid_skeleton"):
+            if not 0 <= getattr(self, name) <= MAX_AUX_WEIGHT:
+                raise InputError(
+                    f"{name}: must be from 0 to {MAX_AUX_WEIGHT} (got {getattr(self, name)})",
+                    (name,),
+                )
         if not (self.lr > 0 and self.weight_decay >= 0):
             raise InputError(
                 f"lr must be > 0 and weight_decay >= 0 (got {self.lr}, {self.weight_decay})",

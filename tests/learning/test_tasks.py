@@ -336,3 +336,43 @@ def test_the_room_discriminator_learns_the_room_and_pushes_the_embedding_away(
     assert evaluate_main(["--task", "reid", "--checkpoint", str(out / "last.pt"),
                           "--data", str(tiny_corpus), "--out", str(out / "eval.json")]) == 0  # fmt: skip
     assert "map" in json.loads((out / "eval.json").read_text())["metrics"]
+
+
+def test_bone_lengths_average_each_persons_present_frames_against_a_loop():
+    import numpy as np
+    import torch
+
+    from rfworld.learning.tasks.reid import BONES, bone_lengths_m
+
+    rng = np.random.default_rng(0)
+    kp = rng.normal(size=(2, 5, 3, 14, 3))
+    present = rng.random((2, 5, 3)) > 0.4
+    present[1, :, 2] = False  # a person in no frame
+    got = bone_lengths_m(torch.tensor(kp), torch.tensor(present)).numpy()
+    assert got.shape == (2, 3, 13) and len(BONES) == 13
+    for b in range(2):
+        for p in range(3):
+            frames = [t for t in range(5) if present[b, t, p]]
+            for j, (i, k) in enumerate(BONES):
+                lengths = [np.linalg.norm(kp[b, t, p, i] - kp[b, t, p, k]) for t in frames]
+                assert got[b, p, j] == pytest.approx(np.mean(lengths) if frames else 0.0)
+
+
+def test_reid_skeleton_loss_trains_a_bone_head_and_evaluates(tiny_corpus, tmp_path, capsys):
+    import torch
+
+    out = tmp_path / "reid_skeleton"
+    assert train_main(["--task", "reid", "--setting", "finetune", "--data", str(tiny_corpus),
+                       "--out", str(out), "--reid-skeleton", "1.0", *COMMON]) == 0  # fmt: skip
+    state = torch.load(out / "last.pt", weights_only=True)
+    assert state["config"]["reid_skeleton"] == 1.0 and state["skeleton"] is True
+    assert state["model"]["bones.weight"].shape == (13, 128)
+    logged = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert any("bones" in r and r["bones"] > 0 for r in logged)
+    assert evaluate_main(["--task", "reid", "--checkpoint", str(out / "last.pt"),
+                          "--data", str(tiny_corpus), "--out", str(out / "eval.json")]) == 0  # fmt: skip
+    assert 0.0 <= json.loads((out / "eval.json").read_text())["metrics"]["cmc_1"] <= 1.0
+    assert train_main(["--task", "reid", "--data", str(tiny_corpus), "--out",
+                       str(tmp_path / "bad"), "--reid-skeleton", "11", *COMMON]) == 2  # fmt: skip
+    assert "--reid-skeleton: must be from 0 to 10.0" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

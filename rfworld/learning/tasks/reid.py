@@ -1,7 +1,9 @@
 """Re-identification: each frame's ROI features of both views (``common.FrameFeatures``, as the
 action head reads them), averaged over the clip's boxed frames, a linear embedding; trained as
 classification over the ``reid_train`` identities, optionally against a room discriminator whose
-gradient reaches the embedding reversed (``TrainConfig.room_adversary``). Evaluation embeds every
+gradient reaches the embedding reversed (``TrainConfig.room_adversary``), and optionally with the
+person's 13 bone lengths regressed from the embedding (``TrainConfig.reid_skeleton``). Evaluation
+embeds every
 person of every clip of the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and
 person present, its sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance),
 beside random embeddings' (``floors.reid_chance``)."""
@@ -14,7 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from rfworld.datasets.reader import RadarClipDataset
-from rfworld.datasets.schema import manifest_grids, read_split
+from rfworld.datasets.schema import SKELETON_EDGES, manifest_grids, read_split
 from rfworld.errors import InputError
 from rfworld.learning.encoder_init import prepare_encoder
 from rfworld.learning.features import frozen_features
@@ -31,6 +33,21 @@ from rfworld.learning.tasks.common import (
 )
 
 REID_DIM = 128
+BONES = tuple(edge for edge in SKELETON_EDGES if edge != (8, 11))
+"""Keypoint pairs whose distances are the 13 bone lengths of the 14-keypoint skeleton (its drawn
+edges less the hip-to-hip line)."""
+SKELETON_BETA_CM = 1.0
+"""[cm] where the bone-length loss turns from squared to absolute (smooth L1)."""
+
+
+def bone_lengths_m(keypoints: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+    """[B, P, 13] each person's bone lengths [m] (``BONES``) averaged over the frames they are
+    present in (zeros for a person present in none), from keypoints [B, T, P, 14, 3] [m] and
+    present [B, T, P]."""
+    a, b = (torch.tensor(side) for side in zip(*BONES, strict=True))
+    length = (keypoints[..., a, :] - keypoints[..., b, :]).norm(dim=-1)  # [B, T, P, 13]
+    w = present.to(length.dtype)[..., None]
+    return (length * w).sum(1) / w.sum(1).clamp(min=1.0)
 
 
 class ReverseGradient(torch.autograd.Function):
@@ -48,11 +65,17 @@ class ReverseGradient(torch.autograd.Function):
 class ReidModel(nn.Module):
     """Encoder + ROI features averaged over the clip's boxed frames (all frames if none) ->
     embedding [B, D] for boxes {view: [B, T, 4]}, or [B, P, D] for P people; a classifier for
-    training and, with ``num_rooms`` > 0, a room discriminator (``room_logits``). ``grids``
-    (the views' ``GridSpec``) are needed for a fixed ROI window."""
+    training, with ``num_rooms`` > 0 a room discriminator (``room_logits``), with ``skeleton``
+    a linear map from the embedding to the 13 bone lengths [cm] (``bones``). ``grids`` (the
+    views' ``GridSpec``) are needed for a fixed ROI window."""
 
     def __init__(
-        self, cfg: ModelConfig, num_identities: int, grids: dict | None = None, num_rooms: int = 0
+        self,
+        cfg: ModelConfig,
+        num_identities: int,
+        grids: dict | None = None,
+        num_rooms: int = 0,
+        skeleton: bool = False,
     ):
         super().__init__()
         self.window_px = window_side_px(cfg, grids)
@@ -68,6 +91,7 @@ class ReidModel(nn.Module):
             if num_rooms > 0
             else None
         )
+        self.bones = nn.Linear(REID_DIM, len(BONES)) if skeleton else None
 
     def room_logits(self, emb: torch.Tensor) -> torch.Tensor:
         """[N, rooms] the room discriminator's logits of embeddings [N, D], its gradient into the
@@ -85,7 +109,8 @@ class ReidModel(nn.Module):
 
 def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -> tuple:
     """(build, step_loss, extra state, the training sequences) of the re-ID task: classification
-    over the ``reid_train`` identities."""
+    over the ``reid_train`` identities (with the room adversary's and the bone lengths' losses
+    where their weights are > 0)."""
     within = read_split(data_dir, "reid_train")
     entries = {e["id"]: e for e in manifest["sequences"]}
     train_ids = sorted({entries[s]["subjects"][0] for s in within})
@@ -93,9 +118,12 @@ def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -
 
     rooms = 1 + max(int(e.get("room_index", -1)) for e in manifest["sequences"])
     adversary = cfg.room_adversary if rooms > 1 else 0.0
+    skeleton = cfg.reid_skeleton
 
     def build(grids, samples):
-        model = ReidModel(cfg.model_config(), len(train_ids), grids, rooms if adversary else 0)
+        model = ReidModel(
+            cfg.model_config(), len(train_ids), grids, rooms if adversary else 0, skeleton > 0
+        )
         return prepare_encoder(model, init_state, setting)
 
     def step_loss(model, x, batch, dev, gen):
@@ -110,13 +138,21 @@ def reid_hooks(data_dir, manifest: dict, cfg, init_state, setting: str, cache) -
         target = torch.tensor([index[int(p)] for p in ids[keep]], device=dev)
         kept = emb[keep.to(dev)]
         identity = F.cross_entropy(model.classify(kept).float(), target)
-        if not adversary:
+        parts = {"identity": identity}
+        if adversary:
+            room = batch["room"][:, None].expand_as(keep)[keep].to(dev)
+            parts["room"] = F.cross_entropy(model.room_logits(kept).float(), room)
+        if skeleton:
+            bones_cm = 100.0 * bone_lengths_m(batch["keypoints"], batch["present"])[keep]
+            parts["bones"] = F.smooth_l1_loss(
+                model.bones(kept).float(), bones_cm.to(dev), beta=SKELETON_BETA_CM
+            )
+        if len(parts) == 1:
             return {"loss": identity}
-        room = batch["room"][:, None].expand_as(keep)[keep].to(dev)
-        room_loss = F.cross_entropy(model.room_logits(kept).float(), room)
-        return {"loss": identity + adversary * room_loss, "identity": identity, "room": room_loss}
+        weight = {"identity": 1.0, "room": adversary, "bones": skeleton}
+        return {"loss": sum(weight[k] * v for k, v in parts.items()), **parts}
 
-    extra = {"identities": train_ids, "rooms": rooms if adversary else 0}
+    extra = {"identities": train_ids, "rooms": rooms if adversary else 0, "skeleton": skeleton > 0}
     return build, step_loss, extra, within
 
 
@@ -133,6 +169,7 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
         len(state["identities"]),
         manifest_grids(manifest),
         state.get("rooms", 0),  # the room discriminator's rooms (0: none, or an older run)
+        state.get("skeleton", False),
     ).to(dev)
     model.load_state_dict(state["model"])
     model.eval()
