@@ -380,8 +380,13 @@ def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
             (f"map_at_{t}", values[f"map_at_{t}"], values[f"prior_map_at_{t}"], {})
             for t in ("0.1", "0.5")
         ]
+    room = {
+        k: values[k]
+        for k in ("nearest_same_room_share", "same_room_chance")
+        if k in values  # evaluations from before this was measured lack it
+    }
     return [
-        ("cmc_1", values["cmc_1"], values["chance_cmc_1"], {"queries": values["queries"]}),
+        ("cmc_1", values["cmc_1"], values["chance_cmc_1"], {"queries": values["queries"], **room}),
         ("map", values["map"], values["chance_map"], {}),
     ]
 

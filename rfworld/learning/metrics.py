@@ -270,3 +270,45 @@ def reid_scores(
         queries=len(aps),
         skipped=skipped,
     )
+
+
+@dataclass(frozen=True)
+class NearestGroupShare:
+    """How often an embedding's nearest other-identity neighbour shares the query's group (its
+    room, say), beside what a random gallery item would: far above ``chance``, the embedding
+    carries the group, not only the person."""
+
+    share: float
+    chance: float
+    queries: int
+
+
+def nearest_same_group_share(
+    query: np.ndarray,
+    query_ids: np.ndarray,
+    query_groups: np.ndarray,
+    gallery: np.ndarray,
+    gallery_ids: np.ndarray,
+    gallery_groups: np.ndarray,
+) -> NearestGroupShare:
+    """Per query, among the gallery items of other identities (a true match never counts), the
+    nearest by cosine distance (ties shared equally): the share of queries whose nearest item is
+    of their group, against the mean share of those items in the query's group. Queries with no
+    other-identity item are left out."""
+    q = query / np.maximum(np.linalg.norm(query, axis=1, keepdims=True), 1e-12)
+    g = gallery / np.maximum(np.linalg.norm(gallery, axis=1, keepdims=True), 1e-12)
+    dist = 1.0 - q @ g.T
+    shares, chances = [], []
+    for i in range(len(q)):
+        other = gallery_ids != query_ids[i]
+        if not other.any():
+            continue
+        d, same = dist[i][other], gallery_groups[other] == query_groups[i]
+        shares.append(float(same[d <= d.min() + 1e-9].mean()))
+        chances.append(float(same.mean()))
+    nan = float("nan")
+    return NearestGroupShare(
+        share=float(np.mean(shares)) if shares else nan,
+        chance=float(np.mean(chances)) if chances else nan,
+        queries=len(shares),
+    )

@@ -10,6 +10,7 @@ from rfworld.learning.metrics import (
     frames_to_segments,
     interpolated_ap,
     mean_pose_error_mm,
+    nearest_same_group_share,
     pose_error,
     pose_error_by_identity,
     reid_scores,
@@ -216,3 +217,24 @@ def test_mean_pose_baseline_by_hand_and_against_pose_error():
     assert mean_pose_error_mm(train, test) == pytest.approx(brute)
     with pytest.raises(ValueError, match="both sets"):
         mean_pose_error_mm(train, test[:0])
+
+
+def test_nearest_same_group_share_by_hand():
+    # Two queries; the gallery: identities 1, 2, 3 in rooms A, A, B.
+    gallery = np.array([[1.0, 0.0], [0.9, 0.1], [0.0, 1.0]])
+    g_ids, g_rooms = np.array([1, 2, 3]), np.array(["A", "A", "B"])
+    query = np.array([[1.0, 0.0], [0.0, 1.0]])
+    q_ids, q_rooms = np.array([1, 9]), np.array(["B", "B"])
+    got = nearest_same_group_share(query, q_ids, q_rooms, gallery, g_ids, g_rooms)
+    # Query 1 skips its own identity: nearest other is identity 2 (room A, not B): 0. Query 9:
+    # identity 3 in room B: 1. Chance: B holds 1 of the 2 others, then 1 of 3.
+    assert (got.share, got.queries) == (0.5, 2)
+    assert got.chance == pytest.approx((1 / 2 + 1 / 3) / 2)
+    # A collapsed embedding shares its ties: the share is the chance.
+    flat = nearest_same_group_share(
+        np.ones((2, 2)), q_ids, q_rooms, np.ones((3, 2)), g_ids, g_rooms
+    )
+    assert flat.share == pytest.approx(flat.chance)
+    alone = nearest_same_group_share(query[:1], q_ids[:1], q_rooms[:1], gallery[:1], g_ids[:1],
+                                     g_rooms[:1])  # fmt: skip
+    assert alone.queries == 0 and np.isnan(alone.share)

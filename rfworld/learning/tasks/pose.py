@@ -346,6 +346,32 @@ def sequence_headings(
     return out
 
 
+def _heading_figures(
+    train_keypoints: np.ndarray,
+    true: np.ndarray,
+    pred: np.ndarray,
+    known: np.ndarray,
+    tracked: np.ndarray,
+) -> dict:
+    """The root-relative error [mm] of the mean training pose turned to the true heading, to the
+    track's heading and knowing only the heading's axis (floors that know which way people
+    face), and which way the predicted bodies face against the truth (front taken for back
+    shows as predictions more than 150 deg off), for person-frames true, pred [N, 14, 3] [m]
+    with headings known, tracked [N] [rad] (NaN: none)."""
+    agree = heading_agreement(pred, true)
+    return {
+        "heading_known_root_relative_error_mm": heading_pose_error_mm(train_keypoints, true, known),
+        "track_heading_root_relative_error_mm": heading_pose_error_mm(
+            train_keypoints, true, tracked
+        ),
+        "track_heading_frames": int(np.isfinite(tracked).sum()),
+        "axis_known_root_relative_error_mm": axis_known_pose_error_mm(train_keypoints, true, known),
+        "heading_median_error_deg": agree.median_error_deg,
+        "heading_within_30deg_share": agree.within_30deg_share,
+        "heading_reversed_share": agree.reversed_share,
+    }
+
+
 def evaluate_pose(
     checkpoint: str | Path,
     data_dir: str | Path,
@@ -407,27 +433,13 @@ def evaluate_pose(
     trained_on = read_split(data_dir, cfg.split)
     train_keypoints = person_keypoints(data_dir, trained_on, TASK_PEOPLE)
     floor = mean_pose_error_mm(train_keypoints, trues[present])
-    known, tracked = np.concatenate(known)[present], np.concatenate(tracked)[present]
-    floors = {
-        "heading_known_root_relative_error_mm": heading_pose_error_mm(
-            train_keypoints, trues[present], known
-        ),
-        "track_heading_root_relative_error_mm": heading_pose_error_mm(
-            train_keypoints, trues[present], tracked
-        ),
-        "track_heading_frames": int(np.isfinite(tracked).sum()),
-        "axis_known_root_relative_error_mm": axis_known_pose_error_mm(
-            train_keypoints, trues[present], known
-        ),
-    }
-    # Which way the predicted bodies face against the truth: front taken for back shows as
-    # predictions more than 150 deg off.
-    agree = heading_agreement(preds[present], trues[present])
-    floors |= {
-        "heading_median_error_deg": agree.median_error_deg,
-        "heading_within_30deg_share": agree.within_30deg_share,
-        "heading_reversed_share": agree.reversed_share,
-    }
+    floors = _heading_figures(
+        train_keypoints,
+        trues[present],
+        preds[present],
+        np.concatenate(known)[present],
+        np.concatenate(tracked)[present],
+    )
     baseline = {}
     if start is not None:
         starts = np.concatenate(starts)

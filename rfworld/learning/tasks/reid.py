@@ -6,7 +6,8 @@ person's 13 bone lengths regressed from the embedding (``TrainConfig.reid_skelet
 embeds every
 person of every clip of the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and
 person present, its sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance),
-beside random embeddings' (``floors.reid_chance``)."""
+beside random embeddings' (``floors.reid_chance``), and how often the nearest other person was
+recorded in the query's room, beside chance (an embedding that carries the room)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from rfworld.learning.features import frozen_features
 from rfworld.learning.floors import reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
 from rfworld.learning.loading import _dataset, in_order
-from rfworld.learning.metrics import reid_scores
+from rfworld.learning.metrics import nearest_same_group_share, reid_scores
 from rfworld.learning.model import ModelConfig, RadarEncoder
 from rfworld.learning.tasks.common import (
     FrameFeatures,
@@ -190,6 +191,9 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
     q, g = feats["reid_query"], feats["reid_gallery"]
     score = reid_scores(q[0], q[1], q[2], g[0], g[1], g[2])
     chance = reid_chance(q[1], q[2], g[1], g[2])
+    room_of = {e["id"]: e.get("room_index", -1) for e in manifest["sequences"]}
+    rooms = {k: np.array([room_of[s] for s in v[2]], dtype=int) for k, v in (("q", q), ("g", g))}
+    room = nearest_same_group_share(q[0], q[1], rooms["q"], g[0], g[1], rooms["g"])
     return {
         "task": "reid",
         "split": "reid_query/reid_gallery",
@@ -201,4 +205,7 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
         "queries": score.queries,
         "queries_skipped": score.skipped,
         "gallery_items": int(len(g[0])),
+        # how often the nearest other person was recorded in the query's room, against chance
+        "nearest_same_room_share": room.share,
+        "same_room_chance": room.chance,
     }
