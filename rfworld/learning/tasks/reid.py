@@ -1,13 +1,12 @@
 """Re-identification: each frame's ROI features of both views (``common.FrameFeatures``, as the
 action head reads them), averaged over the clip's boxed frames, a linear embedding; trained as
 classification over the ``reid_train`` identities, optionally against a room discriminator whose
-gradient reaches the embedding reversed (``TrainConfig.room_adversary``), and optionally with the
-person's 13 bone lengths regressed from the embedding (``TrainConfig.reid_skeleton``). Evaluation
-embeds every
-person of every clip of the ``reid_query`` and ``reid_gallery`` sequences (one item per clip and
-person present, its sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine distance),
-beside random embeddings' (``floors.reid_chance``), and how often the nearest other person was
-recorded in the query's room, beside chance (an embedding that carries the room)."""
+gradient reaches the embedding reversed (``TrainConfig.room_adversary``) and with each person's
+13 bone lengths regressed from the embedding (``TrainConfig.reid_skeleton``). Evaluation embeds
+every person of every clip of the ``reid_query`` and ``reid_gallery`` sequences (one item per
+clip and person present, its sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine
+distance), beside random embeddings' (``floors.reid_chance``), and how often the nearest other
+person was recorded in the query's room, beside chance (an embedding that carries the room)."""
 
 from __future__ import annotations
 
