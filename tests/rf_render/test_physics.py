@@ -410,12 +410,13 @@ def test_no_floor_or_ceiling_return_at_the_field_of_views_edge():
     assert max(level[tapered.pattern_taper_rad]) < -30.0, level
 
 
-@pytest.mark.parametrize("preset", ["lowres", "rfpose"])
+@pytest.mark.parametrize("preset", ["lowres", "rfpose", "ti77", "hires"])
 def test_a_large_wall_is_within_1_db_of_image_theory_at_the_default_rays_for_every_seed(preset):
     """The back wall of the empty room 3.98 m ahead, one bounce, imaged at its foot: image theory
     gives Pt G^2 lambda^2 |Gamma|^2 (1 - diffuse share) / ((4 pi)^2 (2 d)^2) (Friis to the mirror
     image); the renderer at the preset's default rays matches it within 1 dB for each of four ray
-    seeds (lowres +0.4 / +0.4 / +0.5 / -0.6 dB, rfpose 0.0 dB on a 2-core CPU). lowres's cells
+    seeds (lowres +0.4 / +0.4 / +0.5 / -0.6 dB, rfpose 0.0 dB, ti77 -0.6 to +0.3 dB, hires -0.2
+    dB on a 2-core CPU). lowres's cells
     are 9 x 13 cm on the wall, over a wavelength: a sample falling back to its jittered point
     there would miss the wall's level by up to 5 dB, seed by seed."""
     from rfworld.rf_render.radar import load_radar
