@@ -218,6 +218,14 @@ def frames_to_segments(
 # --- Re-identification -----------------------------------------------------------------------
 
 
+def cosine_distance(query: np.ndarray, gallery: np.ndarray) -> np.ndarray:
+    """[Q, G] 1 - cosine similarity of embeddings query [Q, D] and gallery [G, D] (a zero
+    embedding is at distance 1 from everything)."""
+    q = query / np.maximum(np.linalg.norm(query, axis=1, keepdims=True), 1e-12)
+    g = gallery / np.maximum(np.linalg.norm(gallery, axis=1, keepdims=True), 1e-12)
+    return 1.0 - q @ g.T
+
+
 @dataclass(frozen=True)
 class ReidScore:
     """Re-ID over the queries that have a valid gallery match (others are skipped and counted)."""
@@ -246,12 +254,10 @@ def reid_scores(
     the mean of the precision at each hit (not interpolated); CMC-k the share of queries with a
     hit in the top k.
     """
-    q = query / np.maximum(np.linalg.norm(query, axis=1, keepdims=True), 1e-12)
-    g = gallery / np.maximum(np.linalg.norm(gallery, axis=1, keepdims=True), 1e-12)
-    dist = 1.0 - q @ g.T
+    dist = cosine_distance(query, gallery)
     aps, hits_at = [], {k: [] for k in ranks}
     skipped = 0
-    for i in range(len(q)):
+    for i in range(len(query)):
         keep = ~((gallery_ids == query_ids[i]) & (gallery_sessions == query_sessions[i]))
         match = (gallery_ids == query_ids[i])[keep]
         if not match.any():
@@ -295,11 +301,9 @@ def nearest_same_group_share(
     nearest by cosine distance (ties shared equally): the share of queries whose nearest item is
     of their group, against the mean share of those items in the query's group. Queries with no
     other-identity item are left out."""
-    q = query / np.maximum(np.linalg.norm(query, axis=1, keepdims=True), 1e-12)
-    g = gallery / np.maximum(np.linalg.norm(gallery, axis=1, keepdims=True), 1e-12)
-    dist = 1.0 - q @ g.T
+    dist = cosine_distance(query, gallery)
     shares, chances = [], []
-    for i in range(len(q)):
+    for i in range(len(query)):
         other = gallery_ids != query_ids[i]
         if not other.any():
             continue
