@@ -385,8 +385,19 @@ def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
         for k in ("nearest_same_room_share", "same_room_chance")
         if k in values  # evaluations from before this was measured lack it
     }
+    bones = {
+        f"{name}_{k}": values[name][k]
+        for name in ("true_bones", "bones")
+        if name in values  # only with a bone head (and not before it was measured)
+        for k in ("cmc_1", "map")
+    } | {k: values[k] for k in ("bone_error_cm", "bone_spread_cm") if k in values}
     return [
-        ("cmc_1", values["cmc_1"], values["chance_cmc_1"], {"queries": values["queries"], **room}),
+        (
+            "cmc_1",
+            values["cmc_1"],
+            values["chance_cmc_1"],
+            {"queries": values["queries"], **room, **bones},
+        ),
         ("map", values["map"], values["chance_map"], {}),
     ]
 

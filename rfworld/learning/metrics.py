@@ -226,6 +226,9 @@ def cosine_distance(query: np.ndarray, gallery: np.ndarray) -> np.ndarray:
     return 1.0 - q @ g.T
 
 
+REID_DISTANCES = ("cosine", "euclidean")
+
+
 @dataclass(frozen=True)
 class ReidScore:
     """Re-ID over the queries that have a valid gallery match (others are skipped and counted)."""
@@ -244,8 +247,10 @@ def reid_scores(
     gallery_ids: np.ndarray,
     gallery_sessions: np.ndarray,
     ranks: tuple[int, ...] = (1, 5),
+    distance: str = "cosine",
 ) -> ReidScore:
-    """mAP and CMC-k with cosine distance.
+    """mAP and CMC-k with cosine distance (``distance="euclidean"``: Euclidean, for measurements
+    such as bone lengths, where a uniformly larger vector is another person).
 
     Per query, gallery items of its identity from its own session are dropped (sessions play the
     role of cameras). Queries with no remaining gallery item of their identity are skipped. The
@@ -254,7 +259,18 @@ def reid_scores(
     the mean of the precision at each hit (not interpolated); CMC-k the share of queries with a
     hit in the top k.
     """
-    dist = cosine_distance(query, gallery)
+    if distance not in REID_DISTANCES:
+        raise ValueError(f"distance must be one of {', '.join(REID_DISTANCES)} (got {distance!r})")
+    if distance == "cosine":
+        dist = cosine_distance(query, gallery)
+    else:
+        dist = np.concatenate(  # exact differences (ties stay ties), 256 queries at a time
+            [
+                np.linalg.norm(query[i : i + 256, None] - gallery[None], axis=-1)
+                for i in range(0, len(query), 256)
+            ]
+            or [np.zeros((0, len(gallery)))]
+        ).reshape(len(query), len(gallery))
     aps, hits_at = [], {k: [] for k in ranks}
     skipped = 0
     for i in range(len(query)):

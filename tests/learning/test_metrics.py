@@ -153,18 +153,27 @@ def test_reid_by_hand_same_session_dropped_and_pessimistic_ties():
         np.array(["B", "B"]),
     )
     assert tie.cmc[1] == 0.0 and tie.mean_ap == pytest.approx(0.5)
+    # Euclidean distance tells a uniformly larger vector apart; cosine distance does not.
+    big = dict(query_ids=np.array([1]), query_sessions=np.array(["A"]),
+               gallery=np.array([[2.0, 0.0], [1.1, 0.0]]), gallery_ids=np.array([2, 1]),
+               gallery_sessions=np.array(["B", "B"]))  # fmt: skip
+    assert reid_scores(q, **big).cmc[1] == 0.0
+    assert reid_scores(q, **big, distance="euclidean").cmc[1] == 1.0
+    with pytest.raises(ValueError, match="distance must be one of cosine, euclidean"):
+        reid_scores(q, **big, distance="l1")
     # A query without a valid match is skipped.
     none = reid_scores(q, np.array([7]), np.array(["A"]), g, ids, sessions)
     assert none.queries == 0 and none.skipped == 1
 
 
+@pytest.mark.parametrize("distance", ["cosine", "euclidean"])
 @pytest.mark.parametrize("seed", range(4))
-def test_reid_matches_brute_force(seed):
+def test_reid_matches_brute_force(seed, distance):
     rng = np.random.default_rng(seed)
     q, g = rng.normal(size=(15, 4)).round(1), rng.normal(size=(40, 4)).round(1)
     qi, gi = rng.integers(0, 6, 15), rng.integers(0, 6, 40)
     qs, gs = rng.integers(0, 3, 15), rng.integers(0, 3, 40)
-    got = reid_scores(q, qi, qs, g, gi, gs)
+    got = reid_scores(q, qi, qs, g, gi, gs, distance=distance)
     aps, top1, top5 = [], [], []
     for i in range(len(q)):
         items = []
@@ -172,7 +181,8 @@ def test_reid_matches_brute_force(seed):
             if gi[j] == qi[i] and gs[j] == qs[i]:
                 continue
             cos = q[i] @ g[j] / (np.linalg.norm(q[i]) * np.linalg.norm(g[j]))
-            items.append((1 - cos, gi[j] == qi[i]))
+            d = 1 - cos if distance == "cosine" else np.linalg.norm(q[i] - g[j])
+            items.append((d, gi[j] == qi[i]))
         if not any(m for _, m in items):
             continue
         ranked = [m for _, m in sorted(items, key=lambda x: (x[0], x[1]))]

@@ -371,8 +371,31 @@ def test_reid_skeleton_loss_trains_a_bone_head_and_evaluates(tiny_corpus, tmp_pa
     assert any("bones" in r and r["bones"] > 0 for r in logged)
     assert evaluate_main(["--task", "reid", "--checkpoint", str(out / "last.pt"),
                           "--data", str(tiny_corpus), "--out", str(out / "eval.json")]) == 0  # fmt: skip
-    assert 0.0 <= json.loads((out / "eval.json").read_text())["metrics"]["cmc_1"] <= 1.0
+    metrics = json.loads((out / "eval.json").read_text())["metrics"]
+    assert 0.0 <= metrics["cmc_1"] <= 1.0
+    assert 0.0 <= metrics["bones"]["cmc_1"] <= 1.0 and 0.0 <= metrics["true_bones"]["cmc_1"] <= 1.0
+    assert metrics["bone_error_cm"] > 0.0 and metrics["bone_spread_cm"] > 0.0
     assert train_main(["--task", "reid", "--data", str(tiny_corpus), "--out",
                        str(tmp_path / "bad"), "--reid-skeleton", "11", *COMMON]) == 2  # fmt: skip
     assert "--reid-skeleton: must be from 0 to 10.0" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_bone_matching_on_distinct_bodies_finds_everyone_and_ignores_a_common_offset():
+    import numpy as np
+
+    from rfworld.learning.tasks.reid import BONES, _bone_matching
+
+    rng = np.random.default_rng(0)
+    people = rng.normal(40.0, 3.0, size=(6, len(BONES)))  # [id, bone] true lengths [cm]
+    ids = np.repeat(np.arange(6), 2)
+    true = people[ids] + rng.normal(0.0, 0.01, size=(12, len(BONES)))
+    q_bones = np.stack([true, true + 2.5], axis=1)  # an estimate 2.5 cm long on every bone
+    g_bones = np.stack([true[::-1], true[::-1] + 2.5], axis=1)
+    q = (None, ids, np.array(["q"] * 12))
+    g = (None, ids[::-1], np.array(["g"] * 12))
+    got = _bone_matching(q, g, q_bones, g_bones, estimated=True)
+    assert got["true_bones"]["cmc_1"] == 1.0 and got["bones"]["cmc_1"] == 1.0
+    assert got["bone_error_cm"] == pytest.approx(2.5)
+    assert got["bone_spread_cm"] == pytest.approx(true.std(0).mean())
+    assert "bones" not in _bone_matching(q, g, q_bones, g_bones, estimated=False)

@@ -5,8 +5,10 @@ gradient reaches the embedding reversed (``TrainConfig.room_adversary``) and wit
 13 bone lengths regressed from the embedding (``TrainConfig.reid_skeleton``). Evaluation embeds
 every person of every clip of the ``reid_query`` and ``reid_gallery`` sequences (one item per
 clip and person present, its sequence as session) and reports mAP, CMC-1 and CMC-5 (cosine
-distance), beside random embeddings' (``floors.reid_chance``), and how often the nearest other
-person was recorded in the query's room, beside chance (an embedding that carries the room)."""
+distance), beside random embeddings' (``floors.reid_chance``), how often the nearest other
+person was recorded in the query's room, beside chance (an embedding that carries the room), and
+the same scores on bone lengths: the labels' (what body measurements alone separate) and, with a
+bone head, its estimates (Euclidean, in units of the gallery's spread)."""
 
 from __future__ import annotations
 
@@ -174,19 +176,25 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
     model.load_state_dict(state["model"])
     model.eval()
     norm = Normalizer(**state["normalizer"])
-    feats = {}
+    feats, bones = {}, {}
     for part in ("reid_query", "reid_gallery"):
         ds: RadarClipDataset = _dataset(data_dir, part, cfg, cfg.clip_len, max_people=TASK_PEOPLE)
-        rows, ids, sessions = [], [], []
+        rows, ids, sessions, measured = [], [], [], []
         with torch.no_grad():
             for batch in in_order(ds, batch_size, num_workers, pin=dev.type == "cuda"):
-                emb = model(norm(batch, dev), all_boxes(batch, dev)).float().cpu().numpy()
+                emb_t = model(norm(batch, dev), all_boxes(batch, dev))
+                emb = emb_t.float().cpu().numpy()
+                # [B, P, 13] estimated and true bone lengths [cm]
+                est = model.bones(emb_t).float().cpu().numpy() if model.bones else None
+                true = 100.0 * bone_lengths_m(batch["keypoints"], batch["present"]).numpy()
                 here = batch["present"].any(1).numpy() & (batch["person_ids"].numpy() >= 0)
                 for b, k in zip(*np.nonzero(here), strict=True):  # every person in the clip
                     rows.append(emb[b, k])
                     ids.append(int(batch["person_ids"][b, k]))
                     sessions.append(ds.sequence_ids[int(batch["sequence"][b])])
+                    measured.append((true[b, k], est[b, k] if est is not None else true[b, k]))
         feats[part] = (np.array(rows), np.array(ids), np.array(sessions))
+        bones[part] = np.array(measured).reshape(len(measured), 2, len(BONES))
     q, g = feats["reid_query"], feats["reid_gallery"]
     score = reid_scores(q[0], q[1], q[2], g[0], g[1], g[2])
     chance = reid_chance(q[1], q[2], g[1], g[2])
@@ -207,4 +215,24 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
         # how often the nearest other person was recorded in the query's room, against chance
         "nearest_same_room_share": room.share,
         "same_room_chance": room.chance,
-    }
+    } | _bone_matching(q, g, bones["reid_query"], bones["reid_gallery"], model.bones is not None)
+
+
+def _bone_matching(q, g, q_bones, g_bones, estimated: bool) -> dict:
+    """Re-ID on bone lengths [cm] (items [N, 2 (true, estimated), 13]), Euclidean in units of the
+    gallery's spread: on the labels' lengths always (what the bodies' measurements alone separate),
+    on the bone head's estimates where the model has one, with their mean absolute error."""
+
+    def score(which: int) -> dict:
+        mu, sd = g_bones[:, which].mean(0), g_bones[:, which].std(0) + 1e-9
+        qa, ga = (q_bones[:, which] - mu) / sd, (g_bones[:, which] - mu) / sd
+        s = reid_scores(qa, q[1], q[2], ga, g[1], g[2], distance="euclidean")
+        return {"cmc_1": s.cmc[1], "cmc_5": s.cmc[5], "map": s.mean_ap}
+
+    out = {"true_bones": score(0)}
+    both = np.concatenate([q_bones, g_bones])
+    out["bone_spread_cm"] = float(both[:, 0].std(0).mean())  # across people, mean over bones
+    if estimated:
+        out["bones"] = score(1)
+        out["bone_error_cm"] = float(np.abs(both[:, 1] - both[:, 0]).mean())
+    return out
