@@ -391,6 +391,13 @@ def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
         if name in values  # only with a bone head (and not before it was measured)
         for k in ("cmc_1", "map")
     } | {k: values[k] for k in ("bone_error_cm", "bone_spread_cm") if k in values}
+    track = values.get("track", {})  # whole tracks (not before they were measured)
+    bones |= {f"track_{k}": v for k, v in track.items() if not isinstance(v, dict)} | {
+        f"track_{name}_{k}": track[name][k]
+        for name in ("true_bones", "bones")
+        if name in track
+        for k in ("cmc_1", "map")
+    }
     return [
         (
             "cmc_1",

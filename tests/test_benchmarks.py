@@ -494,3 +494,16 @@ def test_pose_step_benchmark_times_both_encoder_inputs(tmp_path, monkeypatch):
     (row,) = json.loads(out.read_text())["rows"]
     assert row["map_step_s"] > 0 and row["window_step_s"] > 0
     assert row["speedup"] == row["map_step_s"] / row["window_step_s"]
+
+
+def test_learnability_reid_rows_carry_the_bone_and_track_figures():
+    learn = _load("learnability")
+    scores = {"cmc_1": 0.3, "map": 0.2, "chance_cmc_1": 0.1, "chance_map": 0.1, "queries": 9}
+    bones = {"true_bones": {"cmc_1": 0.9, "map": 0.8}, "bones": {"cmc_1": 0.4, "map": 0.3}}
+    values = scores | bones | {"bone_error_cm": 1.5, "track": scores | bones}
+    (metric, value, floor, extra), cmap = learn._rows_of("reid", values)
+    assert (metric, value, floor, cmap[:3]) == ("cmc_1", 0.3, 0.1, ("map", 0.2, 0.1))
+    assert extra["bones_cmc_1"] == 0.4 and extra["true_bones_map"] == 0.8
+    assert extra["bone_error_cm"] == 1.5 and extra["track_queries"] == 9
+    assert extra["track_bones_cmc_1"] == 0.4 and extra["track_true_bones_cmc_1"] == 0.9
+    assert "bones_cmc_1" not in learn._rows_of("reid", scores)[0][3]

@@ -375,6 +375,8 @@ def test_reid_skeleton_loss_trains_a_bone_head_and_evaluates(tiny_corpus, tmp_pa
     assert 0.0 <= metrics["cmc_1"] <= 1.0
     assert 0.0 <= metrics["bones"]["cmc_1"] <= 1.0 and 0.0 <= metrics["true_bones"]["cmc_1"] <= 1.0
     assert metrics["bone_error_cm"] > 0.0 and metrics["bone_spread_cm"] > 0.0
+    track = metrics["track"]
+    assert 0 < track["queries"] <= metrics["queries"] and 0.0 <= track["bones"]["cmc_1"] <= 1.0
     assert train_main(["--task", "reid", "--data", str(tiny_corpus), "--out",
                        str(tmp_path / "bad"), "--reid-skeleton", "11", *COMMON]) == 2  # fmt: skip
     assert "--reid-skeleton: must be from 0 to 10.0" in capsys.readouterr().err
@@ -399,3 +401,18 @@ def test_bone_matching_on_distinct_bodies_finds_everyone_and_ignores_a_common_of
     assert got["bone_error_cm"] == pytest.approx(2.5)
     assert got["bone_spread_cm"] == pytest.approx(true.std(0).mean())
     assert "bones" not in _bone_matching(q, g, q_bones, g_bones, estimated=False)
+
+
+def test_tracks_average_each_persons_clips_of_a_session():
+    import numpy as np
+
+    from rfworld.learning.tasks.reid import BONES, _tracks
+
+    emb = np.array([[3.0, 0.0], [0.0, 2.0], [5.0, 0.0], [1.0, 1.0]])
+    ids, sessions = np.array([7, 7, 7, 8]), np.array(["a", "a", "b", "a"])
+    bones = np.arange(4 * 2 * len(BONES), dtype=float).reshape(4, 2, len(BONES))
+    (t_emb, t_ids, t_sessions), t_bones = _tracks((emb, ids, sessions), bones)
+    assert list(zip(t_sessions, t_ids, strict=True)) == [("a", 7), ("a", 8), ("b", 7)]
+    np.testing.assert_allclose(t_emb, [[0.5, 0.5], [0.5**0.5, 0.5**0.5], [1.0, 0.0]])
+    np.testing.assert_allclose(t_bones[0], bones[:2].mean(0))
+    np.testing.assert_allclose(t_bones[2], bones[2])

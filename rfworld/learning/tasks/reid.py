@@ -8,7 +8,8 @@ clip and person present, its sequence as session) and reports mAP, CMC-1 and CMC
 distance), beside random embeddings' (``floors.reid_chance``), how often the nearest other
 person was recorded in the query's room, beside chance (an embedding that carries the room), and
 the same scores on bone lengths: the labels' (what body measurements alone separate) and, with a
-bone head, its estimates (Euclidean, in units of the gallery's spread)."""
+bone head, its estimates (Euclidean, in units of the gallery's spread); all of it again for whole
+tracks (``track``: each person's clips of a sequence averaged)."""
 
 from __future__ import annotations
 
@@ -201,21 +202,57 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
     room_of = {e["id"]: e.get("room_index", -1) for e in manifest["sequences"]}
     rooms = {k: np.array([room_of[s] for s in v[2]], dtype=int) for k, v in (("q", q), ("g", g))}
     room = nearest_same_group_share(q[0], q[1], rooms["q"], g[0], g[1], rooms["g"])
+    return (
+        {
+            "task": "reid",
+            "split": "reid_query/reid_gallery",
+            "map": score.mean_ap,
+            "cmc_1": score.cmc[1],
+            "cmc_5": score.cmc[5],
+            "chance_map": chance.mean_ap,
+            "chance_cmc_1": chance.cmc_1,
+            "queries": score.queries,
+            "queries_skipped": score.skipped,
+            "gallery_items": int(len(g[0])),
+            # how often the nearest other person was recorded in the query's room, against chance
+            "nearest_same_room_share": room.share,
+            "same_room_chance": room.chance,
+        }
+        | _bone_matching(q, g, bones["reid_query"], bones["reid_gallery"], model.bones is not None)
+        | {"track": _track_scores(q, g, bones["reid_query"], bones["reid_gallery"], model.bones)}
+    )
+
+
+def _tracks(items: tuple, bones: np.ndarray) -> tuple[tuple, np.ndarray]:
+    """Clip items (embeddings [N, D], ids [N], sessions [N]) and their bone lengths [N, 2, 13]
+    averaged per person and session: one item per track, its embedding the mean of the clips'
+    unit embeddings."""
+    emb, ids, sessions = items
+    unit = emb / np.maximum(np.linalg.norm(emb, axis=1, keepdims=True), 1e-12)
+    keys = sorted({(str(s), int(i)) for s, i in zip(sessions, ids, strict=True)})
+    rows = [np.flatnonzero((sessions == s) & (ids == i)) for s, i in keys]
+    return (
+        np.array([unit[r].mean(0) for r in rows]).reshape(len(rows), emb.shape[1]),
+        np.array([i for _, i in keys], dtype=int),
+        np.array([s for s, _ in keys]),
+    ), np.array([bones[r].mean(0) for r in rows]).reshape(len(rows), *bones.shape[1:])
+
+
+def _track_scores(q, g, q_bones, g_bones, bone_head) -> dict:
+    """Re-ID of whole tracks (each person's clips of a sequence averaged, as a tracker would
+    hand them over), beside random embeddings, and on the tracks' bone lengths."""
+    (qt, qb), (gt, gb) = _tracks(q, q_bones), _tracks(g, g_bones)
+    score = reid_scores(qt[0], qt[1], qt[2], gt[0], gt[1], gt[2])
+    chance = reid_chance(qt[1], qt[2], gt[1], gt[2])
     return {
-        "task": "reid",
-        "split": "reid_query/reid_gallery",
         "map": score.mean_ap,
         "cmc_1": score.cmc[1],
         "cmc_5": score.cmc[5],
         "chance_map": chance.mean_ap,
         "chance_cmc_1": chance.cmc_1,
         "queries": score.queries,
-        "queries_skipped": score.skipped,
-        "gallery_items": int(len(g[0])),
-        # how often the nearest other person was recorded in the query's room, against chance
-        "nearest_same_room_share": room.share,
-        "same_room_chance": room.chance,
-    } | _bone_matching(q, g, bones["reid_query"], bones["reid_gallery"], model.bones is not None)
+        "gallery_items": int(len(gt[0])),
+    } | _bone_matching(qt, gt, qb, gb, bone_head is not None)
 
 
 def _bone_matching(q, g, q_bones, g_bones, estimated: bool) -> dict:
