@@ -56,6 +56,7 @@ from rfworld.learning.floors import (
     heading_rad,
     track_heading_rad,
 )
+from rfworld.learning.inputs import STATIC_REMOVALS
 from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.model import ACTION_HEADS, CROP_NETS, ENCODER_INPUTS, POSE_HEADS
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
@@ -70,7 +71,7 @@ TASKS = ("pose", "action", "reid")
 
 VARIANT_SETTINGS = ("pose_crop", "pose_crop_net", "pose_pool", "augment", "lr_schedule",
                     "roi_window_m", "task_pool", "room_adversary", "encoder_input",
-                    "action_head", "reid_skeleton", "seed")  # fmt: skip
+                    "action_head", "reid_skeleton", "static_removal", "seed")  # fmt: skip
 VARIANT_DEFAULTS = {k: getattr(TrainConfig(), k) for k in VARIANT_SETTINGS}
 """Run settings beside hours, context, task, head and width, at ``TrainConfig``'s defaults: a run
 or row that differs in any is another variant (its run directory and its line in the plot)."""
@@ -78,7 +79,7 @@ or row that differs in any is another variant (its run directory and its line in
 VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
                  "task_pool": "taskpool", "room_adversary": "adversary",
                  "encoder_input": "encoder", "action_head": "action", "reid_skeleton": "skeleton",
-                 "seed": "seed"}  # fmt: skip
+                 "static_removal": "static", "seed": "seed"}  # fmt: skip
 """The word before a setting's value in a variant's name."""
 
 
@@ -463,6 +464,8 @@ def run(a: argparse.Namespace) -> list[dict]:
                     key["action_head"] = a.action_head
                 if task == "reid" and a.reid_skeleton:  # rows before the option had none
                     key["reid_skeleton"] = a.reid_skeleton
+                if a.static_removal != "none":  # rows before the option had none
+                    key["static_removal"] = a.static_removal
                 if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
                        for r in rows):  # fmt: skip
                     print(f"kept: {key}")
@@ -476,6 +479,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                     task_pool=a.task_pool, room_adversary=a.room_adversary,
                     reid_skeleton=a.reid_skeleton if task == "reid" else 0.0,
                     encoder_input=key["encoder_input"], action_head=a.action_head,
+                    static_removal=a.static_removal,
                 )  # fmt: skip
                 extra = "".join(f"_{w}" for w in variant(key))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
@@ -588,6 +592,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="action decoder")  # fmt: skip
     r.add_argument("--room-adversary", type=float, default=0.0, help="re-ID room discriminator")
     r.add_argument("--reid-skeleton", type=float, default=0.0, help="re-ID bone-length loss weight")
+    r.add_argument("--static-removal", choices=STATIC_REMOVALS, default="none",
+                   help="the input's static scene: none (kept) or clip (each pixel's median off)")  # fmt: skip
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
     r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)
     r.add_argument("--seed", type=int, default=0)

@@ -376,6 +376,11 @@ _TRAIN_FIELDS = {
         "re-ID: weight of an auxiliary loss regressing each person's 13 bone lengths from the "
         "embedding (RF-ReID's skeleton task); 0 = none",
     ),
+    "static_removal": (
+        str,
+        "the input's static scene: none (kept) or clip (each pixel's median amplitude over the "
+        "clip taken off: walls and furniture go, and so does a body holding still)",
+    ),
     "augment": (
         str,
         "none, or mirror (each clip mirrored left-right with probability 1/2: maps, boxes and "

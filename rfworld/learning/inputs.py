@@ -12,30 +12,59 @@ POWER_FLOOR_W = 1e-18
 """Added to power [W] before the log, below any thermal noise floor."""
 
 
+STATIC_REMOVALS = ("none", "clip")
+"""What of the static scene the network input keeps: all of it (``none``), or each pixel's
+amplitude less its median over the clip (``clip``: walls and furniture go, and so does a body
+that holds still for most of the clip)."""
+
+
+def remove_static(power_w: torch.Tensor) -> torch.Tensor:
+    """Power [W] of maps [..., T, H, W] with each pixel's median amplitude over T (the static
+    scene) taken off its amplitude, clipped at zero."""
+    amplitude = power_w.float().clamp_min(0.0).sqrt()
+    return (amplitude - amplitude.median(dim=-3, keepdim=True).values).clamp_min(0.0) ** 2
+
+
 @dataclass(frozen=True)
 class Normalizer:
-    """x = (log10(P + floor) - mean) / std per view; statistics from training clips."""
+    """x = (log10(P + floor) - mean) / std per view, P each map's power [W] after
+    ``static_removal`` (``STATIC_REMOVALS``); statistics from training clips."""
 
     mean: dict[str, float]
     std: dict[str, float]
+    static_removal: str = "none"  # inputs of runs made before the option kept the whole scene
 
     @classmethod
-    def fit(cls, clips: list[dict]) -> Normalizer:
+    def fit(cls, clips: list[dict], static_removal: str = "none") -> Normalizer:
+        if static_removal not in STATIC_REMOVALS:
+            raise ValueError(
+                f"static_removal must be one of {', '.join(STATIC_REMOVALS)} "
+                f"(got {static_removal!r})"
+            )
         mean, std = {}, {}
         for v in ("horizontal", "vertical"):
-            x = torch.cat([torch.log10(c[v].float() + POWER_FLOOR_W).flatten() for c in clips])
+            x = torch.cat([cls._log(c[v], static_removal).flatten() for c in clips])
             mean[v], std[v] = float(x.mean()), float(x.std().clamp_min(1e-6))
-        return cls(mean, std)
+        return cls(mean, std, static_removal)
+
+    @staticmethod
+    def _log(power_w: torch.Tensor, static_removal: str) -> torch.Tensor:
+        p = power_w.float()
+        return torch.log10((remove_static(p) if static_removal == "clip" else p) + POWER_FLOOR_W)
 
     def __call__(self, batch: dict, device: torch.device) -> dict[str, torch.Tensor]:
         out = {}
         for v in ("horizontal", "vertical"):
-            x = torch.log10(batch[v].to(device, non_blocking=True).float() + POWER_FLOOR_W)
+            x = self._log(batch[v].to(device, non_blocking=True), self.static_removal)
             out[v] = (x - self.mean[v]) / self.std[v]
         return out
 
     def state(self) -> dict:
-        return {"mean": dict(self.mean), "std": dict(self.std)}
+        return {
+            "mean": dict(self.mean),
+            "std": dict(self.std),
+            "static_removal": self.static_removal,
+        }
 
 
 def person_boxes(batch: dict, device: torch.device, person: int = 0) -> dict[str, torch.Tensor]:

@@ -29,6 +29,7 @@ from rfworld.learning.augment import AUGMENTATIONS, mirror_clips
 from rfworld.learning.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from rfworld.learning.contrastive import ContrastiveConfig
 from rfworld.learning.inputs import (
+    STATIC_REMOVALS,
     Normalizer,
     person_boxes,
 )
@@ -62,6 +63,7 @@ _LEGACY_CONFIG = {
     "reid_skeleton": 0.0,
     "encoder_input": "map",
     "action_head": "local",
+    "static_removal": "none",
 }
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
@@ -129,6 +131,10 @@ class TrainConfig:
         person's 13 bone lengths from the embedding (RF-ReID's skeleton task, reduced to what
         stays fixed per person): the embedding must carry the body's build, which new people
         share in kind, not only what tells the training identities apart.
+      static_removal: the network input's static scene (``inputs.STATIC_REMOVALS``): ``none``
+        keeps it; ``clip`` takes each pixel's median amplitude over the clip off it (walls and
+        furniture go, and a body that holds still most of the clip with them). Carried in the
+        checkpoint's normalizer, so evaluation and fine-tuning read the same input.
       augment: ``none``, or ``mirror``: each training clip mirrored left-right with probability
         one half, maps, boxes and labels together (exact for the radar's symmetric arrays;
         ``rfworld.learning.augment``). Needs the heatmaps at every step: not with the fixed
@@ -172,6 +178,7 @@ class TrainConfig:
     action_head: str = "temporal"
     room_adversary: float = 0.0
     reid_skeleton: float = 0.0
+    static_removal: str = "none"
     augment: str = "none"
     lr_schedule: str = "constant"
     temperature: float = 0.1
@@ -219,6 +226,7 @@ class TrainConfig:
             ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
             ("encoder_input", self.encoder_input, ENCODER_INPUTS),
             ("action_head", self.action_head, ACTION_HEADS),
+            ("static_removal", self.static_removal, STATIC_REMOVALS),
         ):
             if value not in allowed:
                 raise InputError(
@@ -489,12 +497,16 @@ def _run_dataset(data_dir, cfg: TrainConfig, place: _Dist, progress, within, mat
     return ds
 
 
-def _normalizer(state: dict | None, given: dict | None, samples: list[dict]) -> Normalizer:
-    """The input statistics: a resumed run's, else ``given`` (a pretrained encoder's), else
-    fitted to ``samples``."""
+def _normalizer(
+    state: dict | None, given: dict | None, samples: list[dict], static_removal: str
+) -> Normalizer:
+    """The input statistics: a resumed run's, else ``given`` (a pretrained encoder's, with the
+    static removal it was trained on), else fitted to ``samples`` after ``static_removal``."""
     if state is not None:
         return Normalizer(**state["normalizer"])
-    return Normalizer(**given) if given is not None else Normalizer.fit(samples)
+    if given is not None:
+        return Normalizer(**given)
+    return Normalizer.fit(samples, static_removal)
 
 
 def _sampler(ds, place: _Dist, seed: int):
@@ -588,7 +600,7 @@ def _fit(
     if state is not None:
         _refuse_other_settings(state, cfg, kind, name, out_dir)
     samples = [ds[i] for i in range(min(len(ds), 8))]
-    normalizer = _normalizer(state, normalizer, samples)
+    normalizer = _normalizer(state, normalizer, samples, cfg.static_removal)
     model, opt = _model_and_optimizer(hooks.build(grids, samples), hooks.trainable, cfg, dev)
     start_epoch, step, history = _restore(state, model, opt)
     stepper = _stepper(model, hooks.step_loss, place, dev)

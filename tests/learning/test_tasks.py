@@ -358,14 +358,16 @@ def test_bone_lengths_average_each_persons_present_frames_against_a_loop():
                 assert got[b, p, j] == pytest.approx(np.mean(lengths) if frames else 0.0)
 
 
-def test_reid_skeleton_loss_trains_a_bone_head_and_evaluates(tiny_corpus, tmp_path, capsys):
+def test_reid_skeleton_loss_and_static_removal_train_and_evaluate(tiny_corpus, tmp_path, capsys):
     import torch
 
     out = tmp_path / "reid_skeleton"
     assert train_main(["--task", "reid", "--setting", "finetune", "--data", str(tiny_corpus),
-                       "--out", str(out), "--reid-skeleton", "1.0", *COMMON]) == 0  # fmt: skip
+                       "--out", str(out), "--reid-skeleton", "1.0", "--static-removal", "clip",
+                       *COMMON]) == 0  # fmt: skip
     state = torch.load(out / "last.pt", weights_only=True)
     assert state["config"]["reid_skeleton"] == 1.0 and state["skeleton"] is True
+    assert state["normalizer"]["static_removal"] == "clip"  # evaluation reads the same input
     assert state["model"]["bones.weight"].shape == (13, 128)
     logged = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
     assert any("bones" in r and r["bones"] > 0 for r in logged)
@@ -380,6 +382,9 @@ def test_reid_skeleton_loss_trains_a_bone_head_and_evaluates(tiny_corpus, tmp_pa
     assert train_main(["--task", "reid", "--data", str(tiny_corpus), "--out",
                        str(tmp_path / "bad"), "--reid-skeleton", "11", *COMMON]) == 2  # fmt: skip
     assert "--reid-skeleton: must be from 0 to 10.0" in capsys.readouterr().err
+    assert train_main(["--task", "reid", "--data", str(tiny_corpus), "--out",
+                       str(tmp_path / "bad"), "--static-removal", "frame", *COMMON]) == 2  # fmt: skip
+    assert "--static-removal: unknown 'frame'; choose one of: none, clip" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
 
 
