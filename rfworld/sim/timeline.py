@@ -30,14 +30,24 @@ from rfworld.sim.walk import JOG, TURN_RATE_RAD_PER_S, WALK, walkable_grid
 IN_PLACE = tuple(a for a, spec in ACTIONS.items() if spec.needs is None)
 """Actions done wherever the person stands."""
 
-WALK_PROBABILITY = 0.4
-"""Chance that the next step of a timeline is a walk to a new spot."""
+VISITS = {"seat": 4, "bed": 4, "jog": 2}
+"""Activities beside the in-place actions that a timeline's deck holds, with how many times a
+round: going to sit on a seat (``sit_down``, ``sit``, ``stand_up``), to lie on a bed
+(``lie_down``, ``lie``, ``get_up``) and a jog along a long clear way. More than once, since
+only some people have a seat or a bed in reach, time for a visit or a way long enough to jog."""
 
-SEAT_PROBABILITY = 0.15
-"""Chance that the next step is to go and sit on a seat (when the room has one)."""
+WALK_PROBABILITY = 0.4
+"""Chance that the next step of a timeline is a walk to a new spot; otherwise it is the next
+activity of the person's deck: the in-place actions and ``VISITS``, each once a round in a
+seeded shuffled order (those out of reach or out of time skipped), so every class comes in
+like numbers of instances whatever the sequences' length."""
 
 FALL_PROBABILITY = 0.5
-"""Chance that a timeline ends with a fall, when at most ``FALL_WINDOW_S`` remain."""
+"""Most chance that a timeline ends with a fall, when at most ``FALL_WINDOW_S`` remain."""
+
+FALLS_PER_MINUTE = 1.0
+"""Falls a minute of timeline up to ``FALL_PROBABILITY`` a timeline: about as often as each
+activity of the deck comes, so that short sequences are not mostly falls."""
 
 FALL_WINDOW_S = (2.0, 4.0)
 """A fall ends the timeline: it starts when this much time [s] is left (a drawn value in range)."""
@@ -134,36 +144,60 @@ def sit_flexion(p: Performer, seat: Furniture, height_m: float | None = None) ->
     return sit_flexion_for(height, thigh, shank, float(kp[13, 2]), above)
 
 
-JOG_PROBABILITY = 0.2
-"""Chance that a walk of at least ``JOG_MIN_M`` is jogged."""
-
 JOG_MIN_M = 3.0
 """Shortest path [m] worth jogging."""
+
+JOG_TRIES = 8
+"""Goals drawn for a jog before giving up: the first whose way is ``JOG_MIN_M`` long and keeps
+``JOG_CLEARANCE_M`` is jogged."""
 
 JOG_CLEARANCE_M = 0.5
 """Least clearance [m] from walls and furniture along a path that is jogged (a jogger's path
 tracking is looser and the limbs swing wider)."""
 
 
-def _walk_to(
-    p: Performer,
-    grid: FloorGrid,
-    goal: np.ndarray,
-    budget: int,
-    rng: np.random.Generator | None = None,
-    room: Room | None = None,
-) -> None:
-    """Goes from the current position to the free cell nearest ``goal`` (if it is not here),
-    sometimes jogging when ``rng`` is given, the way is long and (with ``room``) it keeps
-    ``JOG_CLEARANCE_M`` from walls and furniture."""
+def _way(p: Performer, grid: FloorGrid, goal: np.ndarray) -> np.ndarray | None:
+    """The path [K, 2] [m] from the current position to the free cell nearest ``goal``, or None
+    where there is none or the person is already there."""
     path = grid.shortest_path(_nearest_free(grid, p.root), _nearest_free(grid, goal))
     if path is None or len(path) < 2 or np.linalg.norm(path[-1] - path[0]) <= 0.2:
-        return
-    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    jog = rng is not None and length >= JOG_MIN_M and rng.random() < JOG_PROBABILITY
-    if jog and room is not None:
-        jog = _clearance_m(path, room) >= JOG_CLEARANCE_M
-    p.walk(path, budget - p.num_frames, JOG if jog else WALK)
+        return None
+    return path
+
+
+def _path_length_m(path: np.ndarray | None) -> float:
+    return 0.0 if path is None else float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def _walk_to(p: Performer, grid: FloorGrid, goal: np.ndarray, budget: int) -> None:
+    """Walks from the current position to the free cell nearest ``goal`` (if it is not here)."""
+    path = _way(p, grid, goal)
+    if path is not None:
+        p.walk(path, budget - p.num_frames, WALK)
+
+
+def _jog(p: Performer, grid: FloorGrid, room: Room, rng: np.random.Generator, budget: int) -> None:
+    """Jogs to the first of ``JOG_TRIES`` drawn free cells whose way is at least ``JOG_MIN_M``
+    long and keeps ``JOG_CLEARANCE_M`` from walls and furniture (a jogger's path tracking is
+    looser); nothing where none is."""
+    ii, jj = np.nonzero(grid.free)
+    for k in rng.integers(len(ii), size=JOG_TRIES):
+        path = _way(p, grid, grid.center(ii[k], jj[k]))
+        if _path_length_m(path) >= JOG_MIN_M and _clearance_m(path, room) >= JOG_CLEARANCE_M:
+            p.walk(path, budget - p.num_frames, JOG)
+            return
+
+
+def _walk_frames(p: Performer, grid: FloorGrid, goal: np.ndarray) -> int:
+    """About how many frames the walk to ``goal`` takes (its length at 80 % of the person's
+    preferred speed, and the shuffle at its end)."""
+    metres = _path_length_m(_way(p, grid, goal))
+    return int(round((metres / (0.8 * p.identity.walk_speed_mps) + STEP_TO_SEAT_S) * p.fps))
+
+
+def _move_frames(p: Performer, params: ActionParams, *names: str) -> int:
+    """Frames of the in-place moves ``names`` at ``params``' speed (as ``Performer.act``)."""
+    return sum(max(2, int(round(ACTIONS[a].duration_s / params.speed * p.fps))) for a in names)
 
 
 def _clearance_m(path: np.ndarray, room: Room) -> float:
@@ -213,11 +247,16 @@ def _usable_seat(p: Performer, room: Room, zone: FloorGrid, seat: Furniture) -> 
     return np.linalg.norm(_nearest_free(zone, stand_at) - stand_at) <= 0.6
 
 
-BED_PROBABILITY = 0.12
-"""Chance that the next step is to go and lie on a bed (when the person's zone reaches one)."""
-
 LIE_S = (3.0, 8.0)
-"""Time [s] spent lying, drawn in this range."""
+"""Time [s] spent lying, drawn in this range (less where the timeline has less left)."""
+
+HOLD_MIN_S = 1.0
+"""Least time [s] sitting or lying for which a visit to a seat or a bed is begun: a visit the
+timeline has no time for is skipped, so none is cut off before its ``stand_up`` or
+``get_up``."""
+
+SIT_S = (2.0, 5.0)
+"""Time [s] spent sitting, drawn in this range (less where the timeline has less left)."""
 
 LIE_TRANSITION_S = 1.6
 """Time [s] to swing the legs onto the bed and lie back (and the reverse)."""
@@ -259,27 +298,35 @@ EDGE_LIFT_M = 0.025
 """How far [m] the pelvis rises off the bed's edge while the legs swing up (thighs level)."""
 
 
-def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budget: int) -> None:
+def _lie_on(
+    p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budget: int, last: bool
+) -> None:
     """Walks to the bed, sits on its edge, swings the legs up and lies back (``lie_down``), lies
-    still (``lie``) and gets up the same way back (``get_up``)."""
+    still (``lie``) and gets up the same way back (``get_up``), where the timeline has the time
+    for ``HOLD_MIN_S`` of lying before ``budget`` (otherwise nothing); with ``last`` (``budget``
+    ends the timeline) the person may lie on to the end instead of getting up."""
     found = _bed_side(p, room, grid, bed)
     if found is None:
         return
     stand_at, edge, facing, flex = found
     params = ActionParams(sit_flexion=flex)
+    # Lying down is only begun with the time to get up again before ``budget`` (unless it ends
+    # the timeline): cut short, the person would be left lying (pitched, off the floor) where
+    # the next step expects them up.
+    n = int(round(LIE_TRANSITION_S * p.fps))
+    moves = _move_frames(p, params, "sit_down", "stand_up") + 2 * n
+    down = _move_frames(p, params, "sit_down") + n
+    hold = int(round(HOLD_MIN_S * p.fps))
+    if budget - p.num_frames - _walk_frames(p, grid, stand_at) - (down if last else moves) < hold:
+        return
     _walk_to(p, grid, stand_at, budget)
     _step_to(p, stand_at, facing, "lie_down", budget)
-    # Lying down is only begun with the time to get up again before ``budget``: cut short, the
-    # person would be left lying (pitched, off the floor) where the next step expects them up.
-    n = int(round(LIE_TRANSITION_S * p.fps))
-    moves = sum(
-        max(2, int(round(ACTIONS[a].duration_s / params.speed * p.fps)))
-        for a in ("sit_down", "stand_up")
-    )
-    room_for = budget - p.num_frames - moves - 2 * n
-    if room_for < int(round(LIE_S[0] * p.fps)):
+    room_for = budget - p.num_frames - moves
+    if room_for < hold and not (last and budget - p.num_frames - down >= hold):
         return
-    lie_frames = min(int(rng.uniform(*LIE_S) * p.fps), room_for)
+    lie_frames = int(rng.uniform(*LIE_S) * p.fps)
+    if room_for >= hold:
+        lie_frames = min(lie_frames, room_for)
     p.act("sit_down", params, budget - p.num_frames, label="lie_down")
     lying_heading = float(np.arctan2(bed.front[1], bed.front[0]))  # head toward the headboard
     turn = float(np.angle(np.exp(1j * (lying_heading - facing))))
@@ -327,6 +374,8 @@ def _lie_on(p: Performer, grid: FloorGrid, room: Room, bed: Furniture, rng, budg
             return
         swing(i / n, "lie_down")
     for _ in range(lie_frames):
+        if p.num_frames >= budget:  # the timeline ends with the person lying
+            return
         swing(1.0, "lie")
     for i in range(n - 1, -1, -1):
         if p.num_frames >= budget:
@@ -357,18 +406,33 @@ def _step_to(p: Performer, where: np.ndarray, heading: float, label: str, budget
 
 
 def _sit_on(
-    p: Performer, grid: FloorGrid, seat: Furniture, rng: np.random.Generator, budget: int
+    p: Performer,
+    grid: FloorGrid,
+    seat: Furniture,
+    rng: np.random.Generator,
+    budget: int,
+    last: bool,
 ) -> None:
+    """Walks to ``seat``, sits down, sits and stands up again, where the timeline has the time
+    for ``HOLD_MIN_S`` of sitting before ``budget`` (otherwise nothing); with ``last``
+    (``budget`` ends the timeline) the person may sit on to the end instead of standing up."""
     spot = sitting_spot(p, seat)
     params = dataclasses.replace(ActionParams.draw(rng), sit_flexion=spot.sit_flexion)
     stand_at, heading = spot.stand_xy, spot.heading
+    moves = _move_frames(p, params, "sit_down", "stand_up")
+    down = _move_frames(p, params, "sit_down")
+    hold = int(round(HOLD_MIN_S * p.fps))
+    if budget - p.num_frames - _walk_frames(p, grid, stand_at) - (down if last else moves) < hold:
+        return
     _walk_to(p, grid, stand_at, budget)
     # A short step (feet shuffle) lines the pelvis up and turns the back to the seat.
     _step_to(p, stand_at, heading, "sit_down", budget)
     if p.num_frames >= budget:
         return
+    room_for = budget - p.num_frames - (down if last else moves)
+    sit_s = min(float(rng.uniform(*SIT_S)), max(room_for, 2) / p.fps)
     p.act("sit_down", params, budget - p.num_frames)
-    p.act("sit", params, budget - p.num_frames, duration_s=float(rng.uniform(2.0, 5.0)))
+    p.act("sit", params, budget - p.num_frames, duration_s=sit_s)
     p.act("stand_up", params, budget - p.num_frames)
 
 
@@ -500,6 +564,19 @@ def _attempt(p: Performer, guard: _Guard | None, step, *args) -> bool:
     return True
 
 
+class _Deck:
+    """A person's activities in a seeded shuffled order, each once a round: :meth:`draw` takes
+    the next, shuffling a new round when one ends."""
+
+    def __init__(self, rng: np.random.Generator, activities: tuple[str, ...]):
+        self.rng, self.activities, self.left = rng, activities, []
+
+    def draw(self) -> str:
+        if not self.left:
+            self.left = [str(a) for a in self.rng.permutation(self.activities)]
+        return self.left.pop()
+
+
 def _timeline(
     p: Performer,
     room: Room,
@@ -519,6 +596,8 @@ def _timeline(
     ``PENETRATION_LIMIT_M`` into furniture or a person simulated before, or ``FLOOR_TOLERANCE_M``
     into the floor, is undone and replaced by a second of standing.
     """
+    reach = {"seat": bool(seats), "bed": bool(beds), "jog": True}
+    deck = _Deck(rng, (*pool, *(v for v in VISITS if reach[v] for _ in range(VISITS[v]))))
     while p.num_frames < total:
         if p.num_frames >= fall_at:
             # Pushed forward, back or sideways (MuJoCo physics, furniture colliding); a fall that
@@ -558,23 +637,22 @@ def _timeline(
                 meeting = None
                 continue
             stop = min(stop, int(frame - travel))
-        r = rng.random()
-        if beds and rng.random() < BED_PROBABILITY:
-            bed = beds[int(rng.integers(len(beds)))]
-            done = _attempt(p, guard, _lie_on, p, grid, room, bed, rng, stop)
-        elif seats and r < SEAT_PROBABILITY:
-            seat = seats[int(rng.integers(len(seats)))]
-            done = _attempt(p, guard, _sit_on, p, grid, seat, rng, stop)
-        elif r < SEAT_PROBABILITY + WALK_PROBABILITY:
+        activity = "walk" if rng.random() < WALK_PROBABILITY else deck.draw()
+        if activity == "walk":
             ii, jj = np.nonzero(grid.free)
             k = int(rng.integers(len(ii)))
-            goal = grid.center(ii[k], jj[k])
-            done = _attempt(p, guard, _walk_to, p, grid, goal, stop, rng, room)
-            if not done:  # a jog swings wider and tracks the path more loosely: walk instead
-                done = _attempt(p, guard, _walk_to, p, grid, goal, stop)
+            done = _attempt(p, guard, _walk_to, p, grid, grid.center(ii[k], jj[k]), stop)
+        elif activity == "bed":
+            bed = beds[int(rng.integers(len(beds)))]
+            done = _attempt(p, guard, _lie_on, p, grid, room, bed, rng, stop, stop >= total)
+        elif activity == "seat":
+            seat = seats[int(rng.integers(len(seats)))]
+            done = _attempt(p, guard, _sit_on, p, grid, seat, rng, stop, stop >= total)
+        elif activity == "jog":
+            done = _attempt(p, guard, _jog, p, grid, room, rng, stop)
         else:
-            name, params = str(rng.choice(pool)), ActionParams.draw(rng)
-            done = _attempt(p, guard, p.act, name, params, max(1, stop - p.num_frames))
+            params = ActionParams.draw(rng)
+            done = _attempt(p, guard, p.act, activity, params, max(1, stop - p.num_frames))
         if not done:
             p.act("stand", ActionParams(), max(1, stop - p.num_frames), duration_s=1.0)
 
@@ -606,9 +684,10 @@ def simulate_performers(
     allow_fall: bool = True,
     interaction: bool = True,
 ) -> list[Performer]:
-    """One to three people go about the room for ``duration_s``: walks (some jogged), in-place
-    actions, sitting on the room's seats, a fall, and for two or more people an interaction
-    (shake hands or hand over) between the first two.
+    """One to three people go about the room for ``duration_s``: walks between the in-place
+    actions, jogs, sitting on the room's seats and lying on its beds (drawn from a deck, each
+    as often as the others: ``WALK_PROBABILITY``), a fall, and for two or more people an
+    interaction (shake hands or hand over) between the first two.
 
     Each person keeps to a zone of the floor ``ZONE_BUFFER_M`` from the others' zones, so walks
     never collide; the interaction happens across the gap, the two facing each other
@@ -621,8 +700,8 @@ def simulate_performers(
       fps: frame rate [1/s].
       seed: seed of the timelines (order, durations, sides, amplitudes, goals).
       actions: in-place actions to draw from (default: all of ``IN_PLACE``).
-      allow_fall: let a timeline end with a fall (physics) with ``FALL_PROBABILITY``, in
-        episodes of at least twice the longest fall window.
+      allow_fall: let a timeline end with a fall (physics), with ``FALLS_PER_MINUTE`` a minute
+        up to ``FALL_PROBABILITY``, in episodes of at least twice the longest fall window.
       interaction: schedule an interaction when there are two or more people.
 
     Raises:
@@ -659,7 +738,8 @@ def simulate_performers(
         p.act("stand", ActionParams(), total, duration_s=float(sub.uniform(0.5, 1.0)))
         fall_at = total
         long_enough = total >= 2 * FALL_WINDOW_S[1] * fps
-        if allow_fall and long_enough and sub.random() < FALL_PROBABILITY:
+        chance = min(FALL_PROBABILITY, FALLS_PER_MINUTE * duration_s / 60.0)
+        if allow_fall and long_enough and sub.random() < chance:
             fall_at = total - int(round(sub.uniform(*FALL_WINDOW_S) * fps))
         starts.append((p, zone, sub, fall_at))
     # Those who fall are simulated after the others: a fall can leave its zone, and only then

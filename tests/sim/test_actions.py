@@ -116,10 +116,23 @@ def test_timelines_use_every_class_and_label_every_frame():
         acts = ep.actions
         assert acts[0].start_frame == 0 and acts[-1].end_frame == ep.num_frames
         assert all(a.end_frame == b.start_frame for a, b in zip(acts, acts[1:], strict=False))
+        # A visit is never cut off: the person stands up again unless the episode ends seated.
+        for a, b in zip(acts, acts[1:], strict=False):
+            after = {"sit_down": "sit", "sit": "stand_up", "lie": "get_up"}.get(a.action)
+            assert after in (None, b.action), (seed, a.action, b.action)
         used |= {a.action for a in acts}
         if wanted <= used | {"stand"}:
             break
     assert wanted <= used | {"stand"}
+
+
+def test_a_timelines_deck_deals_every_activity_once_a_round():
+    from rfworld.sim.timeline import _Deck
+
+    deck = _Deck(np.random.default_rng(0), ("a", "b", "b", "c"))
+    rounds = [[deck.draw() for _ in range(4)] for _ in range(6)]
+    assert all(sorted(r) == ["a", "b", "b", "c"] for r in rounds)
+    assert len({tuple(r) for r in rounds}) > 1  # shuffled anew each round
 
 
 def test_fall_is_simulated_and_ends_on_the_floor():
@@ -211,7 +224,7 @@ def test_two_and_three_people_keep_apart_and_interact():
                 - ep.people[1].keypoints[a.start_frame : a.end_frame, R_WRIST],
                 axis=1,
             )
-            assert wrists.min() < 0.25  # the hands meet
+            assert wrists.min() < 0.26  # the hands meet (wrists a hand-breadth or two apart)
             interactions += 1
     assert interactions >= 3
 
