@@ -4,8 +4,8 @@ sequences of a ``generate_dataset`` configuration, from the motion alone (no ren
     python benchmarks/action_mix.py --rooms 20 --subjects 334 --duration 10 --sequences 120 \\
         --out benchmarks/results/action_mix.json
 
-Every ``len(plan) / sequences``-th planned sequence is simulated as ``generate_dataset`` would
-(its room, people and seed), so the figures are those of the corpus's labels, sampled. A class
+A seeded sample of ``--sequences`` planned sequences is simulated as ``generate_dataset`` would
+(each its room, people and seed), so the figures are those of the corpus's labels, sampled. A class
 the learner is to detect needs instances in the training split: the report names the classes
 with fewer than ``--rare`` of the instances an even mix would give them.
 """
@@ -17,6 +17,8 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
+
+import numpy as np
 
 from rfworld.datasets.atomic import atomic_write_json
 from rfworld.pipeline import CorpusConfig, make_room, plan_sequences
@@ -34,7 +36,8 @@ FPS = 30.0
 def run(cfg: CorpusConfig, sequences: int, rare: float = 0.25) -> dict:
     """Instances and person-frames per class over ``sequences`` planned sequences of ``cfg``."""
     plan = plan_sequences(cfg)
-    picked = plan[:: max(1, len(plan) // sequences)][:sequences]
+    rng = np.random.default_rng(0)  # a seeded sample: a stride would follow the rooms' cycle
+    picked = [plan[i] for i in sorted(rng.permutation(len(plan))[:sequences])]
     instances, frames, person_frames = Counter(), Counter(), 0
     t0 = time.perf_counter()
     for item in picked:

@@ -48,7 +48,7 @@ from rfworld.sim import (
 )
 from rfworld.sim import keypoint_names as sim_keypoint_names
 from rfworld.sim.room_generator import ROOM_KINDS, generate_room
-from rfworld.sim.timeline import simulate_episode
+from rfworld.sim.timeline import TIMELINE_VERSION, simulate_episode
 
 ROOM_KIND_ORDER = tuple(ROOM_KINDS)
 """Room types assigned to rooms 0, 1, 2, ... in turn."""
@@ -574,6 +574,13 @@ def generate_corpus(
             "elsewhere",
             ("radar",),
         )
+    begun_with = read_manifest(out_dir).get("timeline_version", 1) if existing else None
+    if begun_with not in (None, TIMELINE_VERSION):
+        raise InputError(
+            f"{out_dir}: begun with timeline version {begun_with}, and this rfworld makes "
+            f"version {TIMELINE_VERSION} (other motion for the same seeds); finish it with the "
+            "rfworld that began it, or write a new corpus elsewhere"
+        )
     render_cfg = cfg.render_config()
     check_device(device)
     devices = render_devices(device, render_workers)
@@ -590,6 +597,7 @@ def generate_corpus(
             "git_commit": _git_commit(),
         },
         "config": config_record,
+        "timeline_version": TIMELINE_VERSION,
         "seed": cfg.seed,
         "radar": radar.to_dict(),
         "render": render_cfg.to_dict(),

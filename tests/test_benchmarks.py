@@ -186,6 +186,19 @@ def test_sim_benchmark_runs_and_reports():
     assert result["frames"] == 120 and result["frames_per_s_one_core"] > 0
 
 
+def test_action_mix_counts_every_labelled_frame_once():
+    from rfworld.pipeline import CorpusConfig
+
+    cfg = CorpusConfig(rooms=2, subjects=3, sequences_per_subject=1, duration_s=3.0)
+    result = _load("action_mix").run(cfg, sequences=2, rare=0.25)
+    classes = result["per_class"]
+    assert result["sequences"] == 2 and result["person_frames"] >= 2 * 90
+    assert sum(c["frame_share"] for c in classes.values()) == pytest.approx(1.0)
+    assert sum(c["instances"] for c in classes.values()) == result["instances"]
+    even = result["instances"] / len(classes)
+    assert result["rare_classes"] == [a for a, c in classes.items() if c["instances"] < even / 4]
+
+
 def test_plausibility_benchmark_runs_and_reports():
     bench = _load("plausibility")
     result = bench.run(bench.episode_jobs(2, 3.0, 2), max_people=2)

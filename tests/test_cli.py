@@ -367,9 +367,10 @@ def test_init_random_is_the_random_baseline_and_a_width_clash_is_refused(tiny_co
     assert not (tmp_path / "w").exists()
 
 
-def test_a_radar_file_from_print_radar_makes_a_corpus_and_an_edit_is_refused_on_resume(tmp_path):
+def test_a_radar_file_makes_a_corpus_and_an_edit_or_other_motion_is_refused_on_resume(tmp_path):
     """`--print-radar NAME` writes a preset's file; edited, it is `--radar FILE.toml`'s radar (the
-    manifest records it); editing it again refuses to resume the corpus, which stays as it was."""
+    manifest records it); editing it again, or a corpus begun with other motion, refuses to resume
+    the corpus, which stays as it was."""
     printed = run("generate_dataset", "--print-radar", "lowres")
     assert printed.returncode == 0 and printed.stdout.startswith("# ")
     board = tmp_path / "board.toml"
@@ -385,6 +386,13 @@ def test_a_radar_file_from_print_radar_makes_a_corpus_and_an_edit_is_refused_on_
     again = run("generate_dataset", *args, "--radar", board, "--out", out, "--no-progress")
     assert again.returncode == 2 and "differs from the radar" in again.stderr
     assert len(again.stderr.strip().splitlines()) == 1 and _snapshot(out) == before
+    # A corpus begun with other motion (an older timeline) is not resumed either.
+    board.write_text(board.read_text().replace("noise_figure_db = 13.0", "noise_figure_db = 10.0"))
+    (out / "manifest.json").write_text(json.dumps({**manifest, "timeline_version": 1}))
+    before = _snapshot(out)
+    older = run("generate_dataset", *args, "--radar", board, "--out", out, "--no-progress")
+    assert older.returncode == 2 and "begun with timeline version 1" in older.stderr
+    assert len(older.stderr.strip().splitlines()) == 1 and _snapshot(out) == before
 
 
 def test_train_tells_the_run_s_steps_and_shows_one_bar_for_the_whole_run(tiny_corpus, tmp_path):

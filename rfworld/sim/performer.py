@@ -107,6 +107,13 @@ class Performer:
         self.root, self.heading = root.copy(), heading
         self._new_motion = False
 
+    def drop_lead_in(self, frames: int) -> None:
+        """Forgets the first ``frames`` frames of a finished performance (a lead-in before the
+        recording starts): frame indices of the state kept for further motion refer to the
+        frames before, so nothing is to be performed after this."""
+        for recorded in (self.qpos, self.keypoints, self.vertices, self.labels):
+            del recorded[:frames]
+
     def _full(self, joints: dict[str, float]) -> dict[str, float]:
         """Every joint the pose will take: ``joints`` over the neutral pose and the lean."""
         return {**self.body.neutral, "lowerbackrx": self.identity.posture_lean_rad, **joints}

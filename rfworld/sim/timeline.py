@@ -27,14 +27,21 @@ from rfworld.sim.plausibility import BodyContacts, FurnitureContacts
 from rfworld.sim.room import Furniture, Room
 from rfworld.sim.walk import JOG, TURN_RATE_RAD_PER_S, WALK, walkable_grid
 
+TIMELINE_VERSION = 2
+"""Changes whenever the same seed gives other timelines; a corpus records it and resumes only
+with the version it was begun with (1: before the activity deck, the lead-in and the falls'
+rate)."""
+
 IN_PLACE = tuple(a for a, spec in ACTIONS.items() if spec.needs is None)
 """Actions done wherever the person stands."""
 
-VISITS = {"seat": 4, "bed": 4, "jog": 2}
+VISITS = {"seat": 16, "bed": 24, "jog": 3}
 """Activities beside the in-place actions that a timeline's deck holds, with how many times a
 round: going to sit on a seat (``sit_down``, ``sit``, ``stand_up``), to lie on a bed
 (``lie_down``, ``lie``, ``get_up``) and a jog along a long clear way. More than once, since
-only some people have a seat or a bed in reach, time for a visit or a way long enough to jog."""
+only some people have a seat (about one in five of a corpus's people) or a bed (one in ten) in
+reach, and the time for the visit or a way long enough to jog (``benchmarks/action_mix.py``
+measures the mix that results)."""
 
 WALK_PROBABILITY = 0.4
 """Chance that the next step of a timeline is a walk to a new spot; otherwise it is the next
@@ -44,6 +51,11 @@ like numbers of instances whatever the sequences' length."""
 
 FALL_PROBABILITY = 0.5
 """Most chance that a timeline ends with a fall, when at most ``FALL_WINDOW_S`` remain."""
+
+LEAD_IN_S = 4.0
+"""Time [s] each timeline runs before the episode begins, then cut off: an episode opens on
+people already at what they do rather than all standing still, and a visit begun before it (to
+a seat or a bed) ends inside it, so short episodes hold ``stand_up`` and ``get_up`` too."""
 
 FALLS_PER_MINUTE = 1.0
 """Falls a minute of timeline up to ``FALL_PROBABILITY`` a timeline: about as often as each
@@ -144,16 +156,17 @@ def sit_flexion(p: Performer, seat: Furniture, height_m: float | None = None) ->
     return sit_flexion_for(height, thigh, shank, float(kp[13, 2]), above)
 
 
-JOG_MIN_M = 3.0
+JOG_MIN_M = 2.0
 """Shortest path [m] worth jogging."""
 
-JOG_TRIES = 8
+JOG_TRIES = 24
 """Goals drawn for a jog before giving up: the first whose way is ``JOG_MIN_M`` long and keeps
 ``JOG_CLEARANCE_M`` is jogged."""
 
-JOG_CLEARANCE_M = 0.5
+JOG_CLEARANCE_M = 0.35
 """Least clearance [m] from walls and furniture along a path that is jogged (a jogger's path
-tracking is looser and the limbs swing wider)."""
+tracking is looser and the limbs swing wider; a jog that still touches furniture is undone by
+the timeline's guard)."""
 
 
 def _way(p: Performer, grid: FloorGrid, goal: np.ndarray) -> np.ndarray | None:
@@ -689,7 +702,8 @@ def simulate_performers(
     as often as the others: ``WALK_PROBABILITY``), a fall, and for two or more people an
     interaction (shake hands or hand over) between the first two.
 
-    Each person keeps to a zone of the floor ``ZONE_BUFFER_M`` from the others' zones, so walks
+    Each timeline begins ``LEAD_IN_S`` before the episode (that part is cut off). Each person
+    keeps to a zone of the floor ``ZONE_BUFFER_M`` from the others' zones, so walks
     never collide; the interaction happens across the gap, the two facing each other
     ``PARTNER_DISTANCE_M`` apart.
 
@@ -716,16 +730,18 @@ def simulate_performers(
     unknown = [a for a in pool if a not in ACTIONS]
     if unknown:
         raise InputError(f"unknown actions {unknown}; known: {', '.join(ACTIONS)}")
-    total = int(round(duration_s * fps))
+    shown = int(round(duration_s * fps))
+    lead = int(round(LEAD_IN_S * fps))
+    total = lead + shown
     rng = np.random.default_rng([int(seed), 2718])
     full = walkable_grid(room)
     zones = _zones(full, len(people), rng)
     meetings: list = [None] * len(people)
-    if interaction and len(people) >= 2 and total >= 10 * fps:
+    if interaction and len(people) >= 2 and shown >= 10 * fps:
         distance = _partner_distance_m(people[0], people[1], fps)
         pair = _meeting_points(zones[0], zones[1], full, rng, distance)
         if pair is not None:
-            frame = int(rng.uniform(0.3, 0.6) * total)
+            frame = lead + int(rng.uniform(0.3, 0.6) * shown)
             action = str(rng.choice(["shake_hands", "hand_over"]))
             meetings[0] = (frame, pair[0], pair[1], action)
             meetings[1] = (frame, pair[1], pair[0], action)
@@ -737,7 +753,7 @@ def simulate_performers(
         p = Performer(who, fps, start, float(sub.uniform(-np.pi, np.pi)), seed=hash_seed(seed, k))
         p.act("stand", ActionParams(), total, duration_s=float(sub.uniform(0.5, 1.0)))
         fall_at = total
-        long_enough = total >= 2 * FALL_WINDOW_S[1] * fps
+        long_enough = shown >= 2 * FALL_WINDOW_S[1] * fps
         chance = min(FALL_PROBABILITY, FALLS_PER_MINUTE * duration_s / 60.0)
         if allow_fall and long_enough and sub.random() < chance:
             fall_at = total - int(round(sub.uniform(*FALL_WINDOW_S) * fps))
@@ -752,4 +768,6 @@ def simulate_performers(
         guard = _Guard(p, room, list(done))
         _timeline(p, room, zone, seats, beds, pool, sub, total, fall_at, meetings[k], guard)
         done.append(p)
+    for p, *_ in starts:
+        p.drop_lead_in(lead)
     return [s[0] for s in starts]

@@ -152,6 +152,31 @@ def test_fall_is_simulated_and_ends_on_the_floor():
     assert result.keypoints[-1, [R_HIP, L_HIP], 0].mean() > 1.2
 
 
+def test_episodes_open_on_people_already_at_what_they_do():
+    from rfworld.sim.timeline import LEAD_IN_S, simulate_performers
+
+    room = generate_room("r", "living_room", 3)
+    first = set()
+    for seed in range(6):
+        (p,) = simulate_performers(room, draw_identity(seed, 0), 3.0, 10, seed=seed)
+        assert p.num_frames == 30 and len(p.qpos) == len(p.keypoints) == len(p.vertices) == 30
+        first.add(p.labels[0])
+    # Every timeline starts standing for 0.5-1 s, which the LEAD_IN_S cut off takes away.
+    assert LEAD_IN_S >= 1.0 and first != {"stand"}
+
+
+def test_dropping_a_lead_in_keeps_the_later_frames_of_every_record():
+    p = Performer(draw_identity(1, 0), 10, np.zeros(2), 0.0)
+    p.act("wave", ActionParams(), 12)
+    p.act("clap", ActionParams(), 8)
+    kept = (p.qpos[5].copy(), p.keypoints[5].copy(), p.vertices[5].copy(), p.labels[5])
+    p.drop_lead_in(5)
+    assert p.num_frames == 15 and len(p.qpos) == len(p.keypoints) == len(p.vertices) == 15
+    assert p.labels[0] == kept[3] == "wave" and p.labels[-1] == "clap"
+    for got, want in zip((p.qpos[0], p.keypoints[0], p.vertices[0]), kept[:3], strict=False):
+        np.testing.assert_array_equal(got, want)
+
+
 def test_timelines_can_end_with_a_fall():
     room = generate_room("r", "corridor", 4)
     falls = 0
