@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import itertools
 import os
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,6 +83,18 @@ class ClipIndex:
     length: int
 
 
+LABEL_CACHE_BYTES = 128 * 2**20
+"""Most bytes of whole sequences' labels a dataset keeps in memory per process (the least
+recently read go first): a clip's labels are sliced from them instead of read from the file
+field by field, which cost more than the heatmaps for clips of a few frames."""
+
+VIEWS = ("horizontal", "vertical")
+"""The heatmaps of an item (power [W]); the complex fields beside them are read as stored."""
+
+LABEL_FIELDS = ("keypoints", "present", "boxes_horizontal", "boxes_vertical", "person_ids")
+"""The per-sequence label arrays a clip is cut from (with ``actions`` and the vital signs)."""
+
+
 class RadarClipDataset(Dataset):
     """Clips of ``clip_len`` frames from a split, every ``stride`` frames.
 
@@ -138,6 +151,7 @@ class RadarClipDataset(Dataset):
         if missing:
             raise InputError(f"split {split!r} names sequences not in the manifest: {missing[:3]}")
         self.sequence_ids = list(ids)
+        self._index = {sid: k for k, sid in enumerate(self.sequence_ids)}
         self.rooms = [int(entries[sid].get("room_index", -1)) for sid in self.sequence_ids]
         self.clips: list[ClipIndex] = []
         for sid in self.sequence_ids:
@@ -160,6 +174,8 @@ class RadarClipDataset(Dataset):
         self.match_people = bool(match_people)
         self._boxes: dict[str, dict] = {}
         self._handles: dict[str, h5py.File] = {}
+        self._labels: OrderedDict[str, dict[str, np.ndarray]] = OrderedDict()
+        self._maps: dict[str, dict[str, tuple[h5py.Dataset, str]]] = {}
         self._pid = os.getpid()
         self.heatmaps = True
 
@@ -167,7 +183,8 @@ class RadarClipDataset(Dataset):
         """The same clips whose items leave out the ``horizontal`` and ``vertical`` heatmaps
         (labels, boxes and keys only: for a frozen encoder whose features are already cached)."""
         light = copy.copy(self)
-        light._handles, light._boxes, light.heatmaps = {}, {}, False
+        light._handles, light._boxes, light._labels, light._maps = {}, {}, OrderedDict(), {}
+        light.heatmaps = False
         return light
 
     def __len__(self) -> int:
@@ -175,10 +192,35 @@ class RadarClipDataset(Dataset):
 
     def _file(self, rel: str) -> h5py.File:
         if os.getpid() != self._pid:
-            self._handles, self._pid = {}, os.getpid()
+            self._handles, self._labels, self._maps = {}, OrderedDict(), {}
+            self._pid = os.getpid()
         if rel not in self._handles:
             self._handles[rel] = open_sequence(self.root / rel)
         return self._handles[rel]
+
+    def _radar_maps(self, rel: str, f: h5py.File) -> dict[str, tuple[h5py.Dataset, str]]:
+        """The file's heatmap and complex-field datasets with their storage, looked up once."""
+        if rel not in self._maps:
+            radar = f["radar"]
+            names = ("horizontal", "vertical", "field_horizontal", "field_vertical")
+            self._maps[rel] = {
+                n: (radar[n], radar[n].attrs.get("storage", "float32")) for n in names if n in radar
+            }
+        return self._maps[rel]
+
+    def _sequence_labels(self, rel: str, lab: h5py.Group) -> dict[str, np.ndarray]:
+        """The whole label arrays of the sequence in file ``rel``, kept (``LABEL_CACHE_BYTES``)."""
+        if rel in self._labels:
+            self._labels.move_to_end(rel)
+            return self._labels[rel]
+        names = [*LABEL_FIELDS, "actions", *(n for n in VITAL_LABELS if n in lab)]
+        arrays = {name: lab[name][()] for name in names}
+        self._labels[rel] = arrays
+        held = sum(a.nbytes for seq in self._labels.values() for a in seq.values())
+        while held > LABEL_CACHE_BYTES and len(self._labels) > 1:
+            _, gone = self._labels.popitem(last=False)
+            held -= sum(a.nbytes for a in gone.values())
+        return arrays
 
     def _precomputed(self, sequence_id: str, labels: h5py.Group) -> dict[str, np.ndarray]:
         """A sequence's precomputed boxes [T, slots or people, 4] by view (see the class)."""
@@ -208,8 +250,8 @@ class RadarClipDataset(Dataset):
     def _item(self, c: ClipIndex) -> dict:
         f = self._file(c.file)
         s = slice(c.start, c.start + c.length)
-        seq = self.sequence_ids.index(c.sequence_id)
-        lab = f["labels"]
+        seq = self._index[c.sequence_id]
+        lab = self._sequence_labels(c.file, f["labels"])
         people = lab["person_ids"].shape[0]
         p = min(people, self.max_people)
         T, P = c.length, self.max_people
@@ -225,31 +267,23 @@ class RadarClipDataset(Dataset):
             boxes_v[:, :p] = lab["boxes_vertical"][s, :p]
         else:
             if c.sequence_id not in self._boxes:
-                self._boxes[c.sequence_id] = self._precomputed(c.sequence_id, lab)
+                self._boxes[c.sequence_id] = self._precomputed(c.sequence_id, f["labels"])
             pre = self._boxes[c.sequence_id]
             q = min(P, pre["boxes_horizontal"].shape[1])
             boxes_h[:, :q] = pre["boxes_horizontal"][s, :q]
             boxes_v[:, :q] = pre["boxes_vertical"][s, :q]
         ids[:p] = lab["person_ids"][:p]
         actions = np.full((T, P), -1, np.int64)
-        for person, cls, a, b in lab["actions"][()]:
+        for person, cls, a, b in lab["actions"]:
             if person < P:
                 lo, hi = max(a, c.start), min(b, c.start + T)
                 if lo < hi:
                     actions[lo - c.start : hi - c.start, person] = cls
-        views = (
-            {
-                "horizontal": torch.from_numpy(read_power(f["radar/horizontal"], s)),
-                "vertical": torch.from_numpy(read_power(f["radar/vertical"], s)),
-                **{
-                    name: torch.from_numpy(f["radar"][name][s])
-                    for name in ("field_horizontal", "field_vertical")
-                    if name in f["radar"]
-                },
-            }
-            if self.heatmaps
-            else {}
-        )
+        views = {}
+        if self.heatmaps:
+            for name, (data, storage) in self._radar_maps(c.file, f).items():
+                x = read_power(data, s, storage) if name in VIEWS else data[s]
+                views[name] = torch.from_numpy(x)
         vitals = {}
         for name, (dtype, _, _) in VITAL_LABELS.items():
             if name in lab:

@@ -47,8 +47,9 @@ def open_sequence(path: str | Path) -> h5py.File:
         raise damaged_file_error(path, exc) from None
 
 
-def read_power(dataset: h5py.Dataset, selection=()) -> np.ndarray:
-    """float32 power [W] of a stored heatmap (or of ``dataset[selection]``), whatever its storage.
+def read_power(dataset: h5py.Dataset, selection=(), storage: str | None = None) -> np.ndarray:
+    """float32 power [W] of a stored heatmap (or of ``dataset[selection]``), whatever its storage
+    (``storage``: the dataset's ``storage`` attribute, when the caller has read it already).
 
     Raises:
       InputError: the file's data cannot be read (a damaged file), naming the file.
@@ -57,7 +58,7 @@ def read_power(dataset: h5py.Dataset, selection=()) -> np.ndarray:
         x = dataset[selection]
     except OSError as exc:
         raise damaged_file_error(dataset.file.filename, exc) from None
-    if dataset.attrs.get("storage", "float32") == "float16":
+    if (storage or dataset.attrs.get("storage", "float32")) == "float16":
         return _db16_power()[np.asarray(x, np.float16).view(np.uint16)]
     return x
 

@@ -125,6 +125,35 @@ def test_boxes_contain_the_projected_keypoints(tiny_corpus):
     assert json.loads((tiny_corpus / "splits" / "test.json").read_text())["sequences"]
 
 
+def test_reader_cuts_clips_from_kept_labels_as_from_the_file(tiny_corpus, monkeypatch):
+    """Labels sliced from the sequences kept in memory equal the file's, whatever was evicted:
+    with room for one sequence only, reading across sequences evicts at every switch."""
+    import rfworld.datasets.reader as reader
+
+    monkeypatch.setattr(reader, "LABEL_CACHE_BYTES", 1)
+    ds = RadarClipDataset(tiny_corpus, "train", clip_len=5, stride=5, max_people=2)
+    order = np.random.default_rng(0).permutation(len(ds))
+    m = read_manifest(tiny_corpus)
+    files = {e["id"]: e["file"] for e in m["sequences"]}
+    for k in order:
+        item = ds[int(k)]
+        assert len(ds._labels) == 1
+        s, p = slice(item["start"], item["start"] + 5), len(item["person_ids"])
+        with h5py.File(tiny_corpus / files[ds.sequence_ids[item["sequence"]]]) as f:
+            lab, n = f["labels"], min(p, f["labels/person_ids"].shape[0])
+            np.testing.assert_array_equal(item["keypoints"][:, :n], lab["keypoints"][s, :n])
+            np.testing.assert_array_equal(item["present"][:, :n], lab["present"][s, :n])
+            np.testing.assert_array_equal(
+                item["boxes_vertical"][:, :n], lab["boxes_vertical"][s, :n]
+            )
+            np.testing.assert_array_equal(item["person_ids"][:n], lab["person_ids"][:n])
+            np.testing.assert_array_equal(item["vertical"], f["radar/vertical"][s])
+            for person, cls, a, b in lab["actions"][()]:
+                lo, hi = max(a, s.start), min(b, s.stop)
+                if person < n and lo < hi:
+                    assert (item["actions"][lo - s.start : hi - s.start, person] == cls).all()
+
+
 def test_reader_gives_the_same_clips_through_dataloader_workers(tiny_corpus):
     """Each worker process opens its own HDF5 handles; the batches match in-process reading."""
     from torch.utils.data import DataLoader
