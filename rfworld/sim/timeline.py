@@ -53,9 +53,14 @@ FALL_PROBABILITY = 0.5
 """Most chance that a timeline ends with a fall, when at most ``FALL_WINDOW_S`` remain."""
 
 LEAD_IN_S = 4.0
-"""Time [s] each timeline runs before the episode begins, then cut off: an episode opens on
-people already at what they do rather than all standing still, and a visit begun before it (to
-a seat or a bed) ends inside it, so short episodes hold ``stand_up`` and ``get_up`` too."""
+"""Most time [s] each timeline runs before the episode begins, then cut off (``LEAD_IN_SHARE``
+of the episode where that is less): an episode opens on people already at what they do rather
+than all standing still, and a visit begun before it (to a seat or a bed) ends inside it, so
+short episodes hold ``stand_up`` and ``get_up`` too."""
+
+LEAD_IN_SHARE = 0.4
+"""The lead-in's most share of the episode's length (simulating it costs as much as the
+episode's own frames: a 10 s episode runs 14 s)."""
 
 FALLS_PER_MINUTE = 1.0
 """Falls a minute of timeline up to ``FALL_PROBABILITY`` a timeline: about as often as each
@@ -702,7 +707,7 @@ def simulate_performers(
     as often as the others: ``WALK_PROBABILITY``), a fall, and for two or more people an
     interaction (shake hands or hand over) between the first two.
 
-    Each timeline begins ``LEAD_IN_S`` before the episode (that part is cut off). Each person
+    Each timeline begins up to ``LEAD_IN_S`` before the episode (that part is cut off). Each person
     keeps to a zone of the floor ``ZONE_BUFFER_M`` from the others' zones, so walks
     never collide; the interaction happens across the gap, the two facing each other
     ``PARTNER_DISTANCE_M`` apart.
@@ -731,7 +736,7 @@ def simulate_performers(
     if unknown:
         raise InputError(f"unknown actions {unknown}; known: {', '.join(ACTIONS)}")
     shown = int(round(duration_s * fps))
-    lead = int(round(LEAD_IN_S * fps))
+    lead = int(round(min(LEAD_IN_S, LEAD_IN_SHARE * duration_s) * fps))
     total = lead + shown
     rng = np.random.default_rng([int(seed), 2718])
     full = walkable_grid(room)
