@@ -26,7 +26,7 @@ from rfworld.learning.features import frozen_features
 from rfworld.learning.floors import reid_chance
 from rfworld.learning.inputs import TASK_PEOPLE, Normalizer, all_boxes, boxed, has_box
 from rfworld.learning.loading import _dataset, in_order
-from rfworld.learning.metrics import nearest_same_group_share, reid_scores
+from rfworld.learning.metrics import ReidScore, nearest_same_group_share, reid_scores
 from rfworld.learning.model import ModelConfig, RadarEncoder
 from rfworld.learning.tasks.common import (
     FrameFeatures,
@@ -197,8 +197,7 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
         feats[part] = (np.array(rows), np.array(ids), np.array(sessions))
         bones[part] = np.array(measured).reshape(len(measured), 2, len(BONES))
     q, g = feats["reid_query"], feats["reid_gallery"]
-    score = reid_scores(q[0], q[1], q[2], g[0], g[1], g[2])
-    chance = reid_chance(q[1], q[2], g[1], g[2])
+    ranked, score = _ranking(q, g)
     room_of = {e["id"]: e.get("room_index", -1) for e in manifest["sequences"]}
     rooms = {k: np.array([room_of[s] for s in v[2]], dtype=int) for k, v in (("q", q), ("g", g))}
     room = nearest_same_group_share(q[0], q[1], rooms["q"], g[0], g[1], rooms["g"])
@@ -206,14 +205,8 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
         {
             "task": "reid",
             "split": "reid_query/reid_gallery",
-            "map": score.mean_ap,
-            "cmc_1": score.cmc[1],
-            "cmc_5": score.cmc[5],
-            "chance_map": chance.mean_ap,
-            "chance_cmc_1": chance.cmc_1,
-            "queries": score.queries,
+            **ranked,
             "queries_skipped": score.skipped,
-            "gallery_items": int(len(g[0])),
             # how often the nearest other person was recorded in the query's room, against chance
             "nearest_same_room_share": room.share,
             "same_room_chance": room.chance,
@@ -221,6 +214,22 @@ def evaluate_reid(checkpoint, data_dir, device="cpu", batch_size=8, num_workers=
         | _bone_matching(q, g, bones["reid_query"], bones["reid_gallery"], model.bones is not None)
         | {"track": _track_scores(q, g, bones["reid_query"], bones["reid_gallery"], model.bones)}
     )
+
+
+def _ranking(q: tuple, g: tuple) -> tuple[dict, ReidScore]:
+    """mAP and CMC of query items against gallery items (embeddings, ids, sessions), beside
+    random embeddings', and the scores themselves (``metrics.reid_scores``)."""
+    score = reid_scores(q[0], q[1], q[2], g[0], g[1], g[2])
+    chance = reid_chance(q[1], q[2], g[1], g[2])
+    return {
+        "map": score.mean_ap,
+        "cmc_1": score.cmc[1],
+        "cmc_5": score.cmc[5],
+        "chance_map": chance.mean_ap,
+        "chance_cmc_1": chance.cmc_1,
+        "queries": score.queries,
+        "gallery_items": int(len(g[0])),
+    }, score
 
 
 def _tracks(items: tuple, bones: np.ndarray) -> tuple[tuple, np.ndarray]:
@@ -242,17 +251,7 @@ def _track_scores(q, g, q_bones, g_bones, bone_head) -> dict:
     """Re-ID of whole tracks (each person's clips of a sequence averaged, as a tracker would
     hand them over), beside random embeddings, and on the tracks' bone lengths."""
     (qt, qb), (gt, gb) = _tracks(q, q_bones), _tracks(g, g_bones)
-    score = reid_scores(qt[0], qt[1], qt[2], gt[0], gt[1], gt[2])
-    chance = reid_chance(qt[1], qt[2], gt[1], gt[2])
-    return {
-        "map": score.mean_ap,
-        "cmc_1": score.cmc[1],
-        "cmc_5": score.cmc[5],
-        "chance_map": chance.mean_ap,
-        "chance_cmc_1": chance.cmc_1,
-        "queries": score.queries,
-        "gallery_items": int(len(gt[0])),
-    } | _bone_matching(qt, gt, qb, gb, bone_head is not None)
+    return _ranking(qt, gt)[0] | _bone_matching(qt, gt, qb, gb, bone_head is not None)
 
 
 def _bone_matching(q, g, q_bones, g_bones, estimated: bool) -> dict:
