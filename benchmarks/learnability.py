@@ -386,19 +386,21 @@ def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
         for k in ("nearest_same_room_share", "same_room_chance")
         if k in values  # evaluations from before this was measured lack it
     }
-    bones = {
-        f"{name}_{k}": values[name][k]
-        for name in ("true_bones", "bones")
-        if name in values  # only with a bone head (and not before it was measured)
-        for k in ("cmc_1", "map")
-    } | {k: values[k] for k in ("bone_error_cm", "bone_spread_cm") if k in values}
-    track = values.get("track", {})  # whole tracks (not before they were measured)
-    bones |= {f"track_{k}": v for k, v in track.items() if not isinstance(v, dict)} | {
-        f"track_{name}_{k}": track[name][k]
-        for name in ("true_bones", "bones")
-        if name in track
-        for k in ("cmc_1", "map")
+
+    def bone_figures(v: dict, prefix: str) -> dict:
+        return {
+            f"{prefix}{name}_{k}": v[name][k]
+            for name in ("true_bones", "bones")
+            if name in v  # only with a bone head (and not before it was measured)
+            for k in ("cmc_1", "map")
+        }
+
+    bones = bone_figures(values, "") | {
+        k: values[k] for k in ("bone_error_cm", "bone_spread_cm") if k in values
     }
+    track = values.get("track", {})  # whole tracks (not before they were measured)
+    bones |= {f"track_{k}": v for k, v in track.items() if not isinstance(v, dict)}
+    bones |= bone_figures(track, "track_")
     return [
         (
             "cmc_1",

@@ -566,7 +566,8 @@ def generate_corpus(
     if resume and not existing:
         raise InputError(f"resume: {out_dir} holds no rfworld corpus to resume", ("resume",))
     radar = radar_preset(cfg.radar)
-    made_with, now = (read_manifest(out_dir)["radar"] if existing else {}), radar.to_dict()
+    made = read_manifest(out_dir) if existing else {}
+    made_with, now = made.get("radar", {}), radar.to_dict()
     if any(now.get(k) != v for k, v in made_with.items() if k != "derived"):
         raise InputError(
             f"radar {cfg.radar}: differs from the radar {out_dir} was made with (a radar file "
@@ -574,7 +575,7 @@ def generate_corpus(
             "elsewhere",
             ("radar",),
         )
-    begun_with = read_manifest(out_dir).get("timeline_version", 1) if existing else None
+    begun_with = made.get("timeline_version", 1) if existing else None
     if begun_with not in (None, TIMELINE_VERSION):
         raise InputError(
             f"{out_dir}: begun with timeline version {begun_with}, and this rfworld makes "

@@ -187,11 +187,15 @@ def _path_length_m(path: np.ndarray | None) -> float:
     return 0.0 if path is None else float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
-def _walk_to(p: Performer, grid: FloorGrid, goal: np.ndarray, budget: int) -> None:
-    """Walks from the current position to the free cell nearest ``goal`` (if it is not here)."""
-    path = _way(p, grid, goal)
+def _walk_along(p: Performer, path: np.ndarray | None, budget: int) -> None:
+    """Walks ``path`` (a :func:`_way`; None: stays)."""
     if path is not None:
         p.walk(path, budget - p.num_frames, WALK)
+
+
+def _walk_to(p: Performer, grid: FloorGrid, goal: np.ndarray, budget: int) -> None:
+    """Walks from the current position to the free cell nearest ``goal`` (if it is not here)."""
+    _walk_along(p, _way(p, grid, goal), budget)
 
 
 def _jog(p: Performer, grid: FloorGrid, room: Room, rng: np.random.Generator, budget: int) -> None:
@@ -206,11 +210,16 @@ def _jog(p: Performer, grid: FloorGrid, room: Room, rng: np.random.Generator, bu
             return
 
 
-def _walk_frames(p: Performer, grid: FloorGrid, goal: np.ndarray) -> int:
-    """About how many frames the walk to ``goal`` takes (its length at 80 % of the person's
-    preferred speed, and the shuffle at its end)."""
-    metres = _path_length_m(_way(p, grid, goal))
-    return int(round((metres / (0.8 * p.identity.walk_speed_mps) + STEP_TO_SEAT_S) * p.fps))
+def _time_for_visit(p: Performer, path: np.ndarray | None, budget: int, moves: int) -> bool:
+    """Whether the walk along ``path`` (about: its length at 80 % of the person's preferred
+    speed, and the shuffle at its end), ``moves`` frames and ``HOLD_MIN_S`` of sitting or lying
+    fit before ``budget``."""
+    walk_s = _path_length_m(path) / (0.8 * p.identity.walk_speed_mps) + STEP_TO_SEAT_S
+    return budget - p.num_frames - int(round(walk_s * p.fps)) - moves >= _hold_frames(p)
+
+
+def _hold_frames(p: Performer) -> int:
+    return int(round(HOLD_MIN_S * p.fps))
 
 
 def _move_frames(p: Performer, params: ActionParams, *names: str) -> int:
@@ -334,10 +343,11 @@ def _lie_on(
     n = int(round(LIE_TRANSITION_S * p.fps))
     moves = _move_frames(p, params, "sit_down", "stand_up") + 2 * n
     down = _move_frames(p, params, "sit_down") + n
-    hold = int(round(HOLD_MIN_S * p.fps))
-    if budget - p.num_frames - _walk_frames(p, grid, stand_at) - (down if last else moves) < hold:
+    hold = _hold_frames(p)
+    path = _way(p, grid, stand_at)
+    if not _time_for_visit(p, path, budget, down if last else moves):
         return
-    _walk_to(p, grid, stand_at, budget)
+    _walk_along(p, path, budget)
     _step_to(p, stand_at, facing, "lie_down", budget)
     room_for = budget - p.num_frames - moves
     if room_for < hold and not (last and budget - p.num_frames - down >= hold):
@@ -439,10 +449,10 @@ def _sit_on(
     stand_at, heading = spot.stand_xy, spot.heading
     moves = _move_frames(p, params, "sit_down", "stand_up")
     down = _move_frames(p, params, "sit_down")
-    hold = int(round(HOLD_MIN_S * p.fps))
-    if budget - p.num_frames - _walk_frames(p, grid, stand_at) - (down if last else moves) < hold:
+    path = _way(p, grid, stand_at)
+    if not _time_for_visit(p, path, budget, down if last else moves):
         return
-    _walk_to(p, grid, stand_at, budget)
+    _walk_along(p, path, budget)
     # A short step (feet shuffle) lines the pelvis up and turns the back to the seat.
     _step_to(p, stand_at, heading, "sit_down", budget)
     if p.num_frames >= budget:
