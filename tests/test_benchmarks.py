@@ -522,3 +522,19 @@ def test_learnability_reid_rows_carry_the_bone_and_track_figures():
     assert extra["bone_error_cm"] == 1.5 and extra["track_queries"] == 9
     assert extra["track_bones_cmc_1"] == 0.4 and extra["track_true_bones_cmc_1"] == 0.9
     assert "bones_cmc_1" not in learn._rows_of("reid", scores)[0][3]
+
+
+def test_reid_bones_exact_lengths_identify_everyone_and_noise_does_not():
+    bench = _load("reid_bones")
+    result = bench.run([4], corpus_seed=0, queries=3, sigmas=(0.0, 50.0))
+    (exact, noisy) = result["curves"]["4"]["points"]
+    assert exact["cmc_1"] == 1.0 and exact["mean_abs_error_cm"] == 0.0
+    assert noisy["cmc_1"] < 0.7  # 50 cm a bone: next to chance (0.25) among four people
+    assert noisy["mean_abs_error_cm"] == pytest.approx(
+        50.0 * (2 / 3.141592653589793) ** 0.5, rel=0.2
+    )
+    assert 1.0 < result["bone_spread_cm"] < 6.0  # adults differ by a few cm a bone
+    curve = [{"sigma_cm": 0.0, "cmc_1": 1.0}, {"sigma_cm": 1.0, "cmc_1": 0.5}]
+    assert bench.sigma_for(curve, 0.75) == pytest.approx(0.5)
+    assert bench.sigma_for(curve, 1.5) is None  # not even exact lengths
+    assert bench.sigma_for(curve, 0.4) == 1.0  # reached at every level: the largest one
