@@ -48,7 +48,10 @@ class TrackerConfig:
     """Parameters of the unsupervised ROI (units in the names).
 
     Attributes:
-      background_s: window [s] of each pixel's median (the static scene).
+      background_s: window [s] of each pixel's median (the static scene): a minute, so that the
+        median of a sequence up to that long is taken over all of it (windows cut a sequence
+        into blocks, and the static level jumps between them; a shorter window also holds a
+        person who stands still through more of it).
       smooth_s: residual power averaged over this long [s] before detection.
       detector: CFAR and grouping (``DetectorConfig``).
       manager: association and track management (``TrackManagerConfig``).
@@ -62,7 +65,7 @@ class TrackerConfig:
         above its hips, the body's middle where tracks and boxes are centred.
     """
 
-    background_s: float = 10.0
+    background_s: float = 60.0
     smooth_s: float = 0.1
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     manager: TrackManagerConfig = field(default_factory=TrackManagerConfig)
