@@ -3,6 +3,9 @@
 1. Static returns removed: each pixel's amplitude (sqrt of power) has its median over a long
    window (``background_s``) subtracted; what is left above it, squared and averaged over
    ``smooth_s``, is the residual power of whatever moved in (people walk, gesture, breathe, sway).
+   To it is added, weighted, each pixel's micro-motion: the variance of its amplitude over about
+   a second (``micro_motion_s``), which a person who stands still keeps (breathing and sway move
+   the body's return by a fraction of a wavelength) while the median holds their return.
 2. Detection per frame (``rfworld.learning.tracking.detect``): cell-averaging CFAR over the
    horizontal view (depth x azimuth), detections grouped into people, each at its peak refined
    to a fraction of a cell, with its elevation span from the vertical view at its range.
@@ -53,6 +56,10 @@ class TrackerConfig:
         into blocks, and the static level jumps between them; a shorter window also holds a
         person who stands still through more of it).
       smooth_s: residual power averaged over this long [s] before detection.
+      micro_motion_s: window [s] of each pixel's amplitude variance (``micro_motion_power``).
+      micro_motion_weight: that variance's weight [1] in the power detected (0: not used). Small:
+        a walking person's own variance, and that of the multipath ghosts that move with them,
+        would otherwise outweigh their residual; it counts where nothing else is.
       detector: CFAR and grouping (``DetectorConfig``).
       manager: association and track management (``TrackManagerConfig``).
       accel_psd: the Kalman filter's white-noise acceleration density [m^2/s^3].
@@ -67,6 +74,8 @@ class TrackerConfig:
 
     background_s: float = 60.0
     smooth_s: float = 0.1
+    micro_motion_s: float = 1.0
+    micro_motion_weight: float = 0.03
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     manager: TrackManagerConfig = field(default_factory=TrackManagerConfig)
     accel_psd: float = 2.0
@@ -78,9 +87,14 @@ class TrackerConfig:
     torso_above_hips_m: float = 0.25
 
     def validated(self) -> TrackerConfig:
-        for name in ("background_s", "smooth_s", "measurement_sigma_m", "max_people"):
+        for name in ("background_s", "smooth_s", "micro_motion_s", "measurement_sigma_m",
+                     "max_people"):  # fmt: skip
             if not getattr(self, name) > 0:
                 raise InputError(f"tracker {name} must be > 0 (got {getattr(self, name)})")
+        if not self.micro_motion_weight >= 0:
+            raise InputError(
+                f"tracker micro_motion_weight must be >= 0 (got {self.micro_motion_weight})"
+            )
         for name in ("box_width_m", "box_height_m"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
@@ -150,6 +164,17 @@ def residual_power(power_w: np.ndarray, window: int, smooth: int) -> np.ndarray:
     return (c[smooth:] - c[:-smooth]) / smooth
 
 
+def micro_motion_power(power_w: np.ndarray, window: int) -> np.ndarray:
+    """[T, H, W] variance [W] of each pixel's amplitude [sqrt(W)] over ``window`` frames
+    (centred; the edges repeat the first and last frame): zero where the scene holds still, the
+    square of half the swing where a return fluctuates (a sinusoid of amplitude a gives a^2 / 2)."""
+    from scipy.ndimage import uniform_filter1d  # scipy: only tracking needs it
+
+    x = np.sqrt(power_w.astype(np.float64))
+    mean = uniform_filter1d(x, window, axis=0, mode="nearest")
+    return np.clip(uniform_filter1d(x * x, window, axis=0, mode="nearest") - mean**2, 0.0, None)
+
+
 def _clip(value: float, low: float, high: float) -> float:
     """``value`` within [low, high] (a finite number; faster than numpy on one)."""
     return float(min(max(value, low), high))
@@ -194,6 +219,10 @@ def track_sequence(
     smooth = max(1, int(round(cfg.smooth_s * fps)))
     rh = residual_power(horizontal_w, window, smooth)
     rv = residual_power(vertical_w, window, smooth)
+    if cfg.micro_motion_weight > 0:
+        micro = max(2, int(round(cfg.micro_motion_s * fps)))
+        rh += cfg.micro_motion_weight * micro_motion_power(horizontal_w, micro)
+        rv += cfg.micro_motion_weight * micro_motion_power(vertical_w, micro)
     model = MotionModel(1.0 / fps, cfg.accel_psd, cfg.measurement_sigma_m)
     mtt = MultiTargetTracker(model, cfg.manager)
     t_count, p = len(rh), cfg.max_people

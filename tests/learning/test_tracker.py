@@ -2,6 +2,7 @@
 cross, one with a multipath ghost), the IoU against hand values, the standard scores, and the
 cache written by several processes against one."""
 
+import dataclasses
 import shutil
 
 import numpy as np
@@ -13,6 +14,7 @@ from rfworld.learning.tracker import (
     box_iou,
     ensure_tracks,
     load_tracks,
+    micro_motion_power,
     remove_background,
     score_corpus,
     score_tracks,
@@ -105,6 +107,43 @@ def test_tracker_follows_the_mover_and_keeps_it_when_it_stops():
     lo, hi = POINT_TARGETS.box_width_m
     assert lo / px[1] - 1e-3 <= box_h[2] - box_h[0] <= hi / px[1] + 1e-3
     assert tr.position_cov_m2[50, 0, 0, 0] > 0
+
+
+def test_micro_motion_is_the_variance_of_a_fluctuating_amplitude():
+    # A return whose amplitude swings as a0 + a sin(2 pi t / 8 frames), a window of two periods:
+    # the variance a^2 / 2 exactly in the middle; a still pixel has none.
+    t = np.arange(64)
+    amp = np.full((64, 2, 1), 3.0)
+    amp[:, 0, 0] += 0.5 * np.sin(2 * np.pi * t / 8)
+    var = micro_motion_power(amp**2, window=16)
+    assert np.allclose(var[16:48, 0, 0], 0.5**2 / 2, rtol=1e-9)
+    assert np.abs(var[:, 1, 0]).max() < 1e-12
+
+
+def test_a_person_still_throughout_is_found_by_the_micro_motion():
+    # Someone who stands at one place the whole sequence, their return fluctuating by 30 % at
+    # 0.5 Hz (breathing, sway): the median holds the return, so without the micro-motion a track
+    # is near them only while the swing lifts the return above its median; with it (the default
+    # weight) one track stays on them.
+    rng = np.random.default_rng(2)
+    frames = 100
+    path = np.tile([0.5, 3.5, 0.3], (frames, 1))
+    swing = (1 + 0.3 * np.sin(2 * np.pi * 0.5 * np.arange(frames) / FPS)) ** 2
+    h, v = _maps([path], [1e-10], rng, frames)
+    h0, v0 = _maps([path], [0.0], np.random.default_rng(2), frames)
+    h = h0 + (h - h0) * swing[:, None, None].astype(np.float32)
+    v = v0 + (v - v0) * swing[:, None, None].astype(np.float32)
+
+    def near_share(cfg):
+        tr = track_sequence(h, v, GRIDS, FPS, cfg)
+        d = np.linalg.norm(tr.centers_m[:, :, :2] - path[:, None, :2], axis=-1)
+        return float((np.where(tr.active, d, np.inf).min(1) < 0.3).mean())
+
+    # The variance over one whole period of the swing (2 s) is the same at every frame.
+    cfg = dataclasses.replace(POINT_TARGETS, micro_motion_s=2.0)
+    without = near_share(dataclasses.replace(cfg, micro_motion_weight=0.0))
+    with_it = near_share(cfg)
+    assert without < 0.3 and with_it > 0.9, (without, with_it)
 
 
 def test_two_people_who_cross_keep_their_tracks():
