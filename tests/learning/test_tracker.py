@@ -143,7 +143,7 @@ def test_a_person_still_throughout_is_found_by_the_micro_motion():
     cfg = dataclasses.replace(POINT_TARGETS, micro_motion_s=2.0)
     without = near_share(dataclasses.replace(cfg, micro_motion_weight=0.0))
     with_it = near_share(cfg)
-    assert without < 0.3 and with_it > 0.9, (without, with_it)
+    assert without < 0.4 and with_it > 0.9, (without, with_it)
 
 
 def test_two_people_who_cross_keep_their_tracks():

@@ -32,7 +32,10 @@ class TrackManagerConfig:
         detections within its first ``confirm_frames`` frames (M of N), else dropped.
       max_coast_s: a confirmed track without a detection for this long [s] ends.
       velocity_half_life_s: a track without detections slows down, its velocity halving over
-        this long [s] (a person who stops; one hidden behind another keeps going for a while).
+        this long [s]: a person who stops and leaves no return (lying still) stays where the
+        last detection put them, within a few centimetres, instead of drifting on by what their
+        last speed carries (0.7 m from 1 m/s at half a second); one hidden behind another keeps
+        going only briefly.
       ghost_angle_rad, ghost_range_m: see the module.
       duplicate_m: two confirmed tracks closer than this [m] are one person; the younger ends.
       max_tracks: confirmed tracks kept at most (the strongest by summed detection power).
@@ -43,7 +46,7 @@ class TrackManagerConfig:
     confirm_hits: int = 4
     confirm_frames: int = 6
     max_coast_s: float = 8.0
-    velocity_half_life_s: float = 0.5
+    velocity_half_life_s: float = 0.1
     ghost_angle_rad: float = 0.15
     ghost_range_m: float = 0.4
     duplicate_m: float = 0.4
