@@ -24,9 +24,11 @@ def pretrained(tiny_corpus, tmp_path_factory):
 @pytest.mark.parametrize("task", ["pose", "action", "reid"])
 def test_tasks_in_both_settings_and_the_report(task, tiny_corpus, pretrained, tmp_path, capsys):
     runs = tmp_path / "runs"
-    combos = [(i, s) for i in (None, pretrained) for s in ("fixed", "finetune")]
-    if task != "pose":  # one run per report section and per init is what the report needs
-        combos = [(None, "finetune"), (pretrained, "fixed")]
+    # One run per report section and per init is what the report needs; pose also fine-tunes
+    # the pretrained encoder (random init on fixed features runs in test_training).
+    combos = [(None, "finetune"), (pretrained, "fixed")]
+    if task == "pose":
+        combos.append((pretrained, "finetune"))
     for init, setting in combos:
         name = f"{task}_{setting}_{'pre' if init else 'random'}"
         args = ["--task", task, "--setting", setting, "--data", str(tiny_corpus),
