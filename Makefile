@@ -36,7 +36,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check rfworld tests benchmarks
 	$(BIN)/ruff format --check rfworld tests benchmarks
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto  # one worker per core (pytest-xdist)
 
 format: $(STAMP)
 	$(BIN)/ruff check --fix rfworld tests benchmarks
