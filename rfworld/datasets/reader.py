@@ -15,6 +15,7 @@ import torch
 from torch.utils.data import Dataset
 
 from rfworld.datasets.schema import (
+    VIEWS,
     VITAL_LABELS,
     manifest_grids,
     read_manifest,
@@ -87,9 +88,6 @@ LABEL_CACHE_BYTES = 128 * 2**20
 """Most bytes of whole sequences' labels a dataset keeps in memory per process (the least
 recently read go first): a clip's labels are sliced from them instead of read from the file
 field by field, which cost more than the heatmaps for clips of a few frames."""
-
-VIEWS = ("horizontal", "vertical")
-"""The heatmaps of an item (power [W]); the complex fields beside them are read as stored."""
 
 LABEL_FIELDS = ("keypoints", "present", "boxes_horizontal", "boxes_vertical", "person_ids")
 """The per-sequence label arrays a clip is cut from (with ``actions`` and the vital signs)."""
@@ -202,7 +200,7 @@ class RadarClipDataset(Dataset):
         """The file's heatmap and complex-field datasets with their storage, looked up once."""
         if rel not in self._maps:
             radar = f["radar"]
-            names = ("horizontal", "vertical", "field_horizontal", "field_vertical")
+            names = (*VIEWS, *(f"field_{view}" for view in VIEWS))  # power, complex as stored
             self._maps[rel] = {
                 n: (radar[n], radar[n].attrs.get("storage", "float32")) for n in names if n in radar
             }

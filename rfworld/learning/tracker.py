@@ -166,8 +166,9 @@ def residual_power(power_w: np.ndarray, window: int, smooth: int) -> np.ndarray:
 
 def micro_motion_power(power_w: np.ndarray, window: int) -> np.ndarray:
     """[T, H, W] variance [W] of each pixel's amplitude [sqrt(W)] over ``window`` frames
-    (centred; the edges repeat the first and last frame): zero where the scene holds still, the
-    square of half the swing where a return fluctuates (a sinusoid of amplitude a gives a^2 / 2)."""
+    (centred; the edges repeat the first and last frame): zero where the scene holds still, and
+    where a return fluctuates half the square of its swing's amplitude for a sinusoid (a sine of
+    amplitude a on any level gives a^2 / 2)."""
     from scipy.ndimage import uniform_filter1d  # scipy: only tracking needs it
 
     x = np.sqrt(power_w.astype(np.float64))
