@@ -21,6 +21,9 @@ settings is kept and not run again, so a killed job resumes):
     radar, hours, identities, context_frames, task, metric, value, floor, card, commit, command
     (+ corpus, test_identities, pose_head, width, epochs, seconds, extra floors)
 
+``--flip-test`` also scores pose with each clip's keypoints averaged with its mirror image's: rows
+of their own, with ``flip_test`` true, from the same trained run.
+
 Metrics and floors: pose ``root_relative_error_mm`` against the mean training pose (and, as
 ``floor_heading_known`` / ``floor_track_heading``, that pose turned to the true heading or to
 the heading the track alone shows), ``error_mm`` against the mean keypoint offsets at the box;
@@ -71,7 +74,8 @@ TASKS = ("pose", "action", "reid")
 
 VARIANT_SETTINGS = ("pose_crop", "pose_crop_net", "pose_pool", "augment", "lr_schedule",
                     "roi_window_m", "task_pool", "room_adversary", "encoder_input",
-                    "action_head", "reid_skeleton", "static_removal", "seed")  # fmt: skip
+                    "action_head", "reid_skeleton", "static_removal", "clip_jitter",
+                    "seed")  # fmt: skip
 VARIANT_DEFAULTS = {k: getattr(TrainConfig(), k) for k in VARIANT_SETTINGS}
 """Run settings beside hours, context, task, head and width, at ``TrainConfig``'s defaults: a run
 or row that differs in any is another variant (its run directory and its line in the plot)."""
@@ -79,7 +83,8 @@ or row that differs in any is another variant (its run directory and its line in
 VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "window",
                  "task_pool": "taskpool", "room_adversary": "adversary",
                  "encoder_input": "encoder", "action_head": "action", "reid_skeleton": "skeleton",
-                 "static_removal": "static", "seed": "seed"}  # fmt: skip
+                 "static_removal": "static", "clip_jitter": "jitter",
+                 "seed": "seed"}  # fmt: skip
 """The word before a setting's value in a variant's name."""
 
 
@@ -412,17 +417,23 @@ def _rows_of(task: str, values: dict) -> list[tuple[str, float, float, dict]]:
     ]
 
 
-def _train_and_score(task, corpus, run, cfg, device) -> dict:
-    done = run / "eval.json"
+def _train_and_score(task, corpus, run, cfg, device, flip_test: bool = False) -> dict:
+    """The run's test scores (``eval.json``; the pose flip test's ``eval_flip.json``, from the
+    same training), training it first where it has not finished."""
+    done = run / ("eval_flip.json" if flip_test else "eval.json")
     if done.is_file():
         return json.loads(done.read_text())
+    finished = (run / "metrics.json").is_file()
     resume = (run / "last.pt").is_file()
     if task == "pose":
-        train_pose(
-            corpus, run, cfg, setting="finetune", device=device, resume=resume, progress=False
-        )
+        if not finished:
+            train_pose(
+                corpus, run, cfg, setting="finetune", device=device, resume=resume, progress=False
+            )
         ckpt = run / "best.pt" if (run / "best.pt").is_file() else run / "last.pt"
-        values = evaluate_pose(ckpt, corpus, "test", device, num_workers=cfg.num_workers)
+        values = evaluate_pose(
+            ckpt, corpus, "test", device, num_workers=cfg.num_workers, flip_test=flip_test
+        )
     else:
         train_task(
             task, corpus, run, cfg, setting="finetune", device=device, resume=resume, progress=False
@@ -432,6 +443,51 @@ def _train_and_score(task, corpus, run, cfg, device) -> dict:
         )
     atomic_write_json(done, values)
     return values
+
+
+def _row_key(a, corpus: Path, radar: str, hours: float, context: int, task: str, epochs: int):
+    """The settings that name a row (rows of another key are other runs)."""
+    key = {
+        "corpus": corpus.name, "radar": radar, "hours": round(hours, 3),
+        "context_frames": context, "task": task, "pose_head": a.pose_head,
+        "pose_crop": a.pose_crop, "pose_crop_net": a.pose_crop_net,
+        "pose_pool": a.pose_pool, "augment": a.augment,
+        "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
+        "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
+        "room_adversary": a.room_adversary,
+        "encoder_input": a.encoder_input, "clip_jitter": a.clip_jitter, "seed": a.seed,
+    }  # fmt: skip
+    if task == "action":  # the action head's decoder: no setting of other tasks
+        key["action_head"] = a.action_head
+    if task == "reid" and a.reid_skeleton:  # rows before the option had none
+        key["reid_skeleton"] = a.reid_skeleton
+    if a.static_removal != "none":  # rows before the option had none
+        key["static_removal"] = a.static_removal
+    return key
+
+
+def _run_config(a, task: str, context: int, batch: int, epochs: int, split: str) -> TrainConfig:
+    """The training settings of one run (ground-truth boxes, no gate, clips tiling the split)."""
+    return TrainConfig(
+        epochs=epochs, batch_size=batch, clip_len=context, stride=context,
+        width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
+        pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
+        pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment,
+        lr_schedule=a.lr_schedule, lr=a.lr, roi_window_m=a.roi_window_m,
+        task_pool=a.task_pool, room_adversary=a.room_adversary,
+        reid_skeleton=a.reid_skeleton if task == "reid" else 0.0,
+        encoder_input=a.encoder_input, action_head=a.action_head,
+        static_removal=a.static_removal, clip_jitter=a.clip_jitter,
+    )  # fmt: skip
+
+
+def _has_row(rows: list[dict], key: dict) -> bool:
+    """Whether ``rows`` hold a row of ``key`` (a row without a setting has its default)."""
+    return any(
+        all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
+        and r.get("flip_test", False) == key.get("flip_test", False)
+        for r in rows
+    )
 
 
 def run(a: argparse.Namespace) -> list[dict]:
@@ -452,54 +508,35 @@ def run(a: argparse.Namespace) -> list[dict]:
             batch = max(1, a.batch_frames // context)
             epochs = max(a.epochs, int(np.ceil(a.min_steps * batch * context / max(frames, 1))))
             for task in a.tasks:
-                key = {
-                    "corpus": corpus.name, "radar": radar, "hours": round(got_hours, 3),
-                    "context_frames": context, "task": task, "pose_head": a.pose_head,
-                    "pose_crop": a.pose_crop, "pose_crop_net": a.pose_crop_net,
-                    "pose_pool": a.pose_pool, "augment": a.augment,
-                    "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
-                    "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
-                    "room_adversary": a.room_adversary,
-                    "encoder_input": a.encoder_input, "seed": a.seed,
-                }  # fmt: skip
-                if task == "action":  # the action head's decoder: no setting of other tasks
-                    key["action_head"] = a.action_head
-                if task == "reid" and a.reid_skeleton:  # rows before the option had none
-                    key["reid_skeleton"] = a.reid_skeleton
-                if a.static_removal != "none":  # rows before the option had none
-                    key["static_removal"] = a.static_removal
-                if any(all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
-                       for r in rows):  # fmt: skip
-                    print(f"kept: {key}")
-                    continue
-                cfg = TrainConfig(
-                    epochs=epochs, batch_size=batch, clip_len=context, stride=context,
-                    width=a.width, boxes="truth", box_gate_m=0.0, split=split, seed=a.seed,
-                    pose_head=a.pose_head, pose_pool=a.pose_pool, num_workers=a.num_workers,
-                    pose_crop=a.pose_crop, pose_crop_net=a.pose_crop_net, augment=a.augment,
-                    lr_schedule=a.lr_schedule, lr=a.lr, roi_window_m=a.roi_window_m,
-                    task_pool=a.task_pool, room_adversary=a.room_adversary,
-                    reid_skeleton=a.reid_skeleton if task == "reid" else 0.0,
-                    encoder_input=key["encoder_input"], action_head=a.action_head,
-                    static_removal=a.static_removal,
-                )  # fmt: skip
-                extra = "".join(f"_{w}" for w in variant(key))
+                trained = _row_key(a, corpus, radar, got_hours, context, task, epochs)
+                extra = "".join(f"_{w}" for w in variant(trained))
                 tag = f"{corpus.name}_{split}_c{context}_{task}_{a.pose_head}{extra}_w{a.width}_e{epochs}"
-                t0 = time.perf_counter()
-                values = _train_and_score(task, corpus, Path(a.runs) / tag, cfg, a.device)
-                seconds = time.perf_counter() - t0
-                for metric, value, floor, extra in _rows_of(task, values):
-                    rows.append(
-                        key | {
-                            "identities": train_ids, "test_identities": test_ids,
-                            "metric": metric, "value": float(value), "floor": float(floor),
-                            "card": card(a.device), "commit": commit(), "command": command,
-                            "seconds": round(seconds, 1), "batch_size": batch, **extra,
-                        }
-                    )  # fmt: skip
-                    print(f"{radar} {got_hours:.2f} h c{context} {task} {metric}: "
-                          f"{value:.4g} (floor {floor:.4g})", flush=True)  # fmt: skip
-                atomic_write_json(out, rows)
+                cfg = _run_config(a, task, context, batch, epochs, split)
+                keys = [trained]
+                if a.flip_test and task == "pose":  # the same run scored again: rows of its own
+                    keys.append(trained | {"flip_test": True})
+                for key in keys:
+                    if _has_row(rows, key):
+                        print(f"kept: {key}")
+                        continue
+                    t0 = time.perf_counter()
+                    values = _train_and_score(
+                        task, corpus, Path(a.runs) / tag, cfg, a.device, "flip_test" in key
+                    )
+                    seconds = time.perf_counter() - t0
+                    for metric, value, floor, more in _rows_of(task, values):
+                        rows.append(
+                            key | {
+                                "identities": train_ids, "test_identities": test_ids,
+                                "metric": metric, "value": float(value), "floor": float(floor),
+                                "card": card(a.device), "commit": commit(), "command": command,
+                                "seconds": round(seconds, 1), "batch_size": batch, **more,
+                            }
+                        )  # fmt: skip
+                        print(f"{radar} {got_hours:.2f} h c{context} {task} {metric}"
+                              f"{' (flip test)' if 'flip_test' in key else ''}: "
+                              f"{value:.4g} (floor {floor:.4g})", flush=True)  # fmt: skip
+                    atomic_write_json(out, rows)
     return rows
 
 
@@ -539,7 +576,8 @@ def plot(a: argparse.Namespace) -> None:
         sel = [r for r in rows if r["task"] == task and r["metric"] == metric]
 
         def group(r):  # a series: one setting, its points the hours
-            head = " ".join([r.get("pose_head", ""), *variant(r), f"w{r.get('width', 16)}"])
+            flip = ["flip test"] if r.get("flip_test") else []
+            head = " ".join([r.get("pose_head", ""), *variant(r), *flip, f"w{r.get('width', 16)}"])
             return r["radar"], r.get("corpus", ""), r["context_frames"], head, r.get("epochs", 0)
 
         groups = sorted({group(r) for r in sel})
@@ -598,6 +636,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="the input's static scene: none (kept) or clip (each pixel's median off)")  # fmt: skip
     r.add_argument("--augment", default="none", choices=AUGMENTATIONS)
     r.add_argument("--lr-schedule", default="constant", choices=LR_SCHEDULES)
+    r.add_argument("--clip-jitter", type=int, default=0, help="training clips' shift [frames]")
+    r.add_argument("--flip-test", action="store_true", help="pose: mirror-averaged keypoints")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--num-workers", type=int, default=4)
     r.add_argument("--device", default="cpu")

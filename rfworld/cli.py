@@ -320,6 +320,11 @@ _TRAIN_FIELDS = {
     "weight_decay": (_nonneg_float, "Adam weight decay"),
     "clip_len": (_int_at_least(1), "frames per clip [frames]"),
     "stride": (_int_at_least(0), "frames between clip starts [frames]; 0 = clip length"),
+    "clip_jitter": (
+        _int_at_least(0),
+        "training clips' starts move by up to this many frames either way, anew each epoch "
+        "[frames]; 0 = fixed clips",
+    ),
     "width": (_int_at_least(1), "channels of the first network stage [count]"),
     "mask_strategy": (str, "random_segments, center_segment, random_frames or none"),
     "mask_segments": (_int_at_least(1), "masked segments per clip [count]"),
@@ -622,6 +627,11 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
         default=0,
         help="processes reading the split [count] (0: this one)",
     )
+    p.add_argument(
+        "--flip-test",
+        action="store_true",
+        help="pose: average each clip's keypoints with those of its mirror image",
+    )
     _device_flag(p)
     a = p.parse_args(argv)
 
@@ -637,8 +647,9 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
         if a.out is not None and not Path(a.out).resolve().parent.is_dir():
             raise InputError(f"--out {a.out}: directory does not exist")
         result = evaluate_task(
-            a.task, a.checkpoint, a.data, a.split, device=a.device, num_workers=a.num_workers
-        )
+            a.task, a.checkpoint, a.data, a.split, device=a.device, num_workers=a.num_workers,
+            flip_test=a.flip_test,
+        )  # fmt: skip
         if a.out is not None:
             atomic_write_json(a.out, result)
         print(json.dumps(result["metrics"], indent=1))

@@ -6,7 +6,7 @@ import copy
 import itertools
 import os
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import h5py
@@ -111,6 +111,9 @@ class RadarClipDataset(Dataset):
 
     (:meth:`without_heatmaps`: the same items without the two heatmaps.)
 
+    An index may also be a pair ``(k, shift)``: clip ``k`` with its start moved by ``shift``
+    frames (either way), kept inside its sequence (training's clip jitter, ``RunBatches``).
+
     HDF5 files are opened lazily per process, so DataLoader workers each hold their own handles.
     With ``boxes_dir`` (precomputed boxes, e.g. the unsupervised tracker's: ``<id>.npz`` holding
     ``boxes_horizontal`` and ``boxes_vertical`` [T, slots, 4]), the box items come from there instead
@@ -152,6 +155,7 @@ class RadarClipDataset(Dataset):
         self._index = {sid: k for k, sid in enumerate(self.sequence_ids)}
         self.rooms = [int(entries[sid].get("room_index", -1)) for sid in self.sequence_ids]
         self.clips: list[ClipIndex] = []
+        self._frames = {sid: int(entries[sid]["frames"]) for sid in self.sequence_ids}
         for sid in self.sequence_ids:
             e = entries[sid]
             for start in range(0, e["frames"] - self.clip_len + 1, self.stride):
@@ -238,8 +242,18 @@ class RadarClipDataset(Dataset):
             out[view] = np.where(slot[..., None] >= 0, picked, 0.0).astype(np.float32)
         return out
 
-    def __getitem__(self, k: int) -> dict:
-        c = self.clips[k]
+    def clip(self, k: int | tuple[int, int]) -> ClipIndex:
+        """Clip ``k``, or for a pair ``(k, shift)`` clip ``k`` moved by ``shift`` frames and kept
+        inside its sequence (its first frame from 0 to the sequence's length less the clip's)."""
+        if isinstance(k, tuple):
+            k, shift = k
+            c = self.clips[k]
+            last = self._frames[c.sequence_id] - c.length
+            return replace(c, start=min(max(c.start + int(shift), 0), last))
+        return self.clips[k]
+
+    def __getitem__(self, k: int | tuple[int, int]) -> dict:
+        c = self.clip(k)
         try:
             return self._item(c)
         except (OSError, KeyError) as exc:  # h5py's errors on a damaged file

@@ -1,5 +1,6 @@
-"""A run's clips and their order: the split's dataset with its ROI source, seeded epoch orders,
-and one loader iterated once for the whole run (its workers are not restarted each epoch).
+"""A run's clips and their order: the split's dataset with its ROI source, seeded epoch orders
+(with the clips' seeded jitter), and one loader iterated once for the whole run (its workers are
+not restarted each epoch).
 
 ``cfg`` is the run's ``rfworld.learning.train.TrainConfig`` (read here: ``clip_len``, ``boxes``,
 ``batch_size``, ``num_workers``)."""
@@ -40,21 +41,41 @@ class RunBatches(torch.utils.data.Sampler):
     """The batches of epochs ``start`` to ``stop`` - 1 back to back, each epoch's order from
     ``sampler.set_epoch`` (an :class:`EpochSampler` or ``DistributedSampler``) cut into batches of
     ``batch_size`` (the last one short), so that one loader iterator serves the whole run and its
-    workers load the next epoch's first batches while the current epoch ends."""
+    workers load the next epoch's first batches while the current epoch ends.
 
-    def __init__(self, sampler, batch_size: int, start: int, stop: int):
+    With ``jitter`` > 0 every index becomes a pair ``(k, shift)`` (``RadarClipDataset``'s
+    shifted clip): each clip's start moves by a shift drawn uniformly from -jitter to +jitter
+    frames, anew each epoch from ``seed`` and the epoch alone (a resumed run sees the same clips),
+    so the clips' boundaries fall elsewhere every epoch."""
+
+    def __init__(
+        self, sampler, batch_size: int, start: int, stop: int, jitter: int = 0, seed: int = 0
+    ):
         self.sampler, self.batch_size, self.start, self.stop = sampler, batch_size, start, stop
+        self.jitter, self.seed = int(jitter), int(seed)
         self.per_epoch = math.ceil(len(sampler) / batch_size)
+
+    def _order(self, epoch: int) -> list:
+        self.sampler.set_epoch(epoch)
+        order = list(self.sampler)
+        if self.jitter <= 0:
+            return order
+        g = torch.Generator().manual_seed(JITTER_SEED_OFFSET + self.seed * 1000 + epoch)
+        shifts = torch.randint(-self.jitter, self.jitter + 1, (len(order),), generator=g)
+        return list(zip(order, shifts.tolist(), strict=True))
 
     def __iter__(self):
         for epoch in range(self.start, self.stop):
-            self.sampler.set_epoch(epoch)
-            order = list(self.sampler)
+            order = self._order(epoch)
             for i in range(0, len(order), self.batch_size):
                 yield order[i : i + self.batch_size]
 
     def __len__(self) -> int:
         return (self.stop - self.start) * self.per_epoch
+
+
+JITTER_SEED_OFFSET = 7_919_000
+"""Added to the epoch's seed for the clip shifts: a stream apart from the epoch order's."""
 
 
 def _reading(ds, workers: int, pin: bool, generator, **batching) -> DataLoader:

@@ -64,6 +64,7 @@ _LEGACY_CONFIG = {
     "encoder_input": "map",
     "action_head": "local",
     "static_removal": "none",
+    "clip_jitter": 0,
 }
 BOX_SOURCES = ("tracker", "truth")
 MEMORY_FORMATS = ("auto", "contiguous", "channels_last")
@@ -91,6 +92,10 @@ class TrainConfig:
       weight_decay: Adam weight decay.
       clip_len: frames per clip T.
       stride: frames between clip starts (0: clip_len).
+      clip_jitter: 0, or each training clip's start moves by up to this many frames either way,
+        drawn anew each epoch (seeded; kept inside the sequence): the clips' boundaries, and so
+        what context each frame has, change from epoch to epoch. Not with the fixed setting's
+        feature cache (its features belong to fixed clips).
       width: channels of the network's first stage.
       mask_strategy: inpainting masking strategy.
       mask_segments: masked segments per clip (random_segments).
@@ -160,6 +165,7 @@ class TrainConfig:
     weight_decay: float = 1e-5
     clip_len: int = 100
     stride: int = 0
+    clip_jitter: int = 0
     width: int = 16
     mask_strategy: str = "random_segments"
     mask_segments: int = 5
@@ -244,6 +250,12 @@ class TrainConfig:
             raise InputError(
                 "stride, num_workers and box_gate_m must be >= 0",
                 ("stride", "num_workers", "box_gate_m"),
+            )
+        if not isinstance(self.clip_jitter, int) or not 0 <= self.clip_jitter <= self.clip_len:
+            raise InputError(
+                f"clip_jitter: must be an integer from 0 to clip_len ({self.clip_len}) "
+                f"[frames] (got {self.clip_jitter})",
+                ("clip_jitter", "clip_len"),
             )
         for name in ("room_adversary", "reid_skeleton"):
             if not 0 <= getattr(self, name) <= MAX_AUX_WEIGHT:
@@ -613,7 +625,9 @@ def _fit(
     autocast = _autocast(dev)
     board = tensorboard(out) if place.main else None
     sampler = _sampler(ds, place, cfg.seed)
-    run_batches = RunBatches(sampler, cfg.batch_size, start_epoch, cfg.epochs)
+    run_batches = RunBatches(
+        sampler, cfg.batch_size, start_epoch, cfg.epochs, cfg.clip_jitter, cfg.seed
+    )
     batch_iter = iter(_loader(ds, cfg, run_batches, pin=dev.type == "cuda"))
     per_epoch = run_batches.per_epoch
     total_steps = cfg.epochs * per_epoch
@@ -696,12 +710,19 @@ def _write_metrics(out: Path, metrics: dict, validated: bool) -> dict:
 
 
 def _refuse_augmented_cache(cfg: TrainConfig, feature_cache) -> None:
-    """Raises InputError for an augmentation under a frozen encoder's feature cache."""
+    """Raises InputError for an augmentation (or clip jitter) under a frozen encoder's feature
+    cache."""
     if cfg.augment != "none" and feature_cache is not None:
         raise InputError(
             f"augment {cfg.augment}: changes the encoder's inputs, whose features a frozen "
             "encoder's cache holds; use setting finetune or augment none",
             ("augment", "setting", "augment"),
+        )
+    if cfg.clip_jitter and feature_cache is not None:
+        raise InputError(
+            f"clip_jitter {cfg.clip_jitter}: moves the clips whose features a frozen encoder's "
+            "cache holds; use setting finetune or clip_jitter 0",
+            ("clip_jitter", "setting", "clip_jitter"),
         )
 
 

@@ -174,3 +174,19 @@ def test_grid_pixel_centres_map_to_the_middle_of_their_pixels():
     r, c = grid.to_pixel(rows, cols)
     np.testing.assert_allclose(r, np.arange(96) + 0.5)
     np.testing.assert_allclose(c, np.arange(48) + 0.5)
+
+
+def test_a_shifted_clip_is_the_clip_read_from_the_moved_start_kept_inside_its_sequence(
+    tiny_corpus,
+):
+    ds = RadarClipDataset(tiny_corpus, "train", clip_len=20, stride=20)
+    frames = {e["id"]: e["frames"] for e in read_manifest(tiny_corpus)["sequences"]}
+    last = frames[ds.clips[1].sequence_id] - 20
+    for shift, start in ((3, ds.clips[1].start + 3), (-100, 0), (100, last)):
+        moved = ds[(1, shift)]
+        assert moved["start"] == start
+        plain = RadarClipDataset(tiny_corpus, "train", clip_len=20, stride=1)
+        same = next(k for k, c in enumerate(plain.clips)
+                    if (c.sequence_id, c.start) == (ds.clips[1].sequence_id, start))  # fmt: skip
+        for key in ("horizontal", "keypoints", "boxes_vertical", "actions"):
+            np.testing.assert_array_equal(moved[key].numpy(), plain[same][key].numpy())

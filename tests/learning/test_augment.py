@@ -94,3 +94,41 @@ def test_mirror_clips_mirrors_only_the_chosen_clips_and_twice_is_the_identity():
         torch.testing.assert_close(batch3[key], batch[key])
     with pytest.raises(ValueError, match="cached features"):
         mirror_clips({}, batch, flip)
+
+
+def test_the_flip_test_of_a_mirrored_clip_is_the_mirrored_flip_test():
+    """Averaging a clip's keypoints with its mirror image's makes any pose model exactly
+    mirror-equivariant (a model of random weights is not): the flip test's keypoints of the
+    mirrored clip are its keypoints of the clip, mirrored."""
+    from rfworld.learning.augment import mirror_keypoints
+    from rfworld.learning.model import ModelConfig
+    from rfworld.learning.tasks.pose import PoseModel, mirror_averaged
+
+    grids = {
+        "horizontal": GridSpec.from_dict(
+            {"axes": ["depth", "azimuth"], "extent_m": [[0, 8], [-4, 4]], "shape": [16, 16]}
+        ),
+        "vertical": GridSpec.from_dict(
+            {"axes": ["depth", "elevation"], "extent_m": [[0, 8], [-1.6, 2]], "shape": [16, 8]}
+        ),
+    }
+    torch.manual_seed(0)
+    cfg = ModelConfig(width=4, encoder_blocks=3, decoder_blocks=1, pose_head="temporal")
+    model = PoseModel(cfg, grids).eval()
+    x = {"horizontal": torch.randn(2, 5, 16, 16), "vertical": torch.randn(2, 5, 16, 8)}
+    batch = {
+        "boxes_horizontal": torch.tensor([[2.0, 3, 8, 9], [5, 1, 12, 7]]).expand(2, 5, 2, 4),
+        "boxes_vertical": torch.tensor([[3.0, 1, 9, 5], [5, 2, 11, 7]]).expand(2, 5, 2, 4),
+        "keypoints": torch.zeros(2, 5, 2, 14, 3),
+    }
+
+    def flip_test(x, batch):
+        pred = model(x, {v: batch[f"boxes_{v}"] for v in ("horizontal", "vertical")})
+        return pred, mirror_averaged(model, x, batch, pred)
+
+    with torch.no_grad():
+        plain, averaged = flip_test(x, batch)
+        xm, bm = mirror_clips(x, batch, torch.ones(2, dtype=torch.bool))
+        plain_m, averaged_m = flip_test(xm, bm)
+    assert (plain_m - mirror_keypoints(plain)).abs().max() > 1e-3  # not equivariant by itself
+    torch.testing.assert_close(averaged_m, mirror_keypoints(averaged), atol=1e-5, rtol=1e-5)

@@ -423,3 +423,32 @@ def test_tracks_average_each_persons_clips_of_a_session():
     np.testing.assert_allclose(t_emb, [[0.5, 0.5], [0.5**0.5, 0.5**0.5], [1.0, 0.0]])
     np.testing.assert_allclose(t_bones[0], bones[:2].mean(0))
     np.testing.assert_allclose(t_bones[2], bones[2])
+
+
+def test_clip_jitter_trains_and_the_flip_test_scores_pose_only(tiny_corpus, tmp_path, capsys):
+    out = tmp_path / "jitter"
+    assert train_main(["--task", "pose", "--setting", "finetune", "--data", str(tiny_corpus),
+                       "--out", str(out), *COMMON, "--clip-jitter", "4", "--augment",
+                       "mirror"]) == 0  # fmt: skip
+    args = ["--task", "pose", "--checkpoint", str(out / "last.pt"), "--data", str(tiny_corpus)]
+    assert evaluate_main([*args, "--out", str(out / "plain.json")]) == 0
+    assert evaluate_main([*args, "--out", str(out / "flip.json"), "--flip-test"]) == 0
+    plain, flip = (
+        json.loads((out / f).read_text())["metrics"] for f in ("plain.json", "flip.json")
+    )
+    assert flip["flip_test"] and not plain["flip_test"]
+    assert flip["root_relative_error_mm"] != plain["root_relative_error_mm"]
+    assert flip["mean_pose_root_relative_error_mm"] == plain["mean_pose_root_relative_error_mm"]
+    capsys.readouterr()
+    rc = evaluate_main(["--task", "action", "--checkpoint", str(out / "last.pt"), "--data",
+                        str(tiny_corpus), "--flip-test"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "pose task only" in err[0]
+    rc = train_main(["--task", "pose", "--data", str(tiny_corpus), "--out", str(tmp_path / "bad"),
+                     *COMMON, "--clip-jitter", "41"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "0 to" in err[0] and not (tmp_path / "bad").exists()
+    rc = train_main(["--task", "pose", "--setting", "fixed", "--data", str(tiny_corpus),
+                     "--out", str(tmp_path / "bad"), *COMMON, "--clip-jitter", "4"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "clip" in err[0] and not (tmp_path / "bad").exists()

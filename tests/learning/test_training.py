@@ -173,6 +173,22 @@ def test_run_batches_are_each_epochs_batches_back_to_back():
         assert len(run) == len(expected) == 3 * run.per_epoch
 
 
+def test_jittered_batches_pair_each_clip_of_the_order_with_a_seeded_shift():
+    """The order is the unjittered one; shifts lie within +-jitter, repeat for the same seed and
+    epoch (a resumed run) and change from epoch to epoch."""
+    from rfworld.learning.loading import EpochSampler, RunBatches
+
+    plain = list(RunBatches(EpochSampler(40, seed=1), 8, start=0, stop=3))
+    run = list(RunBatches(EpochSampler(40, seed=1), 8, start=0, stop=3, jitter=5, seed=1))
+    assert [[k for k, _ in b] for b in run] == plain
+    shifts = [[s for _, s in b] for b in run]
+    flat = [s for b in shifts for s in b]
+    assert min(flat) >= -5 and max(flat) <= 5 and len(set(flat)) > 5
+    resumed = list(RunBatches(EpochSampler(40, seed=1), 8, start=1, stop=3, jitter=5, seed=1))
+    assert resumed == run[5:]
+    assert shifts[:5] != shifts[5:10]
+
+
 def test_pose_model_scores_every_person_with_one_encoder_pass():
     """Boxes [B, T, P, 4] give each person the prediction a one-person call with their box gives;
     the loss skips person-frames that are absent, have no box, or (gated) a box far from them."""

@@ -83,16 +83,24 @@ def train_task(
     )  # fmt: skip
 
 
-def evaluate_task(task, checkpoint, data_dir, split="test", device="cpu", num_workers=0) -> dict:
-    """Evaluates a task checkpoint (the split read by ``num_workers`` processes); the result
-    names the metric values, the training config and its hash, the checkpoint's hash and the
-    corpus manifest's hash.
+def evaluate_task(
+    task, checkpoint, data_dir, split="test", device="cpu", num_workers=0, flip_test=False
+) -> dict:
+    """Evaluates a task checkpoint (the split read by ``num_workers`` processes; ``flip_test``:
+    pose only, each clip's keypoints averaged with its mirror image's); the result names the
+    metric values, the training config and its hash, the checkpoint's hash and the corpus
+    manifest's hash.
 
     Raises:
-      InputError: unknown task, or a checkpoint of another task.
+      InputError: unknown task, a checkpoint of another task, or the flip test for a task other
+        than pose.
     """
+    if flip_test and task != "pose":
+        raise InputError(f"flip_test: for the pose task only (got task {task!r})", ("flip_test",))
     if task == "pose":
-        values = evaluate_pose(checkpoint, data_dir, split, device, num_workers=num_workers)
+        values = evaluate_pose(
+            checkpoint, data_dir, split, device, num_workers=num_workers, flip_test=flip_test
+        )
     elif task == "action":
         values = evaluate_action(checkpoint, data_dir, split, device, num_workers=num_workers)
     elif task == "reid":

@@ -22,6 +22,7 @@ from rfworld.datasets.schema import (
 )
 from rfworld.datasets.sequence import file_sha256
 from rfworld.errors import InputError
+from rfworld.learning.augment import mirror_clips, mirror_keypoints
 from rfworld.learning.checkpoint import load_checkpoint
 from rfworld.learning.encoder_init import init_record, load_init, prepare_encoder
 from rfworld.learning.features import FeatureCache, frozen_features
@@ -279,20 +280,41 @@ def train_pose(
     )
 
 
+def mirror_averaged(model, x: dict, batch: dict, pred: torch.Tensor) -> torch.Tensor:
+    """The flip test: ``pred`` [B, T, P, 14, 3] [m] (the model's keypoints for maps x and the
+    batch's boxes) averaged with the model's keypoints for the mirrored clips
+    (``augment.mirror_clips``) mirrored back, as pose estimators average an image and its
+    mirror image."""
+    flip = torch.ones(len(batch["keypoints"]), dtype=torch.bool)
+    xm, bm = mirror_clips(x, batch, flip)
+    back = mirror_keypoints(model(xm, all_boxes(bm, pred.device)))
+    return (pred + back.to(pred.dtype)) / 2
+
+
 def _pose_batches(
-    model, ds, normalizer, dev, batch_size: int = 8, cache=None, labels=None, num_workers: int = 0
+    model,
+    ds,
+    normalizer,
+    dev,
+    batch_size: int = 8,
+    cache=None,
+    labels=None,
+    num_workers: int = 0,
+    flip_test: bool = False,
 ):
     """(batch, boxes, keypoints [B, T, P, 14, 3] [m]) for the clips of ``ds`` in order (read by
     ``num_workers`` processes), the model in eval mode and without gradients; ``cache`` a
     FeatureCache for a frozen encoder. ``labels``: the batches without their heatmaps, to use
-    instead of reading ``ds`` when ``cache`` holds every clip's features."""
+    instead of reading ``ds`` when ``cache`` holds every clip's features. ``flip_test``: the
+    keypoints averaged with those of the mirrored clips (``mirror_averaged``)."""
     model.eval()
     loader = in_order(ds, batch_size, num_workers, pin=dev.type == "cuda")
     with torch.no_grad():
         for batch in labels if labels is not None else loader:
             x = {} if labels is not None else normalizer(batch, dev)
             boxes = all_boxes(batch, dev)
-            yield batch, boxes, model(x, boxes, frozen_features(cache, model, x, batch))
+            pred = model(x, boxes, frozen_features(cache, model, x, batch))
+            yield batch, boxes, mirror_averaged(model, x, batch, pred) if flip_test else pred
 
 
 def _pose_validation(data_dir, cfg: TrainConfig, cache: FeatureCache | None):
@@ -379,9 +401,11 @@ def evaluate_pose(
     device: str = "cpu",
     batch_size: int = 8,
     num_workers: int = 0,
+    flip_test: bool = False,
 ) -> dict:
     """Mean keypoint error [mm] of a pose checkpoint on a split (read by ``num_workers``
-    processes; the figures do not depend on it).
+    processes; the figures do not depend on it); with ``flip_test`` each clip's keypoints are
+    the mean of the model's on the clip and on its mirror image (``mirror_averaged``).
 
     Raises:
       InputError: not a pose checkpoint, or a bad corpus or split.
@@ -407,7 +431,7 @@ def evaluate_pose(
     headings = sequence_headings(data_dir, ds.sequence_ids, TASK_PEOPLE)
     known, tracked = [], []
     for batch, boxes, pred in _pose_batches(
-        model, ds, normalizer, dev, batch_size, num_workers=num_workers
+        model, ds, normalizer, dev, batch_size, num_workers=num_workers, flip_test=flip_test
     ):
         preds.append(pred.cpu().numpy().reshape(-1, 14, 3))
         for seq, first in zip(batch["sequence"].tolist(), batch["start"].tolist(), strict=True):
@@ -478,4 +502,5 @@ def evaluate_pose(
         "person_frames_without_box": int((present & ~with_box).sum()),
         "init": state.get("init"),
         "setting": state.get("setting"),
+        "flip_test": flip_test,
     }
