@@ -75,7 +75,7 @@ TASKS = ("pose", "action", "reid")
 VARIANT_SETTINGS = ("pose_crop", "pose_crop_net", "pose_pool", "augment", "lr_schedule",
                     "roi_window_m", "task_pool", "room_adversary", "encoder_input",
                     "action_head", "reid_skeleton", "static_removal", "clip_jitter",
-                    "seed")  # fmt: skip
+                    "lr", "seed")  # fmt: skip
 VARIANT_DEFAULTS = {k: getattr(TrainConfig(), k) for k in VARIANT_SETTINGS}
 """Run settings beside hours, context, task, head and width, at ``TrainConfig``'s defaults: a run
 or row that differs in any is another variant (its run directory and its line in the plot)."""
@@ -84,7 +84,7 @@ VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "wind
                  "task_pool": "taskpool", "room_adversary": "adversary",
                  "encoder_input": "encoder", "action_head": "action", "reid_skeleton": "skeleton",
                  "static_removal": "static", "clip_jitter": "jitter",
-                 "seed": "seed"}  # fmt: skip
+                 "lr": "lr", "seed": "seed"}  # fmt: skip
 """The word before a setting's value in a variant's name."""
 
 
@@ -455,7 +455,8 @@ def _row_key(a, corpus: Path, radar: str, hours: float, context: int, task: str,
         "lr_schedule": a.lr_schedule, "width": a.width, "epochs": epochs,
         "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
         "room_adversary": a.room_adversary,
-        "encoder_input": a.encoder_input, "clip_jitter": a.clip_jitter, "seed": a.seed,
+        "encoder_input": a.encoder_input, "clip_jitter": a.clip_jitter, "lr": a.lr,
+        "seed": a.seed,
     }  # fmt: skip
     if task == "action":  # the action head's decoder: no setting of other tasks
         key["action_head"] = a.action_head
