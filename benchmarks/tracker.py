@@ -34,6 +34,7 @@ from rfworld.learning.tracker import (
     cache_dir,
     ensure_tracks,
     score_corpus,
+    sequence_room,
     track_sequence,
 )
 
@@ -71,7 +72,9 @@ def one_core(corpus: Path, manifest: dict, ids: list[str], count: int = 3) -> fl
         with open_sequence(corpus / entries[sid]["file"]) as f:
             h, v = read_power(f["radar/horizontal"]), read_power(f["radar/vertical"])
         t0 = time.perf_counter()
-        track_sequence(h, v, grids, float(entries[sid]["fps"]))
+        track_sequence(
+            h, v, grids, float(entries[sid]["fps"]), room=sequence_room(manifest, entries[sid])
+        )
         seconds += time.perf_counter() - t0
         frames += len(h)
     return frames / max(seconds, 1e-9)

@@ -70,6 +70,11 @@ class TrackerConfig:
       box_margin_m: added to what the radar saw on each side [m].
       torso_above_hips_m: the strongest return of a body (its torso) lies about this much [m]
         above its hips, the body's middle where tracks and boxes are centred.
+      room_margin_m: where the room's floor plan is known (the corpus's rooms: an installer
+        enters it, as radar people counters take a boundary box), detections farther than this
+        [m] outside its walls are dropped: what a person seen through a reflection off a wall
+        looks like, since the wall's image of the room lies beyond it. None: the floor plan is
+        not used.
     """
 
     background_s: float = 60.0
@@ -85,6 +90,7 @@ class TrackerConfig:
     box_height_m: tuple[float, float] = (1.0, 2.0)
     box_margin_m: float = 0.1
     torso_above_hips_m: float = 0.25
+    room_margin_m: float | None = 0.0
 
     def validated(self) -> TrackerConfig:
         for name in ("background_s", "smooth_s", "micro_motion_s", "measurement_sigma_m",
@@ -95,6 +101,8 @@ class TrackerConfig:
             raise InputError(
                 f"tracker micro_motion_weight must be >= 0 (got {self.micro_motion_weight})"
             )
+        if self.room_margin_m is not None and not self.room_margin_m >= 0:
+            raise InputError(f"tracker room_margin_m must be >= 0 or None (got {self.room_margin_m})")
         for name in ("box_width_m", "box_height_m"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
@@ -176,6 +184,34 @@ def micro_motion_power(power_w: np.ndarray, window: int) -> np.ndarray:
     return np.clip(uniform_filter1d(x * x, window, axis=0, mode="nearest") - mean**2, 0.0, None)
 
 
+@dataclass(frozen=True)
+class RoomFloor:
+    """A room's floor plan seen from its radar: the rectangle [0, size_x] x [0, size_y] [m] of
+    the room's own frame, and the radar's pose in it (radar frame -> room frame: ``rotation``
+    [3, 3] times a point, plus ``position_m`` [3])."""
+
+    size_m: tuple[float, float]
+    rotation: np.ndarray
+    position_m: np.ndarray
+
+    @classmethod
+    def from_manifest(cls, room: dict) -> RoomFloor:
+        """From a corpus manifest's room (``size_m``, ``radar_position_m``,
+        ``radar_rotation_world_from_radar``)."""
+        return cls(
+            (float(room["size_m"][0]), float(room["size_m"][1])),
+            np.asarray(room["radar_rotation_world_from_radar"], np.float64),
+            np.asarray(room["radar_position_m"], np.float64),
+        )
+
+    def inside(self, xy_m: np.ndarray, margin_m: float) -> bool:
+        """Whether the floor-plane point ``xy_m`` (radar frame [m], taken at the radar's height)
+        lies within ``margin_m`` [m] of the room's floor plan."""
+        w = self.rotation[:2, :2] @ np.asarray(xy_m, np.float64) + self.position_m[:2]
+        sx, sy = self.size_m
+        return bool(-margin_m <= w[0] <= sx + margin_m and -margin_m <= w[1] <= sy + margin_m)
+
+
 def _clip(value: float, low: float, high: float) -> float:
     """``value`` within [low, high] (a finite number; faster than numpy on one)."""
     return float(min(max(value, low), high))
@@ -199,12 +235,15 @@ def track_sequence(
     grids: dict[str, GridSpec],
     fps: float,
     config: TrackerConfig | None = None,
+    room: RoomFloor | None = None,
 ) -> Tracks:
-    """Tracks the people of one sequence from its heatmaps alone.
+    """Tracks the people of one sequence from its heatmaps (and the room's floor plan, where
+    known; no label).
 
     Args:
       horizontal_w: [T, depth, azimuth] power [W]; vertical_w: [T, depth, elevation].
       grids: the corpus grids by view; fps: frame rate [1/s]; config: parameters.
+      room: the room's floor plan (``TrackerConfig.room_margin_m``); None: not known.
     """
     from rfworld.learning.tracking.cfar import ca_cfar
     from rfworld.learning.tracking.detect import (  # scipy: only tracking needs it
@@ -239,8 +278,12 @@ def track_sequence(
     lo_w, hi_w = cfg.box_width_m
     lo_h, hi_h = cfg.box_height_m
     groups = group_cells(ca_cfar(rh, cfg.detector.cfar).detected, gh, cfg.detector)
+    bounded = room is not None and cfg.room_margin_m is not None
     for t in range(t_count):
-        alive = mtt.step(detect_people(rh[t], rv[t], grids, cfg.detector, groups=groups[t]))
+        found = detect_people(rh[t], rv[t], grids, cfg.detector, groups=groups[t])
+        if bounded:
+            found = [d for d in found if room.inside(d.position_m, cfg.room_margin_m)]
+        alive = mtt.step(found)
         live = {tr.track_id for tr in alive}
         slot_of = {k: s for k, s in slot_of.items() if k in live}
         for tr in sorted(alive, key=lambda a: a.born):
@@ -362,7 +405,17 @@ def _truth(f: h5py.File, keypoint_names: list[str]) -> dict:
     }
 
 
-def _track_one(root: Path, entry: dict, grids: dict, cfg: TrackerConfig, out: Path) -> str:
+def sequence_room(manifest: dict, entry: dict) -> RoomFloor | None:
+    """The floor plan of the room a manifest's sequence ``entry`` was recorded in (None where the
+    manifest has no rooms)."""
+    rooms = manifest.get("rooms") or []
+    k = int(entry.get("room_index", -1))
+    return RoomFloor.from_manifest(rooms[k]) if 0 <= k < len(rooms) else None
+
+
+def _track_one(
+    root: Path, entry: dict, grids: dict, cfg: TrackerConfig, out: Path, room: RoomFloor | None
+) -> str:
     """Tracks one sequence and writes its boxes atomically; returns its id."""
     with open_sequence(root / entry["file"]) as f:
         tr = track_sequence(
@@ -371,6 +424,7 @@ def _track_one(root: Path, entry: dict, grids: dict, cfg: TrackerConfig, out: Pa
             grids,
             entry["fps"],
             cfg,
+            room,
         )
 
     def write(tmp: str) -> None:
@@ -409,12 +463,15 @@ def ensure_tracks(
     with bar:
         if procs <= 1:
             for e in todo:
-                _track_one(root, e, grids, cfg, out)
+                _track_one(root, e, grids, cfg, out, sequence_room(manifest, e))
                 bar.update()
         else:
             spawn = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(procs, mp_context=spawn) as pool:
-                jobs = [pool.submit(_track_one, root, e, grids, cfg, out) for e in todo]
+                jobs = [
+                    pool.submit(_track_one, root, e, grids, cfg, out, sequence_room(manifest, e))
+                    for e in todo
+                ]
                 for job in as_completed(jobs):
                     job.result()
                     bar.update()

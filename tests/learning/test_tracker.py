@@ -9,6 +9,7 @@ import numpy as np
 
 from rfworld.datasets.schema import GridSpec, read_manifest
 from rfworld.learning.tracker import (
+    RoomFloor,
     TrackerConfig,
     Tracks,
     box_iou,
@@ -175,6 +176,44 @@ def test_a_weaker_image_farther_along_the_ray_starts_no_track():
     tr = track_sequence(h, v, GRIDS, FPS, POINT_TARGETS)
     assert tr.active[10:, 0].all() and not tr.active[:, 1].any()
     assert np.linalg.norm(tr.centers_m[10:, 0, :2] - person[10:, :2], axis=1).mean() < 0.15
+
+
+def test_the_room_floor_in_the_radar_frame_by_hand():
+    # A 4 x 5 m room, the radar 1 m along its first wall facing into the room (radar +y = room
+    # +y): the radar-frame point (x, y) is the room's (1 + x, y).
+    room = RoomFloor((4.0, 5.0), np.eye(3), np.array([1.0, 0.0, 1.2]))
+    assert room.inside([-0.9, 0.1], 0.0) and room.inside([2.9, 4.9], 0.0)
+    assert not room.inside([-1.1, 2.0], 0.0) and not room.inside([0.0, 5.2], 0.0)
+    assert room.inside([-1.1, 2.0], 0.2) and not room.inside([-1.3, 2.0], 0.2)
+    # Turned 90 deg about the vertical (radar +y along the room's -x, from the wall x = 4):
+    turned = RoomFloor.from_manifest(
+        {"size_m": [4.0, 5.0, 2.8], "radar_position_m": [4.0, 2.0, 1.2],
+         "radar_rotation_world_from_radar": [[0, -1, 0], [1, 0, 0], [0, 0, 1]]}
+    )  # fmt: skip
+    assert turned.inside([0.0, 3.9], 0.0) and not turned.inside([0.0, 4.1], 0.0)
+    # Radar x is the room's y - 2: from -2 to 3 m across.
+    assert turned.inside([-1.9, 1.0], 0.0) and not turned.inside([-2.1, 1.0], 0.0)
+    assert turned.inside([2.9, 1.0], 0.0) and not turned.inside([3.1, 1.0], 0.0)
+
+
+def test_a_mirror_image_beyond_a_wall_is_tracked_only_without_the_room():
+    # A person walks along x at y = 3 m; a wall at x = 1.4 m (radar frame) mirrors them to 2.8 - x,
+    # 3 dB weaker, at another azimuth (so the along-the-ray rule does not apply). With the room's
+    # floor plan the image, outside it, starts no track; without it the image is a second track.
+    rng = np.random.default_rng(6)
+    t = np.arange(100) / FPS
+    person = np.stack([-1.0 + 0.2 * t, np.full_like(t, 3.0), np.full_like(t, 0.3)], 1)
+    image = person * np.array([-1.0, 1.0, 1.0]) + np.array([2.8, 0.0, 0.0])
+    h, v = _maps([person, image], [1e-10, 5e-11], rng, 100)
+    room = RoomFloor((2.9, 6.0), np.eye(3), np.array([1.5, 0.0, 1.2]))
+    without = track_sequence(h, v, GRIDS, FPS, POINT_TARGETS)
+    with_room = track_sequence(h, v, GRIDS, FPS, POINT_TARGETS, room)
+    assert without.active[20:, 1].mean() > 0.8
+    assert with_room.active[10:, 0].all() and not with_room.active[:, 1].any()
+    err = np.linalg.norm(with_room.centers_m[10:, 0, :2] - person[10:, :2], axis=1)
+    assert err.mean() < 0.15
+    off = dataclasses.replace(POINT_TARGETS, room_margin_m=None)
+    assert track_sequence(h, v, GRIDS, FPS, off, room).active[20:, 1].mean() > 0.8
 
 
 def test_box_iou_hand_values():
