@@ -102,7 +102,9 @@ class TrackerConfig:
                 f"tracker micro_motion_weight must be >= 0 (got {self.micro_motion_weight})"
             )
         if self.room_margin_m is not None and not self.room_margin_m >= 0:
-            raise InputError(f"tracker room_margin_m must be >= 0 or None (got {self.room_margin_m})")
+            raise InputError(
+                f"tracker room_margin_m must be >= 0 or None (got {self.room_margin_m})"
+            )
         for name in ("box_width_m", "box_height_m"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
