@@ -96,7 +96,7 @@ def test_mirror_clips_mirrors_only_the_chosen_clips_and_twice_is_the_identity():
         mirror_clips({}, batch, flip)
 
 
-def test_the_flip_test_of_a_mirrored_clip_is_the_mirrored_flip_test():
+def test_the_flip_test_of_a_mirrored_clip_is_the_mirrored_flip_test(toy_grids):
     """Averaging a clip's keypoints with its mirror image's makes any pose model exactly
     mirror-equivariant (a model of random weights is not): the flip test's keypoints of the
     mirrored clip are its keypoints of the clip, mirrored."""
@@ -104,17 +104,9 @@ def test_the_flip_test_of_a_mirrored_clip_is_the_mirrored_flip_test():
     from rfworld.learning.model import ModelConfig
     from rfworld.learning.tasks.pose import PoseModel, mirror_averaged
 
-    grids = {
-        "horizontal": GridSpec.from_dict(
-            {"axes": ["depth", "azimuth"], "extent_m": [[0, 8], [-4, 4]], "shape": [16, 16]}
-        ),
-        "vertical": GridSpec.from_dict(
-            {"axes": ["depth", "elevation"], "extent_m": [[0, 8], [-1.6, 2]], "shape": [16, 8]}
-        ),
-    }
     torch.manual_seed(0)
     cfg = ModelConfig(width=4, encoder_blocks=3, decoder_blocks=1, pose_head="temporal")
-    model = PoseModel(cfg, grids).eval()
+    model = PoseModel(cfg, toy_grids).eval()
     x = {"horizontal": torch.randn(2, 5, 16, 16), "vertical": torch.randn(2, 5, 16, 8)}
     batch = {
         "boxes_horizontal": torch.tensor([[2.0, 3, 8, 9], [5, 1, 12, 7]]).expand(2, 5, 2, 4),

@@ -189,23 +189,15 @@ def test_jittered_batches_pair_each_clip_of_the_order_with_a_seeded_shift():
     assert shifts[:5] != shifts[5:10]
 
 
-def test_pose_model_scores_every_person_with_one_encoder_pass():
+def test_pose_model_scores_every_person_with_one_encoder_pass(toy_grids):
     """Boxes [B, T, P, 4] give each person the prediction a one-person call with their box gives;
     the loss skips person-frames that are absent, have no box, or (gated) a box far from them."""
     import torch
 
-    from rfworld.datasets.schema import GridSpec
     from rfworld.learning.model import ModelConfig
     from rfworld.learning.tasks.pose import PoseModel, _keypoint_loss
 
-    grids = {
-        "horizontal": GridSpec.from_dict(
-            {"axes": ["depth", "azimuth"], "extent_m": [[0, 8], [-4, 4]], "shape": [16, 16]}
-        ),
-        "vertical": GridSpec.from_dict(
-            {"axes": ["depth", "elevation"], "extent_m": [[0, 8], [-1.6, 2]], "shape": [16, 8]}
-        ),
-    }
+    grids = toy_grids
     torch.manual_seed(0)
     model = PoseModel(ModelConfig(width=4, encoder_blocks=3, decoder_blocks=1), grids).eval()
     x = {"horizontal": torch.randn(2, 5, 16, 16), "vertical": torch.randn(2, 5, 16, 8)}
