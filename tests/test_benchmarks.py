@@ -406,8 +406,16 @@ def test_learnability_runs_resumes_and_reports_floors(tiny_corpus, tmp_path, cap
     assert learn.main(args) == 0
     assert "kept:" in capsys.readouterr().out
     assert json.loads((tmp_path / "rows.json").read_text()) == rows
+    # Another learning rate is another run; the flip test scores that same run again.
+    assert learn.main([*args, "--lr", "5e-4", "--flip-test"]) == 0
+    more = json.loads((tmp_path / "rows.json").read_text())[2:]
+    assert [(r.get("lr"), r.get("flip_test", False)) for r in more] == [
+        (5e-4, False), (5e-4, False), (5e-4, True), (5e-4, True)
+    ]  # fmt: skip
+    (run,) = [d for d in (tmp_path / "runs").iterdir() if "lr0.0005" in d.name]
+    assert (run / "eval.json").is_file() and (run / "eval_flip.json").is_file()
     merged = learn.merge([str(tmp_path / "rows.json")] * 2, str(tmp_path / "all.json"))
-    assert len(merged) == 2
+    assert len(merged) == 6
     floors = learn.pose_floors(corpus)
     assert (
         floors["heading_known_root_relative_error_mm"] < floors["mean_pose_root_relative_error_mm"]
