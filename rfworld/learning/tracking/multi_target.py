@@ -51,7 +51,7 @@ class TrackManagerConfig:
     ghost_range_m: float = 0.4
     duplicate_m: float = 0.4
     max_tracks: int = 3
-    report_within_db: float = 10.0
+    report_within_db: float = 15.0
 
     def validated(self) -> TrackManagerConfig:
         """Raises ValueError for a bad setting."""
