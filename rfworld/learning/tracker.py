@@ -69,7 +69,8 @@ class TrackerConfig:
       box_height_m: bounds (min, max) [m] of the vertical box's height.
       box_margin_m: added to what the radar saw on each side [m].
       torso_above_hips_m: the strongest return of a body (its torso) lies about this much [m]
-        above its hips, the body's middle where tracks and boxes are centred.
+        above its hips, the body's middle where tracks and boxes are centred (0.30 m: the median
+        of the vertical view's peak above the pelvis on today's lowres and rfpose corpora).
       room_margin_m: where the room's floor plan is known (the corpus's rooms: an installer
         enters it, as radar people counters take a boundary box), detections farther than this
         [m] outside its walls are dropped: what a person seen through a reflection off a wall
@@ -89,7 +90,7 @@ class TrackerConfig:
     box_width_m: tuple[float, float] = (0.6, 1.2)
     box_height_m: tuple[float, float] = (1.0, 2.0)
     box_margin_m: float = 0.1
-    torso_above_hips_m: float = 0.25
+    torso_above_hips_m: float = 0.30
     room_margin_m: float | None = 0.0
 
     def validated(self) -> TrackerConfig:
