@@ -87,6 +87,10 @@ VARIANT_WORDS = {"pose_crop": "crop", "pose_pool": "pool", "roi_window_m": "wind
                  "lr": "lr", "seed": "seed"}  # fmt: skip
 """The word before a setting's value in a variant's name."""
 
+ROW_DEFAULTS = VARIANT_DEFAULTS | {"flip_test": False}
+"""What a row without a setting had: the variant defaults, and scores without the flip test
+(the same trained run scored again, so not a variant of its own)."""
+
 
 def variant(settings: dict) -> list[str]:
     """Words naming the settings of ``settings`` (a row, or a run's arguments) that differ from
@@ -456,7 +460,7 @@ def _row_key(a, corpus: Path, radar: str, hours: float, context: int, task: str,
         "roi_window_m": a.roi_window_m, "task_pool": a.task_pool,
         "room_adversary": a.room_adversary,
         "encoder_input": a.encoder_input, "clip_jitter": a.clip_jitter, "lr": a.lr,
-        "seed": a.seed,
+        "seed": a.seed, "flip_test": False,
     }  # fmt: skip
     if task == "action":  # the action head's decoder: no setting of other tasks
         key["action_head"] = a.action_head
@@ -484,11 +488,7 @@ def _run_config(a, task: str, context: int, batch: int, epochs: int, split: str)
 
 def _has_row(rows: list[dict], key: dict) -> bool:
     """Whether ``rows`` hold a row of ``key`` (a row without a setting has its default)."""
-    return any(
-        all(r.get(k, VARIANT_DEFAULTS.get(k)) == v for k, v in key.items())
-        and r.get("flip_test", False) == key.get("flip_test", False)
-        for r in rows
-    )
+    return any(all(r.get(k, ROW_DEFAULTS.get(k)) == v for k, v in key.items()) for r in rows)
 
 
 def run(a: argparse.Namespace) -> list[dict]:
@@ -522,7 +522,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                         continue
                     t0 = time.perf_counter()
                     values = _train_and_score(
-                        task, corpus, Path(a.runs) / tag, cfg, a.device, "flip_test" in key
+                        task, corpus, Path(a.runs) / tag, cfg, a.device, key["flip_test"]
                     )
                     seconds = time.perf_counter() - t0
                     for metric, value, floor, more in _rows_of(task, values):
@@ -535,7 +535,7 @@ def run(a: argparse.Namespace) -> list[dict]:
                             }
                         )  # fmt: skip
                         print(f"{radar} {got_hours:.2f} h c{context} {task} {metric}"
-                              f"{' (flip test)' if 'flip_test' in key else ''}: "
+                              f"{' (flip test)' if key['flip_test'] else ''}: "
                               f"{value:.4g} (floor {floor:.4g})", flush=True)  # fmt: skip
                     atomic_write_json(out, rows)
     return rows
