@@ -62,6 +62,7 @@ from rfworld.learning.floors import (
 from rfworld.learning.inputs import STATIC_REMOVALS
 from rfworld.learning.metrics import mean_pose_error_mm
 from rfworld.learning.model import ACTION_HEADS, CROP_NETS, ENCODER_INPUTS, POSE_HEADS
+from rfworld.learning.resident import HEATMAP_STORES
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
 from rfworld.learning.tasks.pose import evaluate_pose, train_pose
 from rfworld.learning.tasks.reid import BONES
@@ -483,6 +484,7 @@ def _run_config(a, task: str, context: int, batch: int, epochs: int, split: str)
         reid_skeleton=a.reid_skeleton if task == "reid" else 0.0,
         encoder_input=a.encoder_input, action_head=a.action_head,
         static_removal=a.static_removal, clip_jitter=a.clip_jitter,
+        heatmap_store=a.heatmap_store,
     )  # fmt: skip
 
 
@@ -531,7 +533,8 @@ def run(a: argparse.Namespace) -> list[dict]:
                                 "identities": train_ids, "test_identities": test_ids,
                                 "metric": metric, "value": float(value), "floor": float(floor),
                                 "card": card(a.device), "commit": commit(), "command": command,
-                                "seconds": round(seconds, 1), "batch_size": batch, **more,
+                                "seconds": round(seconds, 1), "batch_size": batch,
+                                "heatmap_store": a.heatmap_store, **more,
                             }
                         )  # fmt: skip
                         print(f"{radar} {got_hours:.2f} h c{context} {task} {metric}"
@@ -641,6 +644,12 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--flip-test", action="store_true", help="pose: mirror-averaged keypoints")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--num-workers", type=int, default=4)
+    r.add_argument(
+        "--heatmap-store",
+        default="files",
+        choices=HEATMAP_STORES,
+        help="training maps from the files or held on the device (a speed setting)",
+    )
     r.add_argument("--device", default="cpu")
     r.add_argument("--runs", required=True, help="run directories (kept: a killed job resumes)")
     r.add_argument("--out", required=True, help="rows JSON (appended)")

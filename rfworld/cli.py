@@ -331,6 +331,11 @@ _TRAIN_FIELDS = {
     "mask_size": (_int_at_least(1), "frames per masked segment [frames]"),
     "seed": (_int_at_least(0), "training seed"),
     "num_workers": (_int_at_least(0), "DataLoader worker processes [count]"),
+    "heatmap_store": (
+        str,
+        "where training clips' heatmaps come from: files (read by the workers) or device (the "
+        "split's maps read once into the device's memory, each batch cut there)",
+    ),
     "boxes": (str, "ROI source: tracker (unsupervised, cached next to the corpus) or truth"),
     "box_gate_m": (
         _nonneg_float,

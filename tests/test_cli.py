@@ -47,6 +47,11 @@ BAD = [
     ),
     (
         "train",
+        ["--task", "pose", "--data", "{corpus}", "--out", "{tmp}/r", "--heatmap-store", "ram"],
+        "--heatmap-store: unknown 'ram'; choose one of: files, device",
+    ),
+    (
+        "train",
         ["--method", "inpaint_tgul", "--data", "{tmp}/missing", "--out", "{tmp}/r"],
         "--data",
     ),

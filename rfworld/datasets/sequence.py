@@ -59,12 +59,12 @@ def read_power(dataset: h5py.Dataset, selection=(), storage: str | None = None) 
     except OSError as exc:
         raise damaged_file_error(dataset.file.filename, exc) from None
     if (storage or dataset.attrs.get("storage", "float32")) == "float16":
-        return _db16_power()[np.asarray(x, np.float16).view(np.uint16)]
+        return db16_power()[np.asarray(x, np.float16).view(np.uint16)]
     return x
 
 
 @functools.cache
-def _db16_power() -> np.ndarray:
+def db16_power() -> np.ndarray:
     """[65536] float32 power [W] of every float16 bit pattern read as dB: 10^(x / 10) in float32,
     looked up instead of computed (the same values, about five times faster than ``np.power``
     on a reader's clips)."""

@@ -1,13 +1,14 @@
 """A run's clips and their order: the split's dataset with its ROI source, seeded epoch orders
 (with the clips' seeded jitter), and one loader iterated once for the whole run (its workers are
-not restarted each epoch).
+not restarted each epoch), its maps read from the files or held on the device.
 
 ``cfg`` is the run's ``rfworld.learning.train.TrainConfig`` (read here: ``clip_len``, ``boxes``,
-``batch_size``, ``num_workers``)."""
+``batch_size``, ``num_workers``, ``heatmap_store``)."""
 
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import torch
@@ -16,6 +17,7 @@ from torch.utils.data import DataLoader
 from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.schema import read_split
 from rfworld.errors import InputError
+from rfworld.learning.resident import ResidentMaps
 from rfworld.learning.tracker import ensure_tracks
 
 
@@ -103,6 +105,23 @@ def _loader(
     prefetching across them); batches are page-locked for a GPU (``pin``) so copies run
     asynchronously. ``generator`` seeds the workers (None: the global RNG)."""
     return _reading(ds, cfg.num_workers, pin, generator, batch_sampler=batches)
+
+
+def batch_stream(
+    ds: RadarClipDataset, cfg, run_batches: RunBatches, dev: torch.device, progress: bool
+):
+    """The run's batch iterator, and what holding the maps took (the metrics'
+    ``heatmaps_held_gib`` and ``heatmaps_load_s``; else nothing): with
+    ``cfg.heatmap_store`` ``device`` the training split's maps are held on ``dev``, the loader
+    reads labels only and each batch gets its maps there (``ResidentMaps.fill``)."""
+    if cfg.heatmap_store == "files":
+        return iter(_loader(ds, cfg, run_batches, pin=dev.type == "cuda")), {}
+    t0 = time.perf_counter()
+    resident = ResidentMaps(ds, dev, cfg.num_workers, progress)
+    held = {"heatmaps_held_gib": resident.bytes / 2**30,
+            "heatmaps_load_s": time.perf_counter() - t0}  # fmt: skip
+    labels = _loader(ds.without_heatmaps(), cfg, run_batches, pin=dev.type == "cuda")
+    return map(resident.fill, labels), held
 
 
 def in_order(

@@ -33,7 +33,7 @@ from rfworld.learning.inputs import (
     Normalizer,
     person_boxes,
 )
-from rfworld.learning.loading import EpochSampler, RunBatches, _dataset, _loader
+from rfworld.learning.loading import EpochSampler, RunBatches, _dataset, _loader, batch_stream
 from rfworld.learning.masking import MASKING_STRATEGIES
 from rfworld.learning.method_base import PretrainingMethod
 from rfworld.learning.methods import METHODS, MaskConfig
@@ -45,6 +45,7 @@ from rfworld.learning.model import (
     ModelConfig,
     to_channels_last,
 )
+from rfworld.learning.resident import HEATMAP_STORES
 from rfworld.learning.run_log import run_record, tensorboard
 
 SETTINGS = ("fixed", "finetune")
@@ -157,6 +158,11 @@ class TrainConfig:
         heuristics) or ``search`` (``torch.backends.cudnn.benchmark``: each shape's algorithms are
         timed once and the fastest kept; clips have one shape, so the search pays once). A speed
         setting on CUDA, ignored on CPU; a run may resume with the other.
+      heatmap_store: ``files`` (the loader's workers read each clip's heatmaps from the
+        corpus) or ``device`` (the training split's heatmaps are read once into the run's
+        device memory, the card's on CUDA, and each batch's clips are cut there:
+        ``rfworld.learning.resident``; the workers read labels only). The same maps bit for bit:
+        a speed setting, and a run may resume with the other.
     """
 
     epochs: int = 50
@@ -195,6 +201,7 @@ class TrainConfig:
     split: str = "train"
     memory_format: str = "auto"
     cudnn_algorithms: str = "heuristic"
+    heatmap_store: str = "files"
 
     def validated(self) -> TrainConfig:
         for name in ("epochs", "batch_size", "clip_len", "width", "mask_segments", "mask_size"):
@@ -291,6 +298,12 @@ class TrainConfig:
                 f"cudnn_algorithms: unknown {self.cudnn_algorithms!r}; choose one of: "
                 f"{', '.join(CUDNN_ALGORITHMS)}",
                 ("cudnn_algorithms",),
+            )
+        if self.heatmap_store not in HEATMAP_STORES:
+            raise InputError(
+                f"heatmap_store: unknown {self.heatmap_store!r}; choose one of: "
+                f"{', '.join(HEATMAP_STORES)}",
+                ("heatmap_store",),
             )
         if self.mask_strategy not in MASKING_STRATEGIES:
             raise InputError(
@@ -434,7 +447,7 @@ def _refuse_other_settings(state: dict, cfg: TrainConfig, kind: str, name: str, 
     """Raises InputError unless the checkpoint ``state`` was made by this method or task with
     these settings. Settings added since a run was made read as what they did then; ones that do
     not change this kind of run are not compared."""
-    ignored = {"epochs", "memory_format", "cudnn_algorithms", "num_workers"} | (
+    ignored = {"epochs", "memory_format", "cudnn_algorithms", "num_workers", "heatmap_store"} | (
         {"box_gate_m", "pose_pool", "pose_crop", "pose_crop_net", "pose_head"}
         if kind != "pose"
         else {"task_pool"}
@@ -583,10 +596,11 @@ def _fit(
 ) -> dict | None:
     """The shared epoch loop with checkpoints, logs, metrics and resume.
 
-    ``hooks`` say what is trained (:class:`RunHooks`). The metrics (``RUN/metrics.json``) hold each
-    epoch's losses and scores and its training and validation seconds in this process
-    (``epoch_seconds``). ``normalizer`` is the input statistics to use instead of fitting them (a pretrained encoder's:
-    frozen features are only meaningful on the inputs they were trained on).
+    ``hooks`` say what is trained (:class:`RunHooks`). The metrics (``RUN/metrics.json``) hold
+    each epoch's losses and scores and its training and validation seconds in this process
+    (``epoch_seconds``; held maps: ``loading.batch_stream``). ``normalizer`` is the input statistics to use
+    instead of fitting them (a pretrained encoder's: frozen features are only meaningful on the
+    inputs they were trained on).
 
     Under ``torchrun --nproc-per-node N`` every process trains on its shard of the clips (batch
     size per process), gradients are averaged by DistributedDataParallel (batch norm synchronised on
@@ -628,7 +642,7 @@ def _fit(
     run_batches = RunBatches(
         sampler, cfg.batch_size, start_epoch, cfg.epochs, cfg.clip_jitter, cfg.seed
     )
-    batch_iter = iter(_loader(ds, cfg, run_batches, pin=dev.type == "cuda"))
+    batch_iter, held = batch_stream(ds, cfg, run_batches, dev, progress and place.main)
     per_epoch = run_batches.per_epoch
     total_steps = cfg.epochs * per_epoch
     t0 = time.perf_counter()
@@ -685,7 +699,7 @@ def _fit(
         "kind": kind, "name": name, "config": dataclasses.asdict(cfg), "data": str(data_dir),
         "epochs": history, "final_loss": history[-1]["loss"] if history else None,
         "clips_per_s": clips_seen / elapsed if clips_seen else None, "device": str(dev),
-        "world_size": place.world, "epoch_seconds": epoch_seconds,
+        "world_size": place.world, "epoch_seconds": epoch_seconds, **held,
         **({"run_stats": hooks.run_stats()} if hooks.run_stats is not None else {}),
     }  # fmt: skip
     return _write_metrics(out, metrics, validated=hooks.validate is not None)
