@@ -66,7 +66,7 @@ from rfworld.learning.resident import HEATMAP_STORES
 from rfworld.learning.tasks import evaluate_action, evaluate_reid, train_task
 from rfworld.learning.tasks.pose import evaluate_pose, train_pose
 from rfworld.learning.tasks.reid import BONES
-from rfworld.learning.train import LR_SCHEDULES, TrainConfig
+from rfworld.learning.train_config import LR_SCHEDULES, TrainConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
 from provenance import card, commit  # noqa: E402
