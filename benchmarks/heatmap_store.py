@@ -5,6 +5,10 @@ boxes, mirror augmentation), one store after the other on the same machine, noth
 
     python benchmarks/heatmap_store.py CORPUS --device cuda --num-workers 15 \\
         --out benchmarks/results/heatmap_store.json
+    python benchmarks/heatmap_store.py --synthetic 40 --device cuda ...   # no corpus at hand
+
+``--synthetic N`` writes ``benchmarks/train.py``'s synthetic corpus (N sequences of 900
+rfpose-sized frames, float16 storage; a blob over a static background) and times on it.
 
 The time a step is the median over the logged steps after the first ``--warmup`` (the loader's
 start and cuDNN's first calls); the validation after the epoch is left out.
@@ -29,6 +33,7 @@ from rfworld.learning.train import TrainConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared modules
 from provenance import card, commit  # noqa: E402
+from train import synthetic_corpus  # noqa: E402
 
 
 def step_seconds(run: Path, warmup: int) -> float:
@@ -52,12 +57,15 @@ def measure(a: argparse.Namespace) -> dict:
     )  # fmt: skip
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
+        corpus = a.corpus
+        if a.synthetic:
+            corpus = synthetic_corpus(Path(tmp) / "synthetic", a.synthetic, 900, storage="float16")
         for store in a.stores:
             run = Path(tmp) / store
             t0 = time.perf_counter()
             cfg = TrainConfig(**{**base.__dict__, "heatmap_store": store})
             metrics = train_pose(
-                a.corpus, run, cfg, setting="finetune", device=a.device, progress=False
+                corpus, run, cfg, setting="finetune", device=a.device, progress=False
             )
             rows[store] = {
                 "step_s": step_seconds(run, a.warmup),
@@ -72,6 +80,7 @@ def measure(a: argparse.Namespace) -> dict:
         "speed_up": rows["files"]["step_s"] / rows["device"]["step_s"]
         if {"files", "device"} <= set(rows)
         else None,
+        "corpus": a.corpus or f"synthetic, {a.synthetic} sequences of 900 frames",
         "batch_frames": a.batch_frames, "context_frames": a.context, "width": a.width,
         "num_workers": a.num_workers, "card": card(a.device), "commit": commit(),
         "command": shlex.join(["python", "benchmarks/heatmap_store.py", *sys.argv[1:]]),
@@ -80,7 +89,8 @@ def measure(a: argparse.Namespace) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("corpus")
+    p.add_argument("corpus", nargs="?", default="")
+    p.add_argument("--synthetic", type=int, default=0, help="sequences of a synthetic corpus")
     p.add_argument("--device", default="cpu")
     p.add_argument("--stores", nargs="+", choices=HEATMAP_STORES, default=list(HEATMAP_STORES))
     p.add_argument("--epochs", type=int, default=1, help="epochs a store [count]")
@@ -91,6 +101,8 @@ def main() -> None:
     p.add_argument("--num-workers", type=int, default=4)
     p.add_argument("--out", default="")
     a = p.parse_args()
+    if not a.corpus and not a.synthetic:
+        p.error("a corpus or --synthetic N")
     result = measure(a)
     print(json.dumps(result, indent=1))
     if a.out:

@@ -23,15 +23,23 @@ from rfworld.datasets.atomic import atomic_write_json
 from rfworld.datasets.schema import KEYPOINT_NAMES
 from rfworld.datasets.sequence import SequenceData
 from rfworld.datasets.splits import make_splits
-from rfworld.datasets.writer import CorpusWriter
+from rfworld.datasets.writer import CorpusWriter, write_entry
 from rfworld.learning.contrastive import ContrastiveConfig
 from rfworld.learning.methods import METHODS, MaskConfig
 from rfworld.learning.model import to_channels_last
 from rfworld.learning.train import TrainConfig, pretrain
 
 
-def synthetic_corpus(out: Path, sequences: int, frames: int, shape_h=(96, 96), shape_v=(96, 48)):
-    """A corpus of blob-on-background heatmaps with consistent boxes (ground truth)."""
+def synthetic_corpus(
+    out: Path,
+    sequences: int,
+    frames: int,
+    shape_h=(96, 96),
+    shape_v=(96, 48),
+    storage: str = "float32",
+):
+    """A corpus of blob-on-background heatmaps with consistent boxes (ground truth), its
+    heatmaps stored as ``storage``."""
     grids = {
         "horizontal": {
             "axes": ["depth", "azimuth"],
@@ -85,7 +93,7 @@ def synthetic_corpus(out: Path, sequences: int, frames: int, shape_h=(96, 96), s
             boxes_vertical=boxes["vertical"][:, None].astype(np.float32),
             actions=np.array([[0, 0, 0, frames]], np.int64), fps=30.0, room="room00", seed=s,
         )  # fmt: skip
-        writer.add(seq, [s], 0)
+        writer.record(write_entry(out, seq, [s], 0, storage))
         entries.append({"id": seq.sequence_id, "subjects": [s], "room_index": 0})
     splits = make_splits(entries, sequences, 1, 0)
     splits["train"] = {"sequences": [e["id"] for e in entries]}
