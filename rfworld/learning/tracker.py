@@ -143,10 +143,23 @@ class Tracks:
     position_cov_m2: np.ndarray
 
 
-def remove_background(power_w: np.ndarray, window: int) -> np.ndarray:
+def amplitude(power_w: np.ndarray) -> np.ndarray:
+    """[T, H, W] float64 amplitude [sqrt(W)] of power [W], once for both of its uses below."""
+    return np.sqrt(power_w.astype(np.float64))
+
+
+def _time_last(x: np.ndarray) -> np.ndarray:
+    """[T, H, W] -> a contiguous [H, W, T] copy: filters and medians over time then run along
+    memory (the same values, a third less time than along the first axis)."""
+    return np.ascontiguousarray(np.moveaxis(x, 0, -1))
+
+
+def remove_background(
+    power_w: np.ndarray, window: int, amplitude_w: np.ndarray | None = None
+) -> np.ndarray:
     """[T, H, W] amplitude [sqrt(W)] with each pixel's median over blocks of ``window`` frames
-    removed."""
-    x = np.sqrt(power_w.astype(np.float64))
+    removed (``amplitude_w``: the power's amplitude, when already computed)."""
+    x = amplitude(power_w) if amplitude_w is None else amplitude_w
     out = np.empty_like(x)
     t = len(x)
     for start in range(0, t, window):
@@ -155,16 +168,18 @@ def remove_background(power_w: np.ndarray, window: int) -> np.ndarray:
             lo = max(0, stop - window)  # a short last block uses the full window before it
         else:
             lo = start
-        out[start:stop] = x[start:stop] - np.median(x[lo:stop], axis=0)
+        out[start:stop] = x[start:stop] - np.median(_time_last(x[lo:stop]), axis=-1)
     return out
 
 
-def residual_power(power_w: np.ndarray, window: int, smooth: int) -> np.ndarray:
+def residual_power(
+    power_w: np.ndarray, window: int, smooth: int, amplitude_w: np.ndarray | None = None
+) -> np.ndarray:
     """[T, H, W] power of what appeared [W]: the background-removed amplitude where it is positive,
     squared, averaged over ``smooth`` frames (centred). Negative residuals are left out: where a
     person stands for much of the window, the median holds them, and their absence elsewhere in
     the window would show as a hole at that place."""
-    r = np.clip(remove_background(power_w, window), 0.0, None) ** 2
+    r = np.clip(remove_background(power_w, window, amplitude_w), 0.0, None) ** 2
     if smooth <= 1:
         return r
     pad = ((smooth // 2 + 1, smooth - 1 - smooth // 2), (0, 0), (0, 0))
@@ -175,16 +190,19 @@ def residual_power(power_w: np.ndarray, window: int, smooth: int) -> np.ndarray:
     return (c[smooth:] - c[:-smooth]) / smooth
 
 
-def micro_motion_power(power_w: np.ndarray, window: int) -> np.ndarray:
+def micro_motion_power(
+    power_w: np.ndarray, window: int, amplitude_w: np.ndarray | None = None
+) -> np.ndarray:
     """[T, H, W] variance [W] of each pixel's amplitude [sqrt(W)] over ``window`` frames
     (centred; the edges repeat the first and last frame): zero where the scene holds still, and
     where a return fluctuates half the square of its swing's amplitude for a sinusoid (a sine of
     amplitude a on any level gives a^2 / 2)."""
     from scipy.ndimage import uniform_filter1d  # scipy: only tracking needs it
 
-    x = np.sqrt(power_w.astype(np.float64))
-    mean = uniform_filter1d(x, window, axis=0, mode="nearest")
-    return np.clip(uniform_filter1d(x * x, window, axis=0, mode="nearest") - mean**2, 0.0, None)
+    x = _time_last(amplitude(power_w) if amplitude_w is None else amplitude_w)
+    mean = uniform_filter1d(x, window, axis=-1, mode="nearest")
+    var = np.clip(uniform_filter1d(x * x, window, axis=-1, mode="nearest") - mean**2, 0.0, None)
+    return np.moveaxis(var, -1, 0)
 
 
 @dataclass(frozen=True)
@@ -260,12 +278,13 @@ def track_sequence(
     gh, gv = grids["horizontal"], grids["vertical"]
     window = max(2, int(round(cfg.background_s * fps)))
     smooth = max(1, int(round(cfg.smooth_s * fps)))
-    rh = residual_power(horizontal_w, window, smooth)
-    rv = residual_power(vertical_w, window, smooth)
+    ah, av = amplitude(horizontal_w), amplitude(vertical_w)
+    rh = residual_power(horizontal_w, window, smooth, ah)
+    rv = residual_power(vertical_w, window, smooth, av)
     if cfg.micro_motion_weight > 0:
         micro = max(2, int(round(cfg.micro_motion_s * fps)))
-        rh += cfg.micro_motion_weight * micro_motion_power(horizontal_w, micro)
-        rv += cfg.micro_motion_weight * micro_motion_power(vertical_w, micro)
+        rh += cfg.micro_motion_weight * micro_motion_power(horizontal_w, micro, ah)
+        rv += cfg.micro_motion_weight * micro_motion_power(vertical_w, micro, av)
     model = MotionModel(1.0 / fps, cfg.accel_psd, cfg.measurement_sigma_m)
     mtt = MultiTargetTracker(model, cfg.manager)
     t_count, p = len(rh), cfg.max_people
