@@ -6,6 +6,7 @@ import heapq
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 CELL_M = 0.1
 """Grid cell size [m]."""
@@ -46,28 +47,13 @@ class FloorGrid:
         return bool(self.free[idx[:, 0], idx[:, 1]].all())
 
     def components(self) -> np.ndarray:
-        """[nx, ny] int labels of 4-connected free regions (0 = blocked), largest first = 1."""
-        labels = np.zeros(self.free.shape, dtype=np.int32)
-        sizes = []
-        nx, ny = self.free.shape
-        for start in zip(*np.nonzero(self.free), strict=True):
-            if labels[start]:
-                continue
-            label = len(sizes) + 1
-            stack, count = [start], 0
-            labels[start] = label
-            while stack:
-                i, j = stack.pop()
-                count += 1
-                for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-                    a, b = i + di, j + dj
-                    if 0 <= a < nx and 0 <= b < ny and self.free[a, b] and not labels[a, b]:
-                        labels[a, b] = label
-                        stack.append((a, b))
-            sizes.append(count)
+        """[nx, ny] int labels of 4-connected free regions (0 = blocked), largest first = 1
+        (regions of one size in the order their first cells come in row-major order)."""
+        labels, count = ndimage.label(self.free)  # 4-connected: the default cross structure
+        sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
         order = np.argsort(sizes)[::-1]
-        remap = np.zeros(len(sizes) + 1, dtype=np.int32)
-        remap[order + 1] = np.arange(1, len(sizes) + 1)
+        remap = np.zeros(count + 1, dtype=np.int32)
+        remap[order + 1] = np.arange(1, count + 1)
         return remap[labels]
 
     def shortest_path(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
