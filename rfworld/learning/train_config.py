@@ -50,6 +50,23 @@ MAX_AUX_WEIGHT = 10.0
 ``TrainConfig.reid_skeleton``)."""
 
 
+CHOICES = {
+    "pose_head": POSE_HEADS,
+    "pose_crop_net": CROP_NETS,
+    "augment": AUGMENTATIONS,
+    "lr_schedule": LR_SCHEDULES,
+    "encoder_input": ENCODER_INPUTS,
+    "action_head": ACTION_HEADS,
+    "static_removal": STATIC_REMOVALS,
+    "boxes": BOX_SOURCES,
+    "memory_format": MEMORY_FORMATS,
+    "cudnn_algorithms": CUDNN_ALGORITHMS,
+    "heatmap_store": HEATMAP_STORES,
+    "mask_strategy": MASKING_STRATEGIES,
+}
+"""The ``TrainConfig`` fields that take one of a few names, with the names allowed."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Optimisation and data settings (paper defaults: 50 epochs, batch 128, Adam 1e-3, wd 1e-5).
@@ -199,19 +216,8 @@ class TrainConfig:
             raise InputError(
                 f"pose_crop: must be an integer from 0 to 64 (got {self.pose_crop})", ("pose_crop",)
             )
-        if self.pose_head not in POSE_HEADS:
-            raise InputError(
-                f"pose_head: unknown {self.pose_head!r}; choose one of: {', '.join(POSE_HEADS)}",
-                ("pose_head",),
-            )
-        for name, value, allowed in (
-            ("pose_crop_net", self.pose_crop_net, CROP_NETS),
-            ("augment", self.augment, AUGMENTATIONS),
-            ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
-            ("encoder_input", self.encoder_input, ENCODER_INPUTS),
-            ("action_head", self.action_head, ACTION_HEADS),
-            ("static_removal", self.static_removal, STATIC_REMOVALS),
-        ):
+        for name, allowed in CHOICES.items():
+            value = getattr(self, name)
             if value not in allowed:
                 raise InputError(
                     f"{name}: unknown {value!r}; choose one of: {', '.join(allowed)}", (name,)
@@ -252,35 +258,6 @@ class TrainConfig:
         if not (self.temperature > 0 and 0 <= self.momentum < 1):
             raise InputError(
                 "temperature must be > 0 and momentum in [0, 1)", ("temperature", "momentum")
-            )
-        if self.boxes not in BOX_SOURCES:
-            raise InputError(
-                f"boxes: unknown {self.boxes!r}; choose one of: {', '.join(BOX_SOURCES)}",
-                ("boxes",),
-            )
-        if self.memory_format not in MEMORY_FORMATS:
-            raise InputError(
-                f"memory_format: unknown {self.memory_format!r}; choose one of: "
-                f"{', '.join(MEMORY_FORMATS)}",
-                ("memory_format",),
-            )
-        if self.cudnn_algorithms not in CUDNN_ALGORITHMS:
-            raise InputError(
-                f"cudnn_algorithms: unknown {self.cudnn_algorithms!r}; choose one of: "
-                f"{', '.join(CUDNN_ALGORITHMS)}",
-                ("cudnn_algorithms",),
-            )
-        if self.heatmap_store not in HEATMAP_STORES:
-            raise InputError(
-                f"heatmap_store: unknown {self.heatmap_store!r}; choose one of: "
-                f"{', '.join(HEATMAP_STORES)}",
-                ("heatmap_store",),
-            )
-        if self.mask_strategy not in MASKING_STRATEGIES:
-            raise InputError(
-                f"mask_strategy: unknown {self.mask_strategy!r}; choose one of: "
-                f"{', '.join(MASKING_STRATEGIES)}",
-                ("mask_strategy",),
             )
         return self
 
