@@ -149,8 +149,9 @@ class TrainConfig:
       heatmap_store: ``files`` (the loader's workers read each clip's heatmaps from the
         corpus) or ``device`` (the training split's heatmaps are read once into the run's
         device memory, the card's on CUDA, and each batch's clips are cut there:
-        ``rfworld.learning.resident``; the workers read labels only). The same maps bit for bit:
-        a speed setting, and a run may resume with the other.
+        ``rfworld.learning.resident``; the workers read labels only; under torchrun each process
+        holds the whole split). The same maps bit for bit: a speed setting, and a run may resume
+        with the other.
     """
 
     epochs: int = 50
