@@ -78,12 +78,24 @@ class FurnitureContacts:
         if not self._furniture.any():
             return 0.0
         self.data.qpos[:] = qpos
-        self._mujoco.mj_forward(self.model, self.data)
-        deepest = 0.0
-        for c in self.data.contact[: self.data.ncon]:
-            if self._furniture[c.geom1] != self._furniture[c.geom2] and -c.dist > deepest:
-                deepest = float(-c.dist)
-        return deepest
+        g1, g2, dist = _contacts(self._mujoco, self.model, self.data)
+        return _deepest(dist, self._furniture[g1] != self._furniture[g2])
+
+
+def _contacts(mujoco, model, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The contacts of the posed model: (geom1, geom2, dist [m]), each [ncon], from MuJoCo's
+    kinematics and collision detection alone (the contacts ``mj_forward`` finds, without its
+    dynamics)."""
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)
+    n = data.ncon
+    c = data.contact
+    return c.geom1[:n], c.geom2[:n], c.dist[:n]
+
+
+def _deepest(dist_m: np.ndarray, counted: np.ndarray) -> float:
+    """The deepest penetration [m] (0 if none) among the contacts ``counted`` [ncon] bool."""
+    return float(max(0.0, -dist_m[counted].min())) if counted.any() else 0.0
 
 
 def furniture_penetration_m(body, qpos: np.ndarray, room) -> np.ndarray:
@@ -129,13 +141,12 @@ class BodyContacts:
         """Deepest penetration [m] (0 if none) between two people posed at ``qpos`` (one (nq_k,)
         per person, world root); only pairs involving ``person`` when given."""
         self.data.qpos[:] = np.concatenate(qpos)
-        self._mujoco.mj_forward(self.model, self.data)
-        deepest = 0.0
-        for c in self.data.contact[: self.data.ncon]:
-            a, b = self.owner[c.geom1], self.owner[c.geom2]
-            if a != b and (person is None or person in (a, b)) and -c.dist > deepest:
-                deepest = float(-c.dist)
-        return deepest
+        g1, g2, dist = _contacts(self._mujoco, self.model, self.data)
+        a, b = self.owner[g1], self.owner[g2]
+        pair = a != b
+        if person is not None:
+            pair &= (a == person) | (b == person)
+        return _deepest(dist, pair)
 
 
 def body_body_penetration_m(bodies: list, qpos: list[np.ndarray]) -> np.ndarray:
