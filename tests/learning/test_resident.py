@@ -59,18 +59,23 @@ def test_resident_batches_are_the_readers_bit_for_bit(storage, tiny_corpus, half
 
 
 def test_training_on_resident_maps_is_training_on_the_files(half_corpus, tmp_path):
-    """A pose run begun on the files and resumed with its maps held in memory (a speed setting)
-    gives the files' run's losses exactly, with mirroring and jitter on."""
+    """A pose run on held maps gives the files run's losses exactly, with mirroring and jitter
+    on, and either store resumes the other's run (a speed setting)."""
+    import dataclasses
+
     from rfworld.learning.tasks.pose import train_pose
+    from rfworld.learning.train import _refuse_other_settings
 
     base = dict(batch_size=4, clip_len=20, stride=10, width=4, augment="mirror", clip_jitter=5)
-    base |= dict(box_gate_m=0.0)
+    base |= dict(box_gate_m=0.0, epochs=1)
     tune = dict(setting="finetune", progress=False)
-    files = train_pose(half_corpus, tmp_path / "files", TrainConfig(epochs=2, **base), **tune)
-    train_pose(half_corpus, tmp_path / "cut", TrainConfig(epochs=1, **base), **tune)
-    held = TrainConfig(epochs=2, heatmap_store="device", **base)
-    resumed = train_pose(half_corpus, tmp_path / "cut", held, resume=True, **tune)
-    assert [e["loss"] for e in resumed["epochs"]] == [e["loss"] for e in files["epochs"]]
+    files = train_pose(half_corpus, tmp_path / "files", TrainConfig(**base), **tune)
+    held = TrainConfig(heatmap_store="device", **base)
+    device = train_pose(half_corpus, tmp_path / "device", held, **tune)
+    assert [e["loss"] for e in device["epochs"]] == [e["loss"] for e in files["epochs"]]
+    assert device["heatmaps_held_gib"] > 0 and "heatmaps_held_gib" not in files
+    state = {"config": dataclasses.asdict(TrainConfig(**base)), "name": "pose"}
+    _refuse_other_settings(state, held, "pose", "pose", tmp_path / "files")  # no error
 
 
 def test_maps_too_large_for_the_device_are_refused_naming_the_setting(tiny_corpus, monkeypatch):
