@@ -17,6 +17,7 @@ start and cuDNN's first calls); the validation after the epoch is left out.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -36,15 +37,16 @@ from provenance import card, commit  # noqa: E402
 from train import synthetic_corpus  # noqa: E402
 
 
-def step_seconds(run: Path, warmup: int) -> float:
-    """Median seconds between consecutive logged steps after the first ``warmup``."""
+def step_seconds(run: Path, warmup: int) -> tuple[float, int]:
+    """Median seconds between consecutive logged steps after the first ``warmup``, and the
+    steps logged."""
     elapsed = [json.loads(s)["elapsed_s"] for s in (run / "log.jsonl").read_text().splitlines()]
     if len(elapsed) < warmup + 2:
         raise SystemExit(
             f"{len(elapsed)} steps logged, fewer than --warmup {warmup} + 2: more --epochs or a "
             "smaller --warmup"
         )
-    return float(np.median(np.diff(elapsed[warmup:])))
+    return float(np.median(np.diff(elapsed[warmup:]))), len(elapsed)
 
 
 def measure(a: argparse.Namespace) -> dict:
@@ -63,14 +65,16 @@ def measure(a: argparse.Namespace) -> dict:
         for store in a.stores:
             run = Path(tmp) / store
             t0 = time.perf_counter()
-            cfg = TrainConfig(**{**base.__dict__, "heatmap_store": store})
+            cfg = dataclasses.replace(base, heatmap_store=store)
             metrics = train_pose(
                 corpus, run, cfg, setting="finetune", device=a.device, progress=False
             )
+            run_s = time.perf_counter() - t0
+            step_s, steps = step_seconds(run, a.warmup)
             rows[store] = {
-                "step_s": step_seconds(run, a.warmup),
-                "steps": sum(1 for _ in (run / "log.jsonl").open()),
-                "run_s": time.perf_counter() - t0,
+                "step_s": step_s,
+                "steps": steps,
+                "run_s": run_s,
                 **{k: metrics[k] for k in ("heatmaps_held_gib", "heatmaps_load_s") if k in metrics},
             }
             rows[store]["frames_per_s"] = a.batch_frames / rows[store]["step_s"]

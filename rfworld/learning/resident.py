@@ -89,8 +89,8 @@ class ResidentMaps:
         total = int(sum(frames))
         shapes = {v: tuple(ds.grids[v].shape) for v in VIEWS}
         stored = _StoredMaps(ds)
-        first = stored[0]
-        self.storage = {v: first[v][1] for v in VIEWS}
+        with open_sequence(ds.root / entries[ds.sequence_ids[0]]["file"]) as f:  # attributes only
+            self.storage = {v: f["radar"][v].attrs.get("storage", "float32") for v in VIEWS}
         dtypes = {v: torch.int16 if self.storage[v] == "float16" else torch.float32 for v in VIEWS}
         need = sum(total * r * c * dtypes[v].itemsize for v, (r, c) in shapes.items())
         free = _available_bytes(device)

@@ -303,9 +303,9 @@ def _fit(
 
     ``hooks`` say what is trained (:class:`RunHooks`). The metrics (``RUN/metrics.json``) hold
     each epoch's losses and scores and its training and validation seconds in this process
-    (``epoch_seconds``; held maps: ``loading.batch_stream``). ``normalizer`` is the input statistics to use
-    instead of fitting them (a pretrained encoder's: frozen features are only meaningful on the
-    inputs they were trained on).
+    (``epoch_seconds``; held maps: ``loading.batch_stream``). ``normalizer`` is the input
+    statistics to use instead of fitting them (a pretrained encoder's: frozen features are only
+    meaningful on the inputs they were trained on).
 
     Under ``torchrun --nproc-per-node N`` every process trains on its shard of the clips (batch
     size per process), gradients are averaged by DistributedDataParallel (batch norm synchronised on

@@ -8,6 +8,7 @@ import shutil
 import h5py
 import pytest
 import torch
+from torch.utils.data import default_collate
 
 from rfworld.datasets.reader import RadarClipDataset
 from rfworld.datasets.sequence import encode_power, read_power
@@ -33,10 +34,6 @@ def half_corpus(tiny_corpus, tmp_path_factory):
     return out
 
 
-def _collate(items: list[dict]) -> dict:
-    return torch.utils.data.default_collate(items)
-
-
 @pytest.mark.parametrize("storage", ["float32", "float16"])
 def test_resident_batches_are_the_readers_bit_for_bit(storage, tiny_corpus, half_corpus):
     """Jittered batches of clips over every sequence: the maps cut from device memory equal
@@ -49,8 +46,8 @@ def test_resident_batches_are_the_readers_bit_for_bit(storage, tiny_corpus, half
     light = ds.without_heatmaps()
     batches = RunBatches(EpochSampler(len(ds), seed=3), 3, 0, 2, jitter=7, seed=3)
     for indices in batches:
-        want = _collate([ds[i] for i in indices])
-        got = held.fill(_collate([light[i] for i in indices]))
+        want = default_collate([ds[i] for i in indices])
+        got = held.fill(default_collate([light[i] for i in indices]))
         assert set(got) == set(want)
         for key, value in want.items():
             assert got[key].dtype == value.dtype, key
